@@ -1,0 +1,35 @@
+//! evade-rigs: the shared vocabulary and the hardware of evade.
+//!
+//! - [`Event`], [`Polarity`], [`SpecialEvent`] and the reusable [`EventBatch`] that every
+//!   reader fills and every pipeline consumes.
+//! - [`recording`]: streaming readers and writers for AEDAT 2.0, AEDAT 4.0 and the text
+//!   format, with format detection ([`recording::open`], [`recording::create`]).
+//! - [`dvs128`]: the DVS128 USB driver (nusb): discovery, biases, master/slave sync,
+//!   streaming, and the pure event-word decoder.
+//! - [`StreamStats`]: counts, span, peak rate and monotonicity of a stream.
+//!
+//! Image coordinates have their origin top left, x right, y down; timestamps are `i64` µs.
+//!
+//! ```
+//! use evade_rigs::{Event, EventBatch, Polarity};
+//! use evade_rigs::recording::{EventReader, text};
+//!
+//! let data = b"0.000001000 3 4 1\n0.000002500 5 6 0\n";
+//! let mut reader = text::Reader::new(&data[..], "mem.txt".as_ref())?;
+//! let mut batch = EventBatch::default();
+//! reader.read_batch(&mut batch)?;
+//! assert_eq!(batch.events[1], Event::new(3, 5, 6, Polarity::Off)); // 2.5 µs rounds up
+//! # Ok::<(), evade_rigs::Error>(())
+//! ```
+
+#![deny(missing_docs)]
+
+pub mod dvs128;
+mod error;
+mod event;
+pub mod recording;
+mod stats;
+
+pub use error::{Error, Result};
+pub use event::{Event, EventBatch, Polarity, SpecialEvent, SpecialKind};
+pub use stats::{BackwardJump, StreamStats};

@@ -1,0 +1,359 @@
+//! The Event Camera Dataset's text format: one event per line, `t x y p`, with t in seconds
+//! (`0.000123000`), x and y integers with the origin top left, and p `1` for ON, `0` (or `-1`)
+//! for OFF. Blank lines and lines starting with `#` are skipped.
+//!
+//! The parser is hand-written over bytes (no float parsing on the common path) because text is
+//! the slowest format to decode; timestamps are rounded to the nearest microsecond.
+
+use std::io::{BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+use super::chunked::Chunked;
+use super::{EventReader, EventWriter, Format, Sink, StreamInfo};
+use crate::error::{Error, Result};
+use crate::event::{Event, EventBatch, Polarity};
+
+const CHUNK: usize = 1 << 20;
+
+/// Whether `head` looks like the start of a text recording: its first non-comment line holds
+/// four numbers.
+pub fn looks_like_text(head: &[u8]) -> bool {
+    let text = match std::str::from_utf8(head) {
+        Ok(t) => t,
+        Err(e) => match std::str::from_utf8(&head[..e.valid_up_to()]) {
+            Ok(t) => t,
+            Err(_) => return false,
+        },
+    };
+    for line in text.lines() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        return parse_line(line.as_bytes()).is_ok();
+    }
+    false
+}
+
+/// Streaming text reader.
+pub struct Reader<R> {
+    src: Chunked<R>,
+    path: PathBuf,
+    info: StreamInfo,
+    line: u64,
+}
+
+impl<R: Read + Send> Reader<R> {
+    /// A reader over `inner`; `path` names the file in errors.
+    pub fn new(inner: R, path: &Path) -> Result<Self> {
+        Ok(Reader {
+            src: Chunked::new(inner, CHUNK),
+            path: path.to_path_buf(),
+            info: StreamInfo {
+                format: Format::Text,
+                source: None,
+                geometry: None,
+            },
+            line: 0,
+        })
+    }
+}
+
+impl<R: Read + Send> EventReader for Reader<R> {
+    fn info(&self) -> &StreamInfo {
+        &self.info
+    }
+
+    fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
+        batch.clear();
+        let max = EventBatch::DEFAULT_CAPACITY;
+        while batch.events.len() < max {
+            let window = self.src.window();
+            let Some(nl) = memchr_newline(window) else {
+                if self.src.at_eof() {
+                    if window.is_empty() {
+                        break;
+                    }
+                    // Last line without a newline.
+                    let len = window.len();
+                    self.take_line(len, len, batch)?;
+                    continue;
+                }
+                self.src.fill().map_err(|e| Error::io(&self.path, e))?;
+                continue;
+            };
+            self.take_line(nl, nl + 1, batch)?;
+        }
+        Ok(!batch.is_empty())
+    }
+
+    fn position(&self) -> u64 {
+        self.src.offset()
+    }
+}
+
+impl<R: Read + Send> Reader<R> {
+    /// Parses the line `window[..end]` and consumes `consumed` bytes.
+    #[inline]
+    fn take_line(&mut self, end: usize, consumed: usize, batch: &mut EventBatch) -> Result<()> {
+        self.line += 1;
+        let bytes = &self.src.window()[..end];
+        let bytes = bytes.strip_suffix(b"\r").unwrap_or(bytes);
+        let skip = bytes.iter().all(|b| b.is_ascii_whitespace())
+            || bytes.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'#');
+        if !skip {
+            match parse_line(bytes) {
+                Ok(e) => batch.events.push(e),
+                Err(reason) => {
+                    return Err(Error::BadLine {
+                        path: self.path.clone(),
+                        line: self.line,
+                        offset: self.src.offset(),
+                        reason,
+                    });
+                }
+            }
+        }
+        self.src.consume(consumed);
+        Ok(())
+    }
+}
+
+#[inline]
+fn memchr_newline(b: &[u8]) -> Option<usize> {
+    b.iter().position(|&c| c == b'\n')
+}
+
+/// Parses `t x y p`.
+fn parse_line(line: &[u8]) -> Result<Event, String> {
+    let mut fields = line
+        .split(|b| *b == b' ' || *b == b'\t' || *b == b',')
+        .filter(|f| !f.is_empty());
+    let t = fields.next().ok_or("empty line")?;
+    let x = fields.next().ok_or("missing x")?;
+    let y = fields.next().ok_or("missing y")?;
+    let p = fields.next().ok_or("missing polarity")?;
+    if fields.next().is_some() {
+        return Err("more than four fields".into());
+    }
+    let t_us = parse_seconds_to_us(t)?;
+    let x = parse_coord(x).ok_or_else(|| format!("bad x '{}'", String::from_utf8_lossy(x)))?;
+    let y = parse_coord(y).ok_or_else(|| format!("bad y '{}'", String::from_utf8_lossy(y)))?;
+    let polarity = match p {
+        b"1" | b"+1" => Polarity::On,
+        b"0" | b"-1" => Polarity::Off,
+        _ => {
+            return Err(format!(
+                "bad polarity '{}' (want 1, 0 or -1)",
+                String::from_utf8_lossy(p)
+            ));
+        }
+    };
+    Ok(Event::new(t_us, x, y, polarity))
+}
+
+#[inline]
+fn parse_coord(b: &[u8]) -> Option<u16> {
+    if b.is_empty() || b.len() > 5 {
+        return None;
+    }
+    let mut v: u32 = 0;
+    for &c in b {
+        let d = c.wrapping_sub(b'0');
+        if d > 9 {
+            return None;
+        }
+        v = v * 10 + d as u32;
+    }
+    u16::try_from(v).ok()
+}
+
+/// `[-]S[.F]` seconds to microseconds, rounded half away from zero; falls back to a float parse
+/// for other spellings (exponents).
+fn parse_seconds_to_us(b: &[u8]) -> Result<i64, String> {
+    let bad = || format!("bad timestamp '{}'", String::from_utf8_lossy(b));
+    let (neg, digits) = match b.first() {
+        Some(b'-') => (true, &b[1..]),
+        Some(b'+') => (false, &b[1..]),
+        _ => (false, b),
+    };
+    let (int_part, frac_part) = match digits.iter().position(|&c| c == b'.') {
+        Some(i) => (&digits[..i], &digits[i + 1..]),
+        None => (digits, &digits[digits.len()..]),
+    };
+    let all_digits = |s: &[u8]| s.iter().all(u8::is_ascii_digit);
+    if (int_part.is_empty() && frac_part.is_empty())
+        || !all_digits(int_part)
+        || !all_digits(frac_part)
+        || int_part.len() > 12
+    {
+        let v: f64 = std::str::from_utf8(b)
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(bad)?;
+        if !v.is_finite() || v.abs() > 9.0e12 {
+            return Err(bad());
+        }
+        return Ok((v * 1e6).round() as i64);
+    }
+    let mut secs: i64 = 0;
+    for &c in int_part {
+        secs = secs * 10 + (c - b'0') as i64;
+    }
+    let mut us: i64 = 0;
+    for i in 0..6 {
+        us = us * 10 + frac_part.get(i).map_or(0, |&c| (c - b'0') as i64);
+    }
+    if frac_part.get(6).is_some_and(|&c| c >= b'5') {
+        us += 1;
+    }
+    let v = secs * 1_000_000 + us;
+    Ok(if neg { -v } else { v })
+}
+
+/// Text writer: `t x y p` lines with t in seconds to nine decimals, as the Event Camera
+/// Dataset writes them. Special events have no text form and are counted, not written.
+pub struct Writer<W: Write> {
+    out: BufWriter<W>,
+    path: PathBuf,
+    dropped: u64,
+    line: Vec<u8>,
+}
+
+impl<W: Sink> Writer<W> {
+    /// A writer into `out`; `path` names the file in errors.
+    pub fn new(out: W, path: &Path) -> Self {
+        Writer {
+            out: BufWriter::with_capacity(1 << 16, out),
+            path: path.to_path_buf(),
+            dropped: 0,
+            line: Vec::with_capacity(1 << 16),
+        }
+    }
+}
+
+fn push_uint(buf: &mut Vec<u8>, mut v: u64, min_digits: usize) {
+    let mut tmp = [0u8; 20];
+    let mut i = tmp.len();
+    loop {
+        i -= 1;
+        tmp[i] = b'0' + (v % 10) as u8;
+        v /= 10;
+        if v == 0 && tmp.len() - i >= min_digits {
+            break;
+        }
+    }
+    buf.extend_from_slice(&tmp[i..]);
+}
+
+/// Appends `t_us` as seconds with nine decimals.
+fn push_seconds(buf: &mut Vec<u8>, t_us: i64) {
+    if t_us < 0 {
+        buf.push(b'-');
+    }
+    let a = t_us.unsigned_abs();
+    push_uint(buf, a / 1_000_000, 1);
+    buf.push(b'.');
+    push_uint(buf, a % 1_000_000, 6);
+    buf.extend_from_slice(b"000");
+}
+
+impl<W: Sink> EventWriter for Writer<W> {
+    fn write_batch(&mut self, batch: &EventBatch) -> Result<()> {
+        self.line.clear();
+        for e in &batch.events {
+            push_seconds(&mut self.line, e.t_us);
+            self.line.push(b' ');
+            push_uint(&mut self.line, e.x as u64, 1);
+            self.line.push(b' ');
+            push_uint(&mut self.line, e.y as u64, 1);
+            self.line.push(b' ');
+            self.line.push(if e.polarity.is_on() { b'1' } else { b'0' });
+            self.line.push(b'\n');
+        }
+        self.dropped += batch.specials.len() as u64;
+        self.out
+            .write_all(&self.line)
+            .map_err(|e| Error::io(&self.path, e))
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        self.out.flush().map_err(|e| Error::io(&self.path, e))
+    }
+
+    fn finish(self: Box<Self>) -> Result<()> {
+        let path = self.path.clone();
+        if self.dropped > 0 {
+            tracing::warn!(
+                "{}: {} special events have no text form and were left out",
+                path.display(),
+                self.dropped
+            );
+        }
+        let inner = self
+            .out
+            .into_inner()
+            .map_err(|e| Error::io(&path, e.into_error()))?;
+        inner.commit().map_err(|e| Error::io(&path, e))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seconds_parse_and_round() {
+        assert_eq!(parse_seconds_to_us(b"0.000000000"), Ok(0));
+        assert_eq!(parse_seconds_to_us(b"1.5"), Ok(1_500_000));
+        assert_eq!(parse_seconds_to_us(b"12.000001499"), Ok(12_000_001));
+        assert_eq!(parse_seconds_to_us(b"12.000001500"), Ok(12_000_002));
+        assert_eq!(parse_seconds_to_us(b"-0.000002000"), Ok(-2));
+        assert_eq!(parse_seconds_to_us(b"3"), Ok(3_000_000));
+        assert_eq!(parse_seconds_to_us(b"1e-3"), Ok(1000));
+        assert!(parse_seconds_to_us(b"abc").is_err());
+        assert!(parse_seconds_to_us(b"nan").is_err());
+        assert!(parse_seconds_to_us(b".").is_err());
+    }
+
+    #[test]
+    fn seconds_format() {
+        let mut v = Vec::new();
+        push_seconds(&mut v, -1_000_002);
+        assert_eq!(v, b"-1.000002000");
+        v.clear();
+        push_seconds(&mut v, 5);
+        assert_eq!(v, b"0.000005000");
+    }
+
+    #[test]
+    fn lines() {
+        assert_eq!(
+            parse_line(b"0.000100000 12 34 1"),
+            Ok(Event::new(100, 12, 34, Polarity::On))
+        );
+        assert_eq!(
+            parse_line(b"1\t2\t3\t-1"),
+            Ok(Event::new(1_000_000, 2, 3, Polarity::Off))
+        );
+        assert!(parse_line(b"1 2 3").is_err());
+        assert!(parse_line(b"1 2 3 2").is_err());
+        assert!(parse_line(b"1 70000 3 1").is_err());
+    }
+
+    #[test]
+    fn bad_line_reports_line_number() {
+        let data = b"0.1 1 2 1\n# comment\n\n0.2 1 x 0\n";
+        let mut r = Reader::new(&data[..], Path::new("e.txt")).expect("reader");
+        let mut b = EventBatch::default();
+        let msg = r.read_batch(&mut b).expect_err("bad y").to_string();
+        assert!(msg.contains("line 4") && msg.contains("byte 21"), "{msg}");
+    }
+
+    #[test]
+    fn detects_text() {
+        assert!(looks_like_text(b"# hdr\n0.000000000 1 2 1\n"));
+        assert!(!looks_like_text(b"\x00\x01\x02"));
+        assert!(!looks_like_text(b"hello world\n"));
+    }
+}
