@@ -1,1 +1,62 @@
-fn main() {}
+//! `evade`: the command-line front of the evade toolkit. `main` only parses and dispatches;
+//! each subcommand lives in `cmd/` and wires library objects together.
+
+mod cli;
+mod cmd;
+mod progress;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let args = cli::Cli::parse();
+    init_logging(args.verbose);
+    match run(args) {
+        Ok(code) => code,
+        // A closed pipe (`evade info f | head`) is not an error.
+        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
+fn init_logging(verbose: u8) {
+    let default = match verbose {
+        0 => "warn",
+        1 => "info",
+        2 => "debug",
+        _ => "trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .without_time()
+        .init();
+}
+
+fn run(args: cli::Cli) -> anyhow::Result<ExitCode> {
+    use cli::Command;
+    match args.command {
+        Command::Info(a) => cmd::info::run(&a),
+        Command::Convert(a) => cmd::convert::run(&a),
+        Command::Devices(a) => cmd::devices::run(&a),
+        Command::Record(a) => cmd::record::run(&a),
+        Command::Demo(a) => cmd::demo::run(&a),
+        Command::Sim | Command::Calib | Command::Latency | Command::Run | Command::Eval => {
+            cmd::not_yet(args.command.name())
+        }
+    }
+}

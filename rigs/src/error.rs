@@ -11,13 +11,12 @@ use std::path::PathBuf;
 #[non_exhaustive]
 pub enum Error {
     /// Reading or writing a file failed.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// What the operating system said.
-        #[source]
-        source: io::Error,
+        /// What the operating system said (in the message, so not also a `source`).
+        cause: io::Error,
     },
     /// A recording's bytes are not what its format allows.
     #[error("{}: at byte {offset}: {reason}", path.display())]
@@ -85,7 +84,7 @@ impl Error {
     pub fn io(path: impl Into<PathBuf>, source: io::Error) -> Self {
         Error::Io {
             path: path.into(),
-            source,
+            cause: source,
         }
     }
 
@@ -102,7 +101,7 @@ impl Error {
 impl From<Error> for io::Error {
     fn from(e: Error) -> Self {
         match e {
-            Error::Io { source, .. } => source,
+            Error::Io { cause, .. } => cause,
             other => io::Error::new(io::ErrorKind::InvalidData, other),
         }
     }

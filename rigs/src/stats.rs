@@ -1,6 +1,8 @@
 //! Summary statistics of an event stream, accumulated batch by batch (what `evade info`
 //! prints).
 
+use std::collections::VecDeque;
+
 use serde::Serialize;
 
 use crate::event::EventBatch;
@@ -31,7 +33,8 @@ pub struct StreamStats {
     pub t_first_us: Option<i64>,
     /// Last pixel event's timestamp.
     pub t_last_us: Option<i64>,
-    /// Largest number of pixel events in one 1 ms bin (`floor(t / 1000)`).
+    /// Largest number of pixel events within any 1 ms window `[t, t + 1000 µs)` (a sliding
+    /// window, so the figure does not depend on where the clock starts).
     pub peak_events_per_ms: u64,
     /// Number of places where the timestamp decreased.
     pub backward_jumps: u64,
@@ -42,9 +45,7 @@ pub struct StreamStats {
     /// Largest y seen plus one.
     pub max_y_plus_one: u16,
     #[serde(skip)]
-    bin: Option<i64>,
-    #[serde(skip)]
-    bin_count: u64,
+    window: VecDeque<i64>,
 }
 
 /// How many backward jumps [`StreamStats`] keeps the details of.
@@ -78,14 +79,15 @@ impl StreamStats {
             }
             self.max_x_plus_one = self.max_x_plus_one.max(e.x.saturating_add(1));
             self.max_y_plus_one = self.max_y_plus_one.max(e.y.saturating_add(1));
-            let bin = e.t_us.div_euclid(1000);
-            if self.bin == Some(bin) {
-                self.bin_count += 1;
-            } else {
-                self.bin = Some(bin);
-                self.bin_count = 1;
+            if self.window.back().is_some_and(|&b| e.t_us < b) {
+                // Time went backwards: start a fresh window.
+                self.window.clear();
             }
-            self.peak_events_per_ms = self.peak_events_per_ms.max(self.bin_count);
+            self.window.push_back(e.t_us);
+            while self.window.front().is_some_and(|&f| f <= e.t_us - 1000) {
+                self.window.pop_front();
+            }
+            self.peak_events_per_ms = self.peak_events_per_ms.max(self.window.len() as u64);
         }
         self.off = self.events - self.on;
         self.t_last_us = last;
@@ -130,14 +132,15 @@ mod tests {
         }
         let mut s = StreamStats::default();
         s.add(&b);
-        assert_eq!((s.events, s.on, s.off), (5, 3, 2));
-        assert_eq!(s.peak_events_per_ms, 3);
+        assert_eq!((s.events, s.on, s.off), (6, 4, 2));
+        // [500, 1500) holds 500, 999, 1000 and 1400.
+        assert_eq!(s.peak_events_per_ms, 4);
         assert_eq!(s.backward_jumps, 1);
         assert_eq!(
             s.first_backward_jumps[0],
             BackwardJump {
-                index: 4,
-                from_us: 1000,
+                index: 5,
+                from_us: 1400,
                 to_us: 900
             }
         );

@@ -46,17 +46,17 @@ impl Dvs128Info {
             );
         }
         let serial = self.serial.clone();
-        let fail = |what: &'static str, source: nusb::Error| {
-            if source.kind() == nusb::ErrorKind::PermissionDenied {
+        let fail = |what: &'static str, cause: nusb::Error| {
+            if cause.kind() == nusb::ErrorKind::PermissionDenied {
                 UsbError::PermissionDenied {
                     serial: serial.clone(),
-                    source,
+                    cause,
                 }
             } else {
                 UsbError::Open {
                     serial: serial.clone(),
                     what,
-                    source,
+                    cause,
                 }
             }
         };
@@ -90,10 +90,8 @@ impl Dvs128Info {
 pub fn list() -> Result<Vec<Dvs128Info>, UsbError> {
     let devices = nusb::list_devices()
         .wait()
-        .map_err(|source| UsbError::Open {
-            serial: "(any)".into(),
-            what: "list USB devices",
-            source,
+        .map_err(|e| UsbError::NoUsb {
+            reason: e.to_string(),
         })?;
     Ok(devices
         .filter(|d| d.vendor_id() == VENDOR_ID && d.product_id() == PRODUCT_ID)

@@ -35,9 +35,15 @@ pub enum UsbError {
         /// Serials of the DVS128 that are connected.
         found: Vec<String>,
     },
+    /// The machine has no usable USB subsystem (no /sys/bus/usb, a container, ...).
+    #[error("USB is unavailable here: {reason}")]
+    NoUsb {
+        /// What nusb said.
+        reason: String,
+    },
     /// The operating system refused access.
     #[error(
-        "no permission to open DVS128 {serial} ({source}); install the udev rule: \
+        "no permission to open DVS128 {serial} ({cause}); install the udev rule: \
          sudo cp rigs/udev/65-evade-dvs128.rules /etc/udev/rules.d/ && \
          sudo udevadm control --reload && replug the camera"
     )]
@@ -45,17 +51,17 @@ pub enum UsbError {
         /// The camera.
         serial: String,
         /// What nusb said.
-        source: nusb::Error,
+        cause: nusb::Error,
     },
     /// Opening or claiming the device failed for another reason (busy, in use by jAER, ...).
-    #[error("cannot open DVS128 {serial}: {what}: {source}")]
+    #[error("cannot open DVS128 {serial}: {what}: {cause}")]
     Open {
         /// The camera.
         serial: String,
         /// The step that failed.
         what: &'static str,
         /// What nusb said.
-        source: nusb::Error,
+        cause: nusb::Error,
     },
     /// A control request failed.
     #[error("DVS128 {serial}: {request} failed: {reason}")]

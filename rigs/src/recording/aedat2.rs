@@ -433,7 +433,10 @@ impl<W: Sink> Writer<W> {
         i32::try_from(t_us).map_err(|_| Error::Unwritable {
             path: self.path.clone(),
             index,
-            reason: format!("timestamp {t_us} us does not fit AEDAT 2.0's int32"),
+            reason: format!(
+                "timestamp {t_us} us does not fit AEDAT 2.0's int32 \
+                 (absolute Unix times do not; `evade convert --rebase` starts them at 0)"
+            ),
         })
     }
 }

@@ -182,10 +182,37 @@ pub fn open(path: &Path) -> Result<Box<dyn EventReader>> {
 
 /// Opens the recording at `path` as `format`.
 pub fn open_as(path: &Path, format: Format) -> Result<Box<dyn EventReader>> {
+    open_with(path, &OpenOptions {
+        format: Some(format),
+        ..OpenOptions::default()
+    })
+}
+
+/// Options for [`open_with`].
+#[derive(Clone, Debug, Default)]
+pub struct OpenOptions {
+    /// The format; `None` detects it.
+    pub format: Option<Format>,
+    /// For AEDAT 4: the event stream's id; `None` takes the first `EVTS` stream.
+    pub stream: Option<i32>,
+}
+
+/// Opens the recording at `path` with `options`.
+pub fn open_with(path: &Path, options: &OpenOptions) -> Result<Box<dyn EventReader>> {
+    let format = match options.format {
+        Some(f) => f,
+        None => detect(path)?,
+    };
+    if options.stream.is_some() && format != Format::Aedat4 {
+        return Err(Error::Unsupported {
+            path: path.into(),
+            what: format!("choosing a stream in a {format} file (only AEDAT 4 has streams)"),
+        });
+    }
     let file = File::open(path).map_err(|e| Error::io(path, e))?;
     Ok(match format {
         Format::Aedat2 => Box::new(aedat2::Reader::new(file, path)?),
-        Format::Aedat4 => Box::new(aedat4::Reader::new(file, path, None)?),
+        Format::Aedat4 => Box::new(aedat4::Reader::new(file, path, options.stream)?),
         Format::Text => Box::new(text::Reader::new(file, path)?),
     })
 }

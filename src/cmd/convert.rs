@@ -1,0 +1,81 @@
+//! `evade convert IN OUT`: streaming conversion between recording formats.
+
+use std::process::ExitCode;
+
+use anyhow::{Context, bail};
+use evade_rigs::EventBatch;
+use evade_rigs::recording::{self, Format, OpenOptions, WriteOptions};
+
+use crate::cli::ConvertArgs;
+
+/// Runs `evade convert`.
+pub fn run(args: &ConvertArgs) -> anyhow::Result<ExitCode> {
+    let format = match &args.to {
+        Some(name) => Format::from_name(name)
+            .with_context(|| format!("unknown output format '{name}' (use aedat2, aedat4 or txt)"))?,
+        None => match Format::from_extension(&args.output) {
+            Some(f) => f,
+            None => bail!(
+                "cannot tell the output format from '{}': give --to aedat2|aedat4|txt",
+                args.output.display()
+            ),
+        },
+    };
+    let len = std::fs::metadata(&args.input)
+        .with_context(|| format!("cannot read {}", args.input.display()))?
+        .len();
+    let mut reader = recording::open_with(
+        &args.input,
+        &OpenOptions {
+            format: None,
+            stream: args.stream,
+        },
+    )?;
+    let info = reader.info().clone();
+    let mut writer = recording::create(
+        &args.output,
+        format,
+        &WriteOptions {
+            source: info.source.clone(),
+            geometry: info.geometry,
+        },
+    )?;
+    let bar = crate::progress::bytes(len, "converting");
+    let mut batch = EventBatch::default();
+    let (mut events, mut specials) = (0u64, 0u64);
+    let mut shift: Option<i64> = None;
+    while reader.read_batch(&mut batch)? {
+        if args.rebase {
+            let s = *shift.get_or_insert_with(|| first_timestamp(&batch));
+            batch.events.iter_mut().for_each(|e| e.t_us -= s);
+            batch.specials.iter_mut().for_each(|e| e.t_us -= s);
+        }
+        writer.write_batch(&batch)?;
+        events += batch.events.len() as u64;
+        specials += batch.specials.len() as u64;
+        bar.set_position(reader.position());
+    }
+    writer.finish()?;
+    bar.finish_and_clear();
+    if let Some(s) = shift {
+        eprintln!("timestamps shifted by {} us", -s);
+    }
+    eprintln!(
+        "converted {} ({}) -> {} ({}): {events} events, {specials} special",
+        args.input.display(),
+        info.format,
+        args.output.display(),
+        format
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The earliest timestamp of a batch's first pixel and first special event.
+fn first_timestamp(batch: &EventBatch) -> i64 {
+    let e = batch.events.first().map(|e| e.t_us);
+    let s = batch.specials.first().map(|s| s.t_us);
+    match (e, s) {
+        (Some(a), Some(b)) => a.min(b),
+        (a, b) => a.or(b).unwrap_or(0),
+    }
+}

@@ -1,0 +1,21 @@
+//! One module per subcommand.
+
+pub mod convert;
+pub mod demo;
+pub mod devices;
+pub mod info;
+pub mod record;
+
+use std::process::ExitCode;
+
+/// The answer of a subcommand whose part of evade is not built yet.
+pub fn not_yet(name: &str) -> anyhow::Result<ExitCode> {
+    let status = match name {
+        "calib" => evade_calib::STATUS,
+        "latency" => evade_latency::STATUS,
+        "run" | "eval" => evade_runtime::STATUS,
+        _ => "simulator: not implemented yet",
+    };
+    eprintln!("evade {name}: {status}");
+    Ok(ExitCode::from(2))
+}
