@@ -126,6 +126,7 @@ mod tests {
             (500, false),
             (999, true),
             (1000, true),
+            (1400, true),
             (900, false),
         ] {
             b.events.push(Event::new(t, 3, 4, Polarity::from_on(on)));

@@ -11,8 +11,9 @@ use crate::cli::ConvertArgs;
 /// Runs `evade convert`.
 pub fn run(args: &ConvertArgs) -> anyhow::Result<ExitCode> {
     let format = match &args.to {
-        Some(name) => Format::from_name(name)
-            .with_context(|| format!("unknown output format '{name}' (use aedat2, aedat4 or txt)"))?,
+        Some(name) => Format::from_name(name).with_context(|| {
+            format!("unknown output format '{name}' (use aedat2, aedat4 or txt)")
+        })?,
         None => match Format::from_extension(&args.output) {
             Some(f) => f,
             None => bail!(

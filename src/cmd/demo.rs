@@ -1,8 +1,8 @@
 //! `evade demo`: the end-to-end demonstration. Until the simulator, calibrator, latency bench
 //! and predictor exist, it summarises a shared real recording and says what is still to come.
 
-use std::path::PathBuf;
 use std::io::Write;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use crate::cli::DemoArgs;
@@ -20,7 +20,8 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         let path = PathBuf::from(c);
         if path.exists() {
             let s = super::info::summarise(&path, None)?;
-            writeln!(out, 
+            writeln!(
+                out,
                 "{}: {} {}x{}, {} events ({} on, {} off) over {:.2} s, peak {} events/ms, {}",
                 path.display(),
                 s.format,
@@ -31,14 +32,27 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
                 s.stats.off,
                 s.stats.duration_s(),
                 s.stats.peak_events_per_ms,
-                if s.stats.monotonic() { "monotonic" } else { "NOT monotonic" }
+                if s.stats.monotonic() {
+                    "monotonic"
+                } else {
+                    "NOT monotonic"
+                }
             )?;
             shown = true;
         }
     }
     if !shown {
-        writeln!(out, "no shared real recording found under ../shared/realdata")?;
+        writeln!(
+            out,
+            "no shared real recording found under ../shared/realdata"
+        )?;
     }
-    writeln!(out, "still to come: simulator, {}, {}, {}", evade_calib::STATUS, evade_latency::STATUS, evade_runtime::STATUS)?;
+    writeln!(
+        out,
+        "still to come: simulator, {}, {}, {}",
+        evade_calib::STATUS,
+        evade_latency::STATUS,
+        evade_runtime::STATUS
+    )?;
     Ok(ExitCode::SUCCESS)
 }

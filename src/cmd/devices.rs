@@ -30,7 +30,8 @@ pub fn run(args: &DevicesArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     if found.is_empty() {
-        writeln!(out, 
+        writeln!(
+            out,
             "none found: no DVS128 (USB 152a:8400) is connected, or it is not visible to this user.\n\
              For non-root access install the udev rule:\n  \
              sudo cp rigs/udev/65-evade-dvs128.rules /etc/udev/rules.d/ && \
@@ -38,14 +39,22 @@ pub fn run(args: &DevicesArgs) -> anyhow::Result<ExitCode> {
         )?;
         return Ok(ExitCode::SUCCESS);
     }
-    writeln!(out, "{:<10} {:<9} {:<6} {:<7}", "serial", "firmware", "bus", "address")?;
+    writeln!(
+        out,
+        "{:<10} {:<9} {:<6} {:<7}",
+        "serial", "firmware", "bus", "address"
+    )?;
     for d in &found {
         let fw = if d.firmware_ok() {
             d.firmware.to_string()
         } else {
             format!("{} (expected {FIRMWARE_VERSION})", d.firmware)
         };
-        writeln!(out, "{:<10} {:<9} {:<6} {:<7}", d.serial, fw, d.bus, d.address)?;
+        writeln!(
+            out,
+            "{:<10} {:<9} {:<6} {:<7}",
+            d.serial, fw, d.bus, d.address
+        )?;
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -95,7 +95,8 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<ExitCode> {
     writeln!(out, "file       {}", args.file.display())?;
     writeln!(out, "format     {}", s.format)?;
     writeln!(out, "source     {}", s.source.as_deref().unwrap_or("-"))?;
-    writeln!(out, 
+    writeln!(
+        out,
         "size       {} x {}{}",
         s.width,
         s.height,
@@ -105,14 +106,16 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<ExitCode> {
             ""
         }
     )?;
-    writeln!(out, 
+    writeln!(
+        out,
         "events     {} (on {}, off {}), special {}",
         st.events, st.on, st.off, st.special
     )?;
     writeln!(out, "first      {}", t(st.t_first_us))?;
     writeln!(out, "last       {}", t(st.t_last_us))?;
     writeln!(out, "duration   {:.6} s", st.duration_s())?;
-    writeln!(out, 
+    writeln!(
+        out,
         "rate       mean {:.1} ev/s, peak {:.1} ev/s (busiest 1 ms: {} events)",
         st.mean_rate_hz(),
         peak_rate_hz,
@@ -121,12 +124,10 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<ExitCode> {
     if st.monotonic() {
         writeln!(out, "monotonic  yes")?;
     } else {
-        writeln!(out, 
-            "monotonic  no: {} backward jumps",
-            st.backward_jumps
-        )?;
+        writeln!(out, "monotonic  no: {} backward jumps", st.backward_jumps)?;
         for j in &st.first_backward_jumps {
-            writeln!(out, 
+            writeln!(
+                out,
                 "           at event {}: {} us -> {} us",
                 j.index, j.from_us, j.to_us
             )?;

@@ -30,7 +30,9 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
         _ => bail!("give --left SERIAL --right SERIAL for a stereo pair, or --mono SERIAL"),
     };
     let duration = match args.duration {
-        Some(s) if !(s.is_finite() && s > 0.0) => bail!("--duration must be a positive number of seconds"),
+        Some(s) if !(s.is_finite() && s > 0.0) => {
+            bail!("--duration must be a positive number of seconds")
+        }
         Some(s) => Some(Duration::from_secs_f64(s)),
         None => None,
     };
@@ -58,9 +60,16 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
     }
     eprintln!(
         "recording {} to {} ({}); Ctrl-C stops",
-        cameras.iter().map(|c| c.0.as_str()).collect::<Vec<_>>().join(" + "),
+        cameras
+            .iter()
+            .map(|c| c.0.as_str())
+            .collect::<Vec<_>>()
+            .join(" + "),
         args.out.display(),
-        duration.map_or("until stopped".to_string(), |d| format!("{:.1} s", d.as_secs_f64()))
+        duration.map_or("until stopped".to_string(), |d| format!(
+            "{:.1} s",
+            d.as_secs_f64()
+        ))
     );
     let reports = record(
         channels,
@@ -80,14 +89,22 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
             r.events,
             r.specials,
             args.out.join(name).display(),
-            if r.reset_directly { " (slave reset directly: check the sync cable)" } else { "" }
+            if r.reset_directly {
+                " (slave reset directly: check the sync cable)"
+            } else {
+                ""
+            }
         );
         if let Some(e) = &r.error {
             eprintln!("error: {}: {e}; what was recorded so far is kept", r.serial);
             failed = true;
         }
     }
-    Ok(if failed { ExitCode::from(1) } else { ExitCode::SUCCESS })
+    Ok(if failed {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 fn writer(path: &Path, serial: &str) -> anyhow::Result<aedat2::Writer<File>> {

@@ -88,11 +88,9 @@ impl Dvs128Info {
 
 /// Lists the connected DVS128 cameras.
 pub fn list() -> Result<Vec<Dvs128Info>, UsbError> {
-    let devices = nusb::list_devices()
-        .wait()
-        .map_err(|e| UsbError::NoUsb {
-            reason: e.to_string(),
-        })?;
+    let devices = nusb::list_devices().wait().map_err(|e| UsbError::NoUsb {
+        reason: e.to_string(),
+    })?;
     Ok(devices
         .filter(|d| d.vendor_id() == VENDOR_ID && d.product_id() == PRODUCT_ID)
         .map(|d| {

@@ -182,10 +182,13 @@ pub fn open(path: &Path) -> Result<Box<dyn EventReader>> {
 
 /// Opens the recording at `path` as `format`.
 pub fn open_as(path: &Path, format: Format) -> Result<Box<dyn EventReader>> {
-    open_with(path, &OpenOptions {
-        format: Some(format),
-        ..OpenOptions::default()
-    })
+    open_with(
+        path,
+        &OpenOptions {
+            format: Some(format),
+            ..OpenOptions::default()
+        },
+    )
 }
 
 /// Options for [`open_with`].
