@@ -10,12 +10,13 @@
 //!
 //! The writer emits an LZ4 (or ZSTD, or uncompressed) file with one `EVTS` stream (id 0) and one
 //! `TRIG` stream (id 1) and no FileDataTable (`data_table_position = -1`), which readers must
-//! accept.
+//! accept. Its LZ4 and ZSTD frames carry content checksums, so a flipped bit is caught; DV's own
+//! files carry none, so there corruption shows only where it breaks the structure.
 
 use std::io::{self, BufWriter, Cursor, Read, Write};
 use std::path::{Path, PathBuf};
 
-use lz4_flex::frame::{FrameDecoder, FrameEncoder};
+use lz4_flex::frame::{BlockSize, FrameDecoder, FrameEncoder, FrameInfo};
 use planus::ReadAsRoot;
 
 use super::aedat4_fb as fb;
@@ -67,6 +68,11 @@ pub struct Reader<R> {
     body: Vec<u8>,
     plain: Vec<u8>,
     lz4: FrameDecoder<Cursor<Vec<u8>>>,
+    /// FLG and BD bytes of the last LZ4 frame: the decoder's buffers are sized by them, so a
+    /// frame with other ones gets a fresh decoder.
+    lz4_descriptor: [u8; 2],
+    /// A reused ZSTD context (created on the first ZSTD packet).
+    zstd: Option<zstd::bulk::Decompressor<'static>>,
 }
 
 fn read_exact_or<R: Read>(r: &mut R, buf: &mut [u8]) -> io::Result<usize> {
@@ -179,6 +185,8 @@ impl<R: Read + Send> Reader<R> {
             body: Vec::new(),
             plain: Vec::new(),
             lz4: FrameDecoder::new(Cursor::new(Vec::new())),
+            lz4_descriptor: [0; 2],
+            zstd: None,
         })
     }
 
@@ -267,6 +275,12 @@ impl<R: Read + Send> Reader<R> {
                 std::mem::swap(&mut self.plain, &mut self.body);
             }
             Compression::Lz4 => {
+                if let Some(d) = self.body.get(4..6)
+                    && d != self.lz4_descriptor
+                {
+                    self.lz4_descriptor = [d[0], d[1]];
+                    self.lz4 = FrameDecoder::new(Cursor::new(Vec::new()));
+                }
                 let cursor = self.lz4.get_mut();
                 std::mem::swap(cursor.get_mut(), &mut self.body);
                 cursor.set_position(0);
@@ -279,11 +293,33 @@ impl<R: Read + Send> Reader<R> {
                 }
             }
             Compression::Zstd => {
-                let mut d = zstd::stream::read::Decoder::with_buffer(&self.body[..])
-                    .map_err(|e| corrupt("ZSTD", e))?
-                    .single_frame();
-                d.read_to_end(&mut self.plain)
-                    .map_err(|e| corrupt("ZSTD", e))?;
+                let known = zstd::zstd_safe::get_frame_content_size(&self.body)
+                    .ok()
+                    .flatten()
+                    .filter(|&n| n <= MAX_PACKET as u64 * 4);
+                match known {
+                    Some(n) => {
+                        if self.zstd.is_none() {
+                            self.zstd = Some(
+                                zstd::bulk::Decompressor::new().map_err(|e| corrupt("ZSTD", e))?,
+                            );
+                        }
+                        let Some(ctx) = self.zstd.as_mut() else {
+                            unreachable!("created above")
+                        };
+                        self.plain.reserve(n as usize);
+                        ctx.decompress_to_buffer(&self.body[..], &mut self.plain)
+                            .map_err(|e| corrupt("ZSTD", e))?;
+                    }
+                    None => {
+                        // No declared size: stream it.
+                        let mut d = zstd::stream::read::Decoder::with_buffer(&self.body[..])
+                            .map_err(|e| corrupt("ZSTD", e))?
+                            .single_frame();
+                        d.read_to_end(&mut self.plain)
+                            .map_err(|e| corrupt("ZSTD", e))?;
+                    }
+                }
             }
         }
         Ok(())
@@ -616,15 +652,22 @@ impl<W: Sink> Writer<W> {
         match self.compression {
             Compression::None => self.packed.extend_from_slice(&self.plain),
             Compression::Lz4 => {
-                let mut enc = FrameEncoder::new(&mut self.packed);
+                // 64 KiB blocks, as DV writes them: the decoder zero-fills a whole block per block.
+                let info = FrameInfo::new()
+                    .block_size(BlockSize::Max64KB)
+                    .content_checksum(true);
+                let mut enc = FrameEncoder::with_frame_info(info, &mut self.packed);
                 enc.write_all(&self.plain)
                     .map_err(|e| Error::io(&self.path, e))?;
                 enc.finish()
                     .map_err(|e| Error::io(&self.path, io::Error::other(e)))?;
             }
             Compression::Zstd => {
-                zstd::stream::copy_encode(&self.plain[..], &mut self.packed, 0)
-                    .map_err(|e| Error::io(&self.path, e))?;
+                let io = |e| Error::io(&self.path, e);
+                let mut enc = zstd::stream::write::Encoder::new(&mut self.packed, 0).map_err(io)?;
+                enc.include_checksum(true).map_err(io)?;
+                enc.write_all(&self.plain).map_err(io)?;
+                enc.finish().map_err(io)?;
             }
         }
         let io = |e| Error::io(&self.path, e);

@@ -46,11 +46,6 @@ impl<R: Read> Chunked<R> {
         self.offset += n as u64;
     }
 
-    /// Whether the underlying reader has reported its end.
-    pub(crate) fn at_eof(&self) -> bool {
-        self.eof
-    }
-
     /// Reads more bytes after the window, growing the buffer if the window already fills it.
     /// Returns how many bytes were added (0 at the end of the stream).
     pub(crate) fn fill(&mut self) -> io::Result<usize> {

@@ -69,20 +69,49 @@ impl<R: Read + Send> EventReader for Reader<R> {
         let max = EventBatch::DEFAULT_CAPACITY;
         while batch.events.len() < max {
             let window = self.src.window();
-            let Some(nl) = memchr_newline(window) else {
-                if self.src.at_eof() {
-                    if window.is_empty() {
-                        break;
-                    }
-                    // Last line without a newline.
-                    let len = window.len();
-                    self.take_line(len, len, batch)?;
-                    continue;
+            let mut pos = 0;
+            let mut failed = None;
+            while batch.events.len() < max {
+                let Some(nl) = memchr::memchr(b'\n', &window[pos..]) else {
+                    break;
+                };
+                self.line += 1;
+                if let Err(reason) = parse_into(&window[pos..pos + nl], batch) {
+                    failed = Some((pos, reason));
+                    break;
                 }
-                self.src.fill().map_err(|e| Error::io(&self.path, e))?;
+                pos += nl + 1;
+            }
+            if let Some((at, reason)) = failed {
+                return Err(Error::BadLine {
+                    path: self.path.clone(),
+                    line: self.line,
+                    offset: self.src.offset() + at as u64,
+                    reason,
+                });
+            }
+            self.src.consume(pos);
+            if pos > 0 {
                 continue;
-            };
-            self.take_line(nl, nl + 1, batch)?;
+            }
+            // No complete line in the window: read more, or take the unterminated last line.
+            if self.src.fill().map_err(|e| Error::io(&self.path, e))? == 0 {
+                let rest = self.src.window();
+                if rest.is_empty() {
+                    break;
+                }
+                self.line += 1;
+                if let Err(reason) = parse_into(rest, batch) {
+                    return Err(Error::BadLine {
+                        path: self.path.clone(),
+                        line: self.line,
+                        offset: self.src.offset(),
+                        reason,
+                    });
+                }
+                let n = rest.len();
+                self.src.consume(n);
+            }
         }
         Ok(!batch.is_empty())
     }
@@ -92,36 +121,80 @@ impl<R: Read + Send> EventReader for Reader<R> {
     }
 }
 
-impl<R: Read + Send> Reader<R> {
-    /// Parses the line `window[..end]` and consumes `consumed` bytes.
-    #[inline]
-    fn take_line(&mut self, end: usize, consumed: usize, batch: &mut EventBatch) -> Result<()> {
-        self.line += 1;
-        let bytes = &self.src.window()[..end];
-        let bytes = bytes.strip_suffix(b"\r").unwrap_or(bytes);
-        let skip = bytes.iter().all(|b| b.is_ascii_whitespace())
-            || bytes.iter().find(|b| !b.is_ascii_whitespace()) == Some(&b'#');
-        if !skip {
-            match parse_line(bytes) {
-                Ok(e) => batch.events.push(e),
-                Err(reason) => {
-                    return Err(Error::BadLine {
-                        path: self.path.clone(),
-                        line: self.line,
-                        offset: self.src.offset(),
-                        reason,
-                    });
-                }
-            }
+/// Parses one line (without its `\n`) into `batch`; blank and `#` lines add nothing.
+#[inline]
+fn parse_into(line: &[u8], batch: &mut EventBatch) -> Result<(), String> {
+    let line = line.strip_suffix(b"\r").unwrap_or(line);
+    if let Some(e) = parse_fast(line) {
+        batch.events.push(e);
+        return Ok(());
+    }
+    match line.iter().find(|b| !b.is_ascii_whitespace()) {
+        None | Some(b'#') => Ok(()),
+        Some(_) => {
+            batch.events.push(parse_line(line)?);
+            Ok(())
         }
-        self.src.consume(consumed);
-        Ok(())
     }
 }
 
+/// The common spelling, `S.FFFFFFFFF X Y P` with single spaces and P 0 or 1, in one pass;
+/// `None` sends the line to the general parser.
 #[inline]
-fn memchr_newline(b: &[u8]) -> Option<usize> {
-    b.iter().position(|&c| c == b'\n')
+fn parse_fast(b: &[u8]) -> Option<Event> {
+    let mut i = 0;
+    let mut secs: i64 = 0;
+    while i < b.len() && b[i].is_ascii_digit() {
+        secs = secs * 10 + (b[i] - b'0') as i64;
+        i += 1;
+    }
+    if i == 0 || i > 12 || b.get(i) != Some(&b'.') {
+        return None;
+    }
+    i += 1;
+    let mut us: i64 = 0;
+    let frac_start = i;
+    while i < b.len() && b[i].is_ascii_digit() {
+        let k = i - frac_start;
+        if k < 6 {
+            us = us * 10 + (b[i] - b'0') as i64;
+        } else if k == 6 && b[i] >= b'5' {
+            us += 1;
+        }
+        i += 1;
+    }
+    let frac_len = i - frac_start;
+    if frac_len == 0 {
+        return None;
+    }
+    for _ in frac_len..6 {
+        us *= 10;
+    }
+    let field = |i: &mut usize| -> Option<u32> {
+        if b.get(*i) != Some(&b' ') {
+            return None;
+        }
+        *i += 1;
+        let s = *i;
+        let mut v: u32 = 0;
+        while *i < b.len() && b[*i].is_ascii_digit() && *i - s < 5 {
+            v = v * 10 + (b[*i] - b'0') as u32;
+            *i += 1;
+        }
+        (*i > s).then_some(v)
+    };
+    let x = u16::try_from(field(&mut i)?).ok()?;
+    let y = u16::try_from(field(&mut i)?).ok()?;
+    let p = field(&mut i)?;
+    if i != b.len() || p > 1 {
+        return None;
+    }
+    Some(Event::new(
+        secs * 1_000_000 + us,
+        x,
+        y,
+        Polarity::from_on(p == 1),
+    ))
 }
 
 /// Parses `t x y p`.
@@ -324,6 +397,21 @@ mod tests {
         v.clear();
         push_seconds(&mut v, 5);
         assert_eq!(v, b"0.000005000");
+    }
+
+    #[test]
+    fn fast_path_agrees_with_general_parser() {
+        for line in [
+            &b"0.000100000 12 34 1"[..],
+            b"12.000001500 0 0 0",
+            b"3.5 7 8 1",
+            b"999999.999999499 65535 65535 0",
+        ] {
+            assert_eq!(parse_fast(line), parse_line(line).ok(), "{:?}", String::from_utf8_lossy(line));
+        }
+        for line in [&b"1 2 3 1"[..], b"1.0  2 3 1", b"-1.0 2 3 1", b"1.0 2 3 -1", b"1.0 70000 3 1"] {
+            assert_eq!(parse_fast(line), None, "{:?}", String::from_utf8_lossy(line));
+        }
     }
 
     #[test]

@@ -1,0 +1,230 @@
+//! End-to-end tests of the `evade` binary: real recordings through `info` and `convert`, and
+//! every error path a user can hit exits non-zero with a message and no panic.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use evade_rigs::EventBatch;
+use evade_rigs::recording;
+
+fn evade(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_evade"))
+        .args(args)
+        .output()
+        .expect("evade runs")
+}
+
+fn realdata(name: &str) -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/realdata")
+        .join(name);
+    if p.exists() {
+        Some(p)
+    } else {
+        eprintln!("skipping: {} is absent", p.display());
+        None
+    }
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Fails unless the command failed cleanly: non-zero exit, a message, no panic.
+fn assert_clean_failure(o: &Output, expect_in_message: &str) {
+    let err = stderr(o);
+    assert!(!o.status.success(), "succeeded: {err}");
+    assert!(!err.contains("panicked"), "panic: {err}");
+    assert!(
+        err.contains(expect_in_message),
+        "message lacks '{expect_in_message}': {err}"
+    );
+}
+
+fn info_json(path: &Path) -> serde_json::Value {
+    let o = evade(&["info", "--json", path.to_str().expect("utf8")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_slice(&o.stdout).expect("json")
+}
+
+fn events_of(path: &Path) -> EventBatch {
+    let mut r = recording::open(path).expect("open");
+    let mut all = EventBatch::default();
+    let mut b = EventBatch::default();
+    while r.read_batch(&mut b).expect("read") {
+        all.events.extend_from_slice(&b.events);
+        all.specials.extend_from_slice(&b.specials);
+    }
+    all
+}
+
+#[test]
+fn info_json_on_real_recordings() {
+    if let Some(p) = realdata("ouyang_alex_walking_again.aedat") {
+        let v = info_json(&p);
+        assert_eq!(v["format"], "aedat2");
+        assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(128), Some(128)));
+        assert_eq!(v["events"], 19_182);
+        assert_eq!(
+            v["on"].as_u64().expect("on") + v["off"].as_u64().expect("off"),
+            19_182
+        );
+        assert_eq!(v["special"], 0);
+        assert_eq!(v["monotonic"], true);
+        let d = v["duration_s"].as_f64().expect("duration");
+        assert!((d - 6.89).abs() < 0.01, "{d}");
+        let span = v["t_last_us"].as_i64().expect("t") - v["t_first_us"].as_i64().expect("t");
+        assert!((span as f64 * 1e-6 - d).abs() < 1e-9);
+    }
+    if let Some(p) = realdata("eber_Lapiseira.aedat") {
+        let v = info_json(&p);
+        assert_eq!(v["events"], 126_164);
+        assert!(v["t_first_us"].as_i64().expect("t") < 0);
+        assert_eq!(v["monotonic"], true);
+    }
+    if let Some(p) = realdata("redpob_dvSave-2024_06_13_16_16_25.aedat4") {
+        let v = info_json(&p);
+        assert_eq!(v["format"], "aedat4");
+        assert_eq!(v["events"], 18_342);
+        assert!((v["duration_s"].as_f64().expect("d") - 5.46).abs() < 0.01);
+    }
+    if let Some(p) = realdata("tonic_sample.aedat4") {
+        let v = info_json(&p);
+        assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(320), Some(240)));
+        assert_eq!(v["source"], "DVXplorer_DXB00010");
+    }
+}
+
+#[test]
+fn info_text_output() {
+    let Some(p) = realdata("ouyang_alex_walking_again.aedat") else {
+        return;
+    };
+    let o = evade(&["info", p.to_str().expect("utf8")]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success());
+    assert!(out.contains("events     19182"), "{out}");
+    assert!(out.contains("size       128 x 128"), "{out}");
+    assert!(out.contains("monotonic  yes"), "{out}");
+}
+
+#[test]
+fn convert_chain_preserves_every_event() {
+    let Some(src) = realdata("eber_pendulo2.aedat") else {
+        return;
+    };
+    let dir = tempfile::tempdir().expect("tempdir");
+    let txt = dir.path().join("p.txt");
+    let a4 = dir.path().join("p.aedat4");
+    let a2 = dir.path().join("p.aedat");
+    for (from, to) in [(&src, &txt), (&txt, &a4), (&a4, &a2)] {
+        let o = evade(&[
+            "convert",
+            from.to_str().expect("utf8"),
+            to.to_str().expect("utf8"),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let original = events_of(&src);
+    assert_eq!(original.events.len(), 160_245);
+    assert_eq!(events_of(&a2).events, original.events);
+    assert_eq!(info_json(&a4)["format"], "aedat4");
+}
+
+#[test]
+fn convert_rebase_makes_dv_times_fit_aedat2() {
+    let Some(src) = realdata("redpob_dvSave-2024_06_13_16_16_25.aedat4") else {
+        return;
+    };
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("r.aedat");
+    let s = src.to_str().expect("utf8");
+    let o = evade(&["convert", s, out.to_str().expect("utf8")]);
+    assert_clean_failure(&o, "--rebase");
+    assert!(!out.exists(), "a failed conversion left a file");
+    let o = evade(&["convert", "--rebase", s, out.to_str().expect("utf8")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let a = events_of(&src);
+    let b = events_of(&out);
+    assert_eq!(b.events[0].t_us, 0);
+    let t0 = a.events[0].t_us;
+    assert!(
+        a.events
+            .iter()
+            .zip(&b.events)
+            .all(|(x, y)| x.t_us - t0 == y.t_us && (x.x, x.y, x.polarity) == (y.x, y.y, y.polarity))
+    );
+}
+
+#[test]
+fn error_paths_exit_nonzero_without_panics() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = |n: &str| dir.path().join(n);
+    let s = |p: &Path| p.to_str().expect("utf8").to_string();
+
+    assert_clean_failure(&evade(&["info", "/no/such/file.aedat"]), "/no/such/file.aedat");
+
+    std::fs::write(d("junk.bin"), [0x17u8; 100]).expect("write");
+    assert_clean_failure(&evade(&["info", &s(&d("junk.bin"))]), "unrecognised recording format");
+
+    std::fs::write(d("empty.aedat"), b"").expect("write");
+    assert_clean_failure(&evade(&["info", &s(&d("empty.aedat"))]), "empty.aedat");
+
+    let mut trunc = b"#!AER-DAT2.0\r\n".to_vec();
+    trunc.extend_from_slice(&[0, 0, 0, 2, 0, 0, 0, 1, 0, 0]);
+    std::fs::write(d("trunc.aedat"), &trunc).expect("write");
+    assert_clean_failure(&evade(&["info", &s(&d("trunc.aedat"))]), "at byte 22");
+
+    std::fs::write(d("bad.txt"), b"0.1 1 2 1\n0.2 1 2 7\n").expect("write");
+    assert_clean_failure(&evade(&["info", &s(&d("bad.txt"))]), "line 2");
+
+    std::fs::write(d("ok.txt"), b"0.1 1 2 1\n").expect("write");
+    assert_clean_failure(
+        &evade(&["convert", &s(&d("ok.txt")), &s(&d("out.xyz"))]),
+        "--to",
+    );
+    assert_clean_failure(
+        &evade(&["convert", &s(&d("ok.txt")), &s(&d("out.bin")), "--to", "mp4"]),
+        "unknown output format",
+    );
+    assert_clean_failure(
+        &evade(&["info", "--stream", "3", &s(&d("ok.txt"))]),
+        "only AEDAT 4 has streams",
+    );
+
+    std::fs::write(d("biases.yaml"), b"biases:\n  cas: [1, 2]\n").expect("write");
+    assert_clean_failure(
+        &evade(&["record", "--mono", "0001", "--out", &s(&d("rec")), "--biases", &s(&d("biases.yaml"))]),
+        "biases.yaml",
+    );
+    assert_clean_failure(
+        &evade(&["record", "--left", "1", "--right", "1", "--out", &s(&d("rec"))]),
+        "same camera",
+    );
+    // No camera is attached here: a clear error, not a panic.
+    let o = evade(&["record", "--mono", "0001", "--out", &s(&d("rec")), "--duration", "1"]);
+    assert_clean_failure(&o, "error:");
+}
+
+#[test]
+fn devices_without_cameras_says_none_found() {
+    let o = evade(&["devices"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        out.contains("none found") || out.contains("serial"),
+        "{out}"
+    );
+    if out.contains("none found") {
+        assert!(out.contains("udev") || out.contains("USB is unavailable"), "{out}");
+    }
+}
+
+#[test]
+fn parts_still_to_come_say_so() {
+    for sub in ["sim", "calib", "latency", "run", "eval"] {
+        let o = evade(&[sub]);
+        assert_eq!(o.status.code(), Some(2), "{sub}");
+        assert!(stderr(&o).contains("not implemented"), "{sub}");
+    }
+}
