@@ -63,7 +63,10 @@ fn info_json_on_real_recordings() {
     if let Some(p) = realdata("ouyang_alex_walking_again.aedat") {
         let v = info_json(&p);
         assert_eq!(v["format"], "aedat2");
-        assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(128), Some(128)));
+        assert_eq!(
+            (v["width"].as_u64(), v["height"].as_u64()),
+            (Some(128), Some(128))
+        );
         assert_eq!(v["events"], 19_182);
         assert_eq!(
             v["on"].as_u64().expect("on") + v["off"].as_u64().expect("off"),
@@ -90,7 +93,10 @@ fn info_json_on_real_recordings() {
     }
     if let Some(p) = realdata("tonic_sample.aedat4") {
         let v = info_json(&p);
-        assert_eq!((v["width"].as_u64(), v["height"].as_u64()), (Some(320), Some(240)));
+        assert_eq!(
+            (v["width"].as_u64(), v["height"].as_u64()),
+            (Some(320), Some(240))
+        );
         assert_eq!(v["source"], "DVXplorer_DXB00010");
     }
 }
@@ -162,10 +168,16 @@ fn error_paths_exit_nonzero_without_panics() {
     let d = |n: &str| dir.path().join(n);
     let s = |p: &Path| p.to_str().expect("utf8").to_string();
 
-    assert_clean_failure(&evade(&["info", "/no/such/file.aedat"]), "/no/such/file.aedat");
+    assert_clean_failure(
+        &evade(&["info", "/no/such/file.aedat"]),
+        "/no/such/file.aedat",
+    );
 
     std::fs::write(d("junk.bin"), [0x17u8; 100]).expect("write");
-    assert_clean_failure(&evade(&["info", &s(&d("junk.bin"))]), "unrecognised recording format");
+    assert_clean_failure(
+        &evade(&["info", &s(&d("junk.bin"))]),
+        "unrecognised recording format",
+    );
 
     std::fs::write(d("empty.aedat"), b"").expect("write");
     assert_clean_failure(&evade(&["info", &s(&d("empty.aedat"))]), "empty.aedat");
@@ -184,7 +196,13 @@ fn error_paths_exit_nonzero_without_panics() {
         "--to",
     );
     assert_clean_failure(
-        &evade(&["convert", &s(&d("ok.txt")), &s(&d("out.bin")), "--to", "mp4"]),
+        &evade(&[
+            "convert",
+            &s(&d("ok.txt")),
+            &s(&d("out.bin")),
+            "--to",
+            "mp4",
+        ]),
         "unknown output format",
     );
     assert_clean_failure(
@@ -194,15 +212,39 @@ fn error_paths_exit_nonzero_without_panics() {
 
     std::fs::write(d("biases.yaml"), b"biases:\n  cas: [1, 2]\n").expect("write");
     assert_clean_failure(
-        &evade(&["record", "--mono", "0001", "--out", &s(&d("rec")), "--biases", &s(&d("biases.yaml"))]),
+        &evade(&[
+            "record",
+            "--mono",
+            "0001",
+            "--out",
+            &s(&d("rec")),
+            "--biases",
+            &s(&d("biases.yaml")),
+        ]),
         "biases.yaml",
     );
     assert_clean_failure(
-        &evade(&["record", "--left", "1", "--right", "1", "--out", &s(&d("rec"))]),
+        &evade(&[
+            "record",
+            "--left",
+            "1",
+            "--right",
+            "1",
+            "--out",
+            &s(&d("rec")),
+        ]),
         "same camera",
     );
     // No camera is attached here: a clear error, not a panic.
-    let o = evade(&["record", "--mono", "0001", "--out", &s(&d("rec")), "--duration", "1"]);
+    let o = evade(&[
+        "record",
+        "--mono",
+        "0001",
+        "--out",
+        &s(&d("rec")),
+        "--duration",
+        "1",
+    ]);
     assert_clean_failure(&o, "error:");
 }
 
@@ -216,7 +258,10 @@ fn devices_without_cameras_says_none_found() {
         "{out}"
     );
     if out.contains("none found") {
-        assert!(out.contains("udev") || out.contains("USB is unavailable"), "{out}");
+        assert!(
+            out.contains("udev") || out.contains("USB is unavailable"),
+            "{out}"
+        );
     }
 }
 

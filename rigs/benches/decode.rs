@@ -88,7 +88,8 @@ fn readers(c: &mut Criterion) {
         });
     }
     // A real DV recording (DVXplorer, LZ4, 64 KiB blocks, no checksums), when present.
-    let real = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/realdata/tonic_sample.aedat4");
+    let real =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/realdata/tonic_sample.aedat4");
     if let Ok(bytes) = std::fs::read(&real) {
         let n = drain(aedat4::Reader::new(&bytes[..], path, None).expect("reader"));
         g.throughput(Throughput::Elements(n as u64));
@@ -108,7 +109,12 @@ fn readers(c: &mut Criterion) {
         if i % 5000 == 0 {
             usb.extend_from_slice(&WRAP_WORD);
         }
-        usb.extend_from_slice(&encode_event_word(e.x, e.y, e.polarity, (i % 0x4000) as u16));
+        usb.extend_from_slice(&encode_event_word(
+            e.x,
+            e.y,
+            e.polarity,
+            (i % 0x4000) as u16,
+        ));
     }
     let mut batch = EventBatch::with_capacity(2048);
     g.bench_function("dvs128_usb_words", |b| {

@@ -31,8 +31,13 @@ fn valid_file(format: Format, compression: Compression) -> Vec<u8> {
     let opts = WriteOptions::default();
     let mut w: Box<dyn EventWriter> = match format {
         Format::Aedat4 => Box::new(
-            aedat4::Writer::new(AtomicFile::create(&path).expect("c"), &path, &opts, compression)
-                .expect("w"),
+            aedat4::Writer::new(
+                AtomicFile::create(&path).expect("c"),
+                &path,
+                &opts,
+                compression,
+            )
+            .expect("w"),
         ),
         f => recording::create(&path, f, &opts).expect("w"),
     };
@@ -95,7 +100,10 @@ fn every_truncation_of_aedat_is_an_error_with_an_offset() {
             match read_bytes(f, &bytes[..cut]) {
                 Ok(n) => assert!(n < 6000, "{f} {c:?} cut {cut} read everything"),
                 Err(msg) => assert!(
-                    msg.contains("fuzz.bin") && (msg.contains("byte") || msg.contains("magic") || msg.contains("header")),
+                    msg.contains("fuzz.bin")
+                        && (msg.contains("byte")
+                            || msg.contains("magic")
+                            || msg.contains("header")),
                     "{f} {c:?} cut {cut}: {msg}"
                 ),
             }
@@ -108,7 +116,10 @@ fn aedat2_truncated_mid_record_names_its_offset() {
     let bytes = valid_file(Format::Aedat2, Compression::None);
     let cut = bytes.len() - 5;
     let msg = read_bytes(Format::Aedat2, &bytes[..cut]).expect_err("truncated");
-    assert!(msg.contains(&format!("at byte {}", bytes.len() - 8)), "{msg}");
+    assert!(
+        msg.contains(&format!("at byte {}", bytes.len() - 8)),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -129,8 +140,14 @@ fn wrong_magic() {
     let dir = tempfile::tempdir().expect("tempdir");
     let p = dir.path().join("x.aedat4");
     std::fs::write(&p, b"#!AER-DAT3.1\r\n#Format: RAW\r\n").expect("write");
-    let msg = recording::open(&p).err().expect("3.1 unsupported").to_string();
-    assert!(msg.contains("AER-DAT3.1") && msg.contains("not supported"), "{msg}");
+    let msg = recording::open(&p)
+        .err()
+        .expect("3.1 unsupported")
+        .to_string();
+    assert!(
+        msg.contains("AER-DAT3.1") && msg.contains("not supported"),
+        "{msg}"
+    );
     let p = dir.path().join("x.bin");
     std::fs::write(&p, [7u8; 64]).expect("write");
     let msg = recording::open(&p).err().expect("unknown").to_string();
@@ -148,7 +165,8 @@ fn corrupt_compressed_packets() {
         let mut bytes = valid_file(Format::Aedat4, c);
         let p = first_packet(&bytes);
         // Flip bytes in the middle of the first packet's compressed body.
-        let size = i32::from_le_bytes([bytes[p + 4], bytes[p + 5], bytes[p + 6], bytes[p + 7]]) as usize;
+        let size =
+            i32::from_le_bytes([bytes[p + 4], bytes[p + 5], bytes[p + 6], bytes[p + 7]]) as usize;
         for i in 0..8 {
             bytes[p + 8 + size / 2 + i] ^= 0x5a;
         }
@@ -170,7 +188,10 @@ fn aedat4_lying_sizes() {
     let mut b = bytes.clone();
     b[p + 4..p + 8].copy_from_slice(&(bytes.len() as i32).to_le_bytes());
     let msg = read_bytes(Format::Aedat4, &b).expect_err("packet size");
-    assert!(msg.contains(&format!("at byte {p}")) && msg.contains("declares"), "{msg}");
+    assert!(
+        msg.contains(&format!("at byte {p}")) && msg.contains("declares"),
+        "{msg}"
+    );
     // A negative packet size.
     let mut b = bytes.clone();
     b[p + 4..p + 8].copy_from_slice(&(-5i32).to_le_bytes());

@@ -10,8 +10,7 @@ use std::time::Duration;
 
 use evade_rigs::dvs128::decode::{RESET_WORD, encode_event_word};
 use evade_rigs::dvs128::protocol::{
-    REQUEST_BIASES, REQUEST_RESET_TIMESTAMPS, REQUEST_START, REQUEST_STOP,
-    REQUEST_TIMESTAMP_MASTER,
+    REQUEST_BIASES, REQUEST_RESET_TIMESTAMPS, REQUEST_START, REQUEST_STOP, REQUEST_TIMESTAMP_MASTER,
 };
 use evade_rigs::dvs128::record::{Channel, RecordOptions, record};
 use evade_rigs::dvs128::{Camera, Role, Transport, UsbError, VendorRequest};
@@ -95,8 +94,12 @@ fn words(xs: &[(u16, u16)], t0: u16) -> Vec<u8> {
 }
 
 fn writer(path: &Path) -> aedat2::Writer<File> {
-    aedat2::Writer::new(File::create(path).expect("create"), path, &WriteOptions::default())
-        .expect("writer")
+    aedat2::Writer::new(
+        File::create(path).expect("create"),
+        path,
+        &WriteOptions::default(),
+    )
+    .expect("writer")
 }
 
 fn read(path: &Path) -> EventBatch {
@@ -136,7 +139,10 @@ fn stereo_resets_together_and_survives_an_unplugged_slave() {
         after_reset: vec![],
         linked: vec![],
     };
-    let (lp, rp) = (dir.path().join("left.aedat"), dir.path().join("right.aedat"));
+    let (lp, rp) = (
+        dir.path().join("left.aedat"),
+        dir.path().join("right.aedat"),
+    );
     let reports = record(
         vec![
             Channel {
@@ -166,7 +172,12 @@ fn stereo_resets_together_and_survives_an_unplugged_slave() {
     // Only post-reset events are kept, on the shared clock.
     let l = read(&lp);
     let r = read(&rp);
-    let xy = |b: &EventBatch| b.events.iter().map(|e| (e.x, e.y, e.t_us)).collect::<Vec<_>>();
+    let xy = |b: &EventBatch| {
+        b.events
+            .iter()
+            .map(|e| (e.x, e.y, e.t_us))
+            .collect::<Vec<_>>()
+    };
     assert_eq!(xy(&l), vec![(10, 11, 5), (12, 13, 6), (14, 15, 7)]);
     assert_eq!(xy(&r), vec![(20, 21, 7), (22, 23, 8)]);
     assert_eq!((reports[0].events, reports[1].events), (3, 2));
@@ -182,7 +193,10 @@ fn stereo_resets_together_and_survives_an_unplugged_slave() {
     assert!(pos("0272", REQUEST_BIASES) < pos("0273", REQUEST_TIMESTAMP_MASTER));
     assert!(pos("0272", REQUEST_START) < pos("0273", REQUEST_RESET_TIMESTAMPS));
     assert!(pos("0273", REQUEST_START) < pos("0273", REQUEST_RESET_TIMESTAMPS));
-    assert!(!log.iter().any(|(s, r, _)| s == "0272" && *r == REQUEST_RESET_TIMESTAMPS));
+    assert!(
+        !log.iter()
+            .any(|(s, r, _)| s == "0272" && *r == REQUEST_RESET_TIMESTAMPS)
+    );
     pos("0273", REQUEST_STOP);
 }
 

@@ -10,13 +10,22 @@ use evade_rigs::recording::{self, AtomicFile, EventWriter, Format, Geometry, Wri
 use evade_rigs::{Event, EventBatch, Polarity, SpecialEvent, SpecialKind};
 use proptest::prelude::*;
 
-fn event(t: impl Strategy<Value = i64> + Clone, w: u16, h: u16) -> impl Strategy<Value = Event> + Clone {
+fn event(
+    t: impl Strategy<Value = i64> + Clone,
+    w: u16,
+    h: u16,
+) -> impl Strategy<Value = Event> + Clone {
     (t, 0..w, 0..h, any::<bool>())
         .prop_map(|(t, x, y, on)| Event::new(t, x, y, Polarity::from_on(on)))
 }
 
 /// Writes `batches` and reads the file back, concatenated.
-fn round_trip(path: &Path, format: Format, opts: &WriteOptions, batches: &[EventBatch]) -> EventBatch {
+fn round_trip(
+    path: &Path,
+    format: Format,
+    opts: &WriteOptions,
+    batches: &[EventBatch],
+) -> EventBatch {
     let mut w = recording::create(path, format, opts).expect("create");
     for b in batches {
         w.write_batch(b).expect("write");
@@ -42,7 +51,10 @@ fn batches(
     max_specials: usize,
 ) -> impl Strategy<Value = Vec<EventBatch>> {
     prop::collection::vec(
-        (prop::collection::vec(ev, 0..400), prop::collection::vec(sp, 0..=max_specials))
+        (
+            prop::collection::vec(ev, 0..400),
+            prop::collection::vec(sp, 0..=max_specials),
+        )
             .prop_map(|(events, specials)| EventBatch { events, specials }),
         0..5,
     )
@@ -164,11 +176,13 @@ fn r_lz4_frames_with_different_block_sizes() {
     for n in [16384usize, 3, 16384, 10] {
         let mut b = EventBatch::default();
         for i in 0..n {
-            b.events.push(Event::new(i as i64, (i % 128) as u16, 5, Polarity::On));
+            b.events
+                .push(Event::new(i as i64, (i % 128) as u16, 5, Polarity::On));
         }
         all.events.extend_from_slice(&b.events);
         let back = {
-            let mut w = recording::create(&path, Format::Aedat4, &WriteOptions::default()).expect("w");
+            let mut w =
+                recording::create(&path, Format::Aedat4, &WriteOptions::default()).expect("w");
             w.write_batch(&all).expect("write");
             w.finish().expect("finish");
             let mut r = recording::open(&path).expect("open");

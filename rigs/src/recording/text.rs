@@ -407,10 +407,26 @@ mod tests {
             b"3.5 7 8 1",
             b"999999.999999499 65535 65535 0",
         ] {
-            assert_eq!(parse_fast(line), parse_line(line).ok(), "{:?}", String::from_utf8_lossy(line));
+            assert_eq!(
+                parse_fast(line),
+                parse_line(line).ok(),
+                "{:?}",
+                String::from_utf8_lossy(line)
+            );
         }
-        for line in [&b"1 2 3 1"[..], b"1.0  2 3 1", b"-1.0 2 3 1", b"1.0 2 3 -1", b"1.0 70000 3 1"] {
-            assert_eq!(parse_fast(line), None, "{:?}", String::from_utf8_lossy(line));
+        for line in [
+            &b"1 2 3 1"[..],
+            b"1.0  2 3 1",
+            b"-1.0 2 3 1",
+            b"1.0 2 3 -1",
+            b"1.0 70000 3 1",
+        ] {
+            assert_eq!(
+                parse_fast(line),
+                None,
+                "{:?}",
+                String::from_utf8_lossy(line)
+            );
         }
     }
 
