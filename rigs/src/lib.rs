@@ -7,6 +7,9 @@
 //! - [`dvs128`]: the DVS128 USB driver (nusb): discovery, biases, master/slave sync,
 //!   streaming, and the pure event-word decoder.
 //! - [`StreamStats`]: counts, span, peak rate and monotonicity of a stream.
+//! - [`Rig`] and [`Board`]: rig and LED-board files (YAML), validated; `rigs/catalog/` ships
+//!   known ones.
+//! - [`camera`]: pinhole + radtan projection, undistortion and stereo rectification.
 //!
 //! Image coordinates have their origin top left, x right, y down; timestamps are `i64` µs.
 //!
@@ -24,12 +27,18 @@
 
 #![deny(missing_docs)]
 
+pub mod board;
+pub mod camera;
 pub mod dvs128;
 mod error;
 mod event;
 pub mod recording;
+pub mod rig;
 mod stats;
 
+pub use board::Board;
+pub use camera::CameraModel;
 pub use error::{Error, Result};
 pub use event::{Event, EventBatch, Polarity, SpecialEvent, SpecialKind};
+pub use rig::Rig;
 pub use stats::{BackwardJump, StreamStats};
