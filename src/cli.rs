@@ -29,8 +29,9 @@ pub enum Command {
     Record(RecordArgs),
     /// Run the end-to-end demonstration.
     Demo(DemoArgs),
-    /// Simulate a stereo DVS rig (not implemented yet).
-    Sim,
+    /// Simulate a stereo DVS rig: an LED-board sweep or a ball throw.
+    #[command(subcommand)]
+    Sim(SimCommand),
     /// Calibrate a stereo DVS rig from an LED board (not implemented yet).
     Calib,
     /// Measure sensor round-trip latency (not implemented yet).
@@ -50,7 +51,7 @@ impl Command {
             Command::Devices(_) => "devices",
             Command::Record(_) => "record",
             Command::Demo(_) => "demo",
-            Command::Sim => "sim",
+            Command::Sim(_) => "sim",
             Command::Calib => "calib",
             Command::Latency => "latency",
             Command::Run => "run",
@@ -131,4 +132,95 @@ pub struct DemoArgs {
     /// Where to write the demo's outputs.
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
+}
+
+/// `evade sim` scenes.
+#[derive(Subcommand, Debug)]
+pub enum SimCommand {
+    /// An LED calibration board held still at N poses in front of the rig.
+    Board(SimBoardArgs),
+    /// A ball thrown at the hovering vehicle.
+    Throw(SimThrowArgs),
+}
+
+/// Options shared by every scene.
+#[derive(Args, Debug)]
+pub struct SimCommon {
+    /// Rig file, or a catalog name (paper, dvs128-4mm).
+    #[arg(long, default_value = "paper")]
+    pub rig: String,
+    /// Random seed: the same seed gives the same bytes.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output folder: left.aedat, right.aedat (or .txt) and truth.yaml.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Recording format: aedat2 or txt.
+    #[arg(long, default_value = "aedat2")]
+    pub format: String,
+    /// Background-activity noise, events per pixel per second.
+    #[arg(long)]
+    pub noise_hz: Option<f64>,
+    /// Mean contrast threshold (ON and OFF), log units.
+    #[arg(long)]
+    pub threshold: Option<f64>,
+    /// Per-pixel threshold mismatch (1 sigma), log units.
+    #[arg(long)]
+    pub threshold_sigma: Option<f64>,
+    /// Refractory period, microseconds.
+    #[arg(long)]
+    pub refractory_us: Option<f64>,
+    /// Timestamp jitter (1 sigma), microseconds.
+    #[arg(long)]
+    pub jitter_us: Option<f64>,
+    /// Limit the event rate of each sensor's bus, events per second.
+    #[arg(long)]
+    pub bus_limit_hz: Option<f64>,
+}
+
+/// `evade sim board`.
+#[derive(Args, Debug)]
+pub struct SimBoardArgs {
+    /// Rig, seed, output and sensor options.
+    #[command(flatten)]
+    pub common: SimCommon,
+    /// Board file, or a catalog name (led-board-5x5-marker, led-board-5x5, led-board-4x6-marker).
+    #[arg(long, default_value = "led-board-5x5-marker")]
+    pub board: String,
+    /// Number of still poses.
+    #[arg(long, default_value_t = 12)]
+    pub poses: usize,
+    /// Seconds each pose is held.
+    #[arg(long, default_value_t = 0.5)]
+    pub hold: f64,
+    /// Seconds each move between poses takes.
+    #[arg(long = "move", default_value_t = 0.3)]
+    pub move_s: f64,
+}
+
+/// `evade sim throw`.
+#[derive(Args, Debug)]
+#[command(group(clap::ArgGroup::new("aim").required(true).args(["hit", "miss", "miss_distance"])))]
+pub struct SimThrowArgs {
+    /// Rig, seed, output and sensor options.
+    #[command(flatten)]
+    pub common: SimCommon,
+    /// Aim into the safety sphere.
+    #[arg(long)]
+    pub hit: bool,
+    /// Aim well outside the safety sphere.
+    #[arg(long)]
+    pub miss: bool,
+    /// Aim for this closest approach of the ball's centre to the body origin, metres.
+    #[arg(long, value_name = "D")]
+    pub miss_distance: Option<f64>,
+    /// Quadratic air drag k (1/m) in a = g - k|v|v; about 0.04 for a 10 cm, 60 g ball.
+    #[arg(long, default_value_t = 0.0)]
+    pub drag: f64,
+    /// Ball radius, metres.
+    #[arg(long, default_value_t = 0.05)]
+    pub ball_radius: f64,
+    /// Let the hovering vehicle jitter (the background then produces events).
+    #[arg(long)]
+    pub hover_jitter: bool,
 }

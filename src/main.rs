@@ -55,7 +55,8 @@ fn run(args: cli::Cli) -> anyhow::Result<ExitCode> {
         Command::Devices(a) => cmd::devices::run(&a),
         Command::Record(a) => cmd::record::run(&a),
         Command::Demo(a) => cmd::demo::run(&a),
-        Command::Sim | Command::Calib | Command::Latency | Command::Run | Command::Eval => {
+        Command::Sim(a) => cmd::sim::run(&a),
+        Command::Calib | Command::Latency | Command::Run | Command::Eval => {
             cmd::not_yet(args.command.name())
         }
     }

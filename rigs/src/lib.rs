@@ -10,6 +10,7 @@
 //! - [`Rig`] and [`Board`]: rig and LED-board files (YAML), validated; `rigs/catalog/` ships
 //!   known ones.
 //! - [`camera`]: pinhole + radtan projection, undistortion and stereo rectification.
+//! - [`sim`]: the event-camera simulator (LED board sweeps, ball throws, LED toggles).
 //!
 //! Image coordinates have their origin top left, x right, y down; timestamps are `i64` µs.
 //!
@@ -29,11 +30,13 @@
 
 pub mod board;
 pub mod camera;
+pub mod catalog;
 pub mod dvs128;
 mod error;
 mod event;
 pub mod recording;
 pub mod rig;
+pub mod sim;
 mod stats;
 
 pub use board::Board;

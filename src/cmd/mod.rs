@@ -5,6 +5,7 @@ pub mod demo;
 pub mod devices;
 pub mod info;
 pub mod record;
+pub mod sim;
 
 use std::process::ExitCode;
 
@@ -13,8 +14,7 @@ pub fn not_yet(name: &str) -> anyhow::Result<ExitCode> {
     let status = match name {
         "calib" => evade_calib::STATUS,
         "latency" => evade_latency::STATUS,
-        "run" | "eval" => evade_runtime::STATUS,
-        _ => "simulator: not implemented yet",
+        _ => evade_runtime::STATUS,
     };
     eprintln!("evade {name}: {status}");
     Ok(ExitCode::from(2))

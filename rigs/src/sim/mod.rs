@@ -1,0 +1,68 @@
+//! The event-camera simulator: evade's embedded default when no camera is attached, and the
+//! ground truth of most tests.
+//!
+//! - [`pixel`]: one DVS pixel solved in closed form (log photoreceptor low-pass with
+//!   brightness-dependent bandwidth, ON/OFF thresholds with per-pixel mismatch, refractory
+//!   period), so event times fall between simulation steps.
+//! - [`sensor`]: the array, with background-activity noise, timestamp jitter, 1 µs
+//!   quantisation and an optional bus limit.
+//! - Scenes: [`board_sweep`] (an LED board held at N poses), [`throw`] (a ball thrown at the
+//!   vehicle) and [`led_toggle`] (one LED switched at given instants).
+//!
+//! Only pixels whose input changes are touched, which is what makes a stereo 128 x 128 scene
+//! run many times faster than real time. Runs are deterministic for a seed (ChaCha8 streams,
+//! `libm` transcendental functions).
+
+pub mod board_sweep;
+pub mod led_toggle;
+pub mod pixel;
+pub mod sensor;
+pub mod texture;
+pub mod throw;
+pub mod truth;
+
+pub use pixel::PixelParams;
+pub use sensor::Sensor;
+
+use crate::rig::Rig;
+
+/// Why a simulation could not run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimError {
+    /// A parameter is out of range.
+    #[error("simulator: {0}")]
+    Config(String),
+    /// The scene cannot be placed as asked (board outside the images, unreachable target).
+    #[error("simulator: {0}")]
+    Placement(String),
+    /// Writing the events failed.
+    #[error(transparent)]
+    Output(#[from] crate::Error),
+}
+
+/// Splits a seed into independent per-camera seeds (SplitMix64).
+pub fn derive_seed(seed: u64, stream: u64) -> u64 {
+    let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15u64.wrapping_mul(stream + 1));
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The two sensors of a rig.
+pub struct Stereo {
+    /// Left, right.
+    pub sensors: Vec<Sensor>,
+}
+
+impl Stereo {
+    /// Both sensors of `rig`, at rest under uniform `initial` intensity.
+    pub fn new(rig: &Rig, params: &PixelParams, seed: u64, initial: f64) -> Self {
+        Stereo {
+            sensors: vec![
+                Sensor::new(rig.left, *params, derive_seed(seed, 0), initial, 0.0),
+                Sensor::new(rig.right, *params, derive_seed(seed, 1), initial, 0.0),
+            ],
+        }
+    }
+}

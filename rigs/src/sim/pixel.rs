@@ -1,0 +1,280 @@
+//! One DVS pixel, solved in closed form between input changes.
+//!
+//! The photoreceptor is a first-order low-pass on log intensity, `τ·dL/dt = u − L`, whose
+//! bandwidth grows with brightness (`f_c = min(f_max, f_ref · I / I_ref)`, `τ = 1/(2π f_c)`).
+//! With the input `u = ln(I + ε)` held between changes, `L(t) = u + (L₀ − u)·e^{−(t−t₀)/τ}`,
+//! so the instant `L` crosses `ref ± C` is exact: `t = t₀ + τ·ln((u − L₀)/(u − level))`.
+//! An event sets `ref` to the crossing level and holds the pixel in reset for the refractory
+//! period; at release `ref` takes the current `L` (what changed meanwhile is lost, as in a
+//! real pixel). Event times therefore fall between simulation steps, not on them.
+
+/// Per-array pixel parameters (defaults: a DVS128 under good light with fast biases).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PixelParams {
+    /// Mean ON threshold, log units.
+    pub c_on: f64,
+    /// Mean OFF threshold, log units.
+    pub c_off: f64,
+    /// Per-pixel 1σ threshold mismatch, log units.
+    pub c_sigma: f64,
+    /// Refractory period, µs.
+    pub refractory_us: f64,
+    /// Photoreceptor cut-off at intensity 1 (the scene's nominal white), Hz.
+    pub cutoff_hz_at_unit: f64,
+    /// Largest cut-off, Hz (about 3 kHz for a DVS128 in bright light).
+    pub cutoff_hz_max: f64,
+    /// Dark offset ε added before the log, in the scene's intensity units.
+    pub dark_offset: f64,
+    /// Background-activity noise, events per pixel per second.
+    pub noise_hz: f64,
+    /// Fraction of noise events that are ON.
+    pub noise_on_fraction: f64,
+    /// 1σ Gaussian timestamp jitter, µs (timestamps are then rounded to 1 µs).
+    pub jitter_us: f64,
+    /// Largest event rate the sensor's bus delivers, events/s (`None`: unlimited). Events
+    /// beyond it queue and leave late, as on a saturated AER bus.
+    pub bus_limit_hz: Option<f64>,
+}
+
+impl Default for PixelParams {
+    fn default() -> Self {
+        PixelParams {
+            c_on: 0.18,
+            c_off: 0.18,
+            c_sigma: 0.03,
+            refractory_us: 100.0,
+            cutoff_hz_at_unit: 2000.0,
+            cutoff_hz_max: 3000.0,
+            dark_offset: 0.02,
+            noise_hz: 0.1,
+            noise_on_fraction: 0.5,
+            jitter_us: 1.0,
+            bus_limit_hz: None,
+        }
+    }
+}
+
+impl PixelParams {
+    /// Checks the values; the message names the parameter.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = |v: f64, n: &str| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{n} must be positive, got {v}"))
+            }
+        };
+        let nonneg = |v: f64, n: &str| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{n} must be zero or positive, got {v}"))
+            }
+        };
+        pos(self.c_on, "c_on")?;
+        pos(self.c_off, "c_off")?;
+        nonneg(self.c_sigma, "c_sigma")?;
+        nonneg(self.refractory_us, "refractory_us")?;
+        pos(self.cutoff_hz_at_unit, "cutoff_hz_at_unit")?;
+        pos(self.cutoff_hz_max, "cutoff_hz_max")?;
+        pos(self.dark_offset, "dark_offset")?;
+        nonneg(self.noise_hz, "noise_hz")?;
+        nonneg(self.jitter_us, "jitter_us")?;
+        if !(0.0..=1.0).contains(&self.noise_on_fraction) {
+            return Err("noise_on_fraction must lie in [0, 1]".into());
+        }
+        if let Some(b) = self.bus_limit_hz {
+            pos(b, "bus_limit_hz")?;
+        }
+        Ok(())
+    }
+
+    /// The time constant for linear intensity `i`, µs.
+    #[inline]
+    pub fn tau_us(&self, i: f64) -> f64 {
+        let fc = (self.cutoff_hz_at_unit * i.max(0.0)).clamp(1.0, self.cutoff_hz_max);
+        1e6 / (2.0 * std::f64::consts::PI * fc)
+    }
+}
+
+/// The state of one pixel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pixel {
+    /// Filtered log intensity at `t_us`.
+    pub l: f64,
+    /// Log input held since `t_us`.
+    pub u: f64,
+    /// Time constant for the current input, µs.
+    pub tau_us: f64,
+    /// Time of this state, µs.
+    pub t_us: f64,
+    /// Reference level of the change detector.
+    pub reference: f64,
+    /// End of the current refractory period, µs.
+    pub refractory_until_us: f64,
+    /// This pixel's ON threshold.
+    pub c_on: f64,
+    /// This pixel's OFF threshold.
+    pub c_off: f64,
+}
+
+impl Pixel {
+    /// A pixel at rest at log input `u` from time `t_us`.
+    pub fn at_rest(u: f64, tau_us: f64, t_us: f64, c_on: f64, c_off: f64) -> Self {
+        Pixel {
+            l: u,
+            u,
+            tau_us,
+            t_us,
+            reference: u,
+            refractory_until_us: f64::NEG_INFINITY,
+            c_on,
+            c_off,
+        }
+    }
+
+    /// Whether the pixel cannot fire again before its input changes: it is out of its
+    /// refractory period and its input lies strictly inside the band `ref − C_off .. ref + C_on`
+    /// (the filtered level moves monotonically towards the input, so it can reach neither
+    /// level). Such a pixel need not be advanced until its input changes.
+    #[inline]
+    pub fn settled(&self) -> bool {
+        self.u < self.reference + self.c_on
+            && self.u > self.reference - self.c_off
+            && self.refractory_until_us <= self.t_us
+    }
+
+    #[inline]
+    fn relax(&mut self, to_us: f64) {
+        let dt = to_us - self.t_us;
+        if dt > 0.0 {
+            self.l = self.u + (self.l - self.u) * libm::exp(-dt / self.tau_us);
+            self.t_us = to_us;
+        }
+    }
+
+    /// Advances to `to_us` under the held input, calling `fire(t_us, on)` for each event.
+    #[inline]
+    pub fn advance(&mut self, to_us: f64, refractory_us: f64, mut fire: impl FnMut(f64, bool)) {
+        while self.t_us < to_us {
+            if self.refractory_until_us > self.t_us {
+                let release = self.refractory_until_us.min(to_us);
+                self.relax(release);
+                if release >= self.refractory_until_us {
+                    self.reference = self.l;
+                }
+                continue;
+            }
+            let (rising, level) = if self.u > self.l {
+                (true, self.reference + self.c_on)
+            } else {
+                (false, self.reference - self.c_off)
+            };
+            // Will L reach the level before settling at u?
+            let reach = if rising {
+                self.u > level && self.l < level
+            } else {
+                self.u < level && self.l > level
+            };
+            if !reach {
+                if (rising && self.l >= level) || (!rising && self.l <= level) {
+                    // Already beyond the level (thresholds moved under it): fire now.
+                    let t = self.t_us;
+                    self.fire_at(t, level, rising, refractory_us, &mut fire);
+                    continue;
+                }
+                self.relax(to_us);
+                break;
+            }
+            let dt = self.tau_us * libm::log((self.u - self.l) / (self.u - level));
+            let t = self.t_us + dt.max(0.0);
+            if t > to_us {
+                self.relax(to_us);
+                break;
+            }
+            self.fire_at(t, level, rising, refractory_us, &mut fire);
+        }
+    }
+
+    #[inline]
+    fn fire_at(&mut self, t: f64, level: f64, on: bool, refractory_us: f64, fire: &mut impl FnMut(f64, bool)) {
+        self.l = level;
+        self.t_us = t;
+        self.reference = level;
+        self.refractory_until_us = t + refractory_us;
+        fire(t, on);
+    }
+
+    /// Advances to `t_us`, then holds the new input `u` with time constant `tau_us`.
+    #[inline]
+    pub fn set_input(&mut self, t_us: f64, u: f64, tau_us: f64, refractory_us: f64, fire: impl FnMut(f64, bool)) {
+        self.advance(t_us, refractory_us, fire);
+        self.u = u;
+        self.tau_us = tau_us;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn events_of_step(contrast: f64, c: f64, refr: f64) -> Vec<(f64, bool)> {
+        let mut p = Pixel::at_rest(0.0, 50.0, 0.0, c, c);
+        let mut ev = Vec::new();
+        p.set_input(0.0, contrast, 50.0, refr, |t, on| ev.push((t, on)));
+        p.advance(10_000.0, refr, |t, on| ev.push((t, on)));
+        ev
+    }
+
+    #[test]
+    fn a_step_gives_floor_of_contrast_over_threshold_events_at_exact_times() {
+        let ev = events_of_step(1.0, 0.2, 0.0);
+        // Levels 0.2, 0.4, 0.6, 0.8 are crossed; 1.0 is the asymptote, never reached.
+        assert_eq!(ev.len(), 4);
+        for (k, &(t, on)) in ev.iter().enumerate() {
+            let level = 0.2 * (k + 1) as f64;
+            let want = 50.0 * ((1.0_f64 - 0.0) / (1.0 - level)).ln();
+            assert!(on);
+            assert!((t - want).abs() < 1e-9, "{t} vs {want}");
+        }
+        // Down again: OFF events.
+        let mut p = Pixel::at_rest(1.0, 50.0, 0.0, 0.2, 0.2);
+        let mut n = 0;
+        p.set_input(0.0, 0.0, 50.0, 0.0, |_, _| {});
+        p.advance(1e4, 0.0, |_, on| {
+            assert!(!on);
+            n += 1
+        });
+        assert_eq!(n, 4);
+    }
+
+    #[test]
+    fn refractory_period_suppresses_and_resets() {
+        // With a refractory period longer than the whole rise, only one event fires, and the
+        // reference then sits at the settled level: no more events.
+        let ev = events_of_step(1.0, 0.2, 1000.0);
+        assert_eq!(ev.len(), 1);
+        let ev = events_of_step(1.0, 0.2, 5.0);
+        assert!(ev.len() >= 2 && ev.len() <= 4, "{ev:?}");
+        for w in ev.windows(2) {
+            assert!(w[1].0 - w[0].0 >= 5.0 - 1e-9);
+        }
+    }
+
+    #[test]
+    fn below_threshold_nothing_fires() {
+        assert!(events_of_step(0.19, 0.2, 0.0).is_empty());
+        let mut p = Pixel::at_rest(0.0, 50.0, 0.0, 0.2, 0.2);
+        p.set_input(0.0, 0.19, 50.0, 0.0, |_, _| panic!("no event"));
+        p.advance(1e5, 0.0, |_, _| panic!("no event"));
+        assert!(p.settled());
+    }
+
+    #[test]
+    fn tau_follows_brightness() {
+        let p = PixelParams::default();
+        assert!((p.tau_us(1.0) - 1e6 / (2.0 * std::f64::consts::PI * 2000.0)).abs() < 1e-9);
+        assert!((p.tau_us(100.0) - 1e6 / (2.0 * std::f64::consts::PI * 3000.0)).abs() < 1e-9);
+        assert!(p.tau_us(0.1) > p.tau_us(1.0));
+    }
+}
