@@ -267,9 +267,116 @@ fn devices_without_cameras_says_none_found() {
 
 #[test]
 fn parts_still_to_come_say_so() {
-    for sub in ["sim", "calib", "latency", "run", "eval"] {
+    for sub in ["calib", "latency", "run", "eval"] {
         let o = evade(&[sub]);
         assert_eq!(o.status.code(), Some(2), "{sub}");
         assert!(stderr(&o).contains("not implemented"), "{sub}");
     }
+}
+
+#[test]
+fn sim_is_deterministic_and_writes_truth() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run = |name: &str, args: &[&str]| {
+        let out = dir.path().join(name);
+        let mut all = args.to_vec();
+        let o = out.to_str().expect("utf8").to_string();
+        all.extend_from_slice(&["--out", &o]);
+        let r = evade(&all);
+        assert!(r.status.success(), "{}", stderr(&r));
+        assert!(
+            String::from_utf8_lossy(&r.stdout).contains("simulated"),
+            "summary line"
+        );
+        out
+    };
+    let a = run("a", &["sim", "throw", "--hit", "--seed", "7"]);
+    let b = run("b", &["sim", "throw", "--hit", "--seed", "7"]);
+    let c = run("c", &["sim", "throw", "--hit", "--seed", "8"]);
+    for f in ["left.aedat", "right.aedat", "truth.yaml"] {
+        let fa = std::fs::read(a.join(f)).expect("read");
+        assert_eq!(
+            fa,
+            std::fs::read(b.join(f)).expect("read"),
+            "{f} differs for one seed"
+        );
+        assert_ne!(
+            fa,
+            std::fs::read(c.join(f)).expect("read"),
+            "{f} same for two seeds"
+        );
+    }
+    let truth = std::fs::read_to_string(a.join("truth.yaml")).expect("truth");
+    assert!(truth.contains("enters_safety_sphere: true"), "{truth}");
+    let v = info_json(&a.join("left.aedat"));
+    assert_eq!(v["width"], 128);
+    assert!(v["events"].as_u64().expect("n") > 1000);
+    assert_eq!(v["monotonic"], true);
+
+    let m = run(
+        "m",
+        &[
+            "sim",
+            "throw",
+            "--miss-distance",
+            "1.5",
+            "--seed",
+            "3",
+            "--format",
+            "txt",
+        ],
+    );
+    let truth = std::fs::read_to_string(m.join("truth.yaml")).expect("truth");
+    assert!(truth.contains("enters_safety_sphere: false"), "{truth}");
+    assert!(m.join("left.txt").exists());
+
+    let bd = run(
+        "board",
+        &[
+            "sim", "board", "--poses", "2", "--hold", "0.2", "--move", "0.1", "--seed", "2",
+        ],
+    );
+    let truth = std::fs::read_to_string(bd.join("truth.yaml")).expect("truth");
+    assert_eq!(truth.matches("start_us").count(), 2, "{truth}");
+    assert!(
+        info_json(&bd.join("right.aedat"))["events"]
+            .as_u64()
+            .expect("n")
+            > 10_000
+    );
+}
+
+#[test]
+fn sim_rejects_bad_rig_and_board_files() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rig = dir.path().join("rig.yaml");
+    std::fs::write(&rig, "rig:\n  cameras: {}\n").expect("write");
+    let out = dir.path().join("o");
+    let o = evade(&[
+        "sim",
+        "throw",
+        "--hit",
+        "--rig",
+        rig.to_str().expect("utf8"),
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert_clean_failure(&o, "rig.yaml");
+    let board = dir.path().join("b.yaml");
+    std::fs::write(
+        &board,
+        "board: {rows: 5, cols: 5, spacing_m: -1, blink_hz: 1000}\n",
+    )
+    .expect("write");
+    let o = evade(&[
+        "sim",
+        "board",
+        "--board",
+        board.to_str().expect("utf8"),
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert_clean_failure(&o, "spacing_m");
+    let o = evade(&["sim", "throw", "--out", out.to_str().expect("utf8")]);
+    assert!(!o.status.success());
 }

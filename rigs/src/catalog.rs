@@ -15,9 +15,18 @@ pub const RIGS: &[(&str, &str)] = &[
 
 /// Board files by name.
 pub const BOARDS: &[(&str, &str)] = &[
-    ("led-board-5x5-marker", include_str!("../catalog/led-board-5x5-marker.yaml")),
-    ("led-board-5x5", include_str!("../catalog/led-board-5x5.yaml")),
-    ("led-board-4x6-marker", include_str!("../catalog/led-board-4x6-marker.yaml")),
+    (
+        "led-board-5x5-marker",
+        include_str!("../catalog/led-board-5x5-marker.yaml"),
+    ),
+    (
+        "led-board-5x5",
+        include_str!("../catalog/led-board-5x5.yaml"),
+    ),
+    (
+        "led-board-4x6-marker",
+        include_str!("../catalog/led-board-4x6-marker.yaml"),
+    ),
 ];
 
 fn lookup<'a>(table: &'a [(&str, &str)], spec: &str) -> Option<&'a str> {

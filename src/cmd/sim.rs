@@ -41,7 +41,8 @@ pub fn pixel_params(c: &SimCommon) -> anyhow::Result<PixelParams> {
         p.jitter_us = v;
     }
     p.bus_limit_hz = c.bus_limit_hz;
-    p.validate().map_err(|e| anyhow::anyhow!("sensor options: {e}"))?;
+    p.validate()
+        .map_err(|e| anyhow::anyhow!("sensor options: {e}"))?;
     Ok(p)
 }
 
@@ -55,7 +56,12 @@ pub struct StereoOut {
 
 impl StereoOut {
     /// Creates `left.EXT` and `right.EXT` in `dir` (replaced atomically on finish).
-    pub fn create(dir: &Path, format: &str, source: &str, geometry: [Geometry; 2]) -> anyhow::Result<Self> {
+    pub fn create(
+        dir: &Path,
+        format: &str,
+        source: &str,
+        geometry: [Geometry; 2],
+    ) -> anyhow::Result<Self> {
         let format = Format::from_name(format)
             .with_context(|| format!("unknown --format '{format}' (use aedat2, aedat4 or txt)"))?;
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
@@ -132,7 +138,14 @@ fn board(a: &SimBoardArgs) -> anyhow::Result<ExitCode> {
     };
     let start = Instant::now();
     let mut out = StereoOut::create(&a.common.out, &a.common.format, "evade-sim", geometry(&rig))?;
-    let truth = board_sweep::simulate(&rig, &board, &config, &params, a.common.seed, &mut |k, ev| out.write(k, ev))?;
+    let truth = board_sweep::simulate(
+        &rig,
+        &board,
+        &config,
+        &params,
+        a.common.seed,
+        &mut |k, ev| out.write(k, ev),
+    )?;
     let counts = out.counts;
     out.finish()?;
     let text = serde_yaml::to_string(&truth).context("serialising the truth")?;
@@ -160,18 +173,27 @@ fn throw_cmd(a: &SimThrowArgs) -> anyhow::Result<ExitCode> {
     };
     let start = Instant::now();
     let mut out = StereoOut::create(&a.common.out, &a.common.format, "evade-sim", geometry(&rig))?;
-    let truth = throw::simulate(&rig, &config, &params, a.common.seed, &mut |k, ev| out.write(k, ev))?;
+    let truth = throw::simulate(&rig, &config, &params, a.common.seed, &mut |k, ev| {
+        out.write(k, ev)
+    })?;
     let counts = out.counts;
     out.finish()?;
     let text = serde_yaml::to_string(&truth).context("serialising the truth")?;
     AtomicFile::write_all_to(&a.common.out.join("truth.yaml"), text.as_bytes())?;
-    let sim_s = truth.trajectory.last().map_or(0.0, |s| s.t_us as f64 * 1e-6);
+    let sim_s = truth
+        .trajectory
+        .last()
+        .map_or(0.0, |s| s.t_us as f64 * 1e-6);
     summary(&a.common.out, counts, sim_s, start.elapsed().as_secs_f64());
     eprintln!(
         "throw: closest approach {:.3} m at {:.3} s, {} the {:.2} m safety sphere",
         truth.closest_approach_m,
         truth.closest_approach_us as f64 * 1e-6,
-        if truth.enters_safety_sphere { "enters" } else { "misses" },
+        if truth.enters_safety_sphere {
+            "enters"
+        } else {
+            "misses"
+        },
         truth.safety_radius_m
     );
     Ok(ExitCode::SUCCESS)
@@ -184,7 +206,11 @@ fn summary(dir: &Path, counts: [u64; 2], sim_s: f64, wall_s: f64) {
         counts[1],
         sim_s,
         wall_s,
-        if wall_s > 0.0 { sim_s / wall_s } else { f64::INFINITY },
+        if wall_s > 0.0 {
+            sim_s / wall_s
+        } else {
+            f64::INFINITY
+        },
         dir.display()
     );
 }

@@ -13,7 +13,6 @@ use super::truth::{BoardHold, BoardTruth};
 use super::{SimError, Stereo};
 use crate::board::Board;
 use crate::camera::CameraModel;
-use crate::event::Event;
 use crate::rig::{Rig, TransformFile};
 
 /// How the board is moved and drawn.
@@ -102,7 +101,9 @@ impl Timeline {
 
     /// Total simulated time, µs.
     pub fn duration_us(&self) -> f64 {
-        self.lead_in_us + self.poses.len() as f64 * self.hold_us + (self.poses.len() - 1) as f64 * self.move_us
+        self.lead_in_us
+            + self.poses.len() as f64 * self.hold_us
+            + (self.poses.len() - 1) as f64 * self.move_us
     }
 
     /// Hold intervals `[start, end]`, µs.
@@ -156,7 +157,12 @@ fn default_distance(rig: &Rig, board: &Board) -> (f64, f64) {
 }
 
 /// Projected LED positions of `pose` in one camera (`to_cam` maps left-frame points).
-fn project_leds(board: &Board, pose: &Pose, cam: &CameraModel, to_cam: &dyn Fn(Vector3<f64>) -> Vector3<f64>) -> Vec<Option<(Vector2<f64>, f64)>> {
+fn project_leds(
+    board: &Board,
+    pose: &Pose,
+    cam: &CameraModel,
+    to_cam: &dyn Fn(Vector3<f64>) -> Vector3<f64>,
+) -> Vec<Option<(Vector2<f64>, f64)>> {
     board
         .leds()
         .map(|(_, _, p, _)| {
@@ -169,7 +175,10 @@ fn project_leds(board: &Board, pose: &Pose, cam: &CameraModel, to_cam: &dyn Fn(V
 fn pose_fits(rig: &Rig, board: &Board, pose: &Pose, margin: f64) -> bool {
     let to_left = |p: Vector3<f64>| p;
     let to_right = |p: Vector3<f64>| rig.left_to_right(&p);
-    for (cam, f) in [(&rig.left, &to_left as &dyn Fn(_) -> _), (&rig.right, &to_right)] {
+    for (cam, f) in [
+        (&rig.left, &to_left as &dyn Fn(_) -> _),
+        (&rig.right, &to_right),
+    ] {
         for led in project_leds(board, pose, cam, f) {
             let Some((uv, z)) = led else { return false };
             if z < 0.05
@@ -192,8 +201,15 @@ fn pose_fits(rig: &Rig, board: &Board, pose: &Pose, margin: f64) -> bool {
 }
 
 /// Draws `config.poses` poses with every LED inside both images.
-pub fn sample_poses(rig: &Rig, board: &Board, config: &BoardSweepConfig, rng: &mut ChaCha8Rng) -> Result<Vec<Pose>, SimError> {
-    let (z0, z1) = config.distance_m.unwrap_or_else(|| default_distance(rig, board));
+pub fn sample_poses(
+    rig: &Rig,
+    board: &Board,
+    config: &BoardSweepConfig,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<Pose>, SimError> {
+    let (z0, z1) = config
+        .distance_m
+        .unwrap_or_else(|| default_distance(rig, board));
     let mut poses = Vec::with_capacity(config.poses);
     while poses.len() < config.poses {
         let mut found = None;
@@ -206,7 +222,11 @@ pub fn sample_poses(rig: &Rig, board: &Board, config: &BoardSweepConfig, rng: &m
             let r = Rotation3::from_euler_angles(
                 rng.random_range(-tilt..=tilt),
                 rng.random_range(-tilt..=tilt),
-                if roll > 0.0 { rng.random_range(-roll..=roll) } else { 0.0 },
+                if roll > 0.0 {
+                    rng.random_range(-roll..=roll)
+                } else {
+                    0.0
+                },
             );
             let centre = rig.left.ray(u, v) * z;
             let pose = Pose {
@@ -255,17 +275,31 @@ struct View {
 
 fn board_contains(board: &Board, b: &Vector3<f64>) -> bool {
     let m = board.spacing_m;
-    let (w, h) = ((board.cols - 1) as f64 * board.spacing_m, (board.rows - 1) as f64 * board.spacing_m);
+    let (w, h) = (
+        (board.cols - 1) as f64 * board.spacing_m,
+        (board.rows - 1) as f64 * board.spacing_m,
+    );
     b.x >= -m && b.x <= w + m && b.y >= -m && b.y <= h + m
 }
 
 impl View {
-    fn new(sensor: Sensor, r: Rotation3<f64>, t: Vector3<f64>, wall_tex: &Texture, config: &BoardSweepConfig) -> Self {
+    fn new(
+        sensor: Sensor,
+        r: Rotation3<f64>,
+        t: Vector3<f64>,
+        wall_tex: &Texture,
+        config: &BoardSweepConfig,
+    ) -> Self {
         let n = sensor.len();
         let mut wall = Vec::with_capacity(n);
         for ray in &sensor.rays {
-            let (x, y) = (ray[0] * config.wall_distance_m, ray[1] * config.wall_distance_m);
-            wall.push((config.wall_albedo * (1.0 + config.wall_texture * wall_tex.at(x, y))) as f32);
+            let (x, y) = (
+                ray[0] * config.wall_distance_m,
+                ray[1] * config.wall_distance_m,
+            );
+            wall.push(
+                (config.wall_albedo * (1.0 + config.wall_texture * wall_tex.at(x, y))) as f32,
+            );
         }
         View {
             base: wall.clone(),
@@ -288,7 +322,14 @@ impl View {
     }
 
     /// Recomputes the base intensity where the board is or was, returns the changed pixels.
-    fn update_base(&mut self, board: &Board, pose: &Pose, tex: &Texture, config: &BoardSweepConfig, changed: &mut Vec<u32>) {
+    fn update_base(
+        &mut self,
+        board: &Board,
+        pose: &Pose,
+        tex: &Texture,
+        config: &BoardSweepConfig,
+        changed: &mut Vec<u32>,
+    ) {
         let (r, t) = self.pose_in_cam(pose);
         let cam = self.sensor.model;
         // Bounding box of the board's outline (with its margin) in the image.
@@ -310,7 +351,10 @@ impl View {
                 }
             }
         }
-        let (x0, y0) = ((lo.x - 2.0).floor().max(0.0) as u32, (lo.y - 2.0).floor().max(0.0) as u32);
+        let (x0, y0) = (
+            (lo.x - 2.0).floor().max(0.0) as u32,
+            (lo.y - 2.0).floor().max(0.0) as u32,
+        );
         let x1 = (hi.x + 2.0).ceil().min(cam.width as f64 - 1.0).max(0.0) as u32;
         let y1 = (hi.y + 2.0).ceil().min(cam.height as f64 - 1.0).max(0.0) as u32;
         let n = r * Vector3::z();
@@ -348,7 +392,8 @@ impl View {
                 if lambda > 0.0 {
                     let b = rt * (ray * lambda - t);
                     if board_contains(board, &b) {
-                        v = (config.board_albedo * (1.0 + config.board_texture * tex.at(b.x, b.y))) as f32;
+                        v = (config.board_albedo * (1.0 + config.board_texture * tex.at(b.x, b.y)))
+                            as f32;
                     }
                 }
             }
@@ -423,10 +468,12 @@ impl View {
     }
 }
 
-/// LED on/off state at time `t_us` for frequency `hz` and duty `duty`.
+/// LED on/off state at time `t_us` for frequency `hz` and duty `duty`. At an edge the new
+/// state counts: a tiny phase bias keeps an edge time that rounds to just below the edge
+/// (`1999.9999999999998`) from reading the old state.
 #[inline]
 pub fn led_on(t_us: f64, hz: f64, duty: f64) -> bool {
-    let phase = (t_us * 1e-6 * hz).fract();
+    let phase = (t_us * 1e-6 * hz + 1e-9).fract();
     phase < duty
 }
 
@@ -434,8 +481,15 @@ pub fn led_on(t_us: f64, hz: f64, duty: f64) -> bool {
 fn next_edge(t_us: f64, hz: f64, duty: f64) -> f64 {
     let period = 1e6 / hz;
     let k = (t_us / period).floor();
-    let candidates = [k * period + duty * period, (k + 1.0) * period, (k + 1.0) * period + duty * period];
-    candidates.into_iter().filter(|&c| c > t_us + 1e-6).fold(f64::INFINITY, f64::min)
+    let candidates = [
+        k * period + duty * period,
+        (k + 1.0) * period,
+        (k + 1.0) * period + duty * period,
+    ];
+    candidates
+        .into_iter()
+        .filter(|&c| c > t_us + 1e-6)
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Runs the sweep, handing each camera's events to `sink(camera_index, events)` as they are
@@ -446,7 +500,7 @@ pub fn simulate(
     config: &BoardSweepConfig,
     params: &super::PixelParams,
     seed: u64,
-    sink: &mut dyn FnMut(usize, &[Event]) -> Result<(), SimError>,
+    sink: &mut super::EventSink<'_>,
 ) -> Result<BoardTruth, SimError> {
     params.validate().map_err(SimError::Config)?;
     board.validate().map_err(SimError::Config)?;
@@ -464,7 +518,10 @@ pub fn simulate(
     let mut views: Vec<View> = stereo
         .sensors
         .into_iter()
-        .zip([(Rotation3::identity(), Vector3::zeros()), (rig.extrinsics.r, rig.extrinsics.t)])
+        .zip([
+            (Rotation3::identity(), Vector3::zeros()),
+            (rig.extrinsics.r, rig.extrinsics.t),
+        ])
         .map(|(s, (r, t))| View::new(s, r, t, &wall_tex, config))
         .collect();
     // Start: wall everywhere, then the board at pose 0.
@@ -508,7 +565,10 @@ pub fn simulate(
         if motion_due {
             next_motion = t + config.motion_step_us;
         }
-        let mut next = distinct.iter().map(|&hz| next_edge(t, hz, board.duty)).fold(f64::INFINITY, f64::min);
+        let mut next = distinct
+            .iter()
+            .map(|&hz| next_edge(t, hz, board.duty))
+            .fold(f64::INFINITY, f64::min);
         if moving || timeline.pose_at(next).1 {
             next = next.min(next_motion);
         }
@@ -540,4 +600,25 @@ pub fn simulate(
         seed,
         holds,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Regression: edge times computed as `k·period` can land a hair below the edge, where the
+    /// LED read the old state and skipped a whole half period.
+    #[test]
+    fn r_led_state_at_edges_is_the_new_state() {
+        for hz in [1000.0, 500.0, 400.0, 300.0, 1234.5] {
+            let period = 1e6 / hz;
+            let mut t = 0.0;
+            for k in 0..2000 {
+                let on = led_on(t, hz, 0.5);
+                assert_eq!(on, k % 2 == 0, "{hz} Hz, edge {k} at {t}");
+                t = next_edge(t, hz, 0.5);
+                let _ = period;
+            }
+        }
+    }
 }

@@ -45,15 +45,24 @@ pub struct LedToggle {
 
 impl LedToggle {
     /// A sensor of `camera` looking at the LED, off, from time 0.
-    pub fn new(camera: CameraModel, params: &PixelParams, config: &LedToggleConfig, seed: u64) -> Result<Self, SimError> {
+    pub fn new(
+        camera: CameraModel,
+        params: &PixelParams,
+        config: &LedToggleConfig,
+        seed: u64,
+    ) -> Result<Self, SimError> {
         params.validate().map_err(SimError::Config)?;
         let sensor = Sensor::new(camera, *params, seed, config.background, 0.0);
         let mut spot = Vec::new();
         let reach = (3.0 * config.sigma_px).ceil() as i64 + 1;
-        let (cx, cy) = (config.centre_px.x.round() as i64, config.centre_px.y.round() as i64);
+        let (cx, cy) = (
+            config.centre_px.x.round() as i64,
+            config.centre_px.y.round() as i64,
+        );
         for y in (cy - reach).max(0)..=(cy + reach).min(camera.height as i64 - 1) {
             for x in (cx - reach).max(0)..=(cx + reach).min(camera.width as i64 - 1) {
-                let d2 = (x as f64 - config.centre_px.x).powi(2) + (y as f64 - config.centre_px.y).powi(2);
+                let d2 = (x as f64 - config.centre_px.x).powi(2)
+                    + (y as f64 - config.centre_px.y).powi(2);
                 let w = config.peak * (-d2 / (2.0 * config.sigma_px * config.sigma_px)).exp();
                 if w > 1e-3 * config.peak {
                     spot.push(((y * camera.width as i64 + x) as usize, w));
@@ -61,7 +70,9 @@ impl LedToggle {
             }
         }
         if spot.is_empty() {
-            return Err(SimError::Placement("the LED's image lies outside the sensor".into()));
+            return Err(SimError::Placement(
+                "the LED's image lies outside the sensor".into(),
+            ));
         }
         Ok(LedToggle {
             sensor,

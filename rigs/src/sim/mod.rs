@@ -41,6 +41,10 @@ pub enum SimError {
     Output(#[from] crate::Error),
 }
 
+/// Where a scene hands its events: `sink(camera_index, events)`, events in time order per
+/// camera (0 left, 1 right).
+pub type EventSink<'a> = dyn FnMut(usize, &[crate::Event]) -> Result<(), SimError> + 'a;
+
 /// Splits a seed into independent per-camera seeds (SplitMix64).
 pub fn derive_seed(seed: u64, stream: u64) -> u64 {
     let mut z = seed.wrapping_add(0x9E37_79B9_7F4A_7C15u64.wrapping_mul(stream + 1));

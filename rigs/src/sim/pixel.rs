@@ -197,7 +197,14 @@ impl Pixel {
     }
 
     #[inline]
-    fn fire_at(&mut self, t: f64, level: f64, on: bool, refractory_us: f64, fire: &mut impl FnMut(f64, bool)) {
+    fn fire_at(
+        &mut self,
+        t: f64,
+        level: f64,
+        on: bool,
+        refractory_us: f64,
+        fire: &mut impl FnMut(f64, bool),
+    ) {
         self.l = level;
         self.t_us = t;
         self.reference = level;
@@ -207,7 +214,14 @@ impl Pixel {
 
     /// Advances to `t_us`, then holds the new input `u` with time constant `tau_us`.
     #[inline]
-    pub fn set_input(&mut self, t_us: f64, u: f64, tau_us: f64, refractory_us: f64, fire: impl FnMut(f64, bool)) {
+    pub fn set_input(
+        &mut self,
+        t_us: f64,
+        u: f64,
+        tau_us: f64,
+        refractory_us: f64,
+        fire: impl FnMut(f64, bool),
+    ) {
         self.advance(t_us, refractory_us, fire);
         self.u = u;
         self.tau_us = tau_us;
@@ -228,17 +242,17 @@ mod tests {
 
     #[test]
     fn a_step_gives_floor_of_contrast_over_threshold_events_at_exact_times() {
-        let ev = events_of_step(1.0, 0.2, 0.0);
-        // Levels 0.2, 0.4, 0.6, 0.8 are crossed; 1.0 is the asymptote, never reached.
+        let ev = events_of_step(0.99, 0.2, 0.0);
+        // Levels 0.2, 0.4, 0.6, 0.8 are crossed; 1.0 lies beyond the input.
         assert_eq!(ev.len(), 4);
         for (k, &(t, on)) in ev.iter().enumerate() {
             let level = 0.2 * (k + 1) as f64;
-            let want = 50.0 * ((1.0_f64 - 0.0) / (1.0 - level)).ln();
+            let want = 50.0 * ((0.99_f64 - 0.0) / (0.99 - level)).ln();
             assert!(on);
             assert!((t - want).abs() < 1e-9, "{t} vs {want}");
         }
         // Down again: OFF events.
-        let mut p = Pixel::at_rest(1.0, 50.0, 0.0, 0.2, 0.2);
+        let mut p = Pixel::at_rest(0.99, 50.0, 0.0, 0.2, 0.2);
         let mut n = 0;
         p.set_input(0.0, 0.0, 50.0, 0.0, |_, _| {});
         p.advance(1e4, 0.0, |_, on| {

@@ -39,7 +39,13 @@ pub struct Sensor {
 impl Sensor {
     /// A sensor looking at a uniform intensity `initial` from time `t0_us`, with its own
     /// random stream from `seed`.
-    pub fn new(model: CameraModel, params: PixelParams, seed: u64, initial: f64, t0_us: f64) -> Self {
+    pub fn new(
+        model: CameraModel,
+        params: PixelParams,
+        seed: u64,
+        initial: f64,
+        t0_us: f64,
+    ) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let n = model.width as usize * model.height as usize;
         let mut rays = Vec::with_capacity(n);
@@ -181,7 +187,9 @@ impl Sensor {
             self.noise_next_us = t + self.noise_gap_us();
         }
         self.commit_raw();
-        self.pending.sort_unstable_by_key(|e| (e.0, e.1));
+        // One u64 key (time, then pixel) sorts faster than the tuple.
+        self.pending
+            .sort_unstable_by_key(|e| ((e.0 as u64) << 24) | e.1 as u64);
         let limit = t_us.floor() as i64;
         let split = self.pending.partition_point(|e| e.0 <= limit);
         let w = self.model.width as u32;
@@ -194,7 +202,12 @@ impl Sensor {
             // Jitter near a flush boundary must not make the stream go backwards.
             let t = (t.round() as i64).max(self.last_out_us);
             self.last_out_us = t;
-            out.push(Event::new(t, (idx % w) as u16, (idx / w) as u16, Polarity::from_on(on)));
+            out.push(Event::new(
+                t,
+                (idx % w) as u16,
+                (idx / w) as u16,
+                Polarity::from_on(on),
+            ));
         }
         self.pending.drain(..split);
         self.emitted += out.len() as u64;

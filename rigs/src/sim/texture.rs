@@ -25,7 +25,9 @@ impl Texture {
     pub fn new(seed: u64, cell: f64, octaves: u32) -> Self {
         let size = 64;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let lattice = (0..size * size).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+        let lattice = (0..size * size)
+            .map(|_| rng.random_range(-1.0f32..1.0))
+            .collect();
         Texture {
             size,
             cell,

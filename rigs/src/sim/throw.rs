@@ -13,7 +13,6 @@ use super::sensor::Sensor;
 use super::texture::Texture;
 use super::truth::{BallSample, ThrowTruth};
 use super::{PixelParams, SimError, Stereo};
-use crate::event::Event;
 use crate::rig::Rig;
 
 /// Where the throw is aimed.
@@ -73,6 +72,9 @@ pub struct ThrowConfig {
     pub lead_in_s: f64,
     /// Seconds simulated after the closest approach.
     pub after_s: f64,
+    /// Seconds simulated after the ball enters the safety sphere (nothing later can make a
+    /// warning earlier, and the ball then soon fills the view).
+    pub after_entry_s: f64,
     /// Hover jitter of the vehicle, if any.
     pub hover_jitter: Option<HoverJitter>,
     /// Lens blur, 1σ in pixels.
@@ -97,6 +99,7 @@ impl Default for ThrowConfig {
             drag_per_m: 0.0,
             lead_in_s: 0.1,
             after_s: 0.05,
+            after_entry_s: 0.02,
             hover_jitter: None,
             psf_sigma_px: 0.6,
             step_us: (20.0, 1000.0),
@@ -118,7 +121,14 @@ pub struct Flight {
 
 impl Flight {
     /// Integrates from `p0, v0` (RK4) for `duration_s`.
-    pub fn integrate(p0: Vector3<f64>, v0: Vector3<f64>, g: Vector3<f64>, k: f64, launch_us: f64, duration_s: f64) -> Self {
+    pub fn integrate(
+        p0: Vector3<f64>,
+        v0: Vector3<f64>,
+        g: Vector3<f64>,
+        k: f64,
+        launch_us: f64,
+        duration_s: f64,
+    ) -> Self {
         let dt = 1e-4;
         let acc = |v: &Vector3<f64>| g - k * v.norm() * v;
         let n = (duration_s / dt).ceil() as usize + 1;
@@ -154,21 +164,33 @@ impl Flight {
         let h = self.dt_us * 1e-6;
         let ((p0, v0), (p1, v1)) = (self.samples[i], self.samples[i + 1]);
         let (u2, u3) = (u * u, u * u * u);
-        let p = p0 * (2.0 * u3 - 3.0 * u2 + 1.0) + v0 * h * (u3 - 2.0 * u2 + u) + p1 * (-2.0 * u3 + 3.0 * u2) + v1 * h * (u3 - u2);
+        let p = p0 * (2.0 * u3 - 3.0 * u2 + 1.0)
+            + v0 * h * (u3 - 2.0 * u2 + u)
+            + p1 * (-2.0 * u3 + 3.0 * u2)
+            + v1 * h * (u3 - u2);
         let v = v0 + (v1 - v0) * u;
         (p, v)
     }
 
     /// Closest approach to the origin: (distance, time µs).
     pub fn closest_approach(&self) -> (f64, f64) {
-        let (k, _) = self
-            .samples
-            .iter()
-            .enumerate()
-            .fold((0, f64::MAX), |(bk, bd), (k, (p, _))| if p.norm() < bd { (k, p.norm()) } else { (bk, bd) });
+        let (k, _) =
+            self.samples
+                .iter()
+                .enumerate()
+                .fold((0, f64::MAX), |(bk, bd), (k, (p, _))| {
+                    if p.norm() < bd {
+                        (k, p.norm())
+                    } else {
+                        (bk, bd)
+                    }
+                });
         // Refine by ternary search around the best sample.
         let t_of = |k: usize| self.launch_us + k as f64 * self.dt_us;
-        let (mut a, mut b) = (t_of(k.saturating_sub(1)), t_of((k + 1).min(self.samples.len() - 1)));
+        let (mut a, mut b) = (
+            t_of(k.saturating_sub(1)),
+            t_of((k + 1).min(self.samples.len() - 1)),
+        );
         for _ in 0..60 {
             let (m1, m2) = (a + (b - a) / 3.0, b - (b - a) / 3.0);
             if self.at(m1).0.norm() < self.at(m2).0.norm() {
@@ -187,7 +209,10 @@ impl Flight {
         if k == 0 {
             return Some(self.launch_us);
         }
-        let (mut a, mut b) = (self.launch_us + (k - 1) as f64 * self.dt_us, self.launch_us + k as f64 * self.dt_us);
+        let (mut a, mut b) = (
+            self.launch_us + (k - 1) as f64 * self.dt_us,
+            self.launch_us + k as f64 * self.dt_us,
+        );
         for _ in 0..50 {
             let m = (a + b) / 2.0;
             if self.at(m).0.norm() <= r {
@@ -201,7 +226,13 @@ impl Flight {
 }
 
 /// Solves for a launch velocity from `p0` at about `speed` that passes through `target`.
-fn aim_through(p0: Vector3<f64>, target: Vector3<f64>, speed: f64, g: Vector3<f64>, k: f64) -> Vector3<f64> {
+fn aim_through(
+    p0: Vector3<f64>,
+    target: Vector3<f64>,
+    speed: f64,
+    g: Vector3<f64>,
+    k: f64,
+) -> Vector3<f64> {
     let d = target - p0;
     // Ballistic: v0(T) = d/T − g·T/2; find T with |v0| = speed (|v0| falls with T here).
     let v_of = |t: f64| d / t - g * (t / 2.0);
@@ -230,6 +261,8 @@ fn aim_through(p0: Vector3<f64>, target: Vector3<f64>, speed: f64, g: Vector3<f6
 /// Per-camera rendering state.
 struct View {
     sensor: Sensor,
+    /// Unit viewing rays per pixel.
+    units: Vec<Vector3<f64>>,
     background: Vec<f32>,
     region: Vec<u32>,
     in_region: Vec<bool>,
@@ -253,8 +286,16 @@ impl Jitter {
     fn pose(&self, t_us: f64) -> (Rotation3<f64>, Vector3<f64>) {
         let t = t_us * 1e-6;
         let s = |i: usize| (2.0 * std::f64::consts::PI * self.freq[i] * t + self.phase[i]).sin();
-        let tr = Vector3::new(self.amp_t.x * s(0), self.amp_t.y * s(1), self.amp_t.z * s(2));
-        let rot = Rotation3::from_euler_angles(self.amp_r.x * s(3), self.amp_r.y * s(4), self.amp_r.z * s(5));
+        let tr = Vector3::new(
+            self.amp_t.x * s(0),
+            self.amp_t.y * s(1),
+            self.amp_t.z * s(2),
+        );
+        let rot = Rotation3::from_euler_angles(
+            self.amp_r.x * s(3),
+            self.amp_r.y * s(4),
+            self.amp_r.z * s(5),
+        );
         (rot, tr)
     }
 }
@@ -285,7 +326,13 @@ impl View {
         }
     }
 
-    fn render_background(&mut self, jitter: Option<&Jitter>, t_us: f64, tex: &Texture, c: &ThrowConfig) {
+    fn render_background(
+        &mut self,
+        jitter: Option<&Jitter>,
+        t_us: f64,
+        tex: &Texture,
+        c: &ThrowConfig,
+    ) {
         let (r, t) = self.cam_from_world(jitter, t_us);
         let rinv = r.inverse();
         let origin = -(rinv * t);
@@ -303,11 +350,18 @@ pub fn simulate(
     config: &ThrowConfig,
     params: &PixelParams,
     seed: u64,
-    sink: &mut dyn FnMut(usize, &[Event]) -> Result<(), SimError>,
+    sink: &mut super::EventSink<'_>,
 ) -> Result<ThrowTruth, SimError> {
     params.validate().map_err(SimError::Config)?;
-    if !(config.ball_radius_m > 0.0) || !(config.speed_mps.0 > 0.0) || config.speed_mps.1 < config.speed_mps.0 {
-        return Err(SimError::Config("ball radius and speeds must be positive, speed range ordered".into()));
+    if config.ball_radius_m.is_nan()
+        || config.ball_radius_m <= 0.0
+        || config.speed_mps.0.is_nan()
+        || config.speed_mps.0 <= 0.0
+        || config.speed_mps.1 < config.speed_mps.0
+    {
+        return Err(SimError::Config(
+            "ball radius and speeds must be positive, speed range ordered".into(),
+        ));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let r_safe = rig.safety_radius_m;
@@ -315,12 +369,20 @@ pub fn simulate(
         Aim::Hit => rng.random_range(0.0..=0.6 * r_safe),
         Aim::Miss => rng.random_range(1.8 * r_safe..=4.0 * r_safe),
         Aim::MissDistance(d) if d >= 0.0 && d.is_finite() => d,
-        Aim::MissDistance(d) => return Err(SimError::Config(format!("miss distance must be >= 0, got {d}"))),
+        Aim::MissDistance(d) => {
+            return Err(SimError::Config(format!(
+                "miss distance must be >= 0, got {d}"
+            )));
+        }
     };
     let g = rig.body_in_left.0.inverse() * rig.gravity_left_mps2;
     let k = config.drag_per_m;
     let z0 = rng.random_range(config.launch_distance_m.0..=config.launch_distance_m.1);
-    let p0 = Vector3::new(rng.random_range(-0.5..=0.5), rng.random_range(-0.2..=0.4), z0);
+    let p0 = Vector3::new(
+        rng.random_range(-0.5..=0.5),
+        rng.random_range(-0.2..=0.4),
+        z0,
+    );
     let speed = rng.random_range(config.speed_mps.0..=config.speed_mps.1);
     // Miss direction: perpendicular to the approach, at a random angle.
     let approach = (-p0).normalize();
@@ -330,9 +392,11 @@ pub fn simulate(
     let dir = a * phi.cos() + b * phi.sin();
     let launch_us = config.lead_in_s * 1e6;
     let mut aim_d = miss;
+    // Long enough for the slowest throw to pass the vehicle.
+    let flight_s = 1.5 * z0 / config.speed_mps.0 + 0.3;
     let mut v0 = aim_through(p0, dir * aim_d, speed, g, k);
     for _ in 0..6 {
-        let f = Flight::integrate(p0, v0, g, k, launch_us, 3.0);
+        let f = Flight::integrate(p0, v0, g, k, launch_us, flight_s);
         let (d, _) = f.closest_approach();
         if miss < 1e-3 || d < 1e-9 {
             break;
@@ -340,19 +404,19 @@ pub fn simulate(
         aim_d *= miss / d;
         v0 = aim_through(p0, dir * aim_d, speed, g, k);
     }
-    let flight = Flight::integrate(p0, v0, g, k, launch_us, 3.0);
+    let flight = Flight::integrate(p0, v0, g, k, launch_us, flight_s);
     let (closest, t_closest) = flight.closest_approach();
     let entry = flight.first_within(r_safe);
     // Stop after the closest approach, shortly after entering the safety sphere, or once the
     // ball is about to fill the view (nothing after that can inform a warning).
     let mut end_us = (t_closest + config.after_s * 1e6).min(launch_us + flight.span_us());
     if let Some(e) = entry {
-        end_us = end_us.min(e + config.after_s * 1e6);
+        end_us = end_us.min(e + config.after_entry_s * 1e6);
     }
     let body_to_left = |p: &Vector3<f64>| rig.body_to_left(p);
     let mut t = launch_us;
     while t < end_us {
-        if body_to_left(&flight.at(t).0).z < 0.15 + config.ball_radius_m {
+        if body_to_left(&flight.at(t).0).z < 0.25 + config.ball_radius_m {
             end_us = t;
             break;
         }
@@ -378,7 +442,10 @@ pub fn simulate(
     let (rb, tb) = rig.body_in_left;
     let cams = [
         (rb, tb),
-        (rig.extrinsics.r * rb, rig.extrinsics.r * tb + rig.extrinsics.t),
+        (
+            rig.extrinsics.r * rb,
+            rig.extrinsics.r * tb + rig.extrinsics.t,
+        ),
     ];
     let mut views: Vec<View> = stereo
         .sensors
@@ -386,7 +453,13 @@ pub fn simulate(
         .zip(cams)
         .map(|(sensor, (r, t))| {
             let n = sensor.len();
+            let units = sensor
+                .rays
+                .iter()
+                .map(|r| Vector3::from(*r).normalize())
+                .collect();
             View {
+                units,
                 background: vec![0.0; n],
                 region: Vec::new(),
                 in_region: vec![false; n],
@@ -411,7 +484,9 @@ pub fn simulate(
     let mut next_bg = config.background_step_us;
     let mut next_flush = 1000.0;
     let mut next_region = Vec::new();
+    let (mut steps, mut region_px) = (0u64, 0u64);
     while t < end_us {
+        steps += 1;
         let bg_due = jitter.is_some() && t >= next_bg;
         let (ball_world, _) = flight.at(t);
         let mut dt = config.step_us.1;
@@ -426,10 +501,17 @@ pub fn simulate(
             let mut uv_now = None;
             if c.z > config.ball_radius_m + 0.01 && t >= launch_us - 1.0 {
                 if let Some(uv) = cam.project(&c) {
-                    let rad_px = cam.intrinsics.fx.max(cam.intrinsics.fy) * config.ball_radius_m / (c.z - config.ball_radius_m);
+                    let rad_px = cam.intrinsics.fx.max(cam.intrinsics.fy) * config.ball_radius_m
+                        / (c.z - config.ball_radius_m);
                     let reach = rad_px * 1.3 + 3.0;
-                    let (x0, x1) = ((uv.x - reach).floor().max(0.0), (uv.x + reach).ceil().min(cam.width as f64 - 1.0));
-                    let (y0, y1) = ((uv.y - reach).floor().max(0.0), (uv.y + reach).ceil().min(cam.height as f64 - 1.0));
+                    let (x0, x1) = (
+                        (uv.x - reach).floor().max(0.0),
+                        (uv.x + reach).ceil().min(cam.width as f64 - 1.0),
+                    );
+                    let (y0, y1) = (
+                        (uv.y - reach).floor().max(0.0),
+                        (uv.y + reach).ceil().min(cam.height as f64 - 1.0),
+                    );
                     if x0 <= x1 && y0 <= y1 {
                         for y in y0 as u32..=y1 as u32 {
                             for x in x0 as u32..=x1 as u32 {
@@ -446,13 +528,31 @@ pub fn simulate(
             for &idx in &next_region {
                 v.in_region[idx as usize] = true;
             }
-            let w_scale = (1.0 + 4.0 * config.psf_sigma_px * config.psf_sigma_px).sqrt() / cam.intrinsics.fx;
+            let w_scale =
+                (1.0 + 4.0 * config.psf_sigma_px * config.psf_sigma_px).sqrt() / cam.intrinsics.fx;
             let c_norm2 = c.norm_squared();
+            let width = cam.width as u32;
+            // Pixels well inside or well outside the silhouette now and at the last step keep
+            // their value: only the band around the moving edge needs the exact coverage.
+            let skip = |idx: u32| -> bool {
+                let (Some((uv, r)), Some((luv, lr))) = (uv_now, v.last_uv) else {
+                    return false;
+                };
+                if bg_due {
+                    return false;
+                }
+                let p = Vector2::new((idx % width) as f64, (idx / width) as f64);
+                let (dn, dp) = ((p - uv).norm() - r, (p - luv).norm() - lr);
+                let band = 2.0 + 0.2 * r.max(lr);
+                (dn < -band && dp < -band) || (dn > band && dp > band)
+            };
+            region_px += next_region.len() as u64;
             for &idx in &next_region {
+                if skip(idx) {
+                    continue;
+                }
                 let i = idx as usize;
-                let ray = Vector3::from(v.sensor.rays[i]);
-                let rn = ray.normalize();
-                let s = c.dot(&rn);
+                let s = c.dot(&v.units[i]);
                 let mut val = v.background[i] as f64;
                 if s > 0.0 {
                     let d = (c_norm2 - s * s).max(0.0).sqrt();
@@ -515,6 +615,7 @@ pub fn simulate(
         v.sensor.flush(end_us, &mut out);
         sink(k, &out)?;
     }
+    tracing::debug!(steps, region_px, end_us, "throw simulated");
     let trajectory = (0..)
         .map(|k| launch_us + k as f64 * 1000.0)
         .take_while(|&t| t <= end_us)
