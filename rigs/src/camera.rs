@@ -179,6 +179,28 @@ impl CameraModel {
         Vector2::new(x, y)
     }
 
+    /// OpenCV's default `undistortPoints`: five fixed-point iterations
+    /// `x ← (x_d − Δ_tangential(x)) / radial(x)`, not converged under strong distortion. Used
+    /// only where evade must reproduce OpenCV's numbers ([`stereo_rectify`]).
+    pub fn undistort_five_iterations(&self, u: f64, v: f64) -> Vector2<f64> {
+        let i = &self.intrinsics;
+        let d = &self.distortion;
+        let (x0, y0) = ((u - i.cx) / i.fx, (v - i.cy) / i.fy);
+        let (mut x, mut y) = (x0, y0);
+        for _ in 0..5 {
+            let r2 = x * x + y * y;
+            let icdist = 1.0 / (1.0 + ((d.k3 * r2 + d.k2) * r2 + d.k1) * r2);
+            if icdist < 0.0 {
+                return Vector2::new(x0, y0);
+            }
+            let dx = 2.0 * d.p1 * x * y + d.p2 * (r2 + 2.0 * x * x);
+            let dy = d.p1 * (r2 + 2.0 * y * y) + 2.0 * d.p2 * x * y;
+            x = (x0 - dx) * icdist;
+            y = (y0 - dy) * icdist;
+        }
+        Vector2::new(x, y)
+    }
+
     /// The viewing ray through pixel `(u, v)`, with `Z = 1`.
     #[inline]
     pub fn ray(&self, u: f64, v: f64) -> Vector3<f64> {
@@ -267,8 +289,11 @@ fn rodrigues(w: &Vector3<f64>) -> Rotation3<f64> {
 
 /// OpenCV's `stereoRectify` with `CALIB_ZERO_DISPARITY` and `alpha = -1` (Bouguet's method):
 /// each camera is rotated half-way to the other, then both so that the baseline lies along the
-/// rectified x (or y) axis; the new focal length is the smaller of the two `fy` (`fx` for a
-/// vertical pair) and the common principal point is the mean of where both image centres land.
+/// rectified x (or y) axis; the new focal length is the mean of the two `fy` (`fx` for a
+/// vertical pair), as OpenCV 4 computes it, and the common principal point puts the mean of
+/// each image's four corners at the image centre. Like OpenCV, the corners are undistorted
+/// with five fixed-point iterations and kept in single precision, so the principal point agrees
+/// with OpenCV's to about 1e-5 px.
 pub fn stereo_rectify(
     left: &CameraModel,
     right: &CameraModel,
@@ -293,7 +318,7 @@ pub fn stereo_rectify(
     let r2 = (w_r * r_half).into_inner();
     let t_new = r2 * ext.t;
 
-    // New focal length: OpenCV takes A(idx^1, idx^1) of both cameras.
+    // New focal length: OpenCV 4 takes the mean of A(idx^1, idx^1) of both cameras.
     let f_of = |m: &CameraModel| {
         if idx == 0 {
             m.intrinsics.fy
@@ -301,10 +326,9 @@ pub fn stereo_rectify(
             m.intrinsics.fx
         }
     };
-    let f_new = f_of(left).min(f_of(right));
+    let f_new = (f_of(left) + f_of(right)) / 2.0;
 
-    // Principal points: map each image's centre and corner set through undistort + rotation,
-    // then average; OpenCV uses the mean of the four-corner centroids of both images.
+    // Principal points: the mean of the four rectified corners goes to the image centre.
     let centre = |m: &CameraModel, r: &Matrix3<f64>| -> Vector2<f64> {
         let (w, h) = (m.width as f64, m.height as f64);
         let corners = [
@@ -315,9 +339,13 @@ pub fn stereo_rectify(
         ];
         let mut acc = Vector2::zeros();
         for (u, v) in corners {
-            let n = m.undistort(u, v);
-            let p = r * Vector3::new(n.x, n.y, 1.0);
-            acc += Vector2::new(p.x / p.z, p.y / p.z);
+            let n = m.undistort_five_iterations(u, v);
+            let (x, y) = (n.x as f32 as f64, n.y as f32 as f64);
+            let p = r * Vector3::new(x, y, 1.0);
+            acc += Vector2::new(
+                (f_new * p.x / p.z) as f32 as f64,
+                (f_new * p.y / p.z) as f32 as f64,
+            );
         }
         acc / 4.0
     };
@@ -331,8 +359,8 @@ pub fn stereo_rectify(
         (right.width as f64 - 1.0) / 2.0,
         (right.height as f64 - 1.0) / 2.0,
     );
-    let c1 = Vector2::new(w1 - f_new * m1.x, h1 - f_new * m1.y);
-    let c2 = Vector2::new(w2 - f_new * m2.x, h2 - f_new * m2.y);
+    let c1 = Vector2::new(w1 - m1.x, h1 - m1.y);
+    let c2 = Vector2::new(w2 - m2.x, h2 - m2.y);
     // CALIB_ZERO_DISPARITY: one principal point for both.
     let cc = (c1 + c2) / 2.0;
     Rectification {
