@@ -339,3 +339,29 @@ fn same_seed_same_events_other_seed_other_events() {
     assert_eq!(run(4), run(4));
     assert_ne!(run(4)[0], run(5)[0]);
 }
+
+#[test]
+fn bus_limit_caps_the_event_rate_and_keeps_order() {
+    let limit = 20_000.0;
+    let params = PixelParams {
+        bus_limit_hz: Some(limit),
+        c_sigma: 0.0,
+        refractory_us: 0.0,
+        ..quiet()
+    };
+    let config = LedToggleConfig {
+        sigma_px: 3.0,
+        peak: 50.0,
+        ..LedToggleConfig::default()
+    };
+    let free = toggle_run(&quiet(), &config, &[(1000.0, true)], 400_000.0, 1);
+    let limited = toggle_run(&params, &config, &[(1000.0, true)], 400_000.0, 1);
+    assert!(!free.is_empty());
+    // Every event leaves at least 1/limit after the previous one (to the µs).
+    for w in limited.windows(2) {
+        assert!(w[1].t_us - w[0].t_us >= (1e6 / limit) as i64 - 1, "{:?}", w);
+    }
+    // Unlimited, the burst is far faster than the bus.
+    let burst = free.iter().filter(|e| e.t_us < 2_000).count();
+    assert!(burst as f64 > 2.0 * limit * 1e-3, "burst {burst}");
+}
