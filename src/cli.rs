@@ -34,8 +34,9 @@ pub enum Command {
     Sim(SimCommand),
     /// Calibrate a stereo DVS rig from an LED board (not implemented yet).
     Calib,
-    /// Measure sensor round-trip latency (not implemented yet).
-    Latency,
+    /// Sensor round-trip latency: fit samples (the bench itself is not implemented yet).
+    #[command(subcommand)]
+    Latency(LatencyCommand),
     /// Run the collision predictor (not implemented yet).
     Run,
     /// Evaluate the predictor on simulated throws (not implemented yet).
@@ -53,7 +54,7 @@ impl Command {
             Command::Demo(_) => "demo",
             Command::Sim(_) => "sim",
             Command::Calib => "calib",
-            Command::Latency => "latency",
+            Command::Latency(_) => "latency",
             Command::Run => "run",
             Command::Eval => "eval",
         }
@@ -223,4 +224,33 @@ pub struct SimThrowArgs {
     /// Let the hovering vehicle jitter (the background then produces events).
     #[arg(long)]
     pub hover_jitter: bool,
+}
+
+/// `evade latency` subcommands.
+#[derive(Subcommand, Debug)]
+pub enum LatencyCommand {
+    /// Fit Y = N(mu, sigma) + U(0, dt) to latency samples by maximum likelihood.
+    Fit(LatencyFitArgs),
+}
+
+/// `evade latency fit`.
+#[derive(Args, Debug)]
+pub struct LatencyFitArgs {
+    /// CSV with a header, a latency_ms column and an optional direction column (on/off).
+    pub samples: PathBuf,
+    /// The frame period dt in ms (1000 / frame rate); 0 (the default) for a DVS.
+    #[arg(long, value_name = "DT", conflicts_with = "estimate_period")]
+    pub frame_period_ms: Option<f64>,
+    /// Estimate dt jointly with mu and sigma.
+    #[arg(long)]
+    pub estimate_period: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Parametric-bootstrap replicates for the intervals and the goodness of fit.
+    #[arg(long, default_value_t = 500)]
+    pub replicates: usize,
+    /// Seed of the bootstrap.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
 }

@@ -56,8 +56,7 @@ fn run(args: cli::Cli) -> anyhow::Result<ExitCode> {
         Command::Record(a) => cmd::record::run(&a),
         Command::Demo(a) => cmd::demo::run(&a),
         Command::Sim(a) => cmd::sim::run(&a),
-        Command::Calib | Command::Latency | Command::Run | Command::Eval => {
-            cmd::not_yet(args.command.name())
-        }
+        Command::Latency(a) => cmd::latency::run(&a),
+        Command::Calib | Command::Run | Command::Eval => cmd::not_yet(args.command.name()),
     }
 }

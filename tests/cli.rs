@@ -267,7 +267,7 @@ fn devices_without_cameras_says_none_found() {
 
 #[test]
 fn parts_still_to_come_say_so() {
-    for sub in ["calib", "latency", "run", "eval"] {
+    for sub in ["calib", "run", "eval"] {
         let o = evade(&[sub]);
         assert_eq!(o.status.code(), Some(2), "{sub}");
         assert!(stderr(&o).contains("not implemented"), "{sub}");
@@ -379,4 +379,78 @@ fn sim_rejects_bad_rig_and_board_files() {
     assert_clean_failure(&o, "spacing_m");
     let o = evade(&["sim", "throw", "--out", out.to_str().expect("utf8")]);
     assert!(!o.status.success());
+}
+
+#[test]
+fn latency_fit_json_has_the_documented_keys_and_rejects_bad_rows() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let csv = dir.path().join("s.csv");
+    // A deterministic BlueFOX-like sample: N(14.5, 0.5) + U(0, 25) on, +3.5 ms off.
+    let mut text = String::from("trial,latency_ms,direction\n");
+    let mut s: u64 = 12345;
+    let mut rnd = || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 11) as f64) / ((1u64 << 53) as f64)
+    };
+    for i in 0..600 {
+        let g: f64 = (0..12).map(|_| rnd()).sum::<f64>() - 6.0;
+        let on = i % 2 == 0;
+        let y = if on { 14.5 } else { 18.0 } + 0.5 * g + 25.0 * rnd();
+        text.push_str(&format!("{i},{y:.4},{}\n", if on { "on" } else { "off" }));
+    }
+    std::fs::write(&csv, &text).expect("write");
+    let o = evade(&[
+        "latency",
+        "fit",
+        csv.to_str().expect("utf8"),
+        "--frame-period-ms",
+        "25",
+        "--json",
+        "--replicates",
+        "60",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    for part in ["on", "off", "all"] {
+        let p = &v[part];
+        for key in [
+            "n",
+            "mu_ms",
+            "sigma_ms",
+            "mu_ci95_ms",
+            "sigma_ci95_ms",
+            "dt_ms",
+            "method",
+            "gof",
+            "mom",
+        ] {
+            assert!(
+                !p[key].is_null() || key == "mom",
+                "{part}.{key} missing: {p}"
+            );
+        }
+        assert_eq!(p["method"], "mle");
+        assert!(p["gof"]["ks"].is_number() && p["gof"]["p_value"].is_number());
+        assert!(p["mom"]["mu_ms"].is_number());
+        assert!(
+            p["mom"].get("sigma_ms").is_some(),
+            "MoM sigma key present (number or null)"
+        );
+    }
+    let on_mu = v["on"]["mu_ms"].as_f64().expect("mu");
+    assert!((on_mu - 14.5).abs() < 0.5, "{on_mu}");
+    assert_eq!(v["on"]["n"], 300);
+
+    std::fs::write(&csv, "latency_ms\n1.0\n2.0\nNaN\n").expect("write");
+    assert_clean_failure(
+        &evade(&["latency", "fit", csv.to_str().expect("utf8")]),
+        "line 4",
+    );
+    std::fs::write(&csv, "latency_ms\n1.0\n-3\n").expect("write");
+    assert_clean_failure(
+        &evade(&["latency", "fit", csv.to_str().expect("utf8")]),
+        "negative",
+    );
 }

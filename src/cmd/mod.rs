@@ -4,6 +4,7 @@ pub mod convert;
 pub mod demo;
 pub mod devices;
 pub mod info;
+pub mod latency;
 pub mod record;
 pub mod sim;
 
@@ -13,7 +14,6 @@ use std::process::ExitCode;
 pub fn not_yet(name: &str) -> anyhow::Result<ExitCode> {
     let status = match name {
         "calib" => evade_calib::STATUS,
-        "latency" => evade_latency::STATUS,
         _ => evade_runtime::STATUS,
     };
     eprintln!("evade {name}: {status}");
