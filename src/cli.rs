@@ -34,7 +34,7 @@ pub enum Command {
     Sim(SimCommand),
     /// Calibrate a stereo DVS rig from an LED board (not implemented yet).
     Calib,
-    /// Sensor round-trip latency: fit samples (the bench itself is not implemented yet).
+    /// Sensor round-trip latency: the bench, its simulation, reports and fits.
     #[command(subcommand)]
     Latency(LatencyCommand),
     /// Run the collision predictor (not implemented yet).
@@ -231,6 +231,87 @@ pub struct SimThrowArgs {
 pub enum LatencyCommand {
     /// Fit Y = N(mu, sigma) + U(0, dt) to latency samples by maximum likelihood.
     Fit(LatencyFitArgs),
+    /// Run the whole bench against an emulated PX4 (over a pseudo-terminal) and a simulated sensor.
+    Sim(LatencySimArgs),
+    /// Run the bench on hardware: a trigger (PX4 or a serial line) and a sensor.
+    Bench(LatencyBenchArgs),
+    /// Fit and report one or more bench folders (report.md/json, histogram.svg/png).
+    Report(LatencyReportArgs),
+}
+
+/// `evade latency sim`.
+#[derive(Args, Debug)]
+pub struct LatencySimArgs {
+    /// Simulated sensor: dvs, bluefox or xtion (or sim:dvs, ...).
+    #[arg(long)]
+    pub sensor: String,
+    /// laptop (paper Table I) or embedded (Table II).
+    #[arg(long, default_value = "laptop")]
+    pub platform: String,
+    /// Trials (on and off alternate).
+    #[arg(long, default_value_t = 2000)]
+    pub trials: usize,
+    /// How the PX4 moves the LED: digicam (camera-trigger pulse, board-timed) or actuator.
+    #[arg(long, default_value = "digicam")]
+    pub mode: String,
+    /// Output folder: samples.csv and the report.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Continue an interrupted run in OUT.
+    #[arg(long)]
+    pub resume: bool,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// `evade latency bench`.
+#[derive(Args, Debug)]
+pub struct LatencyBenchArgs {
+    /// mavlink:PORT[:BAUD], rts:PORT or dtr:PORT.
+    #[arg(long)]
+    pub trigger: String,
+    /// dvs128[:SERIAL] or camera:INDEX[:ROI].
+    #[arg(long)]
+    pub sensor: String,
+    /// With mavlink: digicam (camera-trigger GPIO pulse) or actuator (DO_SET_ACTUATOR).
+    #[arg(long, default_value = "digicam")]
+    pub mode: String,
+    /// With mavlink digicam: the board's TRIG_ACT_TIME, ms.
+    #[arg(long, default_value_t = 500.0)]
+    pub pulse_ms: f64,
+    /// Trials (on and off alternate).
+    #[arg(long, default_value_t = 2000)]
+    pub trials: usize,
+    /// A trial without a detection this long after its edge is a miss, ms.
+    #[arg(long, default_value_t = 1000.0)]
+    pub timeout_ms: f64,
+    /// Stop after this many consecutive misses.
+    #[arg(long, default_value_t = 20)]
+    pub max_misses: usize,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Continue an interrupted run in OUT.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// `evade latency report`.
+#[derive(Args, Debug)]
+pub struct LatencyReportArgs {
+    /// Bench folders (each with samples.csv); several make one comparison figure.
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Where to write the report (default: the first folder).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The frame period dt in ms, overriding the measured one.
+    #[arg(long)]
+    pub frame_period_ms: Option<f64>,
+    /// Bootstrap replicates.
+    #[arg(long, default_value_t = 500)]
+    pub replicates: usize,
 }
 
 /// `evade latency fit`.

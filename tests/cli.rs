@@ -454,3 +454,95 @@ fn latency_fit_json_has_the_documented_keys_and_rejects_bad_rows() {
         "negative",
     );
 }
+
+#[test]
+fn latency_sim_runs_the_bench_through_the_emulator_and_reports() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("xtion");
+    let o = evade(&[
+        "latency",
+        "sim",
+        "--sensor",
+        "xtion",
+        "--platform",
+        "laptop",
+        "--trials",
+        "2000",
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in [
+        "samples.csv",
+        "report.md",
+        "report.json",
+        "histogram.svg",
+        "histogram.png",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("json"))
+            .expect("parse");
+    let run = &v[0];
+    assert_eq!(run["detected"], 2000);
+    assert_eq!(run["dt_source"], "measured");
+    for (dir, mu, sigma) in [("on", 28.0, 2.7), ("off", 50.3, 2.8)] {
+        let ci = |k: &str| {
+            (
+                run[dir][k][0].as_f64().expect("lo"),
+                run[dir][k][1].as_f64().expect("hi"),
+            )
+        };
+        let (lo, hi) = ci("mu_ci95_ms");
+        let w = hi - lo;
+        // The truth within the interval widened to three standard errors.
+        assert!(
+            lo - 0.27 * w <= mu && mu <= hi + 0.27 * w,
+            "{dir}: mu {mu} vs [{lo}, {hi}]"
+        );
+        let (lo, hi) = ci("sigma_ci95_ms");
+        let w = hi - lo;
+        assert!(
+            lo - 0.27 * w <= sigma && sigma <= hi + 0.27 * w,
+            "{dir}: sigma {sigma} vs [{lo}, {hi}]"
+        );
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).expect("md");
+    assert!(
+        md.contains("| Sensor | mu_on | sigma_on | mu_off | sigma_off | dt | Unit |"),
+        "{md}"
+    );
+    let rep = evade(&[
+        "latency",
+        "report",
+        out.to_str().expect("utf8"),
+        "--replicates",
+        "50",
+    ]);
+    assert!(rep.status.success(), "{}", stderr(&rep));
+    assert_clean_failure(
+        &evade(&[
+            "latency",
+            "sim",
+            "--sensor",
+            "webcam",
+            "--out",
+            out.to_str().expect("utf8"),
+        ]),
+        "no simulated sensor",
+    );
+    assert_clean_failure(
+        &evade(&[
+            "latency",
+            "bench",
+            "--trigger",
+            "rts:/dev/null",
+            "--sensor",
+            "dvs128",
+            "--out",
+            out.to_str().expect("utf8"),
+        ]),
+        "not implemented",
+    );
+}

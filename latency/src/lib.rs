@@ -12,11 +12,19 @@
 
 #![deny(missing_docs)]
 
+pub mod bench;
+pub mod clock;
+pub mod emulator;
 pub mod fit;
+pub mod mav;
 pub mod model;
 pub mod paper;
+pub mod report;
 pub mod samples;
+pub mod sensor;
+pub mod simbench;
 pub mod summary;
+pub mod trigger;
 
 /// What this crate does so far, for `evade` to report honestly.
 pub const STATUS: &str = "latency bench: model fitting only; the bench is not implemented yet";

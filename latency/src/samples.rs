@@ -52,6 +52,8 @@ pub struct Samples {
     pub latency_ms: Vec<f64>,
     /// Their directions, when the file has the column.
     pub direction: Option<Vec<Direction>>,
+    /// Rows marked missed (a `status` column other than `ok`).
+    pub missed: usize,
 }
 
 /// Latencies above this are taken as a broken measurement, not a latency.
@@ -87,9 +89,11 @@ impl Samples {
             ))
         })?;
         let dir = col("direction");
+        let status = col("status");
         let mut out = Samples {
             latency_ms: Vec::new(),
             direction: dir.map(|_| Vec::new()),
+            missed: 0,
         };
         for rec in rdr.records() {
             let rec = rec.map_err(|e| {
@@ -106,6 +110,13 @@ impl Samples {
                 line,
                 reason,
             };
+            // Missed trials (status other than ok) carry no latency.
+            if let Some(c) = status
+                && rec.get(c).is_some_and(|s| s != "ok")
+            {
+                out.missed += 1;
+                continue;
+            }
             let field = rec.get(lat).unwrap_or("");
             let v: f64 = field
                 .parse()

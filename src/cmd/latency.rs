@@ -3,17 +3,27 @@
 use std::io::Write;
 use std::process::ExitCode;
 
-use anyhow::bail;
+use anyhow::{Context, bail};
+use evade_latency::bench::{BenchConfig, Trial};
+use evade_latency::emulator::Px4Config;
 use evade_latency::fit::Period;
+use evade_latency::report::{self, RunReport};
 use evade_latency::samples::{Direction, Samples};
+use evade_latency::simbench::{self, SimBench};
 use evade_latency::summary::{FitSummary, summarise};
+use evade_latency::trigger::MavMode;
 
-use crate::cli::{LatencyCommand, LatencyFitArgs};
+use crate::cli::{
+    LatencyBenchArgs, LatencyCommand, LatencyFitArgs, LatencyReportArgs, LatencySimArgs,
+};
 
 /// Runs `evade latency`.
 pub fn run(cmd: &LatencyCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         LatencyCommand::Fit(a) => fit(a),
+        LatencyCommand::Sim(a) => sim(a),
+        LatencyCommand::Bench(a) => bench(a),
+        LatencyCommand::Report(a) => report_cmd(a),
     }
 }
 
@@ -93,5 +103,172 @@ fn fit(a: &LatencyFitArgs) -> anyhow::Result<ExitCode> {
          MoM sigma n/a = its variance estimate was not positive",
         source, a.replicates
     )?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn row_for(sensor: &str, platform: &str) -> anyhow::Result<evade_latency::paper::Row> {
+    let name = sensor.trim_start_matches("sim:");
+    evade_latency::paper::lookup(name, platform).with_context(|| {
+        format!("no simulated sensor '{sensor}' on '{platform}' (sensors: dvs, bluefox, xtion; platforms: laptop, embedded)")
+    })
+}
+
+fn mode(name: &str, pulse_ms: f64) -> anyhow::Result<MavMode> {
+    match name {
+        "digicam" => Ok(MavMode::DigiCam { pulse_ms }),
+        "actuator" => Ok(MavMode::Actuator),
+        other => bail!("unknown --mode '{other}' (digicam or actuator)"),
+    }
+}
+
+fn progress(trials: usize) -> indicatif::ProgressBar {
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        indicatif::ProgressBar::new(trials as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} trials  {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+/// Running mean and standard deviation of the latencies, for the progress bar.
+#[derive(Default)]
+struct Running {
+    n: f64,
+    mean: f64,
+    m2: f64,
+    misses: usize,
+}
+
+impl Running {
+    fn add(&mut self, t: &Trial) {
+        match t.latency_ms {
+            Some(v) => {
+                self.n += 1.0;
+                let d = v - self.mean;
+                self.mean += d / self.n;
+                self.m2 += d * (v - self.mean);
+            }
+            None => self.misses += 1,
+        }
+    }
+
+    fn message(&self) -> String {
+        let sd = if self.n > 1.0 {
+            (self.m2 / (self.n - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        format!(
+            "mean {:.2} ms, sd {:.2} ms, {} missed",
+            self.mean, sd, self.misses
+        )
+    }
+}
+
+fn sim(a: &LatencySimArgs) -> anyhow::Result<ExitCode> {
+    let row = row_for(&a.sensor, &a.platform)?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let samples = a.out.join("samples.csv");
+    let config = SimBench {
+        row,
+        board: Px4Config::default(),
+        bench: BenchConfig {
+            trials: a.trials,
+            seed: a.seed,
+            ..BenchConfig::default()
+        },
+        mode: mode(&a.mode, 500.0)?,
+        blind_probability: 0.0,
+        seed: a.seed,
+    };
+    let bar = progress(a.trials);
+    let mut running = Running::default();
+    let (trigger, summary) = simbench::run(&config, &samples, a.resume, &mut |t| {
+        running.add(t);
+        bar.inc(1);
+        bar.set_message(running.message());
+    })?;
+    bar.finish_and_clear();
+    eprintln!(
+        "{trigger}: {} trials, {} missed -> {}",
+        summary.trials,
+        summary.misses,
+        samples.display()
+    );
+    let label = format!("{} ({})", row.sensor, row.platform);
+    let report = RunReport::from_samples(&samples, &label, None, 300, a.seed)?;
+    let files = report::write(&a.out, std::slice::from_ref(&report))?;
+    print_table(&[report]);
+    for f in files {
+        eprintln!("wrote {}", f.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_table(runs: &[RunReport]) {
+    println!(
+        "{:<22} {:>8} {:>8} {:>8} {:>9} {:>6}",
+        "sensor", "mu_on", "sig_on", "mu_off", "sig_off", "dt"
+    );
+    for r in runs {
+        let f = |v: &Option<evade_latency::summary::FitSummary>, sig: bool| {
+            v.as_ref().map_or("-".into(), |x| {
+                format!("{:.2}", if sig { x.sigma_ms } else { x.mu_ms })
+            })
+        };
+        println!(
+            "{:<22} {:>8} {:>8} {:>8} {:>9} {:>6.1}",
+            r.sensor,
+            f(&r.on, false),
+            f(&r.on, true),
+            f(&r.off, false),
+            f(&r.off, true),
+            r.dt_ms
+        );
+    }
+}
+
+fn bench(a: &LatencyBenchArgs) -> anyhow::Result<ExitCode> {
+    // Check the sensor first: without a working sensor nothing should move.
+    let sensor_kind = a.sensor.split(':').next().unwrap_or("");
+    match sensor_kind {
+        "dvs128" | "camera" => bail!(
+            "the {sensor_kind} change detector is not implemented yet in this build; \
+             `evade latency sim` runs the bench against simulated sensors"
+        ),
+        "sim" => bail!(
+            "simulated sensors need the emulated board: use `evade latency sim --sensor {}`",
+            a.sensor
+        ),
+        other => bail!("unknown --sensor '{other}' (dvs128[:SERIAL] or camera:INDEX[:ROI])"),
+    }
+}
+
+fn report_cmd(a: &LatencyReportArgs) -> anyhow::Result<ExitCode> {
+    let period = a.frame_period_ms.map(Period::Known);
+    let mut runs = Vec::new();
+    for d in &a.dirs {
+        let label = d
+            .file_name()
+            .map_or("run".to_string(), |n| n.to_string_lossy().into_owned());
+        runs.push(RunReport::from_samples(
+            &d.join("samples.csv"),
+            &label,
+            period,
+            a.replicates,
+            1,
+        )?);
+    }
+    let out = a.out.clone().unwrap_or_else(|| a.dirs[0].clone());
+    let files = report::write(&out, &runs)?;
+    print_table(&runs);
+    for f in files {
+        eprintln!("wrote {}", f.display());
+    }
     Ok(ExitCode::SUCCESS)
 }

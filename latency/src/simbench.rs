@@ -1,0 +1,96 @@
+//! The whole bench without hardware: a PX4 emulator on the far end of a pseudo-terminal pair,
+//! reached through the same serial-port and MAVLink code as a real board, driving an LED that
+//! a simulated sensor watches. Runs on a virtual clock, so thousands of trials take seconds.
+
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use serialport::{SerialPort, TTYPort};
+
+use crate::bench::{self, BenchConfig, BenchError, BenchSummary, Trial};
+use crate::clock::Clock;
+use crate::emulator::{self, LedLine, Px4Config};
+use crate::mav::Link;
+use crate::paper::Row;
+use crate::sensor::SimSensor;
+use crate::trigger::{MavMode, MavlinkTrigger, Trigger};
+
+/// Options of a simulated bench run.
+#[derive(Clone, Debug)]
+pub struct SimBench {
+    /// The sensor's true parameters.
+    pub row: Row,
+    /// The emulated board.
+    pub board: Px4Config,
+    /// The trial loop.
+    pub bench: BenchConfig,
+    /// How the board moves the LED.
+    pub mode: MavMode,
+    /// Probability that the sensor misses an edge.
+    pub blind_probability: f64,
+    /// Seed of the board and the sensor.
+    pub seed: u64,
+}
+
+fn open(path: &str) -> Result<Box<dyn SerialPort>, BenchError> {
+    serialport::new(path, 921_600)
+        .timeout(Duration::from_millis(50))
+        .open()
+        .map_err(|e| BenchError::Board(format!("cannot open {path}: {e}")))
+}
+
+/// Runs `sim` to `samples`, through a pty pair and the MAVLink emulator. Returns the trigger's
+/// description and the run summary.
+pub fn run(
+    sim: &SimBench,
+    samples: &Path,
+    resume: bool,
+    on_trial: &mut dyn FnMut(&Trial),
+) -> Result<(String, BenchSummary), BenchError> {
+    let clock = Clock::virtual_clock();
+    let (mut master, slave) = TTYPort::pair()
+        .map_err(|e| BenchError::Board(format!("cannot create a pseudo-terminal pair: {e}")))?;
+    master
+        .set_timeout(Duration::from_millis(50))
+        .map_err(|e| BenchError::Board(e.to_string()))?;
+    let path = slave
+        .name()
+        .ok_or_else(|| BenchError::Board("the pseudo-terminal has no name".into()))?;
+    let led = Arc::new(Mutex::new(LedLine::default()));
+    let reader = master
+        .try_clone_native()
+        .map_err(|e| BenchError::Board(e.to_string()))?;
+    {
+        let (clock, led, board, seed) = (clock.clone(), Arc::clone(&led), sim.board, sim.seed);
+        std::thread::spawn(move || {
+            emulator::run(Box::new(reader), Box::new(master), clock, board, led, seed)
+        });
+    }
+    let port = open(&path)?;
+    let port_reader = port
+        .try_clone()
+        .map_err(|e| BenchError::Board(e.to_string()))?;
+    let link = Link::new(
+        Box::new(port_reader),
+        Box::new(port),
+        clock.clone(),
+        255,
+        190,
+    );
+    let mut trigger = MavlinkTrigger::connect(link, sim.mode, &path)?;
+    let mut sensor = SimSensor::new(sim.row, led, clock.clone(), sim.seed ^ 0x5E75);
+    sensor.blind_probability = sim.blind_probability;
+    let describe = trigger.describe();
+    let summary = bench::run(
+        &mut trigger,
+        &mut sensor,
+        &clock,
+        &sim.bench,
+        samples,
+        resume,
+        on_trial,
+    )?;
+    drop(slave);
+    Ok((describe, summary))
+}
