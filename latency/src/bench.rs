@@ -138,6 +138,7 @@ pub fn run(
         writeln!(file, "{HEADER}").map_err(io)?;
         file.flush().map_err(io)?;
     }
+    sensor.calibrate(trigger)?;
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed.wrapping_add(start as u64));
     let mut summary = BenchSummary::default();
     let mut consecutive = 0;

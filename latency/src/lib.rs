@@ -14,8 +14,10 @@
 
 pub mod bench;
 pub mod clock;
+pub mod detect;
 pub mod emulator;
 pub mod fit;
+pub mod hw;
 pub mod mav;
 pub mod model;
 pub mod paper;

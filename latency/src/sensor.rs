@@ -29,6 +29,11 @@ pub trait ChangeSensor {
     fn measured_frame_period_ms(&self) -> Option<f64>;
     /// A description for reports.
     fn describe(&self) -> String;
+    /// Learns what the LED looks like by switching it a few times with `trigger` (the DVS
+    /// region and background rate, a frame camera's on and off levels). Default: nothing.
+    fn calibrate(&mut self, _trigger: &mut dyn crate::trigger::Trigger) -> Result<(), BenchError> {
+        Ok(())
+    }
 }
 
 /// A simulated sensor looking at an emulated LED.

@@ -5,13 +5,17 @@ use std::process::ExitCode;
 
 use anyhow::{Context, bail};
 use evade_latency::bench::{BenchConfig, Trial};
+use evade_latency::clock::Clock;
 use evade_latency::emulator::Px4Config;
 use evade_latency::fit::Period;
+use evade_latency::hw::{Dvs128Sensor, FrameCameraSensor};
+use evade_latency::mav::Link;
 use evade_latency::report::{self, RunReport};
 use evade_latency::samples::{Direction, Samples};
+use evade_latency::sensor::ChangeSensor;
 use evade_latency::simbench::{self, SimBench};
 use evade_latency::summary::{FitSummary, summarise};
-use evade_latency::trigger::MavMode;
+use evade_latency::trigger::{MavMode, MavlinkTrigger, ModemLineTrigger, Trigger};
 
 use crate::cli::{
     LatencyBenchArgs, LatencyCommand, LatencyFitArgs, LatencyReportArgs, LatencySimArgs,
@@ -233,20 +237,130 @@ fn print_table(runs: &[RunReport]) {
     }
 }
 
-fn bench(a: &LatencyBenchArgs) -> anyhow::Result<ExitCode> {
-    // Check the sensor first: without a working sensor nothing should move.
-    let sensor_kind = a.sensor.split(':').next().unwrap_or("");
-    match sensor_kind {
-        "dvs128" | "camera" => bail!(
-            "the {sensor_kind} change detector is not implemented yet in this build; \
-             `evade latency sim` runs the bench against simulated sensors"
-        ),
+fn open_trigger(
+    spec: &str,
+    a: &LatencyBenchArgs,
+    clock: &Clock,
+) -> anyhow::Result<Box<dyn Trigger>> {
+    let (kind, rest) = spec.split_once(':').with_context(|| {
+        format!("--trigger '{spec}': want mavlink:PORT[:BAUD], rts:PORT or dtr:PORT")
+    })?;
+    Ok(match kind {
+        "mavlink" => {
+            let (port, baud) = match rest.rsplit_once(':') {
+                Some((p, b)) if b.chars().all(|c| c.is_ascii_digit()) && !b.is_empty() => (
+                    p.to_string(),
+                    b.parse::<u32>()
+                        .with_context(|| format!("bad baud rate '{b}'"))?,
+                ),
+                _ => (rest.to_string(), 921_600),
+            };
+            let serial = serialport::new(&port, baud)
+                .timeout(std::time::Duration::from_millis(50))
+                .open()
+                .with_context(|| format!("cannot open {port}"))?;
+            let reader = serial
+                .try_clone()
+                .with_context(|| format!("cannot clone {port}"))?;
+            let link = Link::new(Box::new(reader), Box::new(serial), clock.clone(), 255, 190);
+            Box::new(MavlinkTrigger::connect(
+                link,
+                mode(&a.mode, a.pulse_ms)?,
+                &port,
+            )?)
+        }
+        "rts" => Box::new(ModemLineTrigger::open(rest, true, clock.clone())?),
+        "dtr" => Box::new(ModemLineTrigger::open(rest, false, clock.clone())?),
+        other => bail!("unknown trigger '{other}' (mavlink, rts or dtr)"),
+    })
+}
+
+fn open_sensor(spec: &str, clock: &Clock) -> anyhow::Result<Box<dyn ChangeSensor>> {
+    let mut parts = spec.splitn(3, ':');
+    let kind = parts.next().unwrap_or("");
+    Ok(match kind {
+        "dvs128" => Box::new(Dvs128Sensor::open(parts.next(), clock.clone())?),
+        "camera" => {
+            let index: i32 = parts
+                .next()
+                .unwrap_or("0")
+                .parse()
+                .with_context(|| format!("--sensor '{spec}': camera index must be a number"))?;
+            let roi = match parts.next() {
+                Some(r) => {
+                    let v: Vec<i32> = r
+                        .split(',')
+                        .map(|x| x.trim().parse::<i32>())
+                        .collect::<Result<_, _>>()
+                        .with_context(|| format!("--sensor '{spec}': ROI must be X,Y,W,H"))?;
+                    if v.len() != 4 || v[2] <= 0 || v[3] <= 0 {
+                        bail!(
+                            "--sensor '{spec}': ROI must be X,Y,W,H with positive width and height"
+                        );
+                    }
+                    Some((v[0], v[1], v[2], v[3]))
+                }
+                None => None,
+            };
+            Box::new(FrameCameraSensor::open(index, roi, clock.clone())?)
+        }
         "sim" => bail!(
-            "simulated sensors need the emulated board: use `evade latency sim --sensor {}`",
-            a.sensor
+            "simulated sensors need the emulated board: use `evade latency sim --sensor {spec}`"
         ),
-        other => bail!("unknown --sensor '{other}' (dvs128[:SERIAL] or camera:INDEX[:ROI])"),
+        other => bail!("unknown --sensor '{other}' (dvs128[:SERIAL] or camera:INDEX[:X,Y,W,H])"),
+    })
+}
+
+fn bench(a: &LatencyBenchArgs) -> anyhow::Result<ExitCode> {
+    let clock = Clock::real();
+    // The sensor first: without it nothing should move.
+    let mut sensor = open_sensor(&a.sensor, &clock)?;
+    let mut trigger = open_trigger(&a.trigger, a, &clock)?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create {}", a.out.display()))?;
+    let samples = a.out.join("samples.csv");
+    let config = BenchConfig {
+        trials: a.trials,
+        timeout_ms: a.timeout_ms,
+        max_consecutive_misses: a.max_misses,
+        ..BenchConfig::default()
+    };
+    eprintln!(
+        "{} -> {}; samples to {}",
+        trigger.describe(),
+        sensor.describe(),
+        samples.display()
+    );
+    let bar = progress(a.trials);
+    let mut running = Running::default();
+    let result = evade_latency::bench::run(
+        trigger.as_mut(),
+        sensor.as_mut(),
+        &clock,
+        &config,
+        &samples,
+        a.resume,
+        &mut |t| {
+            running.add(t);
+            bar.inc(1);
+            bar.set_message(running.message());
+        },
+    );
+    bar.finish_and_clear();
+    let summary = result.with_context(|| {
+        format!(
+            "the bench stopped; the samples so far are in {}",
+            samples.display()
+        )
+    })?;
+    eprintln!("{} trials, {} missed", summary.trials, summary.misses);
+    let report = RunReport::from_samples(&samples, &sensor.describe(), None, 500, 1)?;
+    let files = report::write(&a.out, std::slice::from_ref(&report))?;
+    print_table(&[report]);
+    for f in files {
+        eprintln!("wrote {}", f.display());
     }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn report_cmd(a: &LatencyReportArgs) -> anyhow::Result<ExitCode> {
