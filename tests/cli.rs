@@ -532,6 +532,7 @@ fn latency_sim_runs_the_bench_through_the_emulator_and_reports() {
         ]),
         "no simulated sensor",
     );
+    // No DVS128 here: a clear error before anything moves.
     assert_clean_failure(
         &evade(&[
             "latency",
@@ -543,6 +544,19 @@ fn latency_sim_runs_the_bench_through_the_emulator_and_reports() {
             "--out",
             out.to_str().expect("utf8"),
         ]),
-        "not implemented",
+        "error:",
+    );
+    assert_clean_failure(
+        &evade(&[
+            "latency",
+            "bench",
+            "--trigger",
+            "rts:/dev/null",
+            "--sensor",
+            "webcam:0",
+            "--out",
+            out.to_str().expect("utf8"),
+        ]),
+        "unknown --sensor",
     );
 }
