@@ -216,22 +216,12 @@ impl FrameDetector {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use evade_rigs::camera::{CameraModel, Distortion, Intrinsics};
+    use evade_rigs::camera::CameraModel;
     use evade_rigs::sim::PixelParams;
     use evade_rigs::sim::led_toggle::{LedToggle, LedToggleConfig};
 
     fn dvs128() -> CameraModel {
-        CameraModel {
-            width: 128,
-            height: 128,
-            intrinsics: Intrinsics {
-                fx: 129.0,
-                fy: 129.0,
-                cx: 63.5,
-                cy: 63.5,
-            },
-            distortion: Distortion::default(),
-        }
+        CameraModel::ideal(128, 128, 129.0)
     }
 
     /// Simulated DVS events of an LED switched at `edges`, with background noise.

@@ -125,26 +125,35 @@ impl RunReport {
     }
 }
 
+impl RunReport {
+    /// The cells of the paper's Table I for this run: μ_on, σ_on, μ_off, σ_off (ms, `-` when a
+    /// direction has no samples).
+    pub fn table_cells(&self) -> [String; 4] {
+        let f = |v: &Option<FitSummary>, sig: bool| {
+            v.as_ref().map_or("-".into(), |x| {
+                format!("{:.2}", if sig { x.sigma_ms } else { x.mu_ms })
+            })
+        };
+        [
+            f(&self.on, false),
+            f(&self.on, true),
+            f(&self.off, false),
+            f(&self.off, true),
+        ]
+    }
+}
+
 /// The Markdown report: a Table I-style table and the details.
 pub fn markdown(runs: &[RunReport]) -> String {
     let mut s = String::from("# Sensor round-trip latency\n\n");
     s.push_str("Model: Y = N(mu, sigma) + U(0, dt) (Mueggler et al. 2015, section IV), fitted by maximum likelihood; ");
     s.push_str("95 % intervals by studentised parametric bootstrap; MoM = the paper's method of moments.\n\n");
     s.push_str("| Sensor | mu_on | sigma_on | mu_off | sigma_off | dt | Unit |\n|---|---|---|---|---|---|---|\n");
-    let f = |v: &Option<FitSummary>, sig: bool| {
-        v.as_ref().map_or("-".into(), |x| {
-            format!("{:.2}", if sig { x.sigma_ms } else { x.mu_ms })
-        })
-    };
     for r in runs {
+        let [mu_on, sigma_on, mu_off, sigma_off] = r.table_cells();
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {:.1} | ms |\n",
-            r.sensor,
-            f(&r.on, false),
-            f(&r.on, true),
-            f(&r.off, false),
-            f(&r.off, true),
-            r.dt_ms
+            "| {} | {mu_on} | {sigma_on} | {mu_off} | {sigma_off} | {:.1} | ms |\n",
+            r.sensor, r.dt_ms
         ));
     }
     s.push_str("\n## Details\n\n| Sensor | dir | n | mu [95 % CI] | sigma [95 % CI] | MoM mu | MoM sigma | p50 | p90 | p99 | max | KS p |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");

@@ -114,6 +114,22 @@ pub struct CameraModel {
 pub const UNDISTORT_TOLERANCE_PX: f64 = 1e-9;
 
 impl CameraModel {
+    /// A distortion-free camera with square pixels of focal length `f_px` and the principal
+    /// point at the image centre.
+    pub fn ideal(width: u16, height: u16, f_px: f64) -> Self {
+        CameraModel {
+            width,
+            height,
+            intrinsics: Intrinsics {
+                fx: f_px,
+                fy: f_px,
+                cx: (width as f64 - 1.0) / 2.0,
+                cy: (height as f64 - 1.0) / 2.0,
+            },
+            distortion: Distortion::default(),
+        }
+    }
+
     /// Checks that the model is usable: finite values, positive focal lengths, a non-empty image.
     pub fn validate(&self) -> Result<(), String> {
         let i = &self.intrinsics;

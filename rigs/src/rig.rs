@@ -327,17 +327,7 @@ impl Rig {
     /// The paper's rig: two DVS128 with f = 129 px (3.1 px of disparity at 5 m), principal
     /// point at the centre, a 12 cm baseline and no distortion.
     pub fn paper() -> Self {
-        let cam = CameraModel {
-            width: 128,
-            height: 128,
-            intrinsics: Intrinsics {
-                fx: 129.0,
-                fy: 129.0,
-                cx: 63.5,
-                cy: 63.5,
-            },
-            distortion: Distortion::default(),
-        };
+        let cam = CameraModel::ideal(128, 128, 129.0);
         Rig {
             name: "paper".into(),
             left: cam,

@@ -220,19 +220,10 @@ fn print_table(runs: &[RunReport]) {
         "sensor", "mu_on", "sig_on", "mu_off", "sig_off", "dt"
     );
     for r in runs {
-        let f = |v: &Option<evade_latency::summary::FitSummary>, sig: bool| {
-            v.as_ref().map_or("-".into(), |x| {
-                format!("{:.2}", if sig { x.sigma_ms } else { x.mu_ms })
-            })
-        };
+        let [mu_on, sigma_on, mu_off, sigma_off] = r.table_cells();
         println!(
-            "{:<22} {:>8} {:>8} {:>8} {:>9} {:>6.1}",
-            r.sensor,
-            f(&r.on, false),
-            f(&r.on, true),
-            f(&r.off, false),
-            f(&r.off, true),
-            r.dt_ms
+            "{:<22} {mu_on:>8} {sigma_on:>8} {mu_off:>8} {sigma_off:>9} {:>6.1}",
+            r.sensor, r.dt_ms
         );
     }
 }
