@@ -216,6 +216,7 @@ fn ball_disparity_at_5_m_in_the_paper_rig_is_3_1_px() {
         w.iter().sum::<f64>() / w.len() as f64
     };
     let d = mean_x(&ev[0]) - mean_x(&ev[1]);
+    eprintln!("ball disparity at 5 m: {d:.3} px");
     assert!((d - 3.1).abs() <= 0.2, "disparity {d:.3} px at 5 m");
 }
 
