@@ -6,9 +6,13 @@
 //!   parametric-bootstrap intervals and goodness of fit.
 //! - [`paper`]: Tables I and II, the true parameters of the simulated sensors.
 //! - [`samples`]: sample CSV files; [`summary`]: one fitted direction as the CLI prints it.
+//! - [`bench`]: the trial loop, writing `samples.csv` as it goes; [`trigger`]: a PX4 over
+//!   MAVLink ([`mav`]) or an RTS/DTR line; [`sensor`], [`detect`] and [`hw`]: simulated sensors,
+//!   the DVS burst and frame-threshold detectors, the DVS128 and OpenCV frame-camera sensors.
+//! - [`emulator`] and [`simbench`]: a PX4 emulator behind a pseudo-terminal, and the whole bench
+//!   against it on a virtual [`clock`].
+//! - [`report`]: `report.md`/`report.json` and the Fig. 5-style histograms.
 //!
-//! The bench loop, the PX4/serial triggers, the change detectors and the reports are still to
-//! come.
 
 #![deny(missing_docs)]
 
@@ -27,6 +31,3 @@ pub mod sensor;
 pub mod simbench;
 pub mod summary;
 pub mod trigger;
-
-/// What this crate does so far, for `evade` to report honestly.
-pub const STATUS: &str = "latency bench: model fitting only; the bench is not implemented yet";
