@@ -4,5 +4,8 @@
 
 #![deny(missing_docs)]
 
+pub mod blink;
+pub mod blobs;
+
 /// What this crate does so far, for `evade` to report honestly.
 pub const STATUS: &str = "calibrator: not implemented yet";
