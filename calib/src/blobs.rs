@@ -5,7 +5,7 @@ use crate::blink::BlinkMap;
 /// One LED seen in one window.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Blob {
-    /// Sub-pixel centre (count-weighted centroid), image coordinates.
+    /// Sub-pixel centre (event-count-weighted centroid), image coordinates.
     pub x: f64,
     /// Row coordinate of the centre.
     pub y: f64,
@@ -17,63 +17,84 @@ pub struct Blob {
     pub frequency: usize,
 }
 
-/// Finds blobs in `map`: a pixel takes part if its best frequency has at least `min_count`
-/// matching intervals; 8-connected pixels of the same frequency form a blob, centred on the
-/// event-count-weighted centroid; blobs with fewer than `min_mass` events are dropped.
-pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
-    let (w, h) = (map.width() as usize, map.height() as usize);
-    let n = w * h;
-    // Best frequency per pixel.
-    let nf = map.frequencies();
-    let mut best = vec![(0u16, usize::MAX); n];
-    for k in 0..nf {
-        for (i, &c) in map.counts(k).iter().enumerate() {
-            if c >= min_count && c > best[i].0 {
-                best[i] = (c, k);
-            }
-        }
-    }
-    let mut seen = vec![false; n];
-    let mut blobs = Vec::new();
+/// Pixels kept when a blob is split: those with at least this fraction of its peak's events.
+pub const CORE_FRACTION: f64 = 0.2;
+
+/// 8-connected components of `member` pixels.
+fn components(member: &[bool], w: usize, h: usize) -> Vec<Vec<usize>> {
+    let mut seen = vec![false; member.len()];
+    let mut out = Vec::new();
     let mut stack = Vec::new();
-    for start in 0..n {
-        if seen[start] || best[start].1 == usize::MAX {
+    for start in 0..member.len() {
+        if seen[start] || !member[start] {
             continue;
         }
-        let f = best[start].1;
-        let (mut sx, mut sy, mut sm, mut px) = (0.0, 0.0, 0.0, 0usize);
+        let mut comp = Vec::new();
         seen[start] = true;
         stack.push(start);
         while let Some(i) = stack.pop() {
-            let (x, y) = (i % w, i / w);
-            // Events per pixel grow with the LED's log contrast there: the evidence weight.
-            let c = map.events()[i] as f64;
-            sx += c * x as f64;
-            sy += c * y as f64;
-            sm += c;
-            px += 1;
+            comp.push(i);
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
             for dy in -1i64..=1 {
                 for dx in -1i64..=1 {
-                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                    let (nx, ny) = (x + dx, y + dy);
                     if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
                         continue;
                     }
                     let j = ny as usize * w + nx as usize;
-                    if !seen[j] && best[j].1 == f {
+                    if member[j] && !seen[j] {
                         seen[j] = true;
                         stack.push(j);
                     }
                 }
             }
         }
-        if sm >= min_mass {
-            blobs.push(Blob {
-                x: sx / sm,
-                y: sy / sm,
-                mass: sm,
-                pixels: px,
-                frequency: f,
-            });
+        out.push(comp);
+    }
+    out
+}
+
+/// Finds blobs in `map`: a pixel takes part if one frequency has at least `min_count` matching
+/// intervals there; 8-connected such pixels form a group, which is split into cores (pixels
+/// with at least [`CORE_FRACTION`] of the group's peak events, again 8-connected) so that the
+/// touching halos of neighbouring LEDs do not merge them. Each core is centred on its
+/// event-count-weighted centroid, takes the frequency with most matching intervals over it,
+/// and is kept if it has at least `min_mass` events.
+pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
+    let (w, h) = (map.width() as usize, map.height() as usize);
+    let nf = map.frequencies();
+    let events = map.events();
+    let blinking: Vec<bool> = (0..w * h)
+        .map(|i| (0..nf).any(|k| map.counts(k)[i] >= min_count))
+        .collect();
+    let mut blobs = Vec::new();
+    for group in components(&blinking, w, h) {
+        let peak = group.iter().map(|&i| events[i]).max().unwrap_or(0) as f64;
+        let mut core = vec![false; w * h];
+        for &i in &group {
+            core[i] = events[i] as f64 >= CORE_FRACTION * peak;
+        }
+        for part in components(&core, w, h) {
+            let (mut sx, mut sy, mut sm) = (0.0, 0.0, 0.0);
+            let mut per_freq = vec![0u64; nf];
+            for &i in &part {
+                let c = events[i] as f64;
+                sx += c * (i % w) as f64;
+                sy += c * (i / w) as f64;
+                sm += c;
+                for (k, v) in per_freq.iter_mut().enumerate() {
+                    *v += map.counts(k)[i] as u64;
+                }
+            }
+            if sm >= min_mass {
+                blobs.push(Blob {
+                    x: sx / sm,
+                    y: sy / sm,
+                    mass: sm,
+                    pixels: part.len(),
+                    frequency: (0..nf).max_by_key(|&k| per_freq[k]).unwrap_or(0),
+                });
+            }
         }
     }
     blobs

@@ -49,6 +49,9 @@ pub struct BoardSweepConfig {
     pub psf_sigma_px: f64,
     /// Keep every LED at least this far inside both images, pixels.
     pub margin_px: f64,
+    /// Keep neighbouring LEDs at least this far apart in both images, pixels (closer, their
+    /// blurred spots merge and no detector can separate them).
+    pub min_led_spacing_px: f64,
     /// Step of the board texture while moving, µs.
     pub motion_step_us: f64,
 }
@@ -71,6 +74,7 @@ impl Default for BoardSweepConfig {
             wall_distance_m: 2.5,
             psf_sigma_px: 0.6,
             margin_px: 4.0,
+            min_led_spacing_px: 6.0,
             motion_step_us: 2000.0,
         }
     }
@@ -172,15 +176,27 @@ fn project_leds(
         .collect()
 }
 
-fn pose_fits(rig: &Rig, board: &Board, pose: &Pose, margin: f64) -> bool {
+fn pose_fits(rig: &Rig, board: &Board, pose: &Pose, margin: f64, min_spacing: f64) -> bool {
     let to_left = |p: Vector3<f64>| p;
     let to_right = |p: Vector3<f64>| rig.left_to_right(&p);
     for (cam, f) in [
         (&rig.left, &to_left as &dyn Fn(_) -> _),
         (&rig.right, &to_right),
     ] {
-        for led in project_leds(board, pose, cam, f) {
-            let Some((uv, z)) = led else { return false };
+        let projected = project_leds(board, pose, cam, f);
+        let cols = board.cols as usize;
+        for (k, led) in projected.iter().enumerate() {
+            let Some((uv, z)) = *led else { return false };
+            // The right and lower neighbours.
+            for n in [k + 1, k + cols] {
+                let same_row = n != k + 1 || (k + 1) % cols != 0;
+                if let Some(Some((nv, _))) = projected.get(n)
+                    && same_row
+                    && (nv - uv).norm() < min_spacing
+                {
+                    return false;
+                }
+            }
             if z < 0.05
                 || uv.x < margin
                 || uv.y < margin
@@ -233,7 +249,13 @@ pub fn sample_poses(
                 t: centre - r * board.centre(),
                 r,
             };
-            if pose_fits(rig, board, &pose, config.margin_px) {
+            if pose_fits(
+                rig,
+                board,
+                &pose,
+                config.margin_px,
+                config.min_led_spacing_px,
+            ) {
                 found = Some(pose);
                 break;
             }
