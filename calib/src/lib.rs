@@ -7,6 +7,7 @@
 pub mod blink;
 pub mod blobs;
 pub mod grid;
+pub mod views;
 
 /// What this crate does so far, for `evade` to report honestly.
 pub const STATUS: &str = "calibrator: not implemented yet";

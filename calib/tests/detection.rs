@@ -190,3 +190,50 @@ fn grids_are_ordered_as_the_board_is() {
         );
     }
 }
+
+#[test]
+fn one_view_per_hold_paired_across_cameras() {
+    use evade_calib::views::{ViewConfig, pair, still_views, windows};
+    let board = catalog::load_board("led-board-5x5-marker").expect("board");
+    let rig = catalog::load_rig("paper").expect("rig");
+    let config = BoardSweepConfig {
+        poses: 5,
+        hold_s: 0.25,
+        move_s: 0.2,
+        ..BoardSweepConfig::default()
+    };
+    let params = PixelParams {
+        noise_hz: 1.0,
+        ..PixelParams::default()
+    };
+    let mut ev: [Vec<Event>; 2] = [Vec::new(), Vec::new()];
+    let truth = board_sweep::simulate(&rig, &board, &config, &params, 21, &mut |k, e| {
+        ev[k].extend_from_slice(e);
+        Ok(())
+    })
+    .expect("sim");
+    let vc = ViewConfig::default();
+    let per_cam: Vec<_> = ev
+        .iter()
+        .map(|e| still_views(&windows(e, 128, 128, &board, &vc), &vc))
+        .collect();
+    for (k, vs) in per_cam.iter().enumerate() {
+        assert_eq!(vs.len(), 5, "camera {k}: {} views for 5 holds", vs.len());
+        for (v, hold) in vs.iter().zip(&truth.holds) {
+            // Each view is centred in its hold (the board is also still in the lead-in and at the
+            // slow start of a minimum-jerk move, so a view may reach a little beyond it).
+            let mid = (v.start_us + v.end_us) / 2;
+            assert!(
+                mid > hold.start_us && mid < hold.end_us,
+                "view {}..{} vs hold {}..{}",
+                v.start_us,
+                v.end_us,
+                hold.start_us,
+                hold.end_us
+            );
+            assert!(v.end_us - v.start_us >= 150_000);
+        }
+    }
+    let pairs = pair(&per_cam[0], &per_cam[1]);
+    assert_eq!(pairs, (0..5).map(|i| (i, i)).collect::<Vec<_>>());
+}
