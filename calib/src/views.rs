@@ -161,7 +161,7 @@ pub fn pair(left: &[View], right: &[View]) -> Vec<(usize, usize)> {
             }
         }
     }
-    cands.sort_by(|a, b| b.0.cmp(&a.0));
+    cands.sort_by_key(|c| std::cmp::Reverse(c.0));
     let (mut used_l, mut used_r) = (vec![false; left.len()], vec![false; right.len()]);
     let mut out = Vec::new();
     for (_, i, j) in cands {
