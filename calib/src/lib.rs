@@ -6,6 +6,7 @@
 
 pub mod blink;
 pub mod blobs;
+pub mod calibrate;
 pub mod grid;
 pub mod views;
 

@@ -1,0 +1,358 @@
+//! The OpenCV calls: per-camera `calibrateCamera` (CALIB_FIX_K3 by default) with outlier
+//! views (above mean + 2σ of per-view RMS) dropped and the fit redone, then `stereoCalibrate`
+//! with the intrinsics fixed. Degenerate input is an error that says what to do.
+
+use evade_rigs::Board;
+use evade_rigs::camera::{CameraModel, Distortion, Intrinsics, StereoExtrinsics};
+use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
+use opencv::calib3d;
+use opencv::core::{Mat, Point2f, Point3f, Size, TermCriteria, TermCriteria_Type, Vector};
+use opencv::prelude::*;
+
+/// Why a calibration failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CalibError {
+    /// Too few usable views.
+    #[error(
+        "{got} usable views, need at least {need}: hold the board still in more places, with more tilt"
+    )]
+    TooFewViews {
+        /// Views available.
+        got: usize,
+        /// Views needed.
+        need: usize,
+    },
+    /// All views nearly fronto-parallel: focal length and distortion are not constrained.
+    #[error(
+        "the views are all within {max_tilt_deg:.0}° of fronto-parallel: tilt the board by 20-40° in several directions"
+    )]
+    FrontoParallel {
+        /// The largest tilt seen.
+        max_tilt_deg: f64,
+    },
+    /// OpenCV refused.
+    #[error("OpenCV {call} failed: {message}")]
+    OpenCv {
+        /// The function.
+        call: &'static str,
+        /// Its message.
+        message: String,
+    },
+}
+
+/// The smallest number of views evade calibrates from.
+pub const MIN_VIEWS: usize = 4;
+
+fn cv(call: &'static str) -> impl Fn(opencv::Error) -> CalibError {
+    move |e| CalibError::OpenCv {
+        call,
+        message: e.message,
+    }
+}
+
+fn object_points(board: &Board) -> Vector<Point3f> {
+    board
+        .leds()
+        .map(|(_, _, p, _)| Point3f::new(p.x as f32, p.y as f32, 0.0))
+        .collect()
+}
+
+fn image_points(view: &[Vector2<f64>]) -> Vector<Point2f> {
+    view.iter()
+        .map(|p| Point2f::new(p.x as f32, p.y as f32))
+        .collect()
+}
+
+/// One camera's calibration.
+#[derive(Clone, Debug)]
+pub struct MonoCalibration {
+    /// The camera.
+    pub camera: CameraModel,
+    /// RMS reprojection error of the final fit, px.
+    pub rms_px: f64,
+    /// Per used view: index into the input and its RMS error, px.
+    pub per_view_px: Vec<(usize, f64)>,
+    /// Views dropped as outliers, with their RMS error.
+    pub rejected: Vec<(usize, f64)>,
+    /// Board poses of the used views (board → camera).
+    pub poses: Vec<(Rotation3<f64>, Vector3<f64>)>,
+}
+
+fn k_of(k: &Mat) -> Result<Intrinsics, CalibError> {
+    let at = |i: i32, j: i32| k.at_2d::<f64>(i, j).copied().map_err(cv("Mat::at"));
+    Ok(Intrinsics {
+        fx: at(0, 0)?,
+        fy: at(1, 1)?,
+        cx: at(0, 2)?,
+        cy: at(1, 2)?,
+    })
+}
+
+fn d_of(d: &Mat) -> Result<Distortion, CalibError> {
+    let v: Vec<f64> = (0..d.total() as i32)
+        .map(|i| d.at::<f64>(i).copied().unwrap_or(0.0))
+        .collect();
+    Ok(Distortion::from_slice(&v[..v.len().min(5)]).unwrap_or_default())
+}
+
+fn rvec_to_rotation(r: &Mat) -> Rotation3<f64> {
+    let g = |i| r.at::<f64>(i).copied().unwrap_or(0.0);
+    Rotation3::new(Vector3::new(g(0), g(1), g(2)))
+}
+
+fn tvec(t: &Mat) -> Vector3<f64> {
+    let g = |i| t.at::<f64>(i).copied().unwrap_or(0.0);
+    Vector3::new(g(0), g(1), g(2))
+}
+
+fn view_rms(
+    camera: &CameraModel,
+    board: &Board,
+    pose: &(Rotation3<f64>, Vector3<f64>),
+    view: &[Vector2<f64>],
+) -> f64 {
+    let mut s = 0.0;
+    for ((_, _, p, _), q) in board.leds().zip(view) {
+        let uv = camera
+            .project(&(pose.0 * p + pose.1))
+            .unwrap_or(Vector2::new(f64::NAN, f64::NAN));
+        s += (uv - q).norm_squared();
+    }
+    (s / view.len() as f64).sqrt()
+}
+
+fn fit_mono(
+    views: &[&Vec<Vector2<f64>>],
+    board: &Board,
+    size: (u16, u16),
+    flags: i32,
+) -> Result<(CameraModel, f64, Vec<(Rotation3<f64>, Vector3<f64>)>), CalibError> {
+    let obj: Vector<Vector<Point3f>> = views.iter().map(|_| object_points(board)).collect();
+    let img: Vector<Vector<Point2f>> = views.iter().map(|v| image_points(v)).collect();
+    let mut k = Mat::default();
+    let mut d = Mat::default();
+    let mut rvecs = Vector::<Mat>::new();
+    let mut tvecs = Vector::<Mat>::new();
+    let crit = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        100,
+        1e-12,
+    )
+    .map_err(cv("TermCriteria"))?;
+    let rms = calib3d::calibrate_camera(
+        &obj,
+        &img,
+        Size::new(size.0 as i32, size.1 as i32),
+        &mut k,
+        &mut d,
+        &mut rvecs,
+        &mut tvecs,
+        flags,
+        crit,
+    )
+    .map_err(cv("calibrateCamera"))?;
+    let camera = CameraModel {
+        width: size.0,
+        height: size.1,
+        intrinsics: k_of(&k)?,
+        distortion: d_of(&d)?,
+    };
+    camera.validate().map_err(|m| CalibError::OpenCv {
+        call: "calibrateCamera",
+        message: m,
+    })?;
+    let poses = rvecs
+        .iter()
+        .zip(tvecs.iter())
+        .map(|(r, t)| (rvec_to_rotation(&r), tvec(&t)))
+        .collect();
+    Ok((camera, rms, poses))
+}
+
+/// Calibrates one camera from ordered views (row-major board points).
+pub fn calibrate_mono(
+    views: &[Vec<Vector2<f64>>],
+    board: &Board,
+    size: (u16, u16),
+    flags: i32,
+) -> Result<MonoCalibration, CalibError> {
+    if views.len() < MIN_VIEWS {
+        return Err(CalibError::TooFewViews {
+            got: views.len(),
+            need: MIN_VIEWS,
+        });
+    }
+    let all: Vec<&Vec<Vector2<f64>>> = views.iter().collect();
+    let (camera, _, poses) = fit_mono(&all, board, size, flags)?;
+    let max_tilt = poses
+        .iter()
+        .map(|(r, _)| {
+            (r * Vector3::z())
+                .z
+                .abs()
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees()
+        })
+        .fold(0.0, f64::max);
+    if max_tilt < 8.0 {
+        return Err(CalibError::FrontoParallel {
+            max_tilt_deg: max_tilt,
+        });
+    }
+    let errs: Vec<f64> = poses
+        .iter()
+        .zip(views)
+        .map(|(p, v)| view_rms(&camera, board, p, v))
+        .collect();
+    let mean = errs.iter().sum::<f64>() / errs.len() as f64;
+    let sd = (errs.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / errs.len() as f64).sqrt();
+    let limit = mean + 2.0 * sd;
+    let keep: Vec<usize> = (0..views.len()).filter(|&i| errs[i] <= limit).collect();
+    let rejected: Vec<(usize, f64)> = (0..views.len())
+        .filter(|&i| errs[i] > limit)
+        .map(|i| (i, errs[i]))
+        .collect();
+    if keep.len() < MIN_VIEWS {
+        return Err(CalibError::TooFewViews {
+            got: keep.len(),
+            need: MIN_VIEWS,
+        });
+    }
+    let used: Vec<&Vec<Vector2<f64>>> = keep.iter().map(|&i| &views[i]).collect();
+    let (camera, rms, poses) = fit_mono(&used, board, size, flags)?;
+    let per_view_px = keep
+        .iter()
+        .zip(&poses)
+        .map(|(&i, p)| (i, view_rms(&camera, board, p, &views[i])))
+        .collect();
+    Ok(MonoCalibration {
+        camera,
+        rms_px: rms,
+        per_view_px,
+        rejected,
+        poses,
+    })
+}
+
+/// A stereo calibration.
+#[derive(Clone, Debug)]
+pub struct StereoCalibration {
+    /// Left camera (from its mono calibration).
+    pub left: MonoCalibration,
+    /// Right camera.
+    pub right: MonoCalibration,
+    /// `X_right = R X_left + T`.
+    pub extrinsics: StereoExtrinsics,
+    /// RMS of `stereoCalibrate`, px.
+    pub rms_px: f64,
+    /// Essential and fundamental matrices.
+    pub e: Matrix3<f64>,
+    /// Fundamental matrix.
+    pub f: Matrix3<f64>,
+    /// Pairs used: (left view, right view).
+    pub pairs: Vec<(usize, usize)>,
+}
+
+fn mat3(m: &Mat) -> Matrix3<f64> {
+    Matrix3::from_fn(|i, j| {
+        m.at_2d::<f64>(i as i32, j as i32)
+            .copied()
+            .unwrap_or(f64::NAN)
+    })
+}
+
+fn k_mat(c: &CameraModel) -> Result<Mat, CalibError> {
+    let i = c.intrinsics;
+    Mat::from_slice_2d(&[[i.fx, 0.0, i.cx], [0.0, i.fy, i.cy], [0.0, 0.0, 1.0]]).map_err(cv("Mat"))
+}
+
+fn d_mat(c: &CameraModel) -> Result<Mat, CalibError> {
+    Mat::from_slice_2d(&[c.distortion.to_array()]).map_err(cv("Mat"))
+}
+
+/// Calibrates both cameras, then their extrinsics from the paired views (intrinsics fixed).
+pub fn calibrate_stereo(
+    left_views: &[Vec<Vector2<f64>>],
+    right_views: &[Vec<Vector2<f64>>],
+    pairs: &[(usize, usize)],
+    board: &Board,
+    sizes: [(u16, u16); 2],
+    flags: i32,
+) -> Result<StereoCalibration, CalibError> {
+    let left = calibrate_mono(left_views, board, sizes[0], flags)?;
+    let right = calibrate_mono(right_views, board, sizes[1], flags)?;
+    if pairs.len() < MIN_VIEWS {
+        return Err(CalibError::TooFewViews {
+            got: pairs.len(),
+            need: MIN_VIEWS,
+        });
+    }
+    let obj: Vector<Vector<Point3f>> = pairs.iter().map(|_| object_points(board)).collect();
+    let il: Vector<Vector<Point2f>> = pairs
+        .iter()
+        .map(|&(i, _)| image_points(&left_views[i]))
+        .collect();
+    let ir: Vector<Vector<Point2f>> = pairs
+        .iter()
+        .map(|&(_, j)| image_points(&right_views[j]))
+        .collect();
+    let (mut k1, mut d1, mut k2, mut d2) = (
+        k_mat(&left.camera)?,
+        d_mat(&left.camera)?,
+        k_mat(&right.camera)?,
+        d_mat(&right.camera)?,
+    );
+    let (mut r, mut t, mut e, mut f) = (
+        Mat::default(),
+        Mat::default(),
+        Mat::default(),
+        Mat::default(),
+    );
+    let crit = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        100,
+        1e-12,
+    )
+    .map_err(cv("TermCriteria"))?;
+    let rms = calib3d::stereo_calibrate(
+        &obj,
+        &il,
+        &ir,
+        &mut k1,
+        &mut d1,
+        &mut k2,
+        &mut d2,
+        Size::new(sizes[0].0 as i32, sizes[0].1 as i32),
+        &mut r,
+        &mut t,
+        &mut e,
+        &mut f,
+        calib3d::CALIB_FIX_INTRINSIC,
+        crit,
+    )
+    .map_err(cv("stereoCalibrate"))?;
+    let rm = mat3(&r);
+    let rotation = Rotation3::from_matrix(&rm);
+    let tv = Vector3::new(
+        t.at::<f64>(0).copied().unwrap_or(f64::NAN),
+        t.at::<f64>(1).copied().unwrap_or(f64::NAN),
+        t.at::<f64>(2).copied().unwrap_or(f64::NAN),
+    );
+    if !tv.iter().all(|v| v.is_finite()) || tv.norm() < 1e-6 {
+        return Err(CalibError::OpenCv {
+            call: "stereoCalibrate",
+            message: "degenerate translation".into(),
+        });
+    }
+    Ok(StereoCalibration {
+        left,
+        right,
+        extrinsics: StereoExtrinsics { r: rotation, t: tv },
+        rms_px: rms,
+        e: mat3(&e),
+        f: mat3(&f),
+        pairs: pairs.to_vec(),
+    })
+}
