@@ -41,6 +41,9 @@ pub enum CalibError {
     },
 }
 
+/// A board pose: board frame → camera frame.
+pub type BoardPose = (Rotation3<f64>, Vector3<f64>);
+
 /// The smallest number of views evade calibrates from.
 pub const MIN_VIEWS: usize = 4;
 
@@ -76,7 +79,7 @@ pub struct MonoCalibration {
     /// Views dropped as outliers, with their RMS error.
     pub rejected: Vec<(usize, f64)>,
     /// Board poses of the used views (board → camera).
-    pub poses: Vec<(Rotation3<f64>, Vector3<f64>)>,
+    pub poses: Vec<BoardPose>,
 }
 
 fn k_of(k: &Mat) -> Result<Intrinsics, CalibError> {
@@ -127,7 +130,7 @@ fn fit_mono(
     board: &Board,
     size: (u16, u16),
     flags: i32,
-) -> Result<(CameraModel, f64, Vec<(Rotation3<f64>, Vector3<f64>)>), CalibError> {
+) -> Result<(CameraModel, f64, Vec<BoardPose>), CalibError> {
     let obj: Vector<Vector<Point3f>> = views.iter().map(|_| object_points(board)).collect();
     let img: Vector<Vector<Point2f>> = views.iter().map(|v| image_points(v)).collect();
     let mut k = Mat::default();
