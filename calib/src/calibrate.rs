@@ -44,6 +44,16 @@ pub enum CalibError {
 /// A board pose: board frame → camera frame.
 pub type BoardPose = (Rotation3<f64>, Vector3<f64>);
 
+/// Iterate to convergence (100 iterations or 1e-12).
+fn criteria() -> Result<TermCriteria, CalibError> {
+    TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        100,
+        1e-12,
+    )
+    .map_err(cv("TermCriteria"))
+}
+
 /// The smallest number of views evade calibrates from.
 pub const MIN_VIEWS: usize = 4;
 
@@ -137,12 +147,7 @@ fn fit_mono(
     let mut d = Mat::default();
     let mut rvecs = Vector::<Mat>::new();
     let mut tvecs = Vector::<Mat>::new();
-    let crit = TermCriteria::new(
-        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-        100,
-        1e-12,
-    )
-    .map_err(cv("TermCriteria"))?;
+    let crit = criteria()?;
     let rms = calib3d::calibrate_camera(
         &obj,
         &img,
@@ -313,12 +318,7 @@ pub fn calibrate_stereo(
         Mat::default(),
         Mat::default(),
     );
-    let crit = TermCriteria::new(
-        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-        100,
-        1e-12,
-    )
-    .map_err(cv("TermCriteria"))?;
+    let crit = criteria()?;
     let rms = calib3d::stereo_calibrate(
         &obj,
         &il,

@@ -33,6 +33,25 @@ pub struct SimBench {
     pub seed: u64,
 }
 
+impl SimBench {
+    /// The paper's bench for `row`: the default emulated board in camera-trigger mode (500 ms
+    /// pulses) and `trials` trials, no misses.
+    pub fn new(row: Row, trials: usize, seed: u64) -> Self {
+        SimBench {
+            row,
+            board: Px4Config::default(),
+            bench: BenchConfig {
+                trials,
+                seed,
+                ..BenchConfig::default()
+            },
+            mode: MavMode::DigiCam { pulse_ms: 500.0 },
+            blind_probability: 0.0,
+            seed,
+        }
+    }
+}
+
 fn open(path: &str) -> Result<Box<dyn SerialPort>, BenchError> {
     serialport::new(path, 921_600)
         .timeout(Duration::from_millis(50))

@@ -1,7 +1,7 @@
 //! The whole bench through a pseudo-terminal and the MAVLink PX4 emulator.
 
-use evade_latency::bench::{BenchConfig, BenchError};
-use evade_latency::emulator::{Faults, Px4Config};
+use evade_latency::bench::BenchError;
+use evade_latency::emulator::Faults;
 use evade_latency::fit::{Period, bootstrap, mle};
 use evade_latency::paper::{TABLES, lookup};
 use evade_latency::samples::{Direction, Samples};
@@ -10,15 +10,8 @@ use evade_latency::trigger::MavMode;
 
 fn sim(sensor: &str, platform: &str, trials: usize) -> SimBench {
     SimBench {
-        row: lookup(sensor, platform).expect("row"),
-        board: Px4Config::default(),
-        bench: BenchConfig {
-            trials,
-            ..BenchConfig::default()
-        },
-        mode: MavMode::DigiCam { pulse_ms: 500.0 },
-        blind_probability: 0.0,
         seed: 3,
+        ..SimBench::new(lookup(sensor, platform).expect("row"), trials, 1)
     }
 }
 

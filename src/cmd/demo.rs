@@ -7,12 +7,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use evade_latency::bench::BenchConfig;
-use evade_latency::emulator::Px4Config;
 use evade_latency::paper;
 use evade_latency::report::{self, RunReport};
 use evade_latency::simbench::{self, SimBench};
-use evade_latency::trigger::MavMode;
 use evade_rigs::catalog;
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{self, Aim, ThrowConfig};
@@ -107,17 +104,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         let dir = args.out.join(format!("latency-{sensor}"));
         std::fs::create_dir_all(&dir)
             .with_context(|| format!("cannot create {}", dir.display()))?;
-        let sim = SimBench {
-            row,
-            board: Px4Config::default(),
-            bench: BenchConfig {
-                trials,
-                ..BenchConfig::default()
-            },
-            mode: MavMode::DigiCam { pulse_ms: 500.0 },
-            blind_probability: 0.0,
-            seed: 1,
-        };
+        let sim = SimBench::new(row, trials, 1);
         let samples = dir.join("samples.csv");
         simbench::run(&sim, &samples, false, &mut |_| {})?;
         let r = RunReport::from_samples(

@@ -6,7 +6,6 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use evade_latency::bench::{BenchConfig, Trial};
 use evade_latency::clock::Clock;
-use evade_latency::emulator::Px4Config;
 use evade_latency::fit::Period;
 use evade_latency::hw::{Dvs128Sensor, FrameCameraSensor};
 use evade_latency::mav::Link;
@@ -179,16 +178,8 @@ fn sim(a: &LatencySimArgs) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("cannot create {}", a.out.display()))?;
     let samples = a.out.join("samples.csv");
     let config = SimBench {
-        row,
-        board: Px4Config::default(),
-        bench: BenchConfig {
-            trials: a.trials,
-            seed: a.seed,
-            ..BenchConfig::default()
-        },
         mode: mode(&a.mode, 500.0)?,
-        blind_probability: 0.0,
-        seed: a.seed,
+        ..SimBench::new(row, a.trials, a.seed)
     };
     let bar = progress(a.trials);
     let mut running = Running::default();
