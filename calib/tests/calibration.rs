@@ -1,34 +1,18 @@
 //! Stereo calibration from simulated LED-board sweeps against the simulator's true rig.
 
+mod common;
+
+use common::sweep;
 use evade_calib::calibrate::calibrate_stereo;
 use evade_calib::views::{ViewConfig, pair, still_views, windows};
-use evade_rigs::sim::PixelParams;
-use evade_rigs::sim::board_sweep::{self, BoardSweepConfig};
-use evade_rigs::{Event, catalog};
 
 fn run(rig_name: &str, board_name: &str, seed: u64) -> (f64, f64, f64, f64, f64, f64) {
-    let board = catalog::load_board(board_name).expect("board");
-    let rig = catalog::load_rig(rig_name).expect("rig");
-    let config = BoardSweepConfig {
-        poses: 14,
-        hold_s: 0.3,
-        move_s: 0.2,
-        ..BoardSweepConfig::default()
-    };
-    let params = PixelParams {
-        noise_hz: 1.0,
-        ..PixelParams::default()
-    };
-    let mut ev: [Vec<Event>; 2] = [Vec::new(), Vec::new()];
-    board_sweep::simulate(&rig, &board, &config, &params, seed, &mut |k, e| {
-        ev[k].extend_from_slice(e);
-        Ok(())
-    })
-    .expect("sim");
+    let s = sweep(rig_name, board_name, 14, 0.3, 0.2, 1.0, seed);
+    let (rig, board, ev) = (&s.rig, &s.board, &s.events);
     let vc = ViewConfig::default();
     let vs: Vec<_> = ev
         .iter()
-        .map(|e| still_views(&windows(e, 128, 128, &board, &vc), &vc))
+        .map(|e| still_views(&windows(e, 128, 128, board, &vc), &vc))
         .collect();
     let pairs = pair(&vs[0], &vs[1]);
     let lv: Vec<_> = vs[0].iter().map(|v| v.points.clone()).collect();
@@ -37,7 +21,7 @@ fn run(rig_name: &str, board_name: &str, seed: u64) -> (f64, f64, f64, f64, f64,
         &lv,
         &rv,
         &pairs,
-        &board,
+        board,
         [(128, 128), (128, 128)],
         opencv::calib3d::CALIB_FIX_K3,
     )
