@@ -110,7 +110,6 @@ impl VendorRequest {
 /// them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields)]
-#[allow(missing_docs)]
 pub struct Biases {
     /// Photoreceptor cascode.
     pub cas: u32,

@@ -75,17 +75,13 @@ pub struct Reader<R> {
     zstd: Option<zstd::bulk::Decompressor<'static>>,
 }
 
-fn read_exact_or<R: Read>(r: &mut R, buf: &mut [u8]) -> io::Result<usize> {
-    super::read_up_to(r, buf)
-}
-
 impl<R: Read + Send> Reader<R> {
     /// Reads the header of `inner` and picks the event stream `stream` (default: the first
     /// `EVTS` stream); `path` names the file in errors.
     pub fn new(mut inner: R, path: &Path, stream: Option<i32>) -> Result<Self> {
         let io = |e| Error::io(path, e);
         let mut magic = [0u8; 14];
-        let n = read_exact_or(&mut inner, &mut magic).map_err(io)?;
+        let n = super::read_up_to(&mut inner, &mut magic).map_err(io)?;
         if n < 14 || &magic != MAGIC {
             return Err(Error::UnknownFormat {
                 path: path.into(),
@@ -93,7 +89,7 @@ impl<R: Read + Send> Reader<R> {
             });
         }
         let mut len = [0u8; 4];
-        if read_exact_or(&mut inner, &mut len).map_err(io)? < 4 {
+        if super::read_up_to(&mut inner, &mut len).map_err(io)? < 4 {
             return Err(Error::corrupt(
                 path,
                 14,
@@ -109,7 +105,7 @@ impl<R: Read + Send> Reader<R> {
             ));
         }
         let mut header = vec![0u8; header_len];
-        let got = read_exact_or(&mut inner, &mut header).map_err(io)?;
+        let got = super::read_up_to(&mut inner, &mut header).map_err(io)?;
         if got < header_len {
             return Err(Error::corrupt(
                 path,
@@ -203,7 +199,8 @@ impl<R: Read + Send> Reader<R> {
         }
         let at = self.offset;
         let mut head = [0u8; 8];
-        let n = read_exact_or(&mut self.inner, &mut head).map_err(|e| Error::io(&self.path, e))?;
+        let n =
+            super::read_up_to(&mut self.inner, &mut head).map_err(|e| Error::io(&self.path, e))?;
         if n == 0 {
             self.done = true;
             return Ok(None);

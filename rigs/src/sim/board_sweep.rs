@@ -633,13 +633,11 @@ mod tests {
     #[test]
     fn r_led_state_at_edges_is_the_new_state() {
         for hz in [1000.0, 500.0, 400.0, 300.0, 1234.5] {
-            let period = 1e6 / hz;
             let mut t = 0.0;
             for k in 0..2000 {
                 let on = led_on(t, hz, 0.5);
                 assert_eq!(on, k % 2 == 0, "{hz} Hz, edge {k} at {t}");
                 t = next_edge(t, hz, 0.5);
-                let _ = period;
             }
         }
     }
