@@ -280,7 +280,9 @@ fn d_mat(c: &CameraModel) -> Result<Mat, CalibError> {
     Mat::from_slice_2d(&[c.distortion.to_array()]).map_err(cv("Mat"))
 }
 
-/// Calibrates both cameras, then their extrinsics from the paired views (intrinsics fixed).
+/// Calibrates both cameras, then their extrinsics from the paired views with the intrinsics
+/// fixed; with `refine_jointly`, a second `stereoCalibrate` then refines intrinsics and
+/// extrinsics together from that start (each board pose then constrains both cameras).
 pub fn calibrate_stereo(
     left_views: &[Vec<Vector2<f64>>],
     right_views: &[Vec<Vector2<f64>>],
@@ -288,6 +290,7 @@ pub fn calibrate_stereo(
     board: &Board,
     sizes: [(u16, u16); 2],
     flags: i32,
+    refine_jointly: bool,
 ) -> Result<StereoCalibration, CalibError> {
     let left = calibrate_mono(left_views, board, sizes[0], flags)?;
     let right = calibrate_mono(right_views, board, sizes[1], flags)?;
@@ -319,7 +322,8 @@ pub fn calibrate_stereo(
         Mat::default(),
     );
     let crit = criteria()?;
-    let rms = calib3d::stereo_calibrate(
+    let size = Size::new(sizes[0].0 as i32, sizes[0].1 as i32);
+    let mut rms = calib3d::stereo_calibrate(
         &obj,
         &il,
         &ir,
@@ -327,7 +331,7 @@ pub fn calibrate_stereo(
         &mut d1,
         &mut k2,
         &mut d2,
-        Size::new(sizes[0].0 as i32, sizes[0].1 as i32),
+        size,
         &mut r,
         &mut t,
         &mut e,
@@ -336,6 +340,23 @@ pub fn calibrate_stereo(
         crit,
     )
     .map_err(cv("stereoCalibrate"))?;
+    let (mut left, mut right) = (left, right);
+    if refine_jointly {
+        let joint = (flags & !calib3d::CALIB_FIX_INTRINSIC) | calib3d::CALIB_USE_INTRINSIC_GUESS;
+        rms = calib3d::stereo_calibrate(
+            &obj, &il, &ir, &mut k1, &mut d1, &mut k2, &mut d2, size, &mut r, &mut t, &mut e,
+            &mut f, joint, crit,
+        )
+        .map_err(cv("stereoCalibrate (joint)"))?;
+        for (mono, k, d) in [(&mut left, &k1, &d1), (&mut right, &k2, &d2)] {
+            mono.camera.intrinsics = k_of(k)?;
+            mono.camera.distortion = d_of(d)?;
+            mono.camera.validate().map_err(|m| CalibError::OpenCv {
+                call: "stereoCalibrate (joint)",
+                message: m,
+            })?;
+        }
+    }
     let rm = mat3(&r);
     let rotation = Rotation3::from_matrix(&rm);
     let tv = Vector3::new(

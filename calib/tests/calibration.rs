@@ -24,6 +24,7 @@ fn run(rig_name: &str, board_name: &str, seed: u64) -> (f64, f64, f64, f64, f64,
         board,
         [(128, 128), (128, 128)],
         opencv::calib3d::CALIB_FIX_K3,
+        true,
     )
     .expect("calibrates");
     let (tl, el) = (rig.left.intrinsics, cal.left.camera.intrinsics);

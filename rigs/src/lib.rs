@@ -9,6 +9,8 @@
 //! - [`StreamStats`]: counts, span, peak rate and monotonicity of a stream.
 //! - [`Rig`] and [`Board`]: rig and LED-board files (YAML), validated; `rigs/catalog/` ships
 //!   known ones.
+//! - [`calibration`]: stereo calibration files (evade, OpenCV, Kalibr, ROS) and a loader
+//!   that recognises them.
 //! - [`camera`]: pinhole + radtan projection, undistortion and stereo rectification.
 //! - [`sim`]: the event-camera simulator (LED board sweeps, ball throws, LED toggles).
 //!
@@ -29,6 +31,7 @@
 #![deny(missing_docs)]
 
 pub mod board;
+pub mod calibration;
 pub mod camera;
 pub mod catalog;
 pub mod dvs128;

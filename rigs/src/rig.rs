@@ -195,6 +195,9 @@ fn default_safety() -> f64 {
 pub struct RigFile {
     /// The rig.
     pub rig: RigSection,
+    /// How the rig was calibrated (present in `evade calib`'s `calibration.yaml`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<crate::calibration::evade::CalibrationSection>,
 }
 
 /// A validated stereo rig.
@@ -316,6 +319,7 @@ impl Rig {
                 ],
                 safety_radius_m: self.safety_radius_m,
             },
+            calibration: None,
         }
     }
 
