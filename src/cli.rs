@@ -32,8 +32,8 @@ pub enum Command {
     /// Simulate a stereo DVS rig: an LED-board sweep or a ball throw.
     #[command(subcommand)]
     Sim(SimCommand),
-    /// Calibrate a stereo DVS rig from an LED board (not implemented yet).
-    Calib,
+    /// Calibrate a stereo DVS rig (or one camera) from a blinking LED board.
+    Calib(CalibArgs),
     /// Sensor round-trip latency: the bench, its simulation, reports and fits.
     #[command(subcommand)]
     Latency(LatencyCommand),
@@ -53,12 +53,61 @@ impl Command {
             Command::Record(_) => "record",
             Command::Demo(_) => "demo",
             Command::Sim(_) => "sim",
-            Command::Calib => "calib",
+            Command::Calib(_) => "calib",
             Command::Latency(_) => "latency",
             Command::Run => "run",
             Command::Eval => "eval",
         }
     }
+}
+
+/// `evade calib`.
+#[derive(Args, Debug)]
+pub struct CalibArgs {
+    /// The LED board: a catalog name (led-board-5x5-marker, led-board-5x5,
+    /// led-board-4x6-marker) or a board YAML file.
+    #[arg(long)]
+    pub board: String,
+    /// Left camera: a recording (any readable format), or with --live a DVS128 serial.
+    #[arg(long)]
+    pub left: Option<String>,
+    /// Right camera: a recording, or with --live a DVS128 serial.
+    #[arg(long)]
+    pub right: Option<String>,
+    /// One camera's recording: calibrate it alone (mono).
+    #[arg(long, conflicts_with_all = ["left", "right", "live"])]
+    pub events: Option<PathBuf>,
+    /// Read two DVS128 cameras live (left is the timestamp master) instead of recordings.
+    #[arg(long)]
+    pub live: bool,
+    /// With --live: stop once this many stereo views are in and every image region has some.
+    #[arg(long, default_value_t = 20)]
+    pub views: usize,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// A rig file (or catalog name) giving the rig's name, serials, sensor size, body frame,
+    /// gravity and safety radius; its cameras are what is calibrated.
+    #[arg(long)]
+    pub rig: Option<String>,
+    /// Also estimate k3 (OpenCV's CALIB_FIX_K3 is on by default).
+    #[arg(long)]
+    pub k3: bool,
+    /// Fix tangential distortion at zero (CALIB_ZERO_TANGENT_DIST).
+    #[arg(long)]
+    pub zero_tangent: bool,
+    /// Keep each camera's mono intrinsics in the stereo fit (no joint refinement).
+    #[arg(long)]
+    pub no_joint: bool,
+    /// Calibrate from at most this many views, chosen to spread over position, size and tilt.
+    #[arg(long, default_value_t = 40)]
+    pub max_views: usize,
+    /// Detection window, ms (the board must not move by more than --still-px within it).
+    #[arg(long, default_value_t = 40.0)]
+    pub window_ms: f64,
+    /// Windows whose LEDs agree within this many pixels belong to one still view.
+    #[arg(long, default_value_t = 0.3)]
+    pub still_px: f64,
 }
 
 /// `evade info`.

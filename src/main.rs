@@ -57,6 +57,7 @@ fn run(args: cli::Cli) -> anyhow::Result<ExitCode> {
         Command::Demo(a) => cmd::demo::run(&a),
         Command::Sim(a) => cmd::sim::run(&a),
         Command::Latency(a) => cmd::latency::run(&a),
-        Command::Calib | Command::Run | Command::Eval => cmd::not_yet(args.command.name()),
+        Command::Calib(a) => cmd::calib::run(&a),
+        Command::Run | Command::Eval => cmd::not_yet(args.command.name()),
     }
 }

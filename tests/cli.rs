@@ -267,7 +267,7 @@ fn devices_without_cameras_says_none_found() {
 
 #[test]
 fn parts_still_to_come_say_so() {
-    for sub in ["calib", "run", "eval"] {
+    for sub in ["run", "eval"] {
         let o = evade(&[sub]);
         assert_eq!(o.status.code(), Some(2), "{sub}");
         assert!(stderr(&o).contains("not implemented"), "{sub}");
@@ -559,4 +559,166 @@ fn latency_sim_runs_the_bench_through_the_emulator_and_reports() {
         ]),
         "unknown --sensor",
     );
+}
+
+#[test]
+fn sim_board_then_calib_recovers_the_rig() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let sim = dir.path().join("sim");
+    let out = dir.path().join("cal");
+    let o = evade(&[
+        "sim",
+        "board",
+        "--rig",
+        "paper",
+        "--poses",
+        "14",
+        "--hold",
+        "0.3",
+        "--move",
+        "0.2",
+        "--noise-hz",
+        "1",
+        "--seed",
+        "5",
+        "--out",
+        sim.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = evade(&[
+        "calib",
+        "--board",
+        "led-board-5x5-marker",
+        "--left",
+        sim.join("left.aedat").to_str().expect("utf8"),
+        "--right",
+        sim.join("right.aedat").to_str().expect("utf8"),
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(o.status.success(), "{}{text}", stderr(&o));
+    assert!(text.contains("baseline") && text.contains("RMS"), "{text}");
+    for f in [
+        "calibration.yaml",
+        "left.yaml",
+        "right.yaml",
+        "stereo.yaml",
+        "camchain.yaml",
+        "report.json",
+        "views_left.png",
+        "views_right.svg",
+        "reprojection.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    // The calibration agrees with the simulator's true rig, in every format written.
+    let truth = evade_rigs::Rig::paper();
+    for f in ["calibration.yaml", "stereo.yaml", "camchain.yaml"] {
+        let (rig, _) = evade_rigs::calibration::load(&out.join(f)).expect(f);
+        for cam in [rig.left, rig.right] {
+            assert!(
+                (cam.intrinsics.fx / truth.left.intrinsics.fx - 1.0).abs() < 0.01,
+                "{f}: {cam:?}"
+            );
+            assert!(
+                (cam.intrinsics.cx - truth.left.intrinsics.cx).abs() < 2.0,
+                "{f}: {cam:?}"
+            );
+        }
+        let b = rig.extrinsics.baseline_m() / truth.extrinsics.baseline_m();
+        assert!((b - 1.0).abs() < 0.02, "{f}: baseline ratio {b}");
+    }
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).expect("report"))
+            .expect("json");
+    let used = report["views_used"].as_u64().expect("views_used");
+    assert!(
+        used >= 10 && used <= report["views_found"].as_u64().expect("found"),
+        "{report}"
+    );
+    assert!(report["views_rejected"].is_array());
+    assert!(report["rms_px"]["stereo"].as_f64().expect("rms") < 0.2);
+    assert!(
+        report["per_view"]["left"]
+            .as_array()
+            .expect("per view")
+            .len() as u64
+            >= used
+    );
+    // Mono on the left recording alone.
+    let mono = dir.path().join("mono");
+    let o = evade(&[
+        "calib",
+        "--board",
+        "led-board-5x5-marker",
+        "--events",
+        sim.join("left.aedat").to_str().expect("utf8"),
+        "--out",
+        mono.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let info = evade_rigs::calibration::ros::read(
+        &std::fs::read_to_string(mono.join("camera.yaml")).expect("camera.yaml"),
+        Path::new("camera.yaml"),
+    )
+    .expect("ros");
+    assert!(
+        (info.camera.intrinsics.fx / 129.0 - 1.0).abs() < 0.01,
+        "{info:?}"
+    );
+    assert_eq!(info.projection[0][3], 0.0);
+}
+
+#[test]
+fn calib_errors_are_clean() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("o");
+    let o = dir.path().to_str().expect("utf8");
+    let missing = format!("{o}/nope.aedat");
+    let r = evade(&[
+        "calib",
+        "--board",
+        "led-board-5x5",
+        "--left",
+        &missing,
+        "--right",
+        &missing,
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert_clean_failure(&r, "nope.aedat");
+    let r = evade(&[
+        "calib",
+        "--board",
+        "no-such-board",
+        "--events",
+        &missing,
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert_clean_failure(&r, "no-such-board");
+    // A recording without a board: too few views, said plainly.
+    let empty = dir.path().join("noise.txt");
+    std::fs::write(&empty, "0.000001 3 4 1\n0.5 5 6 0\n").expect("write");
+    let r = evade(&[
+        "calib",
+        "--board",
+        "led-board-5x5",
+        "--events",
+        empty.to_str().expect("utf8"),
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert_clean_failure(&r, "usable views");
+    let r = evade(&[
+        "calib",
+        "--board",
+        "led-board-5x5",
+        "--left",
+        &missing,
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert_clean_failure(&r, "--right");
 }

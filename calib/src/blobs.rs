@@ -20,13 +20,19 @@ pub struct Blob {
 /// Pixels kept when a blob is split: those with at least this fraction of its peak's events.
 pub const CORE_FRACTION: f64 = 0.2;
 
-/// 8-connected components of `member` pixels.
-fn components(member: &[bool], w: usize, h: usize) -> Vec<Vec<usize>> {
-    let mut seen = vec![false; member.len()];
+/// 8-connected components of the pixels in `seeds` for which `member` holds; `seen` (one
+/// flag per pixel, all false on entry) is restored to all false on return.
+fn components(
+    seeds: &[usize],
+    member: &dyn Fn(usize) -> bool,
+    w: usize,
+    h: usize,
+    seen: &mut [bool],
+) -> Vec<Vec<usize>> {
     let mut out = Vec::new();
     let mut stack = Vec::new();
-    for start in 0..member.len() {
-        if seen[start] || !member[start] {
+    for &start in seeds {
+        if seen[start] || !member(start) {
             continue;
         }
         let mut comp = Vec::new();
@@ -42,7 +48,7 @@ fn components(member: &[bool], w: usize, h: usize) -> Vec<Vec<usize>> {
                         continue;
                     }
                     let j = ny as usize * w + nx as usize;
-                    if member[j] && !seen[j] {
+                    if !seen[j] && member(j) {
                         seen[j] = true;
                         stack.push(j);
                     }
@@ -50,6 +56,11 @@ fn components(member: &[bool], w: usize, h: usize) -> Vec<Vec<usize>> {
             }
         }
         out.push(comp);
+    }
+    for c in &out {
+        for &i in c {
+            seen[i] = false;
+        }
     }
     out
 }
@@ -67,14 +78,13 @@ pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
     let blinking: Vec<bool> = (0..w * h)
         .map(|i| (0..nf).any(|k| map.counts(k)[i] >= min_count))
         .collect();
+    let seeds: Vec<usize> = (0..w * h).filter(|&i| blinking[i]).collect();
+    let mut seen = vec![false; w * h];
     let mut blobs = Vec::new();
-    for group in components(&blinking, w, h) {
+    for group in components(&seeds, &|i| blinking[i], w, h, &mut seen) {
         let peak = group.iter().map(|&i| events[i]).max().unwrap_or(0) as f64;
-        let mut core = vec![false; w * h];
-        for &i in &group {
-            core[i] = events[i] as f64 >= CORE_FRACTION * peak;
-        }
-        for part in components(&core, w, h) {
+        let in_core = |i: usize| blinking[i] && events[i] as f64 >= CORE_FRACTION * peak;
+        for part in components(&group, &in_core, w, h, &mut seen) {
             let (mut sx, mut sy, mut sm) = (0.0, 0.0, 0.0);
             let mut per_freq = vec![0u64; nf];
             for &i in &part {

@@ -41,15 +41,23 @@ pub enum CalibError {
     },
 }
 
+/// OpenCV's calibration flags, for callers that do not link OpenCV themselves.
+pub mod flags {
+    /// Keep the radial coefficient k3 at zero.
+    pub const FIX_K3: i32 = opencv::calib3d::CALIB_FIX_K3;
+    /// Keep the tangential coefficients at zero.
+    pub const ZERO_TANGENT_DIST: i32 = opencv::calib3d::CALIB_ZERO_TANGENT_DIST;
+}
+
 /// A board pose: board frame → camera frame.
 pub type BoardPose = (Rotation3<f64>, Vector3<f64>);
 
-/// Iterate to convergence (100 iterations or 1e-12).
+/// Iterate to convergence (30 Levenberg-Marquardt iterations or a relative change of 1e-9).
 fn criteria() -> Result<TermCriteria, CalibError> {
     TermCriteria::new(
         TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
-        100,
-        1e-12,
+        30,
+        1e-9,
     )
     .map_err(cv("TermCriteria"))
 }
@@ -119,6 +127,22 @@ fn tvec(t: &Mat) -> Vector3<f64> {
     Vector3::new(g(0), g(1), g(2))
 }
 
+/// The board's LEDs projected by `camera` at `pose` (board order).
+pub fn view_reprojection(
+    camera: &CameraModel,
+    board: &Board,
+    pose: &BoardPose,
+) -> Vec<Vector2<f64>> {
+    board
+        .leds()
+        .map(|(_, _, p, _)| {
+            camera
+                .project(&(pose.0 * p + pose.1))
+                .unwrap_or(Vector2::new(f64::NAN, f64::NAN))
+        })
+        .collect()
+}
+
 fn view_rms(
     camera: &CameraModel,
     board: &Board,
@@ -135,12 +159,22 @@ fn view_rms(
     (s / view.len() as f64).sqrt()
 }
 
+/// OpenCV runs single-threaded here: its thread pool only adds waiting on small problems
+/// and the calibrator must keep to one core.
+fn single_threaded() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = opencv::core::set_num_threads(1);
+    });
+}
+
 fn fit_mono(
     views: &[&Vec<Vector2<f64>>],
     board: &Board,
     size: (u16, u16),
     flags: i32,
 ) -> Result<(CameraModel, f64, Vec<BoardPose>), CalibError> {
+    single_threaded();
     let obj: Vector<Vector<Point3f>> = views.iter().map(|_| object_points(board)).collect();
     let img: Vector<Vector<Point2f>> = views.iter().map(|v| image_points(v)).collect();
     let mut k = Mat::default();
@@ -261,6 +295,8 @@ pub struct StereoCalibration {
     pub f: Matrix3<f64>,
     /// Pairs used: (left view, right view).
     pub pairs: Vec<(usize, usize)>,
+    /// Per pair: RMS reprojection error over both cameras with the final model, px.
+    pub per_pair_px: Vec<f64>,
 }
 
 fn mat3(m: &Mat) -> Matrix3<f64> {
@@ -294,6 +330,15 @@ pub fn calibrate_stereo(
 ) -> Result<StereoCalibration, CalibError> {
     let left = calibrate_mono(left_views, board, sizes[0], flags)?;
     let right = calibrate_mono(right_views, board, sizes[1], flags)?;
+    // A view that is an outlier in either camera leaves the stereo fit too.
+    let pairs: Vec<(usize, usize)> = pairs
+        .iter()
+        .copied()
+        .filter(|(i, j)| {
+            !left.rejected.iter().any(|r| r.0 == *i) && !right.rejected.iter().any(|r| r.0 == *j)
+        })
+        .collect();
+    let pairs = &pairs[..];
     if pairs.len() < MIN_VIEWS {
         return Err(CalibError::TooFewViews {
             got: pairs.len(),
@@ -370,13 +415,29 @@ pub fn calibrate_stereo(
             message: "degenerate translation".into(),
         });
     }
+    let extrinsics = StereoExtrinsics { r: rotation, t: tv };
+    // Per pair: the left pose from the left fit, the right pose through the extrinsics.
+    let per_pair_px = pairs
+        .iter()
+        .map(|&(i, j)| {
+            let Some(k) = left.per_view_px.iter().position(|p| p.0 == i) else {
+                return f64::NAN;
+            };
+            let (rl, tl) = left.poses[k];
+            let pr = (extrinsics.r * rl, extrinsics.r * tl + extrinsics.t);
+            let el = view_rms(&left.camera, board, &(rl, tl), &left_views[i]);
+            let er = view_rms(&right.camera, board, &pr, &right_views[j]);
+            ((el * el + er * er) / 2.0).sqrt()
+        })
+        .collect();
     Ok(StereoCalibration {
         left,
         right,
-        extrinsics: StereoExtrinsics { r: rotation, t: tv },
+        extrinsics,
         rms_px: rms,
         e: mat3(&e),
         f: mat3(&f),
         pairs: pairs.to_vec(),
+        per_pair_px,
     })
 }

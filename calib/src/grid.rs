@@ -46,6 +46,18 @@ pub enum GridError {
     Ambiguous(String),
 }
 
+impl GridError {
+    /// A short name for the kind of rejection, for counts in reports.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            GridError::Count { .. } => "wrong LED count (board partly out of view or moving)",
+            GridError::TooClose(_) => "LEDs too close",
+            GridError::NotAGrid(_) => "not a grid",
+            GridError::Ambiguous(_) => "ambiguous orientation",
+        }
+    }
+}
+
 /// A grid in the board's row-major order.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OrderedGrid {

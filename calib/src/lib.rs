@@ -1,6 +1,12 @@
-//! evade-calib: the LED-board stereo calibrator (not yet implemented; see the project's
-//! calibrator issue). It will find blinking LEDs in event streams, order the grid, call OpenCV
-//! and write calibration files.
+//! evade-calib: the LED-board stereo calibrator.
+//!
+//! - [`blink`]: per-pixel blink detection (ON→ON and OFF→OFF burst intervals).
+//! - [`blobs`]: LED blobs and their event-weighted centres.
+//! - [`grid`]: ordering the blobs into the board's grid, or a reason not to.
+//! - [`views`]: windows, still views, stereo pairing by event time.
+//! - [`calibrate`]: the OpenCV calls (calibrateCamera, stereoCalibrate).
+//! - [`session`]: a whole calibration from recordings; [`live`]: from cameras as they stream.
+//! - [`output`]: the files and pictures written.
 
 #![deny(missing_docs)]
 
@@ -8,7 +14,7 @@ pub mod blink;
 pub mod blobs;
 pub mod calibrate;
 pub mod grid;
+pub mod live;
+pub mod output;
+pub mod session;
 pub mod views;
-
-/// What this crate does so far, for `evade` to report honestly.
-pub const STATUS: &str = "calibrator: not implemented yet";

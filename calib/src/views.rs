@@ -40,6 +40,10 @@ impl Default for ViewConfig {
 pub struct Window {
     /// Start, µs.
     pub start_us: i64,
+    /// Events in the window.
+    pub events: u64,
+    /// Events per pixel `(index, count)` of a window whose grid was found (for pictures).
+    pub image: Vec<(u32, u32)>,
     /// The ordered grid, or why there is none.
     pub grid: Result<Vec<Vector2<f64>>, GridError>,
 }
@@ -55,6 +59,99 @@ pub struct View {
     pub points: Vec<Vector2<f64>>,
     /// Windows averaged.
     pub windows: usize,
+    /// Index of the first window of the view in the window list.
+    pub first_window: usize,
+}
+
+/// Streaming board detection: feed events in time order, get one [`Window`] per
+/// `window_us` of stream.
+#[derive(Clone, Debug)]
+pub struct WindowDetector {
+    map: BlinkMap,
+    rows: usize,
+    cols: usize,
+    marker: Option<((usize, usize), usize)>,
+    min_count: u16,
+    min_mass: f64,
+    window_us: i64,
+    start_us: Option<i64>,
+    events: u64,
+}
+
+impl WindowDetector {
+    /// A detector for `board` seen by a `width` x `height` sensor.
+    pub fn new(width: u16, height: u16, board: &Board, config: &ViewConfig) -> Self {
+        let mut freqs = vec![board.blink_hz];
+        let marker = board.marker.map(|m| {
+            freqs.push(m.blink_hz);
+            ((m.row as usize, m.col as usize), 1)
+        });
+        let min_count = ((config.min_count_per_10ms * config.window_us as f64 / 10_000.0).round()
+            as u16)
+            .max(2);
+        WindowDetector {
+            map: BlinkMap::new(width, height, &freqs),
+            rows: board.rows as usize,
+            cols: board.cols as usize,
+            marker,
+            min_count,
+            min_mass: 2.0 * min_count as f64,
+            window_us: config.window_us.max(1),
+            start_us: None,
+            events: 0,
+        }
+    }
+
+    fn close(&mut self, out: &mut Vec<Window>) {
+        let Some(start_us) = self.start_us else {
+            return;
+        };
+        let blobs = find_blobs(&self.map, self.min_count, self.min_mass);
+        let grid = order(&blobs, self.rows, self.cols, self.marker).map(|g| g.points);
+        let image = if grid.is_ok() {
+            let ev = self.map.events();
+            (0..ev.len() as u32)
+                .filter(|&i| ev[i as usize] > 0)
+                .map(|i| (i, ev[i as usize]))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        out.push(Window {
+            start_us,
+            events: self.events,
+            image,
+            grid,
+        });
+        self.map.clear();
+        self.events = 0;
+        self.start_us = Some(start_us + self.window_us);
+    }
+
+    /// Feeds `events` (time-ordered, continuing earlier calls); completed windows are
+    /// appended to `out`.
+    pub fn push(&mut self, events: &[Event], out: &mut Vec<Window>) {
+        let mut rest = events;
+        while let Some(first) = rest.first() {
+            let start = *self.start_us.get_or_insert(first.t_us);
+            let end = start + self.window_us;
+            if first.t_us >= end {
+                self.close(out);
+                continue;
+            }
+            let n = rest.partition_point(|e| e.t_us < end);
+            self.map.push(&rest[..n]);
+            self.events += n as u64;
+            rest = &rest[n..];
+        }
+    }
+
+    /// Closes the last, partial window.
+    pub fn finish(mut self, out: &mut Vec<Window>) {
+        if self.events > 0 {
+            self.close(out);
+        }
+    }
 }
 
 /// Detects the board in every window of `events` (time-ordered) from a `width` x `height`
@@ -66,36 +163,10 @@ pub fn windows(
     board: &Board,
     config: &ViewConfig,
 ) -> Vec<Window> {
-    let mut freqs = vec![board.blink_hz];
-    let marker = board.marker.map(|m| {
-        freqs.push(m.blink_hz);
-        ((m.row as usize, m.col as usize), 1)
-    });
-    let mut map = BlinkMap::new(width, height, &freqs);
-    let min_count =
-        ((config.min_count_per_10ms * config.window_us as f64 / 10_000.0).round() as u16).max(2);
-    let min_mass = 2.0 * min_count as f64;
+    let mut d = WindowDetector::new(width, height, board, config);
     let mut out = Vec::new();
-    let Some(first) = events.first() else {
-        return out;
-    };
-    let mut start = first.t_us;
-    let mut i = 0;
-    while i < events.len() {
-        let end = start + config.window_us;
-        let j = i + events[i..].partition_point(|e| e.t_us < end);
-        map.clear();
-        map.push(&events[i..j]);
-        let blobs = find_blobs(&map, min_count, min_mass);
-        let grid =
-            order(&blobs, board.rows as usize, board.cols as usize, marker).map(|g| g.points);
-        out.push(Window {
-            start_us: start,
-            grid,
-        });
-        i = j;
-        start = end;
-    }
+    d.push(events, &mut out);
+    d.finish(&mut out);
     out
 }
 
@@ -103,6 +174,7 @@ pub fn windows(
 pub fn still_views(windows: &[Window], config: &ViewConfig) -> Vec<View> {
     let mut views = Vec::new();
     let mut run: Vec<&Window> = Vec::new();
+    let index_of = |w: &Window| windows.iter().position(|x| std::ptr::eq(x, w)).unwrap_or(0);
     let flush = |run: &mut Vec<&Window>, views: &mut Vec<View>| {
         if run.len() >= config.min_windows {
             let grids: Vec<&Vec<Vector2<f64>>> =
@@ -122,6 +194,7 @@ pub fn still_views(windows: &[Window], config: &ViewConfig) -> Vec<View> {
                 end_us: run[run.len() - 1].start_us + config.window_us,
                 points,
                 windows: run.len(),
+                first_window: index_of(run[0]),
             });
         }
         run.clear();

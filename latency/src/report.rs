@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
+use evade_rigs::plot;
 use plotters::prelude::*;
 use serde::Serialize;
 
@@ -200,6 +201,22 @@ const COLOURS: [RGBColor; 6] = [
     RGBColor(140, 86, 75),
 ];
 
+/// Fig. 5: the runs' on and off histograms.
+struct Histograms<'a>(&'a [RunReport]);
+
+impl plot::Figure for Histograms<'_> {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, plotters::coord::Shift>,
+        text: bool,
+    ) -> Result<(), String>
+    where
+        DB::ErrorType: 'static,
+    {
+        draw(root, self.0, text)
+    }
+}
+
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     runs: &[RunReport],
@@ -298,27 +315,6 @@ where
     root.present().map_err(|e| e.to_string())
 }
 
-/// Registers a system sans-serif font for PNG text; false if none is found.
-fn register_font() -> bool {
-    use std::sync::OnceLock;
-    static DONE: OnceLock<bool> = OnceLock::new();
-    *DONE.get_or_init(|| {
-        for p in [
-            "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-            "/usr/share/fonts/TTF/DejaVuSans.ttf",
-            "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-        ] {
-            if let Ok(bytes) = std::fs::read(p) {
-                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
-                    return true;
-                }
-            }
-        }
-        false
-    })
-}
-
 /// Writes `report.md`, `report.json`, `histogram.svg` and `histogram.png` into `dir`.
 pub fn write(dir: &Path, runs: &[RunReport]) -> Result<Vec<PathBuf>, ReportError> {
     let werr = |path: &Path, cause: String| ReportError::Write {
@@ -333,30 +329,7 @@ pub fn write(dir: &Path, runs: &[RunReport]) -> Result<Vec<PathBuf>, ReportError
     let v = serde_json::to_string_pretty(&runs).map_err(|e| werr(&json, e.to_string()))?;
     evade_rigs::recording::AtomicFile::write_all_to(&json, v.as_bytes())
         .map_err(|e| werr(&json, e.to_string()))?;
-    // Both backends lay text out with the registered font.
-    let text = register_font();
-    if !text {
-        tracing::warn!(
-            "no DejaVu font found (install fonts-dejavu-core): the histograms have no labels"
-        );
-    }
-    let svg = dir.join("histogram.svg");
-    let tmp_svg = dir.join(".histogram.svg.tmp");
-    draw(
-        SVGBackend::new(&tmp_svg, (1000, 420)).into_drawing_area(),
-        runs,
-        text,
-    )
-    .map_err(|e| werr(&svg, e))?;
-    std::fs::rename(&tmp_svg, &svg).map_err(|e| werr(&svg, e.to_string()))?;
-    let png = dir.join("histogram.png");
-    let tmp_png = dir.join(".histogram.png.tmp.png");
-    draw(
-        BitMapBackend::new(&tmp_png, (1000, 420)).into_drawing_area(),
-        runs,
-        text,
-    )
-    .map_err(|e| werr(&png, e))?;
-    std::fs::rename(&tmp_png, &png).map_err(|e| werr(&png, e.to_string()))?;
+    let [svg, png] = plot::write_svg_png(dir, "histogram", (1000, 420), &Histograms(runs))
+        .map_err(|e| werr(dir, e))?;
     Ok(vec![md, json, svg, png])
 }

@@ -37,6 +37,8 @@ pub mod catalog;
 pub mod dvs128;
 mod error;
 mod event;
+#[cfg(feature = "plot")]
+pub mod plot;
 pub mod recording;
 pub mod rig;
 pub mod sim;

@@ -1,18 +1,22 @@
-//! `evade demo`: the end-to-end demonstration. Until the calibrator and the predictor exist it
-//! shows what does: the shared real recordings, a simulated stereo throw, and the latency bench
-//! against the emulated PX4 for the paper's three sensors; then it says what is still to come.
+//! `evade demo`: the end-to-end demonstration. Until the predictor exists it shows what does:
+//! the shared real recordings, a simulated LED-board sweep calibrated and compared with the
+//! truth, a simulated stereo throw, and the latency bench against the emulated PX4 for the
+//! paper's three sensors; then it says what is still to come.
 
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
+use evade_calib::output::write_stereo;
+use evade_calib::session::{Options, calibrate_views, detect_events};
 use evade_latency::paper;
 use evade_latency::report::{self, RunReport};
 use evade_latency::simbench::{self, SimBench};
-use evade_rigs::catalog;
 use evade_rigs::sim::PixelParams;
+use evade_rigs::sim::board_sweep::{self, BoardSweepConfig};
 use evade_rigs::sim::throw::{self, Aim, ThrowConfig};
+use evade_rigs::{Rig, catalog};
 
 use crate::cli::DemoArgs;
 
@@ -60,8 +64,10 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         )?;
     }
 
-    writeln!(out, "2. Simulated throws at the paper's rig")?;
     let rig = catalog::load_rig("paper")?;
+    calibration_step(&mut out, &rig, args)?;
+
+    writeln!(out, "3. Simulated throws at the paper's rig")?;
     for (aim, name) in [(Aim::Hit, "hit"), (Aim::Miss, "miss")] {
         let mut counts = [0usize; 2];
         let t = throw::simulate(
@@ -95,7 +101,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
 
     writeln!(
         out,
-        "3. Latency bench against the emulated PX4 (paper Table I, laptop)"
+        "4. Latency bench against the emulated PX4 (paper Table I, laptop)"
     )?;
     let trials = if args.quick { 600 } else { 2000 };
     let mut runs = Vec::new();
@@ -126,11 +132,71 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     for f in files {
         writeln!(out, "   wrote {}", f.display())?;
     }
+    writeln!(out, "still to come: {}", evade_runtime::STATUS)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Simulates a stereo LED-board sweep on `rig`, calibrates it and compares with the truth.
+fn calibration_step(out: &mut impl Write, rig: &Rig, args: &DemoArgs) -> anyhow::Result<()> {
+    let poses = if args.quick { 12 } else { 30 };
     writeln!(
         out,
-        "still to come: {}, {}",
-        evade_calib::STATUS,
-        evade_runtime::STATUS
+        "2. LED-board calibration: {poses} simulated poses at the paper's rig, noise 1 Hz/px"
     )?;
-    Ok(ExitCode::SUCCESS)
+    let board_name = "led-board-5x5-marker";
+    let board = catalog::load_board(board_name)?;
+    let started = std::time::Instant::now();
+    let mut events: [Vec<evade_rigs::Event>; 2] = [Vec::new(), Vec::new()];
+    board_sweep::simulate(
+        rig,
+        &board,
+        &BoardSweepConfig {
+            poses,
+            hold_s: 0.3,
+            move_s: 0.2,
+            ..BoardSweepConfig::default()
+        },
+        &PixelParams {
+            noise_hz: 1.0,
+            ..PixelParams::default()
+        },
+        3,
+        &mut |k, e| {
+            events[k].extend_from_slice(e);
+            Ok(())
+        },
+    )?;
+    let sim_s = started.elapsed().as_secs_f64();
+    let options = Options::default();
+    let size = (rig.left.width, rig.left.height);
+    let [l, r] = [0, 1].map(|k| detect_events(&events[k], size, &board, &options.view));
+    drop(events);
+    let outcome = calibrate_views(l, r, &board, &options).context("calibrating the sweep")?;
+    let dir = args.out.join("calibration");
+    write_stereo(&dir, &outcome, rig, &board, board_name)?;
+    let c = &outcome.calibration;
+    let mut f_err: f64 = 0.0;
+    let mut c_err: f64 = 0.0;
+    for (t, g) in [(&rig.left, &c.left.camera), (&rig.right, &c.right.camera)] {
+        let (t, g) = (t.intrinsics, g.intrinsics);
+        f_err = f_err
+            .max((g.fx / t.fx - 1.0).abs())
+            .max((g.fy / t.fy - 1.0).abs());
+        c_err = c_err.max((g.cx - t.cx).abs()).max((g.cy - t.cy).abs());
+    }
+    writeln!(
+        out,
+        "   {} view pairs used; focal error {:.2} %, principal point {:.2} px, baseline {:.2} %, rotation {:.2} deg, stereo RMS {:.3} px (sim {sim_s:.1} s, total {:.1} s)",
+        c.pairs.len(),
+        f_err * 100.0,
+        c_err,
+        (c.extrinsics.baseline_m() / rig.extrinsics.baseline_m() - 1.0).abs() * 100.0,
+        (c.extrinsics.r.inverse() * rig.extrinsics.r)
+            .angle()
+            .to_degrees(),
+        c.rms_px,
+        started.elapsed().as_secs_f64()
+    )?;
+    writeln!(out, "   wrote {}", dir.display())?;
+    Ok(())
 }

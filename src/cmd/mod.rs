@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+pub mod calib;
 pub mod convert;
 pub mod demo;
 pub mod devices;
@@ -12,10 +13,6 @@ use std::process::ExitCode;
 
 /// The answer of a subcommand whose part of evade is not built yet.
 pub fn not_yet(name: &str) -> anyhow::Result<ExitCode> {
-    let status = match name {
-        "calib" => evade_calib::STATUS,
-        _ => evade_runtime::STATUS,
-    };
-    eprintln!("evade {name}: {status}");
+    eprintln!("evade {name}: {}", evade_runtime::STATUS);
     Ok(ExitCode::from(2))
 }

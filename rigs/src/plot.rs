@@ -1,0 +1,66 @@
+//! Figures written as SVG and PNG side by side (plotters), atomically, with a system DejaVu
+//! font registered for PNG text. Enabled by the `plot` feature, so the onboard runtime does not
+//! carry a plotting library.
+
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+
+/// Something that can draw itself on any plotters backend.
+pub trait Figure {
+    /// Draws on `root`; `text` is false when no font is available (draw no labels then).
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, plotters::coord::Shift>,
+        text: bool,
+    ) -> Result<(), String>
+    where
+        DB::ErrorType: 'static;
+}
+
+/// Registers a system sans-serif font for text; false if none is found.
+pub fn register_font() -> bool {
+    use std::sync::OnceLock;
+    static DONE: OnceLock<bool> = OnceLock::new();
+    *DONE.get_or_init(|| {
+        for p in [
+            "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+            "/usr/share/fonts/TTF/DejaVuSans.ttf",
+            "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+        ] {
+            if let Ok(bytes) = std::fs::read(p) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return true;
+                }
+            }
+        }
+        tracing::warn!("no DejaVu font found (install fonts-dejavu-core): figures have no labels");
+        false
+    })
+}
+
+/// Writes `dir/stem.svg` and `dir/stem.png` (`size` pixels), each through a temporary file
+/// and a rename; returns both paths. Errors are messages naming the file.
+pub fn write_svg_png(
+    dir: &Path,
+    stem: &str,
+    size: (u32, u32),
+    figure: &impl Figure,
+) -> Result<[PathBuf; 2], String> {
+    let text = register_font();
+    let svg = dir.join(format!("{stem}.svg"));
+    let tmp_svg = dir.join(format!(".{stem}.svg.tmp"));
+    figure
+        .draw(SVGBackend::new(&tmp_svg, size).into_drawing_area(), text)
+        .map_err(|e| format!("{}: {e}", svg.display()))?;
+    std::fs::rename(&tmp_svg, &svg).map_err(|e| format!("{}: {e}", svg.display()))?;
+    let png = dir.join(format!("{stem}.png"));
+    let tmp_png = dir.join(format!(".{stem}.tmp.png"));
+    figure
+        .draw(BitMapBackend::new(&tmp_png, size).into_drawing_area(), text)
+        .map_err(|e| format!("{}: {e}", png.display()))?;
+    std::fs::rename(&tmp_png, &png).map_err(|e| format!("{}: {e}", png.display()))?;
+    Ok([svg, png])
+}

@@ -1,0 +1,346 @@
+//! `evade calib`: stereo (or mono) calibration from LED-board recordings, or live from two
+//! DVS128.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use evade_calib::live::LiveCollector;
+use evade_calib::output::{write_mono, write_stereo};
+use evade_calib::session::{
+    self, CameraViews, Options, StereoOutcome, calibrate_mono_views, calibrate_views,
+};
+use evade_calib::views::ViewConfig;
+use evade_rigs::dvs128::record::{Channel, RecordOptions, record};
+use evade_rigs::dvs128::{self, Biases, Role};
+use evade_rigs::recording::{self, EventWriter, WriteOptions, aedat2};
+use evade_rigs::{Board, EventBatch, Rig, catalog};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::cli::CalibArgs;
+
+fn options(args: &CalibArgs) -> anyhow::Result<Options> {
+    if !(args.window_ms.is_finite() && args.window_ms >= 5.0) {
+        bail!("--window-ms must be at least 5 (it holds several blink periods)");
+    }
+    if !(args.still_px.is_finite() && args.still_px > 0.0) {
+        bail!("--still-px must be positive");
+    }
+    let mut flags = 0;
+    if !args.k3 {
+        flags |= evade_calib::calibrate::flags::FIX_K3;
+    }
+    if args.zero_tangent {
+        flags |= evade_calib::calibrate::flags::ZERO_TANGENT_DIST;
+    }
+    Ok(Options {
+        view: ViewConfig {
+            window_us: (args.window_ms * 1000.0).round() as i64,
+            still_px: args.still_px,
+            ..ViewConfig::default()
+        },
+        flags,
+        refine_jointly: !args.no_joint,
+        max_views: args.max_views.max(evade_calib::calibrate::MIN_VIEWS),
+    })
+}
+
+fn bar(len: u64, msg: &str) -> ProgressBar {
+    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        ProgressBar::new(len)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {bytes}/{total_bytes} ({eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_message(msg.to_string());
+    bar
+}
+
+/// Reads one recording and finds its views.
+fn detect_file(
+    path: &Path,
+    fallback: (u16, u16),
+    board: &Board,
+    options: &Options,
+    bar: &ProgressBar,
+    offset: u64,
+) -> anyhow::Result<CameraViews> {
+    let mut reader = recording::open(path)?;
+    let size = reader
+        .info()
+        .geometry
+        .map_or(fallback, |g| (g.width, g.height));
+    let views = session::detect(reader.as_mut(), size, board, &options.view, &mut |p| {
+        bar.set_position(offset + p)
+    })?;
+    tracing::info!(
+        "{}: {} events, {} windows, {} still views",
+        path.display(),
+        views.events,
+        views.windows.len(),
+        views.views.len()
+    );
+    Ok(views)
+}
+
+fn base_rig(args: &CalibArgs) -> anyhow::Result<Rig> {
+    Ok(match &args.rig {
+        Some(r) => catalog::load_rig(r)?,
+        None => {
+            let mut rig = Rig::paper();
+            rig.name = "calibrated".into();
+            rig
+        }
+    })
+}
+
+fn board_name(spec: &str) -> String {
+    Path::new(spec)
+        .file_stem()
+        .map_or_else(|| spec.to_string(), |s| s.to_string_lossy().into_owned())
+}
+
+/// Runs `evade calib`.
+pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
+    let board = catalog::load_board(&args.board)?;
+    let options = options(args)?;
+    let rig = base_rig(args)?;
+    let size = (rig.left.width, rig.left.height);
+    let name = board_name(&args.board);
+    let started = Instant::now();
+    if let Some(events) = &args.events {
+        let len = std::fs::metadata(events)
+            .with_context(|| format!("cannot read {}", events.display()))?
+            .len();
+        let b = bar(len, "detecting");
+        let views = detect_file(events, size, &board, &options, &b, 0)?;
+        b.finish_and_clear();
+        let outcome = calibrate_mono_views(views, &board, &options)
+            .with_context(|| format!("calibrating {}", events.display()))?;
+        let files = write_mono(&args.out, &outcome, &board, &name)?;
+        let c = &outcome.calibration;
+        let i = c.camera.intrinsics;
+        println!(
+            "mono: {} views found, {} used, RMS {:.3} px; fx {:.2} fy {:.2} cx {:.2} cy {:.2} px ({:.1} s)",
+            outcome.camera.views.len(),
+            c.per_view_px.len(),
+            c.rms_px,
+            i.fx,
+            i.fy,
+            i.cx,
+            i.cy,
+            started.elapsed().as_secs_f64()
+        );
+        print_files(&files);
+        return Ok(ExitCode::SUCCESS);
+    }
+    let (Some(left), Some(right)) = (&args.left, &args.right) else {
+        bail!(
+            "give --left L --right R (recordings, or serials with --live), or --events E for one camera"
+        );
+    };
+    let [l, r] = if args.live {
+        live(left, right, size, &board, &options, args)?
+    } else {
+        let (lp, rp) = (PathBuf::from(left), PathBuf::from(right));
+        let len = |p: &Path| {
+            std::fs::metadata(p)
+                .map(|m| m.len())
+                .with_context(|| format!("cannot read {}", p.display()))
+        };
+        let (ll, rl) = (len(&lp)?, len(&rp)?);
+        let b = bar(ll + rl, "detecting");
+        let l = detect_file(&lp, size, &board, &options, &b, 0)?;
+        let r = detect_file(&rp, size, &board, &options, &b, ll)?;
+        b.finish_and_clear();
+        [l, r]
+    };
+    let outcome = calibrate_views(l, r, &board, &options).context("stereo calibration")?;
+    let files = write_stereo(&args.out, &outcome, &rig, &board, &name)?;
+    summary(&outcome, started.elapsed().as_secs_f64());
+    print_files(&files);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_files(files: &[PathBuf]) {
+    let names: Vec<String> = files
+        .iter()
+        .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .collect();
+    if let Some(dir) = files.first().and_then(|f| f.parent()) {
+        println!("wrote {}: {}", dir.display(), names.join(", "));
+    }
+}
+
+fn summary(o: &StereoOutcome, secs: f64) {
+    let c = &o.calibration;
+    let (li, ri) = (c.left.camera.intrinsics, c.right.camera.intrinsics);
+    println!(
+        "stereo: {} views found (left {}, right {}), {} used, {} rejected",
+        o.pairs_found,
+        o.cameras[0].views.len(),
+        o.cameras[1].views.len(),
+        c.pairs.len(),
+        o.rejected.len()
+    );
+    println!(
+        "RMS left {:.3} px, right {:.3} px, stereo {:.3} px",
+        c.left.rms_px, c.right.rms_px, c.rms_px
+    );
+    println!(
+        "left  fx {:.2} fy {:.2} cx {:.2} cy {:.2} px\nright fx {:.2} fy {:.2} cx {:.2} cy {:.2} px",
+        li.fx, li.fy, li.cx, li.cy, ri.fx, ri.fy, ri.cx, ri.cy
+    );
+    println!(
+        "baseline {:.4} m, relative rotation {:.3} deg ({secs:.1} s)",
+        c.extrinsics.baseline_m(),
+        c.extrinsics.r.angle().to_degrees()
+    );
+}
+
+/// An [`EventWriter`] that records to a file and hands each batch to the collector.
+struct Tee {
+    file: aedat2::Writer<std::fs::File>,
+    camera: usize,
+    tx: mpsc::Sender<(usize, Vec<evade_rigs::Event>)>,
+}
+
+impl EventWriter for Tee {
+    fn write_batch(&mut self, batch: &EventBatch) -> evade_rigs::Result<()> {
+        self.file.write_batch(batch)?;
+        // The collector may have finished; the recording goes on regardless.
+        let _ = self.tx.send((self.camera, batch.events.clone()));
+        Ok(())
+    }
+
+    fn flush(&mut self) -> evade_rigs::Result<()> {
+        self.file.flush()
+    }
+
+    fn finish(self: Box<Self>) -> evade_rigs::Result<()> {
+        Box::new(self.file).finish()
+    }
+}
+
+/// Collects views live from two DVS128 (left master), recording both streams into `--out`.
+fn live(
+    left: &str,
+    right: &str,
+    size: (u16, u16),
+    board: &Board,
+    options: &Options,
+    args: &CalibArgs,
+) -> anyhow::Result<[CameraViews; 2]> {
+    if left == right {
+        bail!("--left and --right name the same camera {left}");
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let (tx, rx) = mpsc::channel();
+    let mut channels = Vec::new();
+    for (k, (serial, role, name)) in [
+        (left, Role::Master, "left.aedat"),
+        (right, Role::Slave, "right.aedat"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let camera = dvs128::find(serial)?.open()?;
+        let path = args.out.join(name);
+        let file = std::fs::File::create(&path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        let file = aedat2::Writer::new(
+            file,
+            &path,
+            &WriteOptions {
+                source: Some(format!("DVS128 {serial}")),
+                geometry: None,
+            },
+        )?;
+        channels.push(Channel {
+            camera,
+            role,
+            writer: Tee {
+                file,
+                camera: k,
+                tx: tx.clone(),
+            },
+        });
+    }
+    drop(tx);
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = Arc::clone(&stop);
+        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst))
+            .context("cannot install the Ctrl-C handler")?;
+    }
+    let rec_stop = Arc::clone(&stop);
+    let recorder = std::thread::spawn(move || {
+        record(
+            channels,
+            &RecordOptions {
+                biases: Biases::FAST,
+                ..RecordOptions::default()
+            },
+            rec_stop,
+        )
+    });
+    eprintln!(
+        "move the board slowly and hold it still in many places and tilts; Ctrl-C ends collection"
+    );
+    let mut collector = LiveCollector::new(size, board, &options.view, args.views);
+    let mut last = Instant::now();
+    loop {
+        match rx.recv_timeout(Duration::from_millis(200)) {
+            Ok((k, events)) => collector.push(k, &events),
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+        if last.elapsed() >= Duration::from_secs(1) {
+            last = Instant::now();
+            let s = collector.status();
+            let missing = s.missing();
+            eprintln!(
+                "views: left {}, right {}, stereo {} / {}{}",
+                s.views[0],
+                s.views[1],
+                s.pairs,
+                args.views,
+                if missing.is_empty() {
+                    String::new()
+                } else {
+                    format!("; still needed: {}", missing.join(", "))
+                }
+            );
+            if s.done {
+                eprintln!("enough well-spread views");
+                stop.store(true, Ordering::SeqCst);
+            }
+        }
+        if stop.load(Ordering::SeqCst) {
+            // Drain what the cameras already sent.
+            while let Ok((k, events)) = rx.try_recv() {
+                collector.push(k, &events);
+            }
+            break;
+        }
+    }
+    stop.store(true, Ordering::SeqCst);
+    let reports = recorder
+        .join()
+        .map_err(|_| anyhow::anyhow!("the recording thread panicked"))?;
+    for r in &reports {
+        if let Some(e) = &r.error {
+            eprintln!("warning: {}: {e}", r.serial);
+        }
+    }
+    Ok(collector.finish())
+}
