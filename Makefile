@@ -13,7 +13,7 @@ test: setup
 	$(CARGO) clippy --workspace --all-targets --locked -- -D warnings
 	$(CARGO) test --workspace --locked
 	bash scripts/check-layering.sh
-	cargo build --locked --profile test --bin evade
+	$(CARGO) build --locked --profile test --bin evade
 	./target/debug/evade demo --quick --out target/demo-quick
 
 # Build release and run the main job.
