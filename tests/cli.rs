@@ -674,51 +674,38 @@ fn sim_board_then_calib_recovers_the_rig() {
 fn calib_errors_are_clean() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("o");
-    let o = dir.path().to_str().expect("utf8");
-    let missing = format!("{o}/nope.aedat");
-    let r = evade(&[
-        "calib",
-        "--board",
-        "led-board-5x5",
-        "--left",
-        &missing,
-        "--right",
-        &missing,
-        "--out",
-        out.to_str().expect("utf8"),
-    ]);
-    assert_clean_failure(&r, "nope.aedat");
-    let r = evade(&[
-        "calib",
-        "--board",
-        "no-such-board",
-        "--events",
-        &missing,
-        "--out",
-        out.to_str().expect("utf8"),
-    ]);
-    assert_clean_failure(&r, "no-such-board");
+    let out = out.to_str().expect("utf8");
+    let missing = dir.path().join("nope.aedat");
+    let missing = missing.to_str().expect("utf8");
     // A recording without a board: too few views, said plainly.
-    let empty = dir.path().join("noise.txt");
-    std::fs::write(&empty, "0.000001 3 4 1\n0.5 5 6 0\n").expect("write");
-    let r = evade(&[
-        "calib",
-        "--board",
-        "led-board-5x5",
-        "--events",
-        empty.to_str().expect("utf8"),
-        "--out",
-        out.to_str().expect("utf8"),
-    ]);
-    assert_clean_failure(&r, "usable views");
-    let r = evade(&[
-        "calib",
-        "--board",
-        "led-board-5x5",
-        "--left",
-        &missing,
-        "--out",
-        out.to_str().expect("utf8"),
-    ]);
-    assert_clean_failure(&r, "--right");
+    let noise = dir.path().join("noise.txt");
+    std::fs::write(&noise, "0.000001 3 4 1\n0.5 5 6 0\n").expect("write");
+    let noise = noise.to_str().expect("utf8");
+    let cases: [(&[&str], &str); 4] = [
+        (
+            &[
+                "--board",
+                "led-board-5x5",
+                "--left",
+                missing,
+                "--right",
+                missing,
+            ],
+            "nope.aedat",
+        ),
+        (
+            &["--board", "no-such-board", "--events", missing],
+            "no-such-board",
+        ),
+        (
+            &["--board", "led-board-5x5", "--events", noise],
+            "usable views",
+        ),
+        (&["--board", "led-board-5x5", "--left", missing], "--right"),
+    ];
+    for (args, message) in cases {
+        let mut all = vec!["calib", "--out", out];
+        all.extend_from_slice(args);
+        assert_clean_failure(&evade(&all), message);
+    }
 }
