@@ -1,7 +1,9 @@
-//! evade-runtime: the onboard collision predictor (not yet implemented; see the project's
-//! runtime issue). It must build without OpenCV.
+//! evade-runtime: the onboard collision predictor (in progress: so far the rectified stereo
+//! geometry, [`geometry`]). It must build without OpenCV.
 
 #![deny(missing_docs)]
 
+pub mod geometry;
+
 /// What this crate does so far, for `evade` to report honestly.
-pub const STATUS: &str = "collision predictor: not implemented yet";
+pub const STATUS: &str = "collision predictor: not implemented yet (rectified geometry only)";
