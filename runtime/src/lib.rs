@@ -1,8 +1,9 @@
 //! evade-runtime: the onboard collision predictor (in progress: so far the rectified stereo
-//! geometry, [`geometry`]). It must build without OpenCV.
+//! geometry, [`geometry`], and the critical time of eq. 14, [`closest`]). It must build without OpenCV.
 
 #![deny(missing_docs)]
 
+pub mod closest;
 pub mod geometry;
 
 /// What this crate does so far, for `evade` to report honestly.
