@@ -4,7 +4,9 @@
 #![deny(missing_docs)]
 
 pub mod closest;
+pub mod config;
 pub mod geometry;
+pub mod tracker;
 
 /// What this crate does so far, for `evade` to report honestly.
 pub const STATUS: &str = "collision predictor: not implemented yet (rectified geometry only)";

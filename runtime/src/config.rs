@@ -1,0 +1,319 @@
+//! Every parameter of the predictor in one struct, with the paper's values as defaults where
+//! it gives them (and documented choices where it does not), loadable from YAML.
+
+use serde::{Deserialize, Serialize};
+
+/// Circle trackers (paper section V-A, eqs. 1-4) and their life cycle.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrackerConfig {
+    /// Position smoothing `alpha_p` (eq. 2).
+    pub alpha_p: f64,
+    /// Radius smoothing `alpha_r`.
+    pub alpha_r: f64,
+    /// Radius-variance smoothing `alpha_sigma`.
+    pub alpha_sigma: f64,
+    /// Activity decay time constant `tau` (eq. 3), µs.
+    pub tau_us: f64,
+    /// Number of directional activities `k` (eq. 4).
+    pub sectors: usize,
+    /// A tracker counts only with activity above this (the paper: 15).
+    pub min_activity: f64,
+    /// ... and uniformity `gamma` above this (the paper: 0.7).
+    pub min_uniformity: f64,
+    /// Allowed radius interval, px.
+    pub radius_px: (f64, f64),
+    /// Allowed radius standard deviation interval, px.
+    pub sigma_px: (f64, f64),
+    /// Allowed variance-to-mean ratio of the radius, px.
+    pub variance_to_mean: (f64, f64),
+    /// An event updates its best tracker only if the score (eq. 1, scaled so its peak is 1)
+    /// reaches this (`delta_p` of Fig. 6).
+    pub min_score: f64,
+    /// The radius score's σ never falls below this, px (events are on a pixel grid).
+    pub sigma_floor_px: f64,
+    /// Most trackers per camera.
+    pub max_trackers: usize,
+    /// Spawning: unexplained events are counted in cells of this size, px.
+    pub seed_cell_px: f64,
+    /// A cell with this many unexplained events within `tau_us` spawns a tracker.
+    pub seed_events: f64,
+    /// Initial radius of a spawned tracker, px.
+    pub seed_radius_px: f64,
+    /// Trackers whose activity falls below this die.
+    pub kill_activity: f64,
+    /// Two trackers closer than this fraction of the larger radius (plus 1 px) merge (1: one
+    /// centre inside the other's circle).
+    pub merge_fraction: f64,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        TrackerConfig {
+            alpha_p: 0.01,
+            alpha_r: 0.002,
+            alpha_sigma: 0.005,
+            tau_us: 10_000.0,
+            sectors: 8,
+            min_activity: 15.0,
+            min_uniformity: 0.7,
+            radius_px: (0.3, 40.0),
+            sigma_px: (0.0, 20.0),
+            variance_to_mean: (0.0, 4.0),
+            min_score: 0.05,
+            sigma_floor_px: 0.5,
+            max_trackers: 8,
+            seed_cell_px: 8.0,
+            seed_events: 12.0,
+            seed_radius_px: 2.0,
+            kill_activity: 0.5,
+            merge_fraction: 1.0,
+        }
+    }
+}
+
+/// Stereo matching of active trackers (section V-B).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StereoConfig {
+    /// Rows of matched trackers differ by at most this, px (rectified).
+    pub max_row_difference_px: f64,
+    /// Radii differ by at most this factor.
+    pub max_radius_ratio: f64,
+    /// Largest disparity considered, px.
+    pub max_disparity_px: f64,
+}
+
+impl Default for StereoConfig {
+    fn default() -> Self {
+        StereoConfig {
+            max_row_difference_px: 3.0,
+            max_radius_ratio: 2.0,
+            max_disparity_px: 60.0,
+        }
+    }
+}
+
+/// Sub-pixel disparity by SAE correlation (section V-C, eqs. 5-7).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DisparityConfig {
+    /// `Delta T` of eq. 7, µs (the paper: 50 ms).
+    pub delta_t_us: f64,
+    /// The correlated window reaches this many tracker radii (plus 2 px) around the tracker.
+    pub window_radii: f64,
+    /// Search this many pixels either side of the trackers' disparity.
+    pub search_px: f64,
+    /// Coarse step, px (the paper: 1).
+    pub coarse_step_px: f64,
+    /// Fine step, px (the paper: 0.1).
+    pub fine_step_px: f64,
+    /// One stereo measurement at most every this many µs.
+    pub interval_us: i64,
+}
+
+impl Default for DisparityConfig {
+    fn default() -> Self {
+        DisparityConfig {
+            delta_t_us: 50_000.0,
+            window_radii: 2.0,
+            search_px: 3.0,
+            coarse_step_px: 1.0,
+            fine_step_px: 0.1,
+            interval_us: 2_000,
+        }
+    }
+}
+
+/// The mixed-state EKF (section V-D, eqs. 9-12).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EkfConfig {
+    /// Measurement noise of the disparity, px (1σ).
+    pub sigma_d_px: f64,
+    /// Measurement noise of the image position, px (1σ).
+    pub sigma_uv_px: f64,
+    /// Unmodelled acceleration (drag, spin), m/s² (1σ, white).
+    pub accel_noise_mps2: f64,
+    /// Measurements for the least-squares initialisation (the paper: 4).
+    pub init_measurements: usize,
+    /// The first measurements must span at least this, µs.
+    pub init_span_us: i64,
+    /// Validation gate on the normalised innovation (χ², 3 dof); 14.16 is the 3σ-equivalent
+    /// 99.73 % gate.
+    pub gate_chi2: f64,
+    /// This many rejected measurements in a row reset the track.
+    pub max_rejections: usize,
+    /// Integration step of the discretised dynamics, µs.
+    pub max_step_us: f64,
+}
+
+impl Default for EkfConfig {
+    fn default() -> Self {
+        EkfConfig {
+            sigma_d_px: 0.3,
+            sigma_uv_px: 0.5,
+            accel_noise_mps2: 2.0,
+            init_measurements: 4,
+            init_span_us: 4_000,
+            gate_chi2: 14.16,
+            max_rejections: 6,
+            max_step_us: 1_000.0,
+        }
+    }
+}
+
+/// The maneuver decision (sections V-E and V-F, eqs. 13-19).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DecisionConfig {
+    /// Scale of the uncertainty ellipsoid in standard deviations (eq. 17). The paper's 3 gives
+    /// 99.73 % per axis but only 97.07 % for the 3D ellipsoid; 3.76 holds 99.73 % in 3D.
+    pub confidence_sigma: f64,
+    /// `sigma_lambda` of eqs. 18-19: predictions whose largest covariance eigenvalue exceeds
+    /// this are not trusted, m². `None`: the safety radius squared (the ellipsoid's longest
+    /// 1σ axis no longer than the safety sphere's radius).
+    pub max_eigenvalue_m2: Option<f64>,
+    /// Safety radius override, metres (`None`: from the calibration).
+    pub safety_radius_m: Option<f64>,
+    /// Ignore predictions whose critical time is further ahead than this, s.
+    pub horizon_s: f64,
+}
+
+impl Default for DecisionConfig {
+    fn default() -> Self {
+        DecisionConfig {
+            confidence_sigma: 3.0,
+            max_eigenvalue_m2: None,
+            safety_radius_m: None,
+            horizon_s: 2.0,
+        }
+    }
+}
+
+/// The whole predictor.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PredictorConfig {
+    /// Trackers.
+    pub tracker: TrackerConfig,
+    /// Stereo matching.
+    pub stereo: StereoConfig,
+    /// Disparity refinement.
+    pub disparity: DisparityConfig,
+    /// The EKF.
+    pub ekf: EkfConfig,
+    /// The decision.
+    pub decision: DecisionConfig,
+}
+
+impl PredictorConfig {
+    /// Parses YAML (missing keys keep their defaults; unknown keys are errors).
+    pub fn from_yaml(text: &str) -> Result<Self, String> {
+        let c: PredictorConfig = serde_yaml::from_str(text).map_err(|e| e.to_string())?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Checks ranges: positive smoothing factors below 1, positive times, ordered intervals.
+    pub fn validate(&self) -> Result<(), String> {
+        let t = &self.tracker;
+        for (k, v) in [
+            ("tracker.alpha_p", t.alpha_p),
+            ("tracker.alpha_r", t.alpha_r),
+            ("tracker.alpha_sigma", t.alpha_sigma),
+        ] {
+            if !(v > 0.0 && v < 1.0) {
+                return Err(format!("{k}: must be in (0, 1), got {v}"));
+            }
+        }
+        let positive = [
+            ("tracker.tau_us", t.tau_us),
+            ("tracker.seed_cell_px", t.seed_cell_px),
+            ("tracker.seed_radius_px", t.seed_radius_px),
+            ("disparity.delta_t_us", self.disparity.delta_t_us),
+            ("disparity.fine_step_px", self.disparity.fine_step_px),
+            ("disparity.coarse_step_px", self.disparity.coarse_step_px),
+            ("ekf.sigma_d_px", self.ekf.sigma_d_px),
+            ("ekf.sigma_uv_px", self.ekf.sigma_uv_px),
+            ("ekf.gate_chi2", self.ekf.gate_chi2),
+            ("ekf.max_step_us", self.ekf.max_step_us),
+            ("decision.confidence_sigma", self.decision.confidence_sigma),
+            ("decision.horizon_s", self.decision.horizon_s),
+        ];
+        for (k, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{k}: must be positive, got {v}"));
+            }
+        }
+        if t.sectors < 2 || t.sectors > 32 {
+            return Err(format!("tracker.sectors: must be 2-32, got {}", t.sectors));
+        }
+        if t.max_trackers == 0 || t.max_trackers > 64 {
+            return Err(format!(
+                "tracker.max_trackers: must be 1-64, got {}",
+                t.max_trackers
+            ));
+        }
+        for (k, (a, b)) in [
+            ("tracker.radius_px", t.radius_px),
+            ("tracker.sigma_px", t.sigma_px),
+            ("tracker.variance_to_mean", t.variance_to_mean),
+        ] {
+            if !(a.is_finite() && b.is_finite() && a <= b) {
+                return Err(format!(
+                    "{k}: want [low, high] with low <= high, got [{a}, {b}]"
+                ));
+            }
+        }
+        if self.ekf.init_measurements < 2 {
+            return Err("ekf.init_measurements: at least 2".into());
+        }
+        if self.disparity.interval_us <= 0 {
+            return Err("disparity.interval_us: must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_papers_and_yaml_overrides_some() {
+        let c = PredictorConfig::default();
+        assert_eq!(
+            (c.tracker.alpha_p, c.tracker.alpha_r, c.tracker.alpha_sigma),
+            (0.01, 0.002, 0.005)
+        );
+        assert_eq!(
+            (c.tracker.min_activity, c.tracker.min_uniformity),
+            (15.0, 0.7)
+        );
+        assert_eq!(c.disparity.delta_t_us, 50_000.0);
+        assert_eq!(
+            (c.disparity.coarse_step_px, c.disparity.fine_step_px),
+            (1.0, 0.1)
+        );
+        assert_eq!(c.ekf.init_measurements, 4);
+        assert_eq!(c.decision.confidence_sigma, 3.0);
+        let y = PredictorConfig::from_yaml(
+            "ekf:\n  sigma_d_px: 0.2\ndecision:\n  confidence_sigma: 3.76\n",
+        )
+        .expect("parses");
+        assert_eq!(y.ekf.sigma_d_px, 0.2);
+        assert_eq!(y.ekf.sigma_uv_px, 0.5);
+        assert_eq!(y.decision.confidence_sigma, 3.76);
+        assert!(
+            PredictorConfig::from_yaml("ekf:\n  sigma_dd: 1\n")
+                .unwrap_err()
+                .contains("sigma_dd")
+        );
+        assert!(
+            PredictorConfig::from_yaml("tracker:\n  alpha_p: 1.5\n")
+                .unwrap_err()
+                .contains("alpha_p")
+        );
+    }
+}

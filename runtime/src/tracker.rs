@@ -1,0 +1,397 @@
+//! Event-based circle trackers (paper section V-A, eqs. 1-4), one bank per camera, working in
+//! rectified image coordinates.
+//!
+//! Each event is scored against every tracker with the Gaussian radius score of eq. 1; the best
+//! tracker, if its score is high enough, is moved by the IIR filters of eq. 2 and gains
+//! activity (eq. 3) in total and in the sector of the circle the event fell in. The paper leaves
+//! the life cycle to its reference [22]; evade's choice:
+//! - **Spawning** from unexplained events: events no tracker claims are counted, with the same
+//!   exponential decay as the activity, in cells of `seed_cell_px`; a cell that collects
+//!   `seed_events` spawns a tracker at their centroid with their RMS spread as radius.
+//!   Background noise (0.1-1 Hz per pixel) never fills a cell within `tau`; a moving ball does
+//!   within a millisecond.
+//! - **Merging**: two trackers whose centres are closer than `merge_fraction` of the larger
+//!   radius (plus 1 px) are one object; the more active one stays.
+//! - **Killing**: a tracker whose decayed activity falls below `kill_activity`, or whose centre
+//!   leaves the image, is removed.
+//!
+//! Eq. 4 as printed, `gamma = (1/A) sum_j a_j / k`, is identically `1/k` because the
+//! directional activities sum to `A`; evade reads it as the share of the activity that is
+//! spread evenly, `gamma = sum_j min(a_j, A/k) / A`: 1 for events all around the circle, `1/k`
+//! for events in one sector only. The per-event path allocates nothing.
+
+use crate::config::TrackerConfig;
+
+const MAX_SECTORS: usize = 32;
+const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
+
+/// One circle tracker.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tracker {
+    /// Identifier, unique within its bank.
+    pub id: u32,
+    /// Centre, rectified px.
+    pub x: f64,
+    /// Centre row, rectified px.
+    pub y: f64,
+    /// Mean radius `mu_r`, px.
+    pub radius: f64,
+    /// Radius variance `sigma_r^2`, px².
+    pub variance: f64,
+    activity: f64,
+    sectors: [f64; MAX_SECTORS],
+    last_us: i64,
+    /// Spawn time, µs.
+    pub born_us: i64,
+    /// Events assigned.
+    pub events: u64,
+}
+
+impl Tracker {
+    fn new(id: u32, x: f64, y: f64, radius: f64, t_us: i64) -> Self {
+        Tracker {
+            id,
+            x,
+            y,
+            radius,
+            variance: (0.5 * radius).powi(2).max(0.25),
+            activity: 0.0,
+            sectors: [0.0; MAX_SECTORS],
+            last_us: t_us,
+            born_us: t_us,
+            events: 0,
+        }
+    }
+
+    fn decay(&mut self, t_us: i64, tau_us: f64, k: usize) {
+        let dt = (t_us - self.last_us) as f64;
+        if dt > 0.0 {
+            let f = (-dt / tau_us).exp();
+            self.activity *= f;
+            for a in &mut self.sectors[..k] {
+                *a *= f;
+            }
+            self.last_us = t_us;
+        }
+    }
+
+    /// Activity `A` (eq. 3) as of the last update.
+    pub fn activity(&self) -> f64 {
+        self.activity
+    }
+
+    /// Activity decayed to `t_us`.
+    pub fn activity_at(&self, t_us: i64, tau_us: f64) -> f64 {
+        self.activity * (-((t_us - self.last_us).max(0) as f64) / tau_us).exp()
+    }
+
+    /// Uniformity `gamma` (eq. 4, read as in the module docs) over `k` sectors.
+    pub fn uniformity(&self, k: usize) -> f64 {
+        if self.activity <= 0.0 {
+            return 0.0;
+        }
+        let share = self.activity / k as f64;
+        self.sectors[..k].iter().map(|a| a.min(share)).sum::<f64>() / self.activity
+    }
+
+    /// Eq. 1: the Gaussian radius score of an event at `(u, v)`.
+    #[inline]
+    pub fn score(&self, u: f64, v: f64, sigma_floor: f64) -> f64 {
+        let d = ((u - self.x).powi(2) + (v - self.y).powi(2)).sqrt();
+        let s = self.variance.sqrt().max(sigma_floor);
+        let z = (d - self.radius) / s;
+        if z.abs() > 4.0 {
+            return 0.0;
+        }
+        INV_SQRT_2PI / s * (-0.5 * z * z).exp()
+    }
+
+    /// Eq. 2 and eq. 3 for an event at `(u, v)` with score `p`.
+    fn update(&mut self, u: f64, v: f64, p: f64, c: &TrackerConfig) {
+        let (dx, dy) = (u - self.x, v - self.y);
+        let d = (dx * dx + dy * dy).sqrt();
+        self.x += c.alpha_p * dx;
+        self.y += c.alpha_p * dy;
+        self.radius += c.alpha_r * (d - self.radius);
+        self.variance += c.alpha_sigma * ((d - self.radius).powi(2) - self.variance);
+        self.activity += p;
+        let k = c.sectors;
+        let angle = dy.atan2(dx) + std::f64::consts::PI;
+        let j = ((angle / std::f64::consts::TAU * k as f64) as usize).min(k - 1);
+        self.sectors[j] += p;
+        self.events += 1;
+    }
+
+    /// Whether the tracker counts (section V-A): activity, uniformity, radius, its spread and
+    /// variance-to-mean ratio within their intervals.
+    pub fn is_active(&self, t_us: i64, c: &TrackerConfig) -> bool {
+        let s = self.variance.sqrt();
+        let vm = self.variance / self.radius.max(1e-9);
+        self.activity_at(t_us, c.tau_us) > c.min_activity
+            && self.uniformity(c.sectors) > c.min_uniformity
+            && (c.radius_px.0..=c.radius_px.1).contains(&self.radius)
+            && (c.sigma_px.0..=c.sigma_px.1).contains(&s)
+            && (c.variance_to_mean.0..=c.variance_to_mean.1).contains(&vm)
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct SeedCell {
+    count: f64,
+    sum_u: f64,
+    sum_v: f64,
+    sum_uu: f64,
+    last_us: i64,
+}
+
+/// The trackers of one camera.
+#[derive(Clone, Debug)]
+pub struct TrackerBank {
+    config: TrackerConfig,
+    width: f64,
+    height: f64,
+    trackers: Vec<Tracker>,
+    cells: Vec<SeedCell>,
+    cols: usize,
+    next_id: u32,
+}
+
+impl TrackerBank {
+    /// A bank for a `width` x `height` (rectified) image.
+    pub fn new(config: &TrackerConfig, width: u16, height: u16) -> Self {
+        let cols = (width as f64 / config.seed_cell_px).ceil().max(1.0) as usize;
+        let rows = (height as f64 / config.seed_cell_px).ceil().max(1.0) as usize;
+        TrackerBank {
+            config: config.clone(),
+            width: width as f64,
+            height: height as f64,
+            trackers: Vec::with_capacity(config.max_trackers),
+            cells: vec![SeedCell::default(); cols * rows],
+            cols,
+            next_id: 1,
+        }
+    }
+
+    /// The live trackers.
+    pub fn trackers(&self) -> &[Tracker] {
+        &self.trackers
+    }
+
+    /// Feeds one event at rectified `(u, v)` and time `t_us`.
+    #[inline]
+    pub fn push(&mut self, u: f64, v: f64, t_us: i64) {
+        let c = &self.config;
+        let mut best = None;
+        let mut best_p = 0.0;
+        for (i, tr) in self.trackers.iter().enumerate() {
+            let p = tr.score(u, v, c.sigma_floor_px);
+            if p > best_p {
+                best_p = p;
+                best = Some(i);
+            }
+        }
+        if let Some(i) = best {
+            let tr = &mut self.trackers[i];
+            let s = tr.variance.sqrt().max(c.sigma_floor_px);
+            // The score relative to its peak `1/(sqrt(2 pi) s)` is compared with delta_p.
+            if best_p * s / INV_SQRT_2PI >= c.min_score {
+                tr.decay(t_us, c.tau_us, c.sectors);
+                tr.update(u, v, best_p, c);
+                return;
+            }
+        }
+        self.seed(u, v, t_us);
+    }
+
+    fn seed(&mut self, u: f64, v: f64, t_us: i64) {
+        let c = &self.config;
+        let cx = ((u / c.seed_cell_px).floor().max(0.0) as usize).min(self.cols - 1);
+        let cy = (v / c.seed_cell_px).floor().max(0.0) as usize;
+        let Some(cell) = self.cells.get_mut(cy * self.cols + cx) else {
+            return;
+        };
+        let dt = (t_us - cell.last_us).max(0) as f64;
+        let f = (-dt / c.tau_us).exp();
+        cell.count = cell.count * f + 1.0;
+        cell.sum_u = cell.sum_u * f + u;
+        cell.sum_v = cell.sum_v * f + v;
+        cell.sum_uu = cell.sum_uu * f + u * u + v * v;
+        cell.last_us = t_us;
+        if cell.count < 0.5 * c.seed_events || self.trackers.len() >= c.max_trackers {
+            return;
+        }
+        // Pool the 3x3 neighbourhood, so an object on a cell border spawns one tracker.
+        let rows = self.cells.len() / self.cols;
+        let mut pool = SeedCell::default();
+        for ny in cy.saturating_sub(1)..=(cy + 1).min(rows - 1) {
+            for nx in cx.saturating_sub(1)..=(cx + 1).min(self.cols - 1) {
+                let n = &self.cells[ny * self.cols + nx];
+                let f = (-((t_us - n.last_us).max(0) as f64) / c.tau_us).exp();
+                pool.count += n.count * f;
+                pool.sum_u += n.sum_u * f;
+                pool.sum_v += n.sum_v * f;
+                pool.sum_uu += n.sum_uu * f;
+            }
+        }
+        if pool.count < c.seed_events {
+            return;
+        }
+        for ny in cy.saturating_sub(1)..=(cy + 1).min(rows - 1) {
+            for nx in cx.saturating_sub(1)..=(cx + 1).min(self.cols - 1) {
+                self.cells[ny * self.cols + nx] = SeedCell {
+                    last_us: t_us,
+                    ..SeedCell::default()
+                };
+            }
+        }
+        let (mu, mv) = (pool.sum_u / pool.count, pool.sum_v / pool.count);
+        let spread = (pool.sum_uu / pool.count - mu * mu - mv * mv).max(0.0).sqrt();
+        let r = spread.max(c.seed_radius_px);
+        let mut tr = Tracker::new(self.next_id, mu, mv, r, t_us);
+        tr.variance = (0.5 * r).powi(2);
+        self.next_id = self.next_id.wrapping_add(1);
+        self.trackers.push(tr);
+    }
+
+    /// Kills inactive trackers and those outside the image, and merges overlapping ones
+    /// (call every millisecond or so, not per event).
+    pub fn maintain(&mut self, t_us: i64) {
+        let c = &self.config;
+        let (w, h) = (self.width, self.height);
+        self.trackers.retain(|tr| {
+            tr.activity_at(t_us, c.tau_us) >= c.kill_activity || t_us - tr.born_us < c.tau_us as i64
+        });
+        self.trackers
+            .retain(|tr| tr.x >= -1.0 && tr.y >= -1.0 && tr.x <= w && tr.y <= h);
+        let mut i = 0;
+        while i < self.trackers.len() {
+            let mut j = i + 1;
+            while j < self.trackers.len() {
+                let (a, b) = (&self.trackers[i], &self.trackers[j]);
+                let dist = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
+                if dist < c.merge_fraction * a.radius.max(b.radius) + 1.0 {
+                    let (ai, bj) = (a.activity_at(t_us, c.tau_us), b.activity_at(t_us, c.tau_us));
+                    if bj > ai {
+                        self.trackers.swap(i, j);
+                    }
+                    self.trackers.swap_remove(j);
+                } else {
+                    j += 1;
+                }
+            }
+            i += 1;
+        }
+    }
+
+    /// The trackers that count at `t_us` (section V-A's conditions).
+    pub fn active(&self, t_us: i64) -> impl Iterator<Item = &Tracker> {
+        self.trackers
+            .iter()
+            .filter(move |t| t.is_active(t_us, &self.config))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Events on a circle of radius `r` around `(cx, cy)`, `n` per ms for `ms` ms, with the
+    /// angle stepping by a golden-ratio fraction so the circle fills evenly.
+    fn circle(bank: &mut TrackerBank, cx: f64, cy: f64, r: f64, n: usize, ms: i64, t0: i64) {
+        let mut a = 0.0f64;
+        for m in 0..ms {
+            for k in 0..n {
+                a += 2.399_963;
+                let t = t0 + m * 1000 + (k * 1000 / n) as i64;
+                bank.push(cx + r * a.cos(), cy + r * a.sin(), t);
+            }
+            bank.maintain(t0 + m * 1000);
+        }
+    }
+
+    #[test]
+    fn a_circle_spawns_one_active_tracker_on_it() {
+        let c = TrackerConfig::default();
+        let mut bank = TrackerBank::new(&c, 128, 128);
+        circle(&mut bank, 60.3, 40.7, 4.0, 30, 200, 0);
+        let t = 200_000;
+        let active: Vec<_> = bank.active(t).collect();
+        assert_eq!(active.len(), 1, "{:?}", bank.trackers());
+        let tr = active[0];
+        assert!(
+            (tr.x - 60.3).abs() < 0.3 && (tr.y - 40.7).abs() < 0.3,
+            "{tr:?}"
+        );
+        assert!((tr.radius - 4.0).abs() < 0.5, "{tr:?}");
+        assert!(tr.uniformity(c.sectors) > 0.9);
+        assert!(tr.activity_at(t, c.tau_us) > c.min_activity);
+    }
+
+    #[test]
+    fn an_arc_is_not_uniform_and_noise_spawns_nothing() {
+        let c = TrackerConfig::default();
+        let mut bank = TrackerBank::new(&c, 128, 128);
+        // Events on a quarter of a circle only.
+        for k in 0..6000 {
+            let a = (k % 100) as f64 / 100.0 * std::f64::consts::FRAC_PI_2;
+            bank.push(50.0 + 5.0 * a.cos(), 50.0 + 5.0 * a.sin(), k * 33);
+            if k % 30 == 0 {
+                bank.maintain(k * 33);
+            }
+        }
+        assert!(
+            bank.active(200_000).next().is_none(),
+            "{:?}",
+            bank.trackers()
+        );
+        // Uniform noise at 1 Hz per pixel for a second: no tracker.
+        let mut noise = TrackerBank::new(&c, 128, 128);
+        let mut s: u64 = 7;
+        for k in 0..16_384i64 {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
+            let (x, y) = ((s >> 33) % 128, (s >> 17) % 128);
+            noise.push(x as f64, y as f64, k * 61);
+            if k % 16 == 0 {
+                noise.maintain(k * 61);
+            }
+        }
+        assert!(noise.trackers().is_empty(), "{:?}", noise.trackers());
+    }
+
+    #[test]
+    fn a_moving_circle_is_followed_and_a_dead_one_killed() {
+        let c = TrackerConfig::default();
+        let mut bank = TrackerBank::new(&c, 128, 128);
+        let mut a = 0.0f64;
+        // 30 px/s to the right for 0.5 s, 40 events per ms.
+        for m in 0..500i64 {
+            let cx = 30.0 + 0.03 * m as f64;
+            for k in 0..40 {
+                a += 2.399_963;
+                bank.push(cx + 3.0 * a.cos(), 64.0 + 3.0 * a.sin(), m * 1000 + k * 25);
+            }
+            bank.maintain(m * 1000);
+        }
+        let tr = bank.active(500_000).next().copied().expect("tracked");
+        // IIR lag at 40 events/ms with alpha_p 0.01: 2.5 ms, i.e. 0.075 px.
+        assert!((tr.x - 45.0).abs() < 0.5, "{tr:?}");
+        // Silence: the tracker dies.
+        for m in 0..100 {
+            bank.maintain(500_000 + m * 1000);
+        }
+        assert!(bank.trackers().is_empty());
+    }
+
+    #[test]
+    fn overlapping_trackers_merge() {
+        let c = TrackerConfig::default();
+        let mut bank = TrackerBank::new(&c, 128, 128);
+        bank.trackers.push(Tracker::new(1, 20.0, 20.0, 4.0, 0));
+        bank.trackers.push(Tracker::new(2, 21.0, 20.5, 4.0, 0));
+        bank.trackers[1].activity = 5.0;
+        bank.trackers[0].activity = 1.0;
+        bank.maintain(1);
+        assert_eq!(bank.trackers().len(), 1);
+        assert_eq!(bank.trackers()[0].id, 2);
+    }
+}
