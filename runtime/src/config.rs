@@ -307,12 +307,12 @@ mod tests {
         assert_eq!(y.decision.confidence_sigma, 3.76);
         assert!(
             PredictorConfig::from_yaml("ekf:\n  sigma_dd: 1\n")
-                .unwrap_err()
+                .expect_err("rejected")
                 .contains("sigma_dd")
         );
         assert!(
             PredictorConfig::from_yaml("tracker:\n  alpha_p: 1.5\n")
-                .unwrap_err()
+                .expect_err("rejected")
                 .contains("alpha_p")
         );
     }
