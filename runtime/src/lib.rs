@@ -6,6 +6,8 @@
 pub mod closest;
 pub mod config;
 pub mod geometry;
+pub mod sae;
+pub mod stereo;
 pub mod tracker;
 
 /// What this crate does so far, for `evade` to report honestly.

@@ -245,7 +245,9 @@ impl TrackerBank {
             }
         }
         let (mu, mv) = (pool.sum_u / pool.count, pool.sum_v / pool.count);
-        let spread = (pool.sum_uu / pool.count - mu * mu - mv * mv).max(0.0).sqrt();
+        let spread = (pool.sum_uu / pool.count - mu * mu - mv * mv)
+            .max(0.0)
+            .sqrt();
         let r = spread.max(c.seed_radius_px);
         let mut tr = Tracker::new(self.next_id, mu, mv, r, t_us);
         tr.variance = (0.5 * r).powi(2);

@@ -1,0 +1,93 @@
+//! Stereo matching of active trackers (section V-B): positive disparity, close rows, similar
+//! radii, and each tracker in at most one pair (greedy on the row and radius differences).
+
+use crate::config::StereoConfig;
+use crate::tracker::Tracker;
+
+/// A matched pair.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Match {
+    /// The left tracker.
+    pub left: Tracker,
+    /// The right tracker.
+    pub right: Tracker,
+    /// Their disparity `x_left - x_right`, px (principal points equal after rectification).
+    pub disparity: f64,
+}
+
+/// Matches `left` and `right` trackers into `out` (cleared first); `offset` is
+/// `c_left.x - c_right.x` of the rectification (zero with OpenCV's zero-disparity flag).
+pub fn match_trackers(
+    left: &[Tracker],
+    right: &[Tracker],
+    offset: f64,
+    c: &StereoConfig,
+    out: &mut Vec<Match>,
+) {
+    out.clear();
+    let mut cands: Vec<(f64, usize, usize)> = Vec::new();
+    for (i, l) in left.iter().enumerate() {
+        for (j, r) in right.iter().enumerate() {
+            let d = (l.x - r.x) - offset;
+            let dy = (l.y - r.y).abs();
+            let ratio = l.radius.max(r.radius) / l.radius.min(r.radius).max(1e-6);
+            if d > 0.0
+                && d <= c.max_disparity_px
+                && dy <= c.max_row_difference_px
+                && ratio <= c.max_radius_ratio
+            {
+                cands.push((dy + (l.radius - r.radius).abs(), i, j));
+            }
+        }
+    }
+    cands.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut used_l = 0u64;
+    let mut used_r = 0u64;
+    for (_, i, j) in cands {
+        if i < 64 && j < 64 && used_l & (1 << i) == 0 && used_r & (1 << j) == 0 {
+            used_l |= 1 << i;
+            used_r |= 1 << j;
+            out.push(Match {
+                left: left[i],
+                right: right[j],
+                disparity: (left[i].x - right[j].x) - offset,
+            });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::TrackerConfig;
+    use crate::tracker::TrackerBank;
+
+    fn tracker_at(x: f64, y: f64, r: f64) -> Tracker {
+        let c = TrackerConfig::default();
+        let mut bank = TrackerBank::new(&c, 128, 128);
+        let mut a = 0.0f64;
+        for k in 0..2000 {
+            a += 2.399_963;
+            bank.push(x + r * a.cos(), y + r * a.sin(), k * 20);
+        }
+        bank.maintain(40_000);
+        bank.trackers()[0]
+    }
+
+    #[test]
+    fn constraints_and_one_to_one() {
+        let c = StereoConfig::default();
+        let l = [tracker_at(60.0, 40.0, 3.0), tracker_at(90.0, 80.0, 5.0)];
+        let r = [
+            tracker_at(56.0, 40.5, 3.2),  // matches l[0] at d = 4
+            tracker_at(95.0, 80.0, 5.0),  // negative disparity for l[1]
+            tracker_at(80.0, 79.0, 12.0), // radius too different for l[1]
+            tracker_at(57.0, 41.0, 3.0),  // a second candidate for l[0], worse
+        ];
+        let mut out = Vec::new();
+        match_trackers(&l, &r, 0.0, &c, &mut out);
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert!((out[0].disparity - 4.0).abs() < 0.3, "{out:?}");
+        assert!((out[0].right.x - 56.0).abs() < 0.3);
+    }
+}
