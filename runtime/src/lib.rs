@@ -5,6 +5,8 @@
 
 pub mod closest;
 pub mod config;
+pub mod decision;
+pub mod ekf;
 pub mod geometry;
 pub mod sae;
 pub mod stereo;

@@ -1,0 +1,469 @@
+//! The mixed-state EKF of section V-D: state `[d, Zdot, x, Xdot, y, Ydot]` (eq. 9) with the
+//! disparity and the image position (relative to the rectified principal point) in pixels and
+//! the velocity in metres per second in the rectified left camera frame, the ballistic dynamics
+//! of eq. 8 through the pinhole model of eq. 10 (eq. 11, with gravity a full vector in the
+//! rectified frame instead of the paper's `[0, 0, g]`), discretised with Euler steps of at most
+//! `max_step_us` and their closed-form Jacobian, measurements `[d, x, y]` (eq. 12).
+//!
+//! - Initialisation: linear least squares on the first `init_measurements` measurements
+//!   (the paper: four), fitting `P(t) = P0 + V t + g t^2 / 2` to their triangulated points.
+//! - Each update is gated by the normalised innovation squared (χ², 3 dof, `gate_chi2`); a
+//!   rejected measurement leaves the prediction as it is.
+//! - Joseph-form covariance update, symmetrised, checked positive definite by Cholesky.
+//! - Divergence (too many rejections in a row, a non-positive disparity, a non-finite state,
+//!   a covariance that is not positive definite) resets the track: it reinitialises from new
+//!   measurements.
+
+use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
+
+use crate::config::EkfConfig;
+
+/// State indices (eq. 9).
+pub const D: usize = 0;
+/// `Zdot`.
+pub const VZ: usize = 1;
+/// `x` (column relative to the principal point).
+pub const X: usize = 2;
+/// `Xdot`.
+pub const VX: usize = 3;
+/// `y` (row relative to the principal point).
+pub const Y: usize = 4;
+/// `Ydot`.
+pub const VY: usize = 5;
+
+/// A measurement `[d, x, y]` at a time (eq. 12); `x`, `y` relative to the principal point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Measurement {
+    /// Time, µs.
+    pub t_us: i64,
+    /// Disparity, px.
+    pub d: f64,
+    /// Column relative to the principal point, px.
+    pub x: f64,
+    /// Row relative to the principal point, px.
+    pub y: f64,
+}
+
+/// What an update did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Update {
+    /// Collecting measurements for the initialisation.
+    Collecting(usize),
+    /// The filter was initialised from the collected measurements.
+    Initialised,
+    /// The measurement was accepted (normalised innovation squared given).
+    Accepted(f64),
+    /// The measurement failed the gate; the prediction stands.
+    Rejected(f64),
+    /// The filter diverged and was reset (why).
+    Reset(&'static str),
+}
+
+/// The filter.
+#[derive(Clone, Debug)]
+pub struct Ekf {
+    config: EkfConfig,
+    f_px: f64,
+    b_m: f64,
+    g: Vector3<f64>,
+    x: Vector6<f64>,
+    p: Matrix6<f64>,
+    t_us: i64,
+    initialised: bool,
+    pending: Vec<Measurement>,
+    rejections: usize,
+}
+
+type H = SMatrix<f64, 3, 6>;
+
+fn h() -> H {
+    let mut h = H::zeros();
+    h[(0, D)] = 1.0;
+    h[(1, X)] = 1.0;
+    h[(2, Y)] = 1.0;
+    h
+}
+
+impl Ekf {
+    /// A filter for a rectified pair with focal length `f_px`, baseline `b_m` and gravity `g`
+    /// (m/s², rectified left frame).
+    pub fn new(config: &EkfConfig, f_px: f64, b_m: f64, g: Vector3<f64>) -> Self {
+        Ekf {
+            config: config.clone(),
+            f_px,
+            b_m,
+            g,
+            x: Vector6::zeros(),
+            p: Matrix6::identity(),
+            t_us: 0,
+            initialised: false,
+            pending: Vec::with_capacity(config.init_measurements),
+            rejections: 0,
+        }
+    }
+
+    /// Whether the filter has a state.
+    pub fn is_initialised(&self) -> bool {
+        self.initialised
+    }
+
+    /// The state and its time.
+    pub fn state(&self) -> (&Vector6<f64>, i64) {
+        (&self.x, self.t_us)
+    }
+
+    /// The covariance.
+    pub fn covariance(&self) -> &Matrix6<f64> {
+        &self.p
+    }
+
+    /// Drops the track.
+    pub fn reset(&mut self) {
+        self.initialised = false;
+        self.pending.clear();
+        self.rejections = 0;
+    }
+
+    /// Continuous dynamics (eq. 11, gravity as a vector).
+    fn q(&self, s: &Vector6<f64>) -> Vector6<f64> {
+        let fb = self.f_px * self.b_m;
+        let (d, vz, x, vx, y, vy) = (s[D], s[VZ], s[X], s[VX], s[Y], s[VY]);
+        Vector6::new(
+            -d * d * vz / fb,
+            self.g.z,
+            (vx / self.b_m - vz * x / fb) * d,
+            self.g.x,
+            (vy / self.b_m - vz * y / fb) * d,
+            self.g.y,
+        )
+    }
+
+    /// The Jacobian of eq. 11.
+    fn jacobian(&self, s: &Vector6<f64>) -> Matrix6<f64> {
+        let fb = self.f_px * self.b_m;
+        let b = self.b_m;
+        let (d, vz, x, vx, y, vy) = (s[D], s[VZ], s[X], s[VX], s[Y], s[VY]);
+        let mut a = Matrix6::zeros();
+        a[(D, D)] = -2.0 * d * vz / fb;
+        a[(D, VZ)] = -d * d / fb;
+        a[(X, D)] = vx / b - vz * x / fb;
+        a[(X, VZ)] = -x * d / fb;
+        a[(X, X)] = -vz * d / fb;
+        a[(X, VX)] = d / b;
+        a[(Y, D)] = vy / b - vz * y / fb;
+        a[(Y, VZ)] = -y * d / fb;
+        a[(Y, Y)] = -vz * d / fb;
+        a[(Y, VY)] = d / b;
+        a
+    }
+
+    /// Propagates state and covariance to `t_us` (Euler steps of at most `max_step_us`).
+    pub fn predict(&mut self, t_us: i64) {
+        if !self.initialised || t_us <= self.t_us {
+            return;
+        }
+        let total = (t_us - self.t_us) as f64 * 1e-6;
+        let n = ((total * 1e6 / self.config.max_step_us).ceil() as usize).max(1);
+        let dt = total / n as f64;
+        let qa = self.config.accel_noise_mps2.powi(2) * dt;
+        for _ in 0..n {
+            let f = Matrix6::identity() + self.jacobian(&self.x) * dt;
+            self.x += self.q(&self.x) * dt;
+            self.p = f * self.p * f.transpose();
+            for i in [VZ, VX, VY] {
+                self.p[(i, i)] += qa;
+            }
+        }
+        self.t_us = t_us;
+    }
+
+    fn r(&self) -> Matrix3<f64> {
+        Matrix3::from_diagonal(&Vector3::new(
+            self.config.sigma_d_px.powi(2),
+            self.config.sigma_uv_px.powi(2),
+            self.config.sigma_uv_px.powi(2),
+        ))
+    }
+
+    /// Feeds a measurement (time-ordered).
+    pub fn update(&mut self, m: Measurement) -> Update {
+        if !(m.d > 0.0 && m.d.is_finite() && m.x.is_finite() && m.y.is_finite()) {
+            return Update::Rejected(f64::INFINITY);
+        }
+        if !self.initialised {
+            self.pending.push(m);
+            if self.pending.len() < self.config.init_measurements {
+                return Update::Collecting(self.pending.len());
+            }
+            let span = m.t_us - self.pending[0].t_us;
+            if span < self.config.init_span_us {
+                self.pending.remove(0);
+                return Update::Collecting(self.pending.len());
+            }
+            return match self.initialise() {
+                Ok(()) => Update::Initialised,
+                Err(why) => {
+                    self.pending.remove(0);
+                    Update::Reset(why)
+                }
+            };
+        }
+        if m.t_us < self.t_us {
+            return Update::Rejected(f64::INFINITY);
+        }
+        self.predict(m.t_us);
+        let hm = h();
+        let z = Vector3::new(m.d, m.x, m.y);
+        let nu = z - hm * self.x;
+        let s = hm * self.p * hm.transpose() + self.r();
+        let Some(chol) = s.cholesky() else {
+            self.reset();
+            return Update::Reset("innovation covariance not positive definite");
+        };
+        let nis = nu.dot(&chol.solve(&nu));
+        if !(nis <= self.config.gate_chi2) {
+            self.rejections += 1;
+            if self.rejections > self.config.max_rejections {
+                self.reset();
+                return Update::Reset("too many measurements outside the gate");
+            }
+            return Update::Rejected(nis);
+        }
+        self.rejections = 0;
+        // K = P H^T S^-1, through the Cholesky factor.
+        let pht = self.p * hm.transpose();
+        let k = chol.solve(&pht.transpose()).transpose();
+        self.x += k * nu;
+        let ikh = Matrix6::identity() - k * hm;
+        self.p = ikh * self.p * ikh.transpose() + k * self.r() * k.transpose();
+        self.p = (self.p + self.p.transpose()) * 0.5;
+        if self.x[D] <= 0.0 || !self.x.iter().all(|v| v.is_finite()) {
+            self.reset();
+            return Update::Reset("non-positive disparity or non-finite state");
+        }
+        if self.p.cholesky().is_none() {
+            self.reset();
+            return Update::Reset("covariance not positive definite");
+        }
+        Update::Accepted(nis)
+    }
+
+    /// Least squares on the pending measurements: their triangulated points (eq. 10) fitted by
+    /// `P(t) = P0 + V (t - t_last) + g (t - t_last)^2 / 2`.
+    fn initialise(&mut self) -> Result<(), &'static str> {
+        let (f, b) = (self.f_px, self.b_m);
+        let last = *self.pending.last().ok_or("no measurements")?;
+        let n = self.pending.len() as f64;
+        let ts: Vec<f64> = self
+            .pending
+            .iter()
+            .map(|m| (m.t_us - last.t_us) as f64 * 1e-6)
+            .collect();
+        let tm = ts.iter().sum::<f64>() / n;
+        let stt: f64 = ts.iter().map(|t| (t - tm).powi(2)).sum();
+        if stt <= 0.0 {
+            return Err("measurements at one time");
+        }
+        let mut p_mean = Vector3::zeros();
+        let mut pts = Vec::with_capacity(self.pending.len());
+        for (m, &t) in self.pending.iter().zip(&ts) {
+            let z = f * b / m.d;
+            let p = Vector3::new(m.x * z / f, m.y * z / f, z) - self.g * (0.5 * t * t);
+            p_mean += p / n;
+            pts.push(p);
+        }
+        let mut v = Vector3::zeros();
+        for (p, &t) in pts.iter().zip(&ts) {
+            v += (p - p_mean) * (t - tm) / stt;
+        }
+        // At t = 0 (the last measurement).
+        let p0 = p_mean - v * tm;
+        if p0.z <= 0.0 {
+            return Err("the fitted position is behind the camera");
+        }
+        let d = f * b / p0.z;
+        let x = f * p0.x / p0.z;
+        let y = f * p0.y / p0.z;
+        self.x = Vector6::new(d, v.z, x, v.x, y, v.y);
+        // Covariance: image terms from the measurement noise (averaged by the fit), velocities
+        // from the 3D noise of one measurement over the fit's time spread.
+        let (sd, suv) = (self.config.sigma_d_px, self.config.sigma_uv_px);
+        let z = p0.z;
+        let var_z = (z * z / (f * b) * sd).powi(2);
+        let var_xy = (z / f * suv).powi(2) + (p0.x.abs().max(p0.y.abs()) / z).powi(2) * var_z;
+        let mut p = Matrix6::zeros();
+        p[(D, D)] = sd * sd;
+        p[(X, X)] = suv * suv;
+        p[(Y, Y)] = suv * suv;
+        p[(VZ, VZ)] = var_z / stt;
+        p[(VX, VX)] = var_xy / stt;
+        p[(VY, VY)] = var_xy / stt;
+        self.p = p;
+        self.t_us = last.t_us;
+        self.initialised = true;
+        self.pending.clear();
+        self.rejections = 0;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const F: f64 = 129.0;
+    const B: f64 = 0.12;
+
+    /// The measurement of a ballistic point at `t` s, with noise from `noise`.
+    fn measure(
+        p0: Vector3<f64>,
+        v: Vector3<f64>,
+        g: Vector3<f64>,
+        t: f64,
+        noise: [f64; 3],
+    ) -> Measurement {
+        let p = p0 + v * t + g * (0.5 * t * t);
+        Measurement {
+            t_us: (t * 1e6).round() as i64,
+            d: F * B / p.z + noise[0],
+            x: F * p.x / p.z + noise[1],
+            y: F * p.y / p.z + noise[2],
+        }
+    }
+
+    fn gauss(s: &mut u64) -> f64 {
+        let mut acc = 0.0;
+        for _ in 0..12 {
+            *s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            acc += (*s >> 11) as f64 / (1u64 << 53) as f64;
+        }
+        acc - 6.0
+    }
+
+    #[test]
+    fn dynamics_follow_the_ballistic_truth_without_noise() {
+        let g = Vector3::new(0.0, 9.81, 0.0);
+        let (p0, v) = (
+            Vector3::new(0.3, -0.4, 6.0),
+            Vector3::new(-0.5, -1.0, -10.0),
+        );
+        let c = EkfConfig {
+            max_step_us: 100.0,
+            ..EkfConfig::default()
+        };
+        let mut ekf = Ekf::new(&c, F, B, g);
+        for k in 0..4 {
+            ekf.update(measure(p0, v, g, k as f64 * 0.002, [0.0; 3]));
+        }
+        assert!(ekf.is_initialised());
+        ekf.predict(300_000);
+        let (s, _) = ekf.state();
+        let want = measure(p0, v, g, 0.3, [0.0; 3]);
+        assert!(
+            (s[D] - want.d).abs() < 0.02 * want.d,
+            "{} vs {}",
+            s[D],
+            want.d
+        );
+        assert!(
+            (s[X] - want.x).abs() < 0.3 && (s[Y] - want.y).abs() < 0.3,
+            "{s:?} vs {want:?}"
+        );
+        assert!((s[VZ] - v.z).abs() < 1e-6 && (s[VY] - (v.y + 9.81 * 0.3)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn noisy_measurements_converge_and_the_gate_rejects_outliers() {
+        let g = Vector3::new(0.0, 9.81, 0.0);
+        let (p0, v) = (
+            Vector3::new(-0.2, -0.3, 6.0),
+            Vector3::new(0.3, -1.5, -10.0),
+        );
+        let c = EkfConfig::default();
+        let mut ekf = Ekf::new(&c, F, B, g);
+        let mut s = 3u64;
+        let mut rejected = 0;
+        for k in 0..200 {
+            let t = k as f64 * 0.002;
+            let mut m = measure(
+                p0,
+                v,
+                g,
+                t,
+                [
+                    0.2 * gauss(&mut s),
+                    0.4 * gauss(&mut s),
+                    0.4 * gauss(&mut s),
+                ],
+            );
+            if k == 120 {
+                m.d += 5.0; // a corrupt measurement
+            }
+            if let Update::Rejected(_) = ekf.update(m) {
+                rejected += 1;
+                assert!(k == 120 || rejected < 4, "rejected good measurement {k}");
+            }
+        }
+        assert!(rejected >= 1, "the corrupt measurement passed the gate");
+        let (st, t_us) = ekf.state();
+        let t = t_us as f64 * 1e-6;
+        let z_true = p0.z + v.z * t;
+        let z = F * B / st[D];
+        assert!((z - z_true).abs() < 0.1, "Z {z} vs {z_true}");
+        assert!((st[VZ] - v.z).abs() < 1.0, "Zdot {}", st[VZ]);
+        // The covariance stays symmetric positive definite.
+        let p = ekf.covariance();
+        assert!((p - p.transpose()).abs().max() < 1e-12);
+        assert!(p.cholesky().is_some());
+    }
+
+    #[test]
+    fn a_jump_resets_the_track() {
+        let g = Vector3::zeros();
+        let c = EkfConfig::default();
+        let mut ekf = Ekf::new(&c, F, B, g);
+        let (p0, v) = (Vector3::new(0.0, 0.0, 5.0), Vector3::new(0.0, 0.0, -8.0));
+        for k in 0..20 {
+            ekf.update(measure(p0, v, g, k as f64 * 0.002, [0.0; 3]));
+        }
+        assert!(ekf.is_initialised());
+        // Another object far away: every measurement fails the gate until the track resets.
+        let mut reset = false;
+        for k in 20..40 {
+            let m = measure(
+                Vector3::new(1.0, 0.5, 2.0),
+                Vector3::zeros(),
+                g,
+                k as f64 * 0.002,
+                [0.0; 3],
+            );
+            if let Update::Reset(_) = ekf.update(m) {
+                reset = true;
+                break;
+            }
+        }
+        assert!(reset && !ekf.is_initialised());
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let ekf = Ekf::new(&EkfConfig::default(), F, B, Vector3::new(0.1, 9.8, 0.2));
+        let s = Vector6::new(4.0, -9.0, 10.0, 0.4, -7.0, -1.2);
+        let a = ekf.jacobian(&s);
+        for j in 0..6 {
+            let mut e = Vector6::zeros();
+            e[j] = 1e-6;
+            let num = (ekf.q(&(s + e)) - ekf.q(&(s - e))) / 2e-6;
+            for i in 0..6 {
+                assert!(
+                    (num[i] - a[(i, j)]).abs() < 1e-6,
+                    "({i},{j}): {} vs {}",
+                    num[i],
+                    a[(i, j)]
+                );
+            }
+        }
+    }
+}
