@@ -221,7 +221,7 @@ impl Ekf {
             return Update::Reset("innovation covariance not positive definite");
         };
         let nis = nu.dot(&chol.solve(&nu));
-        if !(nis <= self.config.gate_chi2) {
+        if nis.is_nan() || nis > self.config.gate_chi2 {
             self.rejections += 1;
             if self.rejections > self.config.max_rejections {
                 self.reset();
