@@ -7,13 +7,17 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrackerConfig {
-    /// Position smoothing `alpha_p` (eq. 2).
+    /// Position smoothing `alpha_p` (eq. 2). The paper's 0.01 lags a 10 cm ball at 4-6 m by
+    /// 1.5 px at a DVS128's 2-4 k events/s for it (a 33 ms time constant); evade's default is
+    /// 0.05 (jAER's cluster trackers' mixing factor), with the trackers also moving by their
+    /// estimated image velocity.
     pub alpha_p: f64,
     /// Radius smoothing `alpha_r`.
     pub alpha_r: f64,
     /// Radius-variance smoothing `alpha_sigma`.
     pub alpha_sigma: f64,
-    /// Activity decay time constant `tau` (eq. 3), µs.
+    /// Activity decay time constant `tau` (eq. 3), µs. The paper does not give it; with its
+    /// activity threshold of 15, 100 ms lets a ball at 5 m (2-4 k events/s) count.
     pub tau_us: f64,
     /// Number of directional activities `k` (eq. 4).
     pub sectors: usize,
@@ -21,6 +25,8 @@ pub struct TrackerConfig {
     pub min_activity: f64,
     /// ... and uniformity `gamma` above this (the paper: 0.7).
     pub min_uniformity: f64,
+    /// Below this radius the uniformity is not required (0: always required), px.
+    pub uniformity_min_radius_px: f64,
     /// Allowed radius interval, px.
     pub radius_px: (f64, f64),
     /// Allowed radius standard deviation interval, px.
@@ -36,27 +42,37 @@ pub struct TrackerConfig {
     pub max_trackers: usize,
     /// Spawning: unexplained events are counted in cells of this size, px.
     pub seed_cell_px: f64,
-    /// A cell with this many unexplained events within `tau_us` spawns a tracker.
+    /// A cell with this many unexplained events within `seed_tau_us` spawns a tracker.
     pub seed_events: f64,
+    /// Decay time of the unexplained-event counts, µs: short, so a moving object's trail
+    /// does not inflate the spawned tracker's radius.
+    pub seed_tau_us: f64,
     /// Initial radius of a spawned tracker, px.
     pub seed_radius_px: f64,
+    /// Time constant of a tracker's image velocity estimate, µs (0: trackers do not move
+    /// between events).
+    pub velocity_tau_us: f64,
     /// Trackers whose activity falls below this die.
     pub kill_activity: f64,
     /// Two trackers closer than this fraction of the larger radius (plus 1 px) merge (1: one
     /// centre inside the other's circle).
     pub merge_fraction: f64,
+    /// Only trackers at least this old merge, µs (a newly spawned tracker first gathers
+    /// activity, so that one spawned on an object's new position can win over a stale one).
+    pub merge_min_age_us: i64,
 }
 
 impl Default for TrackerConfig {
     fn default() -> Self {
         TrackerConfig {
-            alpha_p: 0.01,
+            alpha_p: 0.05,
             alpha_r: 0.002,
             alpha_sigma: 0.005,
-            tau_us: 10_000.0,
+            tau_us: 100_000.0,
             sectors: 8,
             min_activity: 15.0,
             min_uniformity: 0.7,
+            uniformity_min_radius_px: 0.0,
             radius_px: (0.3, 40.0),
             sigma_px: (0.0, 20.0),
             variance_to_mean: (0.0, 4.0),
@@ -64,10 +80,13 @@ impl Default for TrackerConfig {
             sigma_floor_px: 0.5,
             max_trackers: 8,
             seed_cell_px: 8.0,
-            seed_events: 12.0,
-            seed_radius_px: 2.0,
+            seed_events: 8.0,
+            seed_tau_us: 5_000.0,
+            seed_radius_px: 1.5,
+            velocity_tau_us: 20_000.0,
             kill_activity: 0.5,
             merge_fraction: 1.0,
+            merge_min_age_us: 10_000,
         }
     }
 }
@@ -230,6 +249,7 @@ impl PredictorConfig {
         let positive = [
             ("tracker.tau_us", t.tau_us),
             ("tracker.seed_cell_px", t.seed_cell_px),
+            ("tracker.seed_tau_us", t.seed_tau_us),
             ("tracker.seed_radius_px", t.seed_radius_px),
             ("disparity.delta_t_us", self.disparity.delta_t_us),
             ("disparity.fine_step_px", self.disparity.fine_step_px),
@@ -285,7 +305,7 @@ mod tests {
         let c = PredictorConfig::default();
         assert_eq!(
             (c.tracker.alpha_p, c.tracker.alpha_r, c.tracker.alpha_sigma),
-            (0.01, 0.002, 0.005)
+            (0.05, 0.002, 0.005)
         );
         assert_eq!(
             (c.tracker.min_activity, c.tracker.min_uniformity),

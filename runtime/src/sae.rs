@@ -131,7 +131,8 @@ pub fn refine(
     c: &DisparityConfig,
 ) -> Option<Refined> {
     let (u, v, r, d0) = (at.u, at.v, at.radius, at.disparity);
-    let reach = (c.window_radii * r + 2.0).ceil() as i64;
+    // Bounded, so one measurement's cost is bounded however large the object looks.
+    let reach = (c.window_radii * r + 2.0).ceil().min(12.0) as i64;
     let (cx, cy) = (u.round() as i64, v.round() as i64);
     let win = (cx - reach, cx + reach, cy - reach, cy + reach);
     let dt = c.delta_t_us;

@@ -59,19 +59,9 @@ pub fn match_trackers(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::TrackerConfig;
-    use crate::tracker::TrackerBank;
 
     fn tracker_at(x: f64, y: f64, r: f64) -> Tracker {
-        let c = TrackerConfig::default();
-        let mut bank = TrackerBank::new(&c, 128, 128);
-        let mut a = 0.0f64;
-        for k in 0..2000 {
-            a += 2.399_963;
-            bank.push(x + r * a.cos(), y + r * a.sin(), k * 20);
-        }
-        bank.maintain(40_000);
-        bank.trackers()[0]
+        Tracker::new(1, x, y, r, 0)
     }
 
     #[test]
@@ -87,7 +77,7 @@ mod tests {
         let mut out = Vec::new();
         match_trackers(&l, &r, 0.0, &c, &mut out);
         assert_eq!(out.len(), 1, "{out:?}");
-        assert!((out[0].disparity - 4.0).abs() < 0.3, "{out:?}");
-        assert!((out[0].right.x - 56.0).abs() < 0.3);
+        assert!((out[0].disparity - 4.0).abs() < 1e-12, "{out:?}");
+        assert_eq!(out[0].right.x, 56.0);
     }
 }

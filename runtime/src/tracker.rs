@@ -6,10 +6,10 @@
 //! activity (eq. 3) in total and in the sector of the circle the event fell in. The paper leaves
 //! the life cycle to its reference [22]; evade's choice:
 //! - **Spawning** from unexplained events: events no tracker claims are counted, with the same
-//!   exponential decay as the activity, in cells of `seed_cell_px`; a cell that collects
-//!   `seed_events` spawns a tracker at their centroid with their RMS spread as radius.
-//!   Background noise (0.1-1 Hz per pixel) never fills a cell within `tau`; a moving ball does
-//!   within a millisecond.
+//!   exponential decay of time constant `seed_tau_us`, in cells of `seed_cell_px`; when a
+//!   cell's 3x3 neighbourhood collects `seed_events`, a tracker spawns at their centroid with
+//!   their RMS spread as radius. Background noise (0.1-1 Hz per pixel) never fills a
+//!   neighbourhood within a few milliseconds; a ball in flight does.
 //! - **Merging**: two trackers whose centres are closer than `merge_fraction` of the larger
 //!   radius (plus 1 px) are one object; the more active one stays.
 //! - **Killing**: a tracker whose decayed activity falls below `kill_activity`, or whose centre
@@ -43,12 +43,18 @@ pub struct Tracker {
     last_us: i64,
     /// Spawn time, µs.
     pub born_us: i64,
+    /// Image velocity, px/µs.
+    pub vx: f64,
+    /// Image velocity (rows), px/µs.
+    pub vy: f64,
+    moved_from: (f64, f64, i64),
     /// Events assigned.
     pub events: u64,
 }
 
 impl Tracker {
-    fn new(id: u32, x: f64, y: f64, radius: f64, t_us: i64) -> Self {
+    /// A tracker at `(x, y)` with `radius`, born at `t_us`, without activity.
+    pub fn new(id: u32, x: f64, y: f64, radius: f64, t_us: i64) -> Self {
         Tracker {
             id,
             x,
@@ -59,8 +65,28 @@ impl Tracker {
             sectors: [0.0; MAX_SECTORS],
             last_us: t_us,
             born_us: t_us,
+            vx: 0.0,
+            vy: 0.0,
+            moved_from: (x, y, t_us),
             events: 0,
         }
+    }
+
+    /// Estimates the image velocity from the centre's motion since the last call and moves
+    /// the centre on by it (a predictive step, as jAER's cluster trackers do, so the IIR
+    /// filter of eq. 2 does not lag a moving object).
+    fn advance(&mut self, t_us: i64, tau_us: f64) {
+        let (px, py, pt) = self.moved_from;
+        let dt = (t_us - pt) as f64;
+        if dt <= 0.0 || tau_us <= 0.0 {
+            return;
+        }
+        let beta = dt / (tau_us + dt);
+        self.vx += beta * ((self.x - px) / dt - self.vx);
+        self.vy += beta * ((self.y - py) / dt - self.vy);
+        self.x += self.vx * dt;
+        self.y += self.vy * dt;
+        self.moved_from = (self.x, self.y, t_us);
     }
 
     fn decay(&mut self, t_us: i64, tau_us: f64, k: usize) {
@@ -116,8 +142,11 @@ impl Tracker {
         self.variance += c.alpha_sigma * ((d - self.radius).powi(2) - self.variance);
         self.activity += p;
         let k = c.sectors;
-        let angle = dy.atan2(dx) + std::f64::consts::PI;
-        let j = ((angle / std::f64::consts::TAU * k as f64) as usize).min(k - 1);
+        // Sectors are centred on the pixel grid's directions (0°, 45°, ...), not bounded by
+        // them: a small circle's events lie mostly along those directions, and on a boundary
+        // they would fall on one side or the other by rounding alone.
+        let turn = (dy.atan2(dx) / std::f64::consts::TAU + 0.5 / k as f64).rem_euclid(1.0);
+        let j = ((turn * k as f64) as usize).min(k - 1);
         self.sectors[j] += p;
         self.events += 1;
     }
@@ -128,7 +157,8 @@ impl Tracker {
         let s = self.variance.sqrt();
         let vm = self.variance / self.radius.max(1e-9);
         self.activity_at(t_us, c.tau_us) > c.min_activity
-            && self.uniformity(c.sectors) > c.min_uniformity
+            && (self.radius < c.uniformity_min_radius_px
+                || self.uniformity(c.sectors) > c.min_uniformity)
             && (c.radius_px.0..=c.radius_px.1).contains(&self.radius)
             && (c.sigma_px.0..=c.sigma_px.1).contains(&s)
             && (c.variance_to_mean.0..=c.variance_to_mean.1).contains(&vm)
@@ -211,7 +241,7 @@ impl TrackerBank {
             return;
         };
         let dt = (t_us - cell.last_us).max(0) as f64;
-        let f = (-dt / c.tau_us).exp();
+        let f = (-dt / c.seed_tau_us).exp();
         cell.count = cell.count * f + 1.0;
         cell.sum_u = cell.sum_u * f + u;
         cell.sum_v = cell.sum_v * f + v;
@@ -226,7 +256,7 @@ impl TrackerBank {
         for ny in cy.saturating_sub(1)..=(cy + 1).min(rows - 1) {
             for nx in cx.saturating_sub(1)..=(cx + 1).min(self.cols - 1) {
                 let n = &self.cells[ny * self.cols + nx];
-                let f = (-((t_us - n.last_us).max(0) as f64) / c.tau_us).exp();
+                let f = (-((t_us - n.last_us).max(0) as f64) / c.seed_tau_us).exp();
                 pool.count += n.count * f;
                 pool.sum_u += n.sum_u * f;
                 pool.sum_v += n.sum_v * f;
@@ -260,6 +290,9 @@ impl TrackerBank {
     pub fn maintain(&mut self, t_us: i64) {
         let c = &self.config;
         let (w, h) = (self.width, self.height);
+        for tr in &mut self.trackers {
+            tr.advance(t_us, c.velocity_tau_us);
+        }
         self.trackers.retain(|tr| {
             tr.activity_at(t_us, c.tau_us) >= c.kill_activity || t_us - tr.born_us < c.tau_us as i64
         });
@@ -271,7 +304,9 @@ impl TrackerBank {
             while j < self.trackers.len() {
                 let (a, b) = (&self.trackers[i], &self.trackers[j]);
                 let dist = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
-                if dist < c.merge_fraction * a.radius.max(b.radius) + 1.0 {
+                let old_enough = t_us - a.born_us >= c.merge_min_age_us
+                    && t_us - b.born_us >= c.merge_min_age_us;
+                if old_enough && dist < c.merge_fraction * a.radius.max(b.radius) + 1.0 {
                     let (ai, bj) = (a.activity_at(t_us, c.tau_us), b.activity_at(t_us, c.tau_us));
                     if bj > ai {
                         self.trackers.swap(i, j);
@@ -355,9 +390,21 @@ mod tests {
             noise.push(x as f64, y as f64, k * 61);
             if k % 16 == 0 {
                 noise.maintain(k * 61);
+                assert!(
+                    noise.active(k * 61).next().is_none(),
+                    "{:?}",
+                    noise.trackers()
+                );
             }
         }
-        assert!(noise.trackers().is_empty(), "{:?}", noise.trackers());
+        // Noise may spawn short-lived trackers, never an active one.
+        for k in 1..16 {
+            assert!(
+                noise.active(k * 61_000).next().is_none(),
+                "{:?}",
+                noise.trackers()
+            );
+        }
     }
 
     #[test]
@@ -378,7 +425,7 @@ mod tests {
         // IIR lag at 40 events/ms with alpha_p 0.01: 2.5 ms, i.e. 0.075 px.
         assert!((tr.x - 45.0).abs() < 0.5, "{tr:?}");
         // Silence: the tracker dies.
-        for m in 0..100 {
+        for m in 0..(10.0 * c.tau_us / 1000.0) as i64 {
             bank.maintain(500_000 + m * 1000);
         }
         assert!(bank.trackers().is_empty());
@@ -393,6 +440,8 @@ mod tests {
         bank.trackers[1].activity = 5.0;
         bank.trackers[0].activity = 1.0;
         bank.maintain(1);
+        assert_eq!(bank.trackers().len(), 2, "too young to merge");
+        bank.maintain(c.merge_min_age_us);
         assert_eq!(bank.trackers().len(), 1);
         assert_eq!(bank.trackers()[0].id, 2);
     }

@@ -1,0 +1,139 @@
+//! Evaluation on simulated throws: simulate a throw with the true rig, run the predictor with
+//! (possibly another) calibration, and compare its first warning with the truth.
+
+use evade_rigs::sim::PixelParams;
+use evade_rigs::sim::throw::{self, Aim, ThrowConfig};
+use evade_rigs::{Event, Rig};
+use serde::Serialize;
+
+use crate::config::PredictorConfig;
+use crate::geometry::RectifiedRig;
+use crate::predictor::{Output, Predictor};
+use crate::replay::replay;
+
+/// One throw's outcome.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ThrowResult {
+    /// Seed of the throw.
+    pub seed: u64,
+    /// Aimed at the vehicle.
+    pub aimed_hit: bool,
+    /// The ball's centre entered the safety sphere (the truth).
+    pub hit: bool,
+    /// Closest approach, m.
+    pub closest_m: f64,
+    /// Launch, µs.
+    pub launch_us: i64,
+    /// Entry into the safety sphere, µs.
+    pub entry_us: Option<i64>,
+    /// The first warning, µs.
+    pub first_warning_us: Option<i64>,
+    /// Entry minus first warning, s.
+    pub margin_s: Option<f64>,
+    /// Events per camera.
+    pub events: [u64; 2],
+    /// Stereo measurements.
+    pub measurements: u64,
+    /// EKF resets.
+    pub resets: u64,
+}
+
+/// Simulates throw `seed` (`aim`) with `true_rig` and runs the predictor with `calibration`.
+pub fn run_throw(
+    true_rig: &Rig,
+    calibration: &Rig,
+    aim: Aim,
+    seed: u64,
+    throw_config: &ThrowConfig,
+    pixel: &PixelParams,
+    config: &PredictorConfig,
+) -> Result<ThrowResult, String> {
+    let mut ev: [Vec<Event>; 2] = [Vec::new(), Vec::new()];
+    let truth = throw::simulate(
+        true_rig,
+        &ThrowConfig {
+            aim,
+            ..throw_config.clone()
+        },
+        pixel,
+        seed,
+        &mut |k, e| {
+            ev[k].extend_from_slice(e);
+            Ok(())
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    let geom = RectifiedRig::new(calibration).map_err(|e| e.to_string())?;
+    let mut p = Predictor::new(geom, config)?;
+    let mut first = None;
+    replay(&mut p, &ev[0], &ev[1], &mut |o| {
+        if let Output::Warning { t_us, .. } = o
+            && first.is_none()
+        {
+            first = Some(t_us);
+        }
+    });
+    let s = p.stats();
+    Ok(ThrowResult {
+        seed,
+        aimed_hit: matches!(aim, Aim::Hit),
+        hit: truth.enters_safety_sphere,
+        closest_m: truth.closest_approach_m,
+        launch_us: truth.launch_us,
+        entry_us: truth.safety_entry_us,
+        first_warning_us: first,
+        margin_s: truth
+            .safety_entry_us
+            .zip(first)
+            .map(|(e, w)| (e - w) as f64 * 1e-6),
+        events: [ev[0].len() as u64, ev[1].len() as u64],
+        measurements: s.measurements,
+        resets: s.resets,
+    })
+}
+
+/// The table of an evaluation.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// Throws that entered the safety sphere.
+    pub hits: usize,
+    /// Of those, warned before entry.
+    pub hits_predicted: usize,
+    /// Throws that did not.
+    pub misses: usize,
+    /// Of those, never warned.
+    pub misses_rejected: usize,
+    /// Median margin of the predicted hits, s.
+    pub median_margin_s: Option<f64>,
+    /// 10th percentile of the margins, s.
+    pub p10_margin_s: Option<f64>,
+    /// Smallest margin, s.
+    pub min_margin_s: Option<f64>,
+}
+
+/// Summarises results: a hit counts as predicted when warned before it entered the sphere.
+pub fn summarise(results: &[ThrowResult]) -> Summary {
+    let hits: Vec<&ThrowResult> = results.iter().filter(|r| r.hit).collect();
+    let mut margins: Vec<f64> = hits
+        .iter()
+        .filter_map(|r| r.margin_s)
+        .filter(|m| *m > 0.0)
+        .collect();
+    margins.sort_by(f64::total_cmp);
+    let q = |p: f64| {
+        (!margins.is_empty()).then(|| margins[((margins.len() - 1) as f64 * p).round() as usize])
+    };
+    let misses = results.len() - hits.len();
+    Summary {
+        hits: hits.len(),
+        hits_predicted: margins.len(),
+        misses,
+        misses_rejected: results
+            .iter()
+            .filter(|r| !r.hit && r.first_warning_us.is_none())
+            .count(),
+        median_margin_s: q(0.5),
+        p10_margin_s: q(0.1),
+        min_margin_s: margins.first().copied(),
+    }
+}

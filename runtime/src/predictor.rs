@@ -1,0 +1,330 @@
+//! The event pipeline: raw events of both cameras in, measurements, states and warnings out.
+//!
+//! Per event (no allocation): the rectification table, the camera's SAE, its tracker bank.
+//! Every millisecond of stream time the banks are maintained (spawn, merge, kill); every
+//! `disparity.interval_us` the active trackers are matched, the chosen pair's disparity
+//! refined on the SAEs, and the measurement fed to the EKF, whose state is propagated to the
+//! critical time and judged (eqs. 13-19).
+
+use std::time::Instant;
+
+use evade_rigs::Event;
+use nalgebra::Vector3;
+
+use crate::config::PredictorConfig;
+use crate::decision::{Decision, decide, kinematics_from_state};
+use crate::ekf::{D, Ekf, Measurement, Update, X, Y};
+use crate::geometry::RectifiedRig;
+use crate::sae::{Around, Sae, refine};
+use crate::stereo::{Match, match_trackers};
+use crate::tracker::{Tracker, TrackerBank};
+
+/// What the predictor reports.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Output {
+    /// A stereo measurement: rectified left image position and disparity.
+    Measurement {
+        /// Time, µs.
+        t_us: i64,
+        /// Column, rectified px.
+        u_px: f64,
+        /// Row, rectified px.
+        v_px: f64,
+        /// Disparity, px.
+        d_px: f64,
+    },
+    /// The EKF's estimate after an update, in the body frame.
+    State {
+        /// Time, µs.
+        t_us: i64,
+        /// Position, m.
+        p_m: [f64; 3],
+        /// Velocity, m/s.
+        v_mps: [f64; 3],
+    },
+    /// A predicted collision (eq. 18 or 19).
+    Warning {
+        /// Time of the state that predicts it, µs.
+        t_us: i64,
+        /// Predicted time of the closest approach, µs.
+        t_crit_us: i64,
+        /// Predicted closest distance, m.
+        miss_distance_m: f64,
+        /// The predicted closest point (the miss vector), body frame, m.
+        miss_vector_m: [f64; 3],
+        /// `|r_conf|` (eq. 17).
+        confidence_norm: f64,
+        /// Largest eigenvalue of the position covariance at `t_crit`, m².
+        max_eigenvalue: f64,
+    },
+}
+
+/// Counters of a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Stats {
+    /// Events per camera.
+    pub events: [u64; 2],
+    /// Events dropped because their time went backwards, per camera.
+    pub backwards: [u64; 2],
+    /// Events outside the rectified image.
+    pub outside: u64,
+    /// Stereo measurements.
+    pub measurements: u64,
+    /// Accepted EKF updates.
+    pub accepted: u64,
+    /// Measurements outside the gate.
+    pub rejected: u64,
+    /// Track resets.
+    pub resets: u64,
+    /// Warnings.
+    pub warnings: u64,
+    /// Measurement steps timed, and their total and largest duration, ns (from the event that
+    /// completes a measurement to its decision).
+    pub ticks: u64,
+    /// Total duration of the measurement steps, ns.
+    pub tick_ns_total: u64,
+    /// Longest measurement step, ns.
+    pub tick_ns_max: u64,
+}
+
+/// The collision predictor.
+#[derive(Debug)]
+pub struct Predictor {
+    geom: RectifiedRig,
+    config: PredictorConfig,
+    banks: [TrackerBank; 2],
+    saes: [Sae; 2],
+    ekf: Ekf,
+    last_t: [i64; 2],
+    next_maintain_us: i64,
+    next_measure_us: i64,
+    active: [Vec<Tracker>; 2],
+    matches: Vec<Match>,
+    g_body: Vector3<f64>,
+    r_safe: f64,
+    stats: Stats,
+    last_decision: Option<Decision>,
+}
+
+impl Predictor {
+    /// A predictor for a rectified rig.
+    pub fn new(geom: RectifiedRig, config: &PredictorConfig) -> Result<Self, String> {
+        config.validate()?;
+        let (w, h) = geom.size();
+        let rig = geom.rig();
+        let r_safe = config
+            .decision
+            .safety_radius_m
+            .unwrap_or(rig.safety_radius_m);
+        if !(r_safe.is_finite() && r_safe > 0.0) {
+            return Err(format!("safety radius must be positive, got {r_safe}"));
+        }
+        let g_body = rig.body_in_left.0.inverse() * rig.gravity_left_mps2;
+        let ekf = Ekf::new(
+            &config.ekf,
+            geom.f_px(),
+            geom.baseline_m(),
+            geom.gravity_rect_mps2(),
+        );
+        let n = config.tracker.max_trackers;
+        Ok(Predictor {
+            banks: [0, 1].map(|_| TrackerBank::new(&config.tracker, w, h)),
+            saes: [0, 1].map(|_| Sae::new(w, h)),
+            ekf,
+            last_t: [i64::MIN; 2],
+            next_maintain_us: i64::MIN,
+            next_measure_us: i64::MIN,
+            active: [Vec::with_capacity(n), Vec::with_capacity(n)],
+            matches: Vec::with_capacity(n),
+            g_body,
+            r_safe,
+            stats: Stats::default(),
+            last_decision: None,
+            geom,
+            config: config.clone(),
+        })
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> &Stats {
+        &self.stats
+    }
+
+    /// The safety radius in use, m.
+    pub fn safety_radius_m(&self) -> f64 {
+        self.r_safe
+    }
+
+    /// The most recent decision.
+    pub fn last_decision(&self) -> Option<&Decision> {
+        self.last_decision.as_ref()
+    }
+
+    /// The trackers of camera `k`.
+    pub fn trackers(&self, k: usize) -> &[Tracker] {
+        self.banks[k & 1].trackers()
+    }
+
+    /// Feeds one event of camera `k` (0 left); events must come in time order across both
+    /// cameras (a camera's event older than its previous one is dropped and counted).
+    #[inline]
+    pub fn push(&mut self, k: usize, e: &Event, out: &mut dyn FnMut(Output)) {
+        let k = k & 1;
+        self.stats.events[k] += 1;
+        if e.t_us < self.last_t[k] {
+            self.stats.backwards[k] += 1;
+            return;
+        }
+        self.last_t[k] = e.t_us;
+        let Some([u, v]) = self.geom.rectify(k, e.x, e.y) else {
+            self.stats.outside += 1;
+            return;
+        };
+        self.saes[k].push(u, v, e.polarity.is_on(), e.t_us);
+        self.banks[k].push(u as f64, v as f64, e.t_us);
+        if e.t_us >= self.next_maintain_us {
+            self.next_maintain_us = e.t_us + 1000;
+            for b in &mut self.banks {
+                b.maintain(e.t_us);
+            }
+        }
+        if e.t_us >= self.next_measure_us {
+            self.next_measure_us = e.t_us + self.config.disparity.interval_us;
+            let started = Instant::now();
+            self.measure(e.t_us, out);
+            let ns = started.elapsed().as_nanos() as u64;
+            self.stats.ticks += 1;
+            self.stats.tick_ns_total += ns;
+            self.stats.tick_ns_max = self.stats.tick_ns_max.max(ns);
+        }
+    }
+
+    /// Feeds a batch of camera `k`'s events.
+    pub fn push_all(&mut self, k: usize, events: &[Event], out: &mut dyn FnMut(Output)) {
+        for e in events {
+            self.push(k, e, out);
+        }
+    }
+
+    fn choose(&self, t_us: i64) -> Option<Match> {
+        let best = if self.ekf.is_initialised() {
+            // The pair nearest the track's prediction (first order: the state as it is).
+            let (x, _) = self.ekf.state();
+            let c = self.geom.centre();
+            let (pd, px, py) = (x[D], x[X] + c.x, x[Y] + c.y);
+            self.matches.iter().min_by(|a, b| {
+                let cost = |m: &Match| {
+                    (m.disparity - pd).powi(2) + (m.left.x - px).powi(2) + (m.left.y - py).powi(2)
+                };
+                cost(a).total_cmp(&cost(b))
+            })
+        } else {
+            let tau = self.config.tracker.tau_us;
+            self.matches.iter().max_by(|a, b| {
+                (a.left.activity_at(t_us, tau) + a.right.activity_at(t_us, tau))
+                    .total_cmp(&(b.left.activity_at(t_us, tau) + b.right.activity_at(t_us, tau)))
+            })
+        };
+        best.copied()
+    }
+
+    fn measure(&mut self, t_us: i64, out: &mut dyn FnMut(Output)) {
+        for k in 0..2 {
+            let mut list = std::mem::take(&mut self.active[k]);
+            list.clear();
+            list.extend(self.banks[k].active(t_us).copied());
+            self.active[k] = list;
+        }
+        let offset = 0.0;
+        match_trackers(
+            &self.active[0],
+            &self.active[1],
+            offset,
+            &self.config.stereo,
+            &mut self.matches,
+        );
+        let Some(m) = self.choose(t_us) else {
+            self.ekf.predict(t_us);
+            return;
+        };
+        let at = Around {
+            u: m.left.x,
+            v: m.left.y,
+            radius: m.left.radius,
+            disparity: m.disparity,
+        };
+        let Some(r) = refine(
+            &self.saes[0],
+            &self.saes[1],
+            &at,
+            t_us,
+            &self.config.disparity,
+        ) else {
+            return;
+        };
+        self.stats.measurements += 1;
+        out(Output::Measurement {
+            t_us,
+            u_px: r.u,
+            v_px: r.v,
+            d_px: r.d,
+        });
+        let c = self.geom.centre();
+        let update = self.ekf.update(Measurement {
+            t_us,
+            d: r.d,
+            x: r.u - c.x,
+            y: r.v - c.y,
+        });
+        match update {
+            Update::Accepted(_) => self.stats.accepted += 1,
+            Update::Initialised => {}
+            Update::Rejected(_) => {
+                self.stats.rejected += 1;
+                return;
+            }
+            Update::Reset(why) => {
+                self.stats.resets += 1;
+                tracing::debug!("track reset at {t_us} µs: {why}");
+                return;
+            }
+            Update::Collecting(_) => return,
+        }
+        self.judge(t_us, out);
+    }
+
+    fn judge(&mut self, t_us: i64, out: &mut dyn FnMut(Output)) {
+        let (x, _) = self.ekf.state();
+        let k_rect = kinematics_from_state(
+            x,
+            self.ekf.covariance(),
+            self.geom.f_px(),
+            self.geom.baseline_m(),
+        );
+        let r = self.geom.rect_to_body_rotation();
+        let t = self.geom.rect_to_body(&Vector3::zeros());
+        let k = k_rect.transformed(&r, &t);
+        out(Output::State {
+            t_us,
+            p_m: [k.p.x, k.p.y, k.p.z],
+            v_mps: [k.v.x, k.v.y, k.v.z],
+        });
+        let decision = decide(&k, &self.g_body, self.r_safe, &self.config.decision);
+        self.last_decision = decision;
+        if let Some(d) = decision.filter(|d| d.collision) {
+            self.stats.warnings += 1;
+            out(Output::Warning {
+                t_us,
+                t_crit_us: t_us + (d.t_crit_s * 1e6).round() as i64,
+                miss_distance_m: d.miss_distance_m,
+                miss_vector_m: [
+                    d.critical_point_m.x,
+                    d.critical_point_m.y,
+                    d.critical_point_m.z,
+                ],
+                confidence_norm: d.confidence_norm,
+                max_eigenvalue: d.max_eigenvalue_m2,
+            });
+        }
+    }
+}
