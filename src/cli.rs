@@ -37,28 +37,11 @@ pub enum Command {
     /// Sensor round-trip latency: the bench, its simulation, reports and fits.
     #[command(subcommand)]
     Latency(LatencyCommand),
-    /// Run the collision predictor (not implemented yet).
-    Run,
-    /// Evaluate the predictor on simulated throws (not implemented yet).
-    Eval,
-}
-
-impl Command {
-    /// The subcommand's name.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Command::Info(_) => "info",
-            Command::Convert(_) => "convert",
-            Command::Devices(_) => "devices",
-            Command::Record(_) => "record",
-            Command::Demo(_) => "demo",
-            Command::Sim(_) => "sim",
-            Command::Calib(_) => "calib",
-            Command::Latency(_) => "latency",
-            Command::Run => "run",
-            Command::Eval => "eval",
-        }
-    }
+    /// Run the collision predictor on a stereo recording, or live on two DVS128.
+    Run(RunArgs),
+    /// Evaluate the predictor on simulated throws.
+    #[command(subcommand)]
+    Eval(EvalCommand),
 }
 
 /// `evade calib`.
@@ -108,6 +91,86 @@ pub struct CalibArgs {
     /// Windows whose LEDs agree within this many pixels belong to one still view.
     #[arg(long, default_value_t = 0.3)]
     pub still_px: f64,
+}
+
+/// `evade run`.
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    /// Stereo calibration: evade's calibration.yaml, an OpenCV stereo YAML or a Kalibr
+    /// camchain.yaml (recognised by content), or a rig file / catalog name.
+    #[arg(long)]
+    pub calibration: String,
+    /// Left recording (any readable format), or with --live the left DVS128's serial.
+    #[arg(long)]
+    pub left: String,
+    /// Right recording, or with --live the right DVS128's serial.
+    #[arg(long)]
+    pub right: String,
+    /// Run on two DVS128 (left is the timestamp master) instead of recordings.
+    #[arg(long)]
+    pub live: bool,
+    /// Pace the replay by the recording's timestamps.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Write JSON lines (measurements, states, warnings, a summary) to stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Draw the run (u, v, d over time, as the paper's Fig. 9; the 3D trajectory, Fig. 10)
+    /// into this folder.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// A simulator truth file (truth.yaml of `evade sim throw`) to draw against.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// Predictor parameters (YAML; missing keys keep the defaults).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Safety radius, m (default: from the calibration, else 0.5).
+    #[arg(long)]
+    pub safety_radius_m: Option<f64>,
+    /// Gravity in the left camera frame, m/s², as X,Y,Z (default: from the calibration,
+    /// else 0,9.81,0).
+    #[arg(long, value_delimiter = ',', num_args = 3)]
+    pub gravity_mps2: Option<Vec<f64>>,
+    /// Send each warning to a flight controller: mavlink:PORT[:BAUD].
+    #[arg(long)]
+    pub trigger: Option<String>,
+}
+
+/// `evade eval` subjects.
+#[derive(Subcommand, Debug)]
+pub enum EvalCommand {
+    /// Simulate throws (half hits, half misses), run the predictor on each, and report.
+    Throws(EvalThrowsArgs),
+}
+
+/// `evade eval throws`.
+#[derive(Args, Debug)]
+pub struct EvalThrowsArgs {
+    /// The true rig of the simulation (rig file or catalog name).
+    #[arg(long, default_value = "paper")]
+    pub rig: String,
+    /// The calibration the predictor uses (default: the true rig).
+    #[arg(long)]
+    pub calibration: Option<String>,
+    /// Number of throws.
+    #[arg(long, default_value_t = 100)]
+    pub n: u64,
+    /// First seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output folder: throws.csv, summary.md, summary.json, margins.svg/png.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Background noise, events per pixel per second.
+    #[arg(long, default_value_t = 0.1)]
+    pub noise_hz: f64,
+    /// Worker threads (default: the machine's cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Predictor parameters (YAML).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
 }
 
 /// `evade info`.

@@ -58,6 +58,7 @@ fn run(args: cli::Cli) -> anyhow::Result<ExitCode> {
         Command::Sim(a) => cmd::sim::run(&a),
         Command::Latency(a) => cmd::latency::run(&a),
         Command::Calib(a) => cmd::calib::run(&a),
-        Command::Run | Command::Eval => cmd::not_yet(args.command.name()),
+        Command::Run(a) => cmd::run::run(&a),
+        Command::Eval(a) => cmd::eval::run(&a),
     }
 }

@@ -127,6 +127,10 @@ pub struct DisparityConfig {
     pub coarse_step_px: f64,
     /// Fine step, px (the paper: 0.1).
     pub fine_step_px: f64,
+    /// The image position is the centre of mass of the left window's events of the last
+    /// this many µs (shorter than `delta_t_us`, so a moving ball's trail does not drag it
+    /// back).
+    pub centroid_dt_us: f64,
     /// One stereo measurement at most every this many µs.
     pub interval_us: i64,
 }
@@ -139,6 +143,7 @@ impl Default for DisparityConfig {
             search_px: 3.0,
             coarse_step_px: 1.0,
             fine_step_px: 0.1,
+            centroid_dt_us: 10_000.0,
             interval_us: 2_000,
         }
     }
@@ -190,13 +195,21 @@ pub struct DecisionConfig {
     /// 99.73 % per axis but only 97.07 % for the 3D ellipsoid; 3.76 holds 99.73 % in 3D.
     pub confidence_sigma: f64,
     /// `sigma_lambda` of eqs. 18-19: predictions whose largest covariance eigenvalue exceeds
-    /// this are not trusted, m². `None`: the safety radius squared (the ellipsoid's longest
-    /// 1σ axis no longer than the safety sphere's radius).
+    /// this are not trusted, m². `None`: `(r_safe / confidence_sigma)^2`, i.e. a prediction
+    /// is trusted once its `confidence_sigma` ellipsoid is no wider than the safety sphere.
     pub max_eigenvalue_m2: Option<f64>,
+    /// A warning needs this many consecutive collision decisions (1: the first one warns).
+    pub consecutive: usize,
     /// Safety radius override, metres (`None`: from the calibration).
     pub safety_radius_m: Option<f64>,
     /// Ignore predictions whose critical time is further ahead than this, s.
     pub horizon_s: f64,
+    /// Judge the uncertainty across the trajectory only: the covariance at `t_crit` is
+    /// projected onto the plane normal to the velocity there before eqs. 16-19. At the
+    /// closest approach `r` is normal to the velocity (eq. 14), so an error along the track
+    /// only shifts *when* the ball is closest, not *how close* it comes; the paper's test
+    /// (`false`) also counts that along-track spread, which is dominated by the depth noise.
+    pub cross_track_only: bool,
 }
 
 impl Default for DecisionConfig {
@@ -204,8 +217,10 @@ impl Default for DecisionConfig {
         DecisionConfig {
             confidence_sigma: 3.0,
             max_eigenvalue_m2: None,
+            consecutive: 3,
             safety_radius_m: None,
             horizon_s: 2.0,
+            cross_track_only: true,
         }
     }
 }
@@ -253,6 +268,7 @@ impl PredictorConfig {
             ("tracker.seed_radius_px", t.seed_radius_px),
             ("disparity.delta_t_us", self.disparity.delta_t_us),
             ("disparity.fine_step_px", self.disparity.fine_step_px),
+            ("disparity.centroid_dt_us", self.disparity.centroid_dt_us),
             ("disparity.coarse_step_px", self.disparity.coarse_step_px),
             ("ekf.sigma_d_px", self.ekf.sigma_d_px),
             ("ekf.sigma_uv_px", self.ekf.sigma_uv_px),

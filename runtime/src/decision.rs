@@ -100,7 +100,17 @@ pub fn decide(
         return None;
     }
     let r = k.p + k.v * t + g * (0.5 * t * t);
-    let sigma = k.position_covariance_at(t);
+    let mut sigma = k.position_covariance_at(t);
+    if c.cross_track_only {
+        let v = k.v + g * t;
+        if v.norm() > 1e-9 {
+            let n = v.normalize();
+            let proj = Matrix3::identity() - n * n.transpose();
+            // The along-track direction keeps a token variance so the ellipsoid stays regular;
+            // r_dist has no component along it (r is normal to v at t_crit).
+            sigma = proj * sigma * proj + n * n.transpose() * 1e-12;
+        }
+    }
     let sym = (sigma + sigma.transpose()) * 0.5;
     let eig = sym.symmetric_eigen();
     let lambdas = eig.eigenvalues.map(|l| l.max(1e-18));
@@ -122,7 +132,9 @@ pub fn decide(
         in_axes.z / (c.confidence_sigma * lambdas.z.sqrt()),
     );
     let conf_norm = if dist <= r_safe { 0.0 } else { conf.norm() };
-    let sigma_lambda = c.max_eigenvalue_m2.unwrap_or(r_safe * r_safe);
+    let sigma_lambda = c
+        .max_eigenvalue_m2
+        .unwrap_or((r_safe / c.confidence_sigma).powi(2));
     let trusted = max_eig <= sigma_lambda;
     let collision = trusted && (dist <= r_safe || conf_norm <= 1.0);
     Some(Decision {
@@ -150,7 +162,11 @@ mod tests {
 
     #[test]
     fn hand_computed_decisions() {
-        let c = DecisionConfig::default();
+        // The paper's test: the full covariance at t_crit.
+        let c = DecisionConfig {
+            cross_track_only: false,
+            ..DecisionConfig::default()
+        };
         let g = Vector3::zeros();
         // Straight at the body: inside the sphere, collision.
         let k = still(
@@ -202,6 +218,44 @@ mod tests {
             0.01,
         );
         assert!(decide(&k, &g, 0.5, &c).is_none());
+    }
+
+    #[test]
+    fn along_track_uncertainty_does_not_count_across_the_track() {
+        let g = Vector3::zeros();
+        // On course, certain across the track, 1 m of spread along it (the depth noise).
+        let mut k = still(
+            Vector3::new(0.0, 0.0, 5.0),
+            Vector3::new(0.0, 0.0, -10.0),
+            0.01,
+            0.0,
+        );
+        k.cov[(2, 2)] = 1.0;
+        let paper = DecisionConfig {
+            cross_track_only: false,
+            ..DecisionConfig::default()
+        };
+        let d = decide(&k, &g, 0.5, &paper).expect("approaching");
+        assert!(
+            !d.collision && (d.max_eigenvalue_m2 - 1.0).abs() < 1e-9,
+            "not trusted: {d:?}"
+        );
+        let d = decide(&k, &g, 0.5, &DecisionConfig::default()).expect("approaching");
+        assert!(d.collision && d.max_eigenvalue_m2 < 2e-4, "{d:?}");
+        // Across the track the spread still counts: 0.8 m off with 0.15 m cross-track σ.
+        let mut k = still(
+            Vector3::new(0.8, 0.0, 5.0),
+            Vector3::new(0.0, 0.0, -10.0),
+            0.0,
+            0.0,
+        );
+        k.cov[(0, 0)] = 0.0225;
+        k.cov[(2, 2)] = 4.0;
+        let d = decide(&k, &g, 0.5, &DecisionConfig::default()).expect("approaching");
+        assert!(
+            (d.confidence_norm - 0.3 / 0.45).abs() < 1e-6 && d.collision,
+            "{d:?}"
+        );
     }
 
     #[test]

@@ -104,6 +104,8 @@ pub struct Predictor {
     r_safe: f64,
     stats: Stats,
     last_decision: Option<Decision>,
+    /// Consecutive collision decisions so far.
+    streak: usize,
 }
 
 impl Predictor {
@@ -140,6 +142,7 @@ impl Predictor {
             r_safe,
             stats: Stats::default(),
             last_decision: None,
+            streak: 0,
             geom,
             config: config.clone(),
         })
@@ -285,6 +288,7 @@ impl Predictor {
             }
             Update::Reset(why) => {
                 self.stats.resets += 1;
+                self.streak = 0;
                 tracing::debug!("track reset at {t_us} µs: {why}");
                 return;
             }
@@ -311,7 +315,12 @@ impl Predictor {
         });
         let decision = decide(&k, &self.g_body, self.r_safe, &self.config.decision);
         self.last_decision = decision;
-        if let Some(d) = decision.filter(|d| d.collision) {
+        self.streak = if decision.is_some_and(|d| d.collision) {
+            self.streak + 1
+        } else {
+            0
+        };
+        if let Some(d) = decision.filter(|_| self.streak >= self.config.decision.consecutive) {
             self.stats.warnings += 1;
             out(Output::Warning {
                 t_us,

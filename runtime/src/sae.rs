@@ -72,7 +72,7 @@ impl Sae {
 /// A sub-pixel stereo measurement.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Refined {
-    /// Centre of mass of the left window's recent events, rectified px.
+    /// Centre of mass of the left window's events of the last `centroid_dt_us`, rectified px.
     pub u: f64,
     /// Its row.
     pub v: f64,
@@ -136,12 +136,12 @@ pub fn refine(
     let (cx, cy) = (u.round() as i64, v.round() as i64);
     let win = (cx - reach, cx + reach, cy - reach, cy + reach);
     let dt = c.delta_t_us;
-    // Centre of mass of the left window's shifted SAE.
+    // Centre of mass of the left window's recent events (eq. 7 with `centroid_dt_us`).
     let (mut sw, mut su, mut sv) = (0.0, 0.0, 0.0);
     for p in 0..2 {
         for y in win.2..=win.3 {
             for x in win.0..=win.1 {
-                let w = left.shifted(p, x, y, now, dt);
+                let w = left.shifted(p, x, y, now, c.centroid_dt_us);
                 sw += w;
                 su += w * x as f64;
                 sv += w * y as f64;
@@ -260,8 +260,8 @@ mod tests {
         let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
         ring(&mut l, 60.0, 50.0, 4.0, 0);
         ring(&mut r, 55.0, 50.0, 4.0, 0);
-        // 60 ms later, everything is older than Delta T = 50 ms.
+        // 60 ms later, everything is older than Delta T = 50 ms (and than the centroid window).
         assert_eq!(refine(&l, &r, &AT, 60_000, &c), None);
-        assert!(refine(&l, &r, &AT, 20_000, &c).is_some());
+        assert!(refine(&l, &r, &AT, 5_000, &c).is_some());
     }
 }

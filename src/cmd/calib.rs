@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
@@ -15,10 +15,8 @@ use evade_calib::session::{
     self, CameraViews, Options, StereoOutcome, calibrate_mono_views, calibrate_views,
 };
 use evade_calib::views::ViewConfig;
-use evade_rigs::dvs128::record::{Channel, RecordOptions, record};
-use evade_rigs::dvs128::{self, Biases, Role};
-use evade_rigs::recording::{self, EventWriter, WriteOptions, aedat2};
-use evade_rigs::{Board, EventBatch, Rig, catalog};
+use evade_rigs::recording;
+use evade_rigs::{Board, Rig, catalog};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::cli::CalibArgs;
@@ -206,30 +204,6 @@ fn summary(o: &StereoOutcome, secs: f64) {
     );
 }
 
-/// An [`EventWriter`] that records to a file and hands each batch to the collector.
-struct Tee {
-    file: aedat2::Writer<std::fs::File>,
-    camera: usize,
-    tx: mpsc::Sender<(usize, Vec<evade_rigs::Event>)>,
-}
-
-impl EventWriter for Tee {
-    fn write_batch(&mut self, batch: &EventBatch) -> evade_rigs::Result<()> {
-        self.file.write_batch(batch)?;
-        // The collector may have finished; the recording goes on regardless.
-        let _ = self.tx.send((self.camera, batch.events.clone()));
-        Ok(())
-    }
-
-    fn flush(&mut self) -> evade_rigs::Result<()> {
-        self.file.flush()
-    }
-
-    fn finish(self: Box<Self>) -> evade_rigs::Result<()> {
-        Box::new(self.file).finish()
-    }
-}
-
 /// Collects views live from two DVS128 (left master), recording both streams into `--out`.
 fn live(
     left: &str,
@@ -239,60 +213,8 @@ fn live(
     options: &Options,
     args: &CalibArgs,
 ) -> anyhow::Result<[CameraViews; 2]> {
-    if left == right {
-        bail!("--left and --right name the same camera {left}");
-    }
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let (tx, rx) = mpsc::channel();
-    let mut channels = Vec::new();
-    for (k, (serial, role, name)) in [
-        (left, Role::Master, "left.aedat"),
-        (right, Role::Slave, "right.aedat"),
-    ]
-    .into_iter()
-    .enumerate()
-    {
-        let camera = dvs128::find(serial)?.open()?;
-        let path = args.out.join(name);
-        let file = std::fs::File::create(&path)
-            .with_context(|| format!("cannot create {}", path.display()))?;
-        let file = aedat2::Writer::new(
-            file,
-            &path,
-            &WriteOptions {
-                source: Some(format!("DVS128 {serial}")),
-                geometry: None,
-            },
-        )?;
-        channels.push(Channel {
-            camera,
-            role,
-            writer: Tee {
-                file,
-                camera: k,
-                tx: tx.clone(),
-            },
-        });
-    }
-    drop(tx);
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = Arc::clone(&stop);
-        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst))
-            .context("cannot install the Ctrl-C handler")?;
-    }
-    let rec_stop = Arc::clone(&stop);
-    let recorder = std::thread::spawn(move || {
-        record(
-            channels,
-            &RecordOptions {
-                biases: Biases::FAST,
-                ..RecordOptions::default()
-            },
-            rec_stop,
-        )
-    });
+    let live = super::live::LiveStereo::start(left, right, Some(&args.out))?;
+    let (rx, stop) = (&live.rx, Arc::clone(&live.stop));
     eprintln!(
         "move the board slowly and hold it still in many places and tilts; Ctrl-C ends collection"
     );
@@ -333,14 +255,6 @@ fn live(
             break;
         }
     }
-    stop.store(true, Ordering::SeqCst);
-    let reports = recorder
-        .join()
-        .map_err(|_| anyhow::anyhow!("the recording thread panicked"))?;
-    for r in &reports {
-        if let Some(e) = &r.error {
-            eprintln!("warning: {}: {e}", r.serial);
-        }
-    }
+    live.finish()?;
     Ok(collector.finish())
 }

@@ -1,0 +1,68 @@
+//! Stereo measurements against the simulator's truth: the image position and disparity of
+//! the ball, over eight throws (hits and misses), median absolute errors and bias.
+
+use evade_rigs::sim::PixelParams;
+use evade_rigs::sim::throw::{self, Aim, ThrowConfig};
+use evade_rigs::{Event, catalog};
+use evade_runtime::config::PredictorConfig;
+use evade_runtime::geometry::RectifiedRig;
+use evade_runtime::predictor::{Output, Predictor};
+use evade_runtime::replay::replay;
+use nalgebra::Vector3;
+
+#[test]
+fn measurements_sit_on_the_true_ball() {
+    let rig = catalog::load_rig("paper").expect("ok");
+    let mut all = vec![[0.0f64; 3]; 0];
+    for seed in 1..9u64 {
+        let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
+        let mut ev: [Vec<Event>; 2] = [vec![], vec![]];
+        let truth = throw::simulate(
+            &rig,
+            &ThrowConfig {
+                aim,
+                ..ThrowConfig::default()
+            },
+            &PixelParams::default(),
+            seed,
+            &mut |k, e| {
+                ev[k].extend_from_slice(e);
+                Ok(())
+            },
+        )
+        .expect("ok");
+        let g = RectifiedRig::new(&rig).expect("ok");
+        let g2 = g.clone();
+        let mut p = Predictor::new(g, &PredictorConfig::default()).expect("ok");
+        replay(&mut p, &ev[0], &ev[1], &mut |o| {
+            if let Output::Measurement {
+                t_us,
+                u_px,
+                v_px,
+                d_px,
+            } = o
+            {
+                let Some(s) = truth.trajectory.iter().find(|s| s.t_us >= t_us) else {
+                    return;
+                };
+                let q = g2.project(&Vector3::from(s.p_m)).expect("ok");
+                if q.z < 12.0 {
+                    all.push([u_px - q.x, v_px - q.y, d_px - q.z]);
+                }
+            }
+        });
+    }
+    for k in 0..3 {
+        let n = all.len() as f64;
+        let m = all.iter().map(|a| a[k]).sum::<f64>() / n;
+        let sd = (all.iter().map(|a| (a[k] - m).powi(2)).sum::<f64>() / n).sqrt();
+        let mut v: Vec<f64> = all.iter().map(|a| (a[k] - m).abs()).collect();
+        v.sort_by(f64::total_cmp);
+        eprintln!(
+            "axis {k}: n {} mean {m:.3} sd {sd:.3} median|dev| {:.3} p95 {:.3}",
+            all.len(),
+            v[v.len() / 2],
+            v[v.len() * 95 / 100]
+        );
+    }
+}

@@ -1,0 +1,352 @@
+//! `evade run`: the collision predictor on a stereo recording (as fast as it goes, or paced
+//! by its timestamps) or live on two DVS128; JSON lines out, a MAVLink trigger, plots.
+
+use std::io::{BufWriter, Write};
+use std::path::Path;
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use evade_rigs::recording::{self, EventReader};
+use evade_rigs::{Event, EventBatch, Rig, catalog};
+use evade_runtime::config::PredictorConfig;
+use evade_runtime::geometry::RectifiedRig;
+use evade_runtime::predictor::{Output, Predictor};
+use nalgebra::Vector3;
+use serde_json::json;
+
+use super::run_plot::{History, write_plots};
+use crate::cli::RunArgs;
+
+/// Loads a calibration (evade, OpenCV or Kalibr file, by content) or a rig file or catalog name.
+pub fn load_calibration(spec: &str) -> anyhow::Result<Rig> {
+    let path = Path::new(spec);
+    if path.exists() {
+        let (rig, format) = evade_rigs::calibration::load(path)?;
+        tracing::info!("{}: {format:?} calibration", path.display());
+        return Ok(rig);
+    }
+    catalog::load_rig(spec).with_context(|| format!("no calibration file or catalog rig {spec}"))
+}
+
+/// Reads predictor parameters.
+pub fn load_config(path: Option<&Path>) -> anyhow::Result<PredictorConfig> {
+    let Some(p) = path else {
+        return Ok(PredictorConfig::default());
+    };
+    let text =
+        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+    PredictorConfig::from_yaml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))
+}
+
+/// The warning sink of `--trigger mavlink:PORT[:BAUD]`: each warning goes out as a MAVLink
+/// DEBUG_VECT named "EVADE" with `time_usec` the predicted critical time (recording clock, µs)
+/// and `x, y, z` the predicted closest point (body frame, m).
+struct MavTrigger {
+    link: evade_latency::mav::Link,
+}
+
+impl MavTrigger {
+    fn open(spec: &str) -> anyhow::Result<Self> {
+        let rest = spec
+            .strip_prefix("mavlink:")
+            .with_context(|| format!("--trigger {spec}: want mavlink:PORT[:BAUD]"))?;
+        let (port, baud) = match rest.rsplit_once(':') {
+            Some((p, b)) if b.chars().all(|c| c.is_ascii_digit()) && !b.is_empty() => {
+                (p, b.parse::<u32>().context("baud rate")?)
+            }
+            _ => (rest, 921_600),
+        };
+        let serial = serialport::new(port, baud)
+            .timeout(Duration::from_millis(50))
+            .open()
+            .with_context(|| format!("cannot open {port}"))?;
+        let reader = serial
+            .try_clone()
+            .with_context(|| format!("cannot share {port}"))?;
+        let link = evade_latency::mav::Link::new(
+            Box::new(reader),
+            Box::new(serial),
+            evade_latency::clock::Clock::real(),
+            255,
+            191,
+        );
+        Ok(MavTrigger { link })
+    }
+
+    fn send(&mut self, t_crit_us: i64, miss: [f64; 3]) -> anyhow::Result<()> {
+        use mavlink::dialects::common::{DEBUG_VECT_DATA, MavMessage};
+        let mut name = [0u8; 10];
+        name[..5].copy_from_slice(b"EVADE");
+        let msg = MavMessage::DEBUG_VECT(DEBUG_VECT_DATA {
+            time_usec: t_crit_us.max(0) as u64,
+            x: miss[0] as f32,
+            y: miss[1] as f32,
+            z: miss[2] as f32,
+            name: name.into(),
+        });
+        self.link.send(&msg)?;
+        Ok(())
+    }
+}
+
+struct Sinks<'a> {
+    json: Option<BufWriter<std::io::StdoutLock<'a>>>,
+    trigger: Option<MavTrigger>,
+    history: Option<History>,
+    first_warning_us: Option<i64>,
+    error: Option<anyhow::Error>,
+}
+
+impl Sinks<'_> {
+    fn take(&mut self, o: Output) {
+        if let Some(h) = &mut self.history {
+            h.push(&o);
+        }
+        let line = match o {
+            Output::Measurement {
+                t_us,
+                u_px,
+                v_px,
+                d_px,
+            } => {
+                json!({"type": "measurement", "t_us": t_us, "u_px": u_px, "v_px": v_px, "d_px": d_px})
+            }
+            Output::State { t_us, p_m, v_mps } => {
+                json!({"type": "state", "t_us": t_us, "p_m": p_m, "v_mps": v_mps})
+            }
+            Output::Warning {
+                t_us,
+                t_crit_us,
+                miss_distance_m,
+                miss_vector_m,
+                confidence_norm,
+                max_eigenvalue,
+            } => {
+                if self.first_warning_us.is_none() {
+                    self.first_warning_us = Some(t_us);
+                    if self.json.is_none() {
+                        eprintln!(
+                            "WARNING at {:.3} s: closest approach {miss_distance_m:.2} m at {:.3} s",
+                            t_us as f64 * 1e-6,
+                            t_crit_us as f64 * 1e-6
+                        );
+                    }
+                }
+                if let Some(t) = &mut self.trigger
+                    && let Err(e) = t.send(t_crit_us, miss_vector_m)
+                    && self.error.is_none()
+                {
+                    self.error = Some(e.context("sending the warning to the flight controller"));
+                }
+                json!({"type": "warning", "t_us": t_us, "t_crit_us": t_crit_us,
+                       "miss_distance_m": miss_distance_m, "miss_vector_m": miss_vector_m,
+                       "confidence_norm": confidence_norm, "max_eigenvalue": max_eigenvalue})
+            }
+        };
+        if let Some(w) = &mut self.json {
+            let _ = writeln!(w, "{line}");
+            if matches!(o, Output::Warning { .. }) {
+                let _ = w.flush();
+            }
+        }
+    }
+}
+
+/// Runs `evade run`.
+pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
+    let mut rig = load_calibration(&args.calibration)?;
+    if let Some(r) = args.safety_radius_m {
+        if !(r.is_finite() && r > 0.0) {
+            bail!("--safety-radius-m must be positive");
+        }
+        rig.safety_radius_m = r;
+    }
+    if let Some(g) = &args.gravity_mps2 {
+        if g.len() != 3 || !g.iter().all(|v| v.is_finite()) {
+            bail!("--gravity-mps2 wants three finite numbers X,Y,Z");
+        }
+        rig.gravity_left_mps2 = Vector3::new(g[0], g[1], g[2]);
+    }
+    let config = load_config(args.config.as_deref())?;
+    let geom = RectifiedRig::new(&rig).context("the calibration cannot drive the predictor")?;
+    let history = args.plot.as_ref().map(|_| History::new(&geom));
+    let mut predictor = Predictor::new(geom, &config).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let stdout = std::io::stdout();
+    let mut sinks = Sinks {
+        json: args.json.then(|| BufWriter::new(stdout.lock())),
+        trigger: args.trigger.as_deref().map(MavTrigger::open).transpose()?,
+        history,
+        first_warning_us: None,
+        error: None,
+    };
+    let started = Instant::now();
+    if args.live {
+        let live = super::live::LiveStereo::start(&args.left, &args.right, None)?;
+        eprintln!(
+            "running live on {} + {}; Ctrl-C stops",
+            args.left, args.right
+        );
+        loop {
+            match live.rx.recv_timeout(Duration::from_millis(200)) {
+                Ok((k, events)) => predictor.push_all(k, &events, &mut |o| sinks.take(o)),
+                Err(mpsc::RecvTimeoutError::Timeout) => {}
+                Err(mpsc::RecvTimeoutError::Disconnected) => break,
+            }
+            if live.stop.load(Ordering::SeqCst) {
+                break;
+            }
+        }
+        live.finish()?;
+    } else {
+        replay_files(args, &rig, &mut predictor, &mut sinks)?;
+    }
+    if let Some(e) = sinks.error.take() {
+        return Err(e);
+    }
+    let stats = *predictor.stats();
+    let summary = json!({
+        "type": "summary",
+        "warning": sinks.first_warning_us.is_some(),
+        "first_warning_t_us": sinks.first_warning_us,
+        "events_left": stats.events[0],
+        "events_right": stats.events[1],
+        "wall_s": started.elapsed().as_secs_f64(),
+        "measurements": stats.measurements,
+        "ekf_resets": stats.resets,
+        "dropped_backwards": stats.backwards,
+    });
+    if let Some(mut w) = sinks.json.take() {
+        writeln!(w, "{summary}")?;
+        w.flush()?;
+    } else {
+        eprintln!(
+            "{} + {} events, {} measurements, {} in {:.2} s",
+            stats.events[0],
+            stats.events[1],
+            stats.measurements,
+            match sinks.first_warning_us {
+                Some(t) => format!("first warning at {:.3} s", t as f64 * 1e-6),
+                None => "no warning".to_string(),
+            },
+            started.elapsed().as_secs_f64()
+        );
+    }
+    if stats.backwards.iter().any(|&b| b > 0) {
+        eprintln!(
+            "warning: dropped events whose time went backwards: left {}, right {}",
+            stats.backwards[0], stats.backwards[1]
+        );
+    }
+    if let (Some(dir), Some(h)) = (&args.plot, &sinks.history) {
+        let truth = match &args.truth {
+            Some(p) => Some(load_truth(p)?),
+            None => None,
+        };
+        for f in write_plots(dir, h, truth.as_ref())? {
+            eprintln!("wrote {}", f.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn load_truth(p: &Path) -> anyhow::Result<evade_rigs::sim::truth::ThrowTruth> {
+    let text =
+        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+    serde_yaml::from_str(&text).with_context(|| format!("{}: not a throw truth file", p.display()))
+}
+
+/// One camera's stream: its reader, the current batch and the position in it.
+struct Stream {
+    name: &'static str,
+    reader: Box<dyn EventReader>,
+    batch: EventBatch,
+    pos: usize,
+    done: bool,
+    last_us: Option<i64>,
+}
+
+impl Stream {
+    fn open(path: &Path, name: &'static str, size: (u16, u16)) -> anyhow::Result<Self> {
+        let reader = recording::open(path)?;
+        if let Some(g) = reader.info().geometry
+            && (g.width, g.height) != size
+        {
+            bail!(
+                "{}: the recording is {}x{} but the calibration is {}x{}",
+                path.display(),
+                g.width,
+                g.height,
+                size.0,
+                size.1
+            );
+        }
+        Ok(Stream {
+            name,
+            reader,
+            batch: EventBatch::default(),
+            pos: 0,
+            done: false,
+            last_us: None,
+        })
+    }
+
+    /// The next event, reading a batch when needed.
+    fn peek(&mut self) -> anyhow::Result<Option<Event>> {
+        while !self.done && self.pos >= self.batch.events.len() {
+            self.pos = 0;
+            if !self.reader.read_batch(&mut self.batch)? {
+                self.done = true;
+                eprintln!(
+                    "{} stream ended{}; carrying on with the other camera",
+                    self.name,
+                    self.last_us
+                        .map_or(String::new(), |t| format!(" at {:.3} s", t as f64 * 1e-6))
+                );
+            }
+        }
+        Ok(self.batch.events.get(self.pos).copied())
+    }
+}
+
+fn replay_files(
+    args: &RunArgs,
+    rig: &Rig,
+    predictor: &mut Predictor,
+    sinks: &mut Sinks<'_>,
+) -> anyhow::Result<()> {
+    let size = (rig.left.width, rig.left.height);
+    let mut streams = [
+        Stream::open(Path::new(&args.left), "left", size)?,
+        Stream::open(Path::new(&args.right), "right", size)?,
+    ];
+    let wall0 = Instant::now();
+    let mut t0: Option<i64> = None;
+    loop {
+        let (a, b) = (streams[0].peek()?, streams[1].peek()?);
+        let k = match (a, b) {
+            (Some(l), Some(r)) => usize::from(r.t_us < l.t_us),
+            (Some(_), None) => 0,
+            (None, Some(_)) => 1,
+            (None, None) => break,
+        };
+        let Some(e) = (if k == 0 { a } else { b }) else {
+            break;
+        };
+        let s = &mut streams[k];
+        s.pos += 1;
+        s.last_us = Some(e.t_us);
+        if args.realtime {
+            let start = *t0.get_or_insert(e.t_us);
+            let due = Duration::from_micros((e.t_us - start).max(0) as u64);
+            let now = wall0.elapsed();
+            if due > now + Duration::from_micros(200) {
+                std::thread::sleep(due - now);
+            }
+        }
+        predictor.push(k, &e, &mut |o| sinks.take(o));
+    }
+    Ok(())
+}
