@@ -6,62 +6,88 @@
 
 use nalgebra::Vector3;
 
+/// Up to three real roots, without allocating.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Roots {
+    n: usize,
+    r: [f64; 3],
+}
+
+impl Roots {
+    fn of(values: &[f64]) -> Self {
+        let mut out = Roots::default();
+        for &v in values {
+            if v.is_finite() && out.n < 3 {
+                out.r[out.n] = v;
+                out.n += 1;
+            }
+        }
+        out.r[..out.n].sort_by(f64::total_cmp);
+        out
+    }
+
+    /// The roots, ascending.
+    pub fn as_slice(&self) -> &[f64] {
+        &self.r[..self.n]
+    }
+}
+
 /// Real roots of `c3 t³ + c2 t² + c1 t + c0 = 0`, ascending (degenerate leading coefficients
 /// fall back to the quadratic and linear cases; an identically zero polynomial has none).
-pub fn real_roots(c3: f64, c2: f64, c1: f64, c0: f64) -> Vec<f64> {
+pub fn real_roots(c3: f64, c2: f64, c1: f64, c0: f64) -> Roots {
     let scale = c3.abs().max(c2.abs()).max(c1.abs()).max(c0.abs());
     if scale == 0.0 || !scale.is_finite() {
-        return Vec::new();
+        return Roots::default();
     }
     let eps = 1e-12 * scale;
-    let mut roots = if c3.abs() > eps {
+    if c3.abs() > eps {
         cubic(c2 / c3, c1 / c3, c0 / c3)
     } else if c2.abs() > eps {
         let disc = c1 * c1 - 4.0 * c2 * c0;
         if disc < 0.0 {
-            Vec::new()
+            Roots::default()
         } else {
             // The numerically stable pair.
             let q = -0.5 * (c1 + c1.signum() * disc.sqrt());
-            let mut r = vec![q / c2];
             if q != 0.0 {
-                r.push(c0 / q);
+                Roots::of(&[q / c2, c0 / q])
+            } else {
+                Roots::of(&[q / c2])
             }
-            r
         }
     } else if c1.abs() > eps {
-        vec![-c0 / c1]
+        Roots::of(&[-c0 / c1])
     } else {
-        Vec::new()
-    };
-    roots.retain(|r| r.is_finite());
-    roots.sort_by(f64::total_cmp);
-    roots
+        Roots::default()
+    }
 }
 
 /// Roots of the monic cubic `t³ + a t² + b t + c`.
-fn cubic(a: f64, b: f64, c: f64) -> Vec<f64> {
+fn cubic(a: f64, b: f64, c: f64) -> Roots {
     // Depressed cubic t = x - a/3: x³ + p x + q = 0.
     let shift = a / 3.0;
     let p = b - a * a / 3.0;
     let q = 2.0 * a * a * a / 27.0 - a * b / 3.0 + c;
     let disc = (q / 2.0).powi(2) + (p / 3.0).powi(3);
-    let mut roots = if disc > 0.0 {
+    let mut buf = [0.0; 3];
+    let n = if disc > 0.0 {
         // One real root (Cardano).
         let s = disc.sqrt();
-        vec![(-q / 2.0 + s).cbrt() + (-q / 2.0 - s).cbrt()]
+        buf[0] = (-q / 2.0 + s).cbrt() + (-q / 2.0 - s).cbrt();
+        1
     } else if p == 0.0 {
-        vec![0.0]
+        1
     } else {
         // Three real roots (trigonometric form).
         let m = 2.0 * (-p / 3.0).sqrt();
         let arg = (3.0 * q / (p * m)).clamp(-1.0, 1.0);
         let theta = arg.acos() / 3.0;
-        (0..3)
-            .map(|k| m * (theta - 2.0 * std::f64::consts::PI * k as f64 / 3.0).cos())
-            .collect()
+        for (k, x) in buf.iter_mut().enumerate() {
+            *x = m * (theta - 2.0 * std::f64::consts::PI * k as f64 / 3.0).cos();
+        }
+        3
     };
-    for x in &mut roots {
+    for x in &mut buf[..n] {
         *x -= shift;
         // One Newton step on the original cubic polishes cancellation error.
         let t = *x;
@@ -71,7 +97,7 @@ fn cubic(a: f64, b: f64, c: f64) -> Vec<f64> {
             *x = t - f / df;
         }
     }
-    roots
+    Roots::of(&buf[..n])
 }
 
 /// The first future time (`t > 0`, seconds) at which `p(t) = p0 + v t + g t² / 2` has a local
@@ -87,7 +113,9 @@ pub fn critical_time(p0: &Vector3<f64>, v: &Vector3<f64>, g: &Vector3<f64>) -> O
     );
     let at = |t: f64| p0 + v * t + a * (t * t);
     real_roots(c3, c2, c1, c0)
-        .into_iter()
+        .as_slice()
+        .iter()
+        .copied()
         .filter(|&t| t > 0.0)
         // A minimum: the derivative of the cubic (half the second derivative of |p|²) > 0.
         .find(|&t| 3.0 * c3 * t * t + 2.0 * c2 * t + c1 > 0.0)
@@ -143,17 +171,19 @@ mod tests {
     fn roots_of_known_cubics() {
         // (t - 1)(t - 2)(t - 3) = t³ - 6t² + 11t - 6.
         let r = real_roots(1.0, -6.0, 11.0, -6.0);
+        let r = r.as_slice();
         assert_eq!(r.len(), 3);
         for (x, y) in r.iter().zip([1.0, 2.0, 3.0]) {
             assert!((x - y).abs() < 1e-12, "{r:?}");
         }
         // t³ + t + 1: one real root.
         let r = real_roots(1.0, 0.0, 1.0, 1.0);
+        let r = r.as_slice();
         assert_eq!(r.len(), 1);
         assert!((r[0] + 0.682_327_803_828_019_3).abs() < 1e-12);
-        assert_eq!(real_roots(0.0, 1.0, 0.0, -4.0), vec![-2.0, 2.0]);
-        assert_eq!(real_roots(0.0, 0.0, 2.0, -1.0), vec![0.5]);
-        assert!(real_roots(0.0, 0.0, 0.0, 0.0).is_empty());
+        assert_eq!(real_roots(0.0, 1.0, 0.0, -4.0).as_slice(), &[-2.0, 2.0]);
+        assert_eq!(real_roots(0.0, 0.0, 2.0, -1.0).as_slice(), &[0.5]);
+        assert!(real_roots(0.0, 0.0, 0.0, 0.0).as_slice().is_empty());
     }
 
     proptest! {

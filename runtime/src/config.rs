@@ -153,9 +153,11 @@ impl Default for DisparityConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EkfConfig {
-    /// Measurement noise of the disparity, px (1σ).
+    /// Measurement noise of the disparity, px (1σ). The SAE matching's errors are about
+    /// 0.2 px, but correlated over tens of milliseconds; a white-noise model needs more.
     pub sigma_d_px: f64,
-    /// Measurement noise of the image position, px (1σ).
+    /// Measurement noise of the image position, px (1σ): the recent-event centroid's errors
+    /// are 0.3-0.7 px and correlated in time as well.
     pub sigma_uv_px: f64,
     /// Unmodelled acceleration (drag, spin), m/s² (1σ, white).
     pub accel_noise_mps2: f64,
@@ -175,8 +177,8 @@ pub struct EkfConfig {
 impl Default for EkfConfig {
     fn default() -> Self {
         EkfConfig {
-            sigma_d_px: 0.3,
-            sigma_uv_px: 0.5,
+            sigma_d_px: 0.5,
+            sigma_uv_px: 1.0,
             accel_noise_mps2: 2.0,
             init_measurements: 4,
             init_span_us: 4_000,
@@ -200,6 +202,10 @@ pub struct DecisionConfig {
     pub max_eigenvalue_m2: Option<f64>,
     /// A warning needs this many consecutive collision decisions (1: the first one warns).
     pub consecutive: usize,
+    /// ... and a track confirmed by at least this many accepted updates since its
+    /// initialisation (right after the least-squares start, the filter's covariance does not
+    /// yet reflect the measurements' correlated errors).
+    pub min_track_updates: u64,
     /// Safety radius override, metres (`None`: from the calibration).
     pub safety_radius_m: Option<f64>,
     /// Ignore predictions whose critical time is further ahead than this, s.
@@ -218,6 +224,7 @@ impl Default for DecisionConfig {
             confidence_sigma: 3.0,
             max_eigenvalue_m2: None,
             consecutive: 3,
+            min_track_updates: 20,
             safety_radius_m: None,
             horizon_s: 2.0,
             cross_track_only: true,
@@ -339,7 +346,7 @@ mod tests {
         )
         .expect("parses");
         assert_eq!(y.ekf.sigma_d_px, 0.2);
-        assert_eq!(y.ekf.sigma_uv_px, 0.5);
+        assert_eq!(y.ekf.sigma_uv_px, 1.0);
         assert_eq!(y.decision.confidence_sigma, 3.76);
         assert!(
             PredictorConfig::from_yaml("ekf:\n  sigma_dd: 1\n")

@@ -254,27 +254,27 @@ impl Ekf {
         let (f, b) = (self.f_px, self.b_m);
         let last = *self.pending.last().ok_or("no measurements")?;
         let n = self.pending.len() as f64;
-        let ts: Vec<f64> = self
-            .pending
-            .iter()
-            .map(|m| (m.t_us - last.t_us) as f64 * 1e-6)
-            .collect();
-        let tm = ts.iter().sum::<f64>() / n;
-        let stt: f64 = ts.iter().map(|t| (t - tm).powi(2)).sum();
+        // Without collecting: the initialisation runs inside the per-event path.
+        let t_of = |m: &Measurement| (m.t_us - last.t_us) as f64 * 1e-6;
+        let g = self.g;
+        let p_of = |m: &Measurement| {
+            let (z, t) = (f * b / m.d, t_of(m));
+            Vector3::new(m.x * z / f, m.y * z / f, z) - g * (0.5 * t * t)
+        };
+        let tm = self.pending.iter().map(t_of).sum::<f64>() / n;
+        let stt: f64 = self.pending.iter().map(|m| (t_of(m) - tm).powi(2)).sum();
         if stt <= 0.0 {
             return Err("measurements at one time");
         }
-        let mut p_mean = Vector3::zeros();
-        let mut pts = Vec::with_capacity(self.pending.len());
-        for (m, &t) in self.pending.iter().zip(&ts) {
-            let z = f * b / m.d;
-            let p = Vector3::new(m.x * z / f, m.y * z / f, z) - self.g * (0.5 * t * t);
-            p_mean += p / n;
-            pts.push(p);
-        }
+        let p_mean = self
+            .pending
+            .iter()
+            .map(p_of)
+            .fold(Vector3::zeros(), |a, p| a + p)
+            / n;
         let mut v = Vector3::zeros();
-        for (p, &t) in pts.iter().zip(&ts) {
-            v += (p - p_mean) * (t - tm) / stt;
+        for m in &self.pending {
+            v += (p_of(m) - p_mean) * (t_of(m) - tm) / stt;
         }
         // At t = 0 (the last measurement).
         let p0 = p_mean - v * tm;

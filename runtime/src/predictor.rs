@@ -100,12 +100,15 @@ pub struct Predictor {
     next_measure_us: i64,
     active: [Vec<Tracker>; 2],
     matches: Vec<Match>,
+    candidates: crate::stereo::Candidates,
     g_body: Vector3<f64>,
     r_safe: f64,
     stats: Stats,
     last_decision: Option<Decision>,
     /// Consecutive collision decisions so far.
     streak: usize,
+    /// Accepted updates since the track's initialisation.
+    track_updates: u64,
 }
 
 impl Predictor {
@@ -138,11 +141,13 @@ impl Predictor {
             next_measure_us: i64::MIN,
             active: [Vec::with_capacity(n), Vec::with_capacity(n)],
             matches: Vec::with_capacity(n),
+            candidates: Vec::with_capacity(n * n),
             g_body,
             r_safe,
             stats: Stats::default(),
             last_decision: None,
             streak: 0,
+            track_updates: 0,
             geom,
             config: config.clone(),
         })
@@ -244,6 +249,7 @@ impl Predictor {
             &self.active[1],
             offset,
             &self.config.stereo,
+            &mut self.candidates,
             &mut self.matches,
         );
         let Some(m) = self.choose(t_us) else {
@@ -280,8 +286,11 @@ impl Predictor {
             y: r.v - c.y,
         });
         match update {
-            Update::Accepted(_) => self.stats.accepted += 1,
-            Update::Initialised => {}
+            Update::Accepted(_) => {
+                self.stats.accepted += 1;
+                self.track_updates += 1;
+            }
+            Update::Initialised => self.track_updates = 0,
             Update::Rejected(_) => {
                 self.stats.rejected += 1;
                 return;
@@ -320,7 +329,10 @@ impl Predictor {
         } else {
             0
         };
-        if let Some(d) = decision.filter(|_| self.streak >= self.config.decision.consecutive) {
+        let confirmed = self.track_updates >= self.config.decision.min_track_updates;
+        if let Some(d) =
+            decision.filter(|_| confirmed && self.streak >= self.config.decision.consecutive)
+        {
             self.stats.warnings += 1;
             out(Output::Warning {
                 t_us,

@@ -15,6 +15,10 @@ pub struct Match {
     pub disparity: f64,
 }
 
+/// Candidate pairs `(cost, left, right)`, reused between calls so matching allocates nothing
+/// once warm.
+pub type Candidates = Vec<(f64, usize, usize)>;
+
 /// Matches `left` and `right` trackers into `out` (cleared first); `offset` is
 /// `c_left.x - c_right.x` of the rectification (zero with OpenCV's zero-disparity flag).
 pub fn match_trackers(
@@ -22,10 +26,11 @@ pub fn match_trackers(
     right: &[Tracker],
     offset: f64,
     c: &StereoConfig,
+    cands: &mut Candidates,
     out: &mut Vec<Match>,
 ) {
     out.clear();
-    let mut cands: Vec<(f64, usize, usize)> = Vec::new();
+    cands.clear();
     for (i, l) in left.iter().enumerate() {
         for (j, r) in right.iter().enumerate() {
             let d = (l.x - r.x) - offset;
@@ -40,10 +45,10 @@ pub fn match_trackers(
             }
         }
     }
-    cands.sort_by(|a, b| a.0.total_cmp(&b.0));
+    cands.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
     let mut used_l = 0u64;
     let mut used_r = 0u64;
-    for (_, i, j) in cands {
+    for &(_, i, j) in cands.iter() {
         if i < 64 && j < 64 && used_l & (1 << i) == 0 && used_r & (1 << j) == 0 {
             used_l |= 1 << i;
             used_r |= 1 << j;
@@ -75,7 +80,7 @@ mod tests {
             tracker_at(57.0, 41.0, 3.0),  // a second candidate for l[0], worse
         ];
         let mut out = Vec::new();
-        match_trackers(&l, &r, 0.0, &c, &mut out);
+        match_trackers(&l, &r, 0.0, &c, &mut Vec::new(), &mut out);
         assert_eq!(out.len(), 1, "{out:?}");
         assert!((out[0].disparity - 4.0).abs() < 1e-12, "{out:?}");
         assert_eq!(out[0].right.x, 56.0);
