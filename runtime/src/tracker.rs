@@ -38,6 +38,9 @@ pub struct Tracker {
     pub radius: f64,
     /// Radius variance `sigma_r^2`, px².
     pub variance: f64,
+    /// `max(sqrt(variance), sigma_floor)`, kept with the variance (one square root per
+    /// update rather than one per score).
+    sigma: f64,
     activity: f64,
     sectors: [f64; MAX_SECTORS],
     last_us: i64,
@@ -61,6 +64,7 @@ impl Tracker {
             y,
             radius,
             variance: (0.5 * radius).powi(2).max(0.25),
+            sigma: (0.5 * radius).max(0.5),
             activity: 0.0,
             sectors: [0.0; MAX_SECTORS],
             last_us: t_us,
@@ -120,16 +124,23 @@ impl Tracker {
         self.sectors[..k].iter().map(|a| a.min(share)).sum::<f64>() / self.activity
     }
 
-    /// Eq. 1: the Gaussian radius score of an event at `(u, v)`.
+    /// Eq. 1: the Gaussian radius score of an event at `(u, v)` (0 beyond `z_max` standard
+    /// deviations of the radius, tested on squared distances first).
     #[inline]
-    pub fn score(&self, u: f64, v: f64, sigma_floor: f64) -> f64 {
-        let d = ((u - self.x).powi(2) + (v - self.y).powi(2)).sqrt();
-        let s = self.variance.sqrt().max(sigma_floor);
-        let z = (d - self.radius) / s;
-        if z.abs() > 4.0 {
+    pub fn score(&self, u: f64, v: f64, z_max: f64) -> f64 {
+        let d2 = (u - self.x).powi(2) + (v - self.y).powi(2);
+        let s = self.sigma;
+        let outer = self.radius + z_max * s;
+        let inner = (self.radius - z_max * s).max(0.0);
+        if d2 > outer * outer || d2 < inner * inner {
             return 0.0;
         }
+        let z = (d2.sqrt() - self.radius) / s;
         INV_SQRT_2PI / s * (-0.5 * z * z).exp()
+    }
+
+    fn set_sigma(&mut self, floor: f64) {
+        self.sigma = self.variance.sqrt().max(floor);
     }
 
     /// Eq. 2 and eq. 3 for an event at `(u, v)` with score `p`.
@@ -140,13 +151,9 @@ impl Tracker {
         self.y += c.alpha_p * dy;
         self.radius += c.alpha_r * (d - self.radius);
         self.variance += c.alpha_sigma * ((d - self.radius).powi(2) - self.variance);
+        self.set_sigma(c.sigma_floor_px);
         self.activity += p;
-        let k = c.sectors;
-        // Sectors are centred on the pixel grid's directions (0°, 45°, ...), not bounded by
-        // them: a small circle's events lie mostly along those directions, and on a boundary
-        // they would fall on one side or the other by rounding alone.
-        let turn = (dy.atan2(dx) / std::f64::consts::TAU + 0.5 / k as f64).rem_euclid(1.0);
-        let j = ((turn * k as f64) as usize).min(k - 1);
+        let j = sector(dx, dy, c.sectors);
         self.sectors[j] += p;
         self.events += 1;
     }
@@ -163,6 +170,32 @@ impl Tracker {
             && (c.sigma_px.0..=c.sigma_px.1).contains(&s)
             && (c.variance_to_mean.0..=c.variance_to_mean.1).contains(&vm)
     }
+}
+
+/// The sector of direction `(dx, dy)` among `k`. Sectors are centred on the pixel grid's
+/// directions (0°, 45°, ...), not bounded by them: a small circle's events lie mostly along
+/// those directions, and on a boundary they would fall on one side or the other by rounding
+/// alone. Eight sectors (the default) are found by comparisons, others with `atan2`.
+#[inline]
+fn sector(dx: f64, dy: f64, k: usize) -> usize {
+    if k == 8 {
+        const TAN_22_5: f64 = 0.414_213_562_373_095;
+        let (ax, ay) = (dx.abs(), dy.abs());
+        return if ay <= ax * TAN_22_5 {
+            if dx >= 0.0 { 0 } else { 4 }
+        } else if ax <= ay * TAN_22_5 {
+            if dy >= 0.0 { 2 } else { 6 }
+        } else {
+            match (dx > 0.0, dy > 0.0) {
+                (true, true) => 1,
+                (false, true) => 3,
+                (false, false) => 5,
+                (true, false) => 7,
+            }
+        };
+    }
+    let turn = (dy.atan2(dx) / std::f64::consts::TAU + 0.5 / k as f64).rem_euclid(1.0);
+    ((turn * k as f64) as usize).min(k - 1)
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -184,6 +217,9 @@ pub struct TrackerBank {
     cells: Vec<SeedCell>,
     cols: usize,
     next_id: u32,
+    /// The score relative to its peak `1/(sqrt(2 pi) s)` must reach delta_p: beyond this
+    /// many standard deviations it cannot.
+    z_max: f64,
 }
 
 impl TrackerBank {
@@ -199,6 +235,7 @@ impl TrackerBank {
             cells: vec![SeedCell::default(); cols * rows],
             cols,
             next_id: 1,
+            z_max: (-2.0 * config.min_score.clamp(1e-9, 1.0).ln()).sqrt(),
         }
     }
 
@@ -211,10 +248,11 @@ impl TrackerBank {
     #[inline]
     pub fn push(&mut self, u: f64, v: f64, t_us: i64) {
         let c = &self.config;
+        let z_max = self.z_max;
         let mut best = None;
         let mut best_p = 0.0;
         for (i, tr) in self.trackers.iter().enumerate() {
-            let p = tr.score(u, v, c.sigma_floor_px);
+            let p = tr.score(u, v, z_max);
             if p > best_p {
                 best_p = p;
                 best = Some(i);
@@ -222,9 +260,7 @@ impl TrackerBank {
         }
         if let Some(i) = best {
             let tr = &mut self.trackers[i];
-            let s = tr.variance.sqrt().max(c.sigma_floor_px);
-            // The score relative to its peak `1/(sqrt(2 pi) s)` is compared with delta_p.
-            if best_p * s / INV_SQRT_2PI >= c.min_score {
+            if best_p * tr.sigma / INV_SQRT_2PI >= c.min_score {
                 tr.decay(t_us, c.tau_us, c.sectors);
                 tr.update(u, v, best_p, c);
                 return;
@@ -235,6 +271,9 @@ impl TrackerBank {
 
     fn seed(&mut self, u: f64, v: f64, t_us: i64) {
         let c = &self.config;
+        if self.trackers.len() >= c.max_trackers {
+            return;
+        }
         let cx = ((u / c.seed_cell_px).floor().max(0.0) as usize).min(self.cols - 1);
         let cy = (v / c.seed_cell_px).floor().max(0.0) as usize;
         let Some(cell) = self.cells.get_mut(cy * self.cols + cx) else {
@@ -281,6 +320,7 @@ impl TrackerBank {
         let r = spread.max(c.seed_radius_px);
         let mut tr = Tracker::new(self.next_id, mu, mv, r, t_us);
         tr.variance = (0.5 * r).powi(2);
+        tr.set_sigma(c.sigma_floor_px);
         self.next_id = self.next_id.wrapping_add(1);
         self.trackers.push(tr);
     }
@@ -429,6 +469,25 @@ mod tests {
             bank.maintain(500_000 + m * 1000);
         }
         assert!(bank.trackers().is_empty());
+    }
+
+    #[test]
+    fn eight_sectors_by_comparison_equal_atan2() {
+        let mut s: u64 = 11;
+        for _ in 0..10_000 {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
+            let a = (s >> 11) as f64 / (1u64 << 53) as f64 * std::f64::consts::TAU;
+            // Away from the boundaries (rounding decides those).
+            let frac = (a / std::f64::consts::TAU * 8.0 + 0.5).fract();
+            if !(0.01..0.99).contains(&frac) {
+                continue;
+            }
+            let (dx, dy) = (3.0 * a.cos(), 3.0 * a.sin());
+            let turn = (dy.atan2(dx) / std::f64::consts::TAU + 0.5 / 8.0).rem_euclid(1.0);
+            assert_eq!(sector(dx, dy, 8), (turn * 8.0) as usize, "angle {a}");
+        }
+        assert_eq!(sector(1.0, 0.0, 4), 0);
+        assert_eq!(sector(0.0, 1.0, 4), 1);
     }
 
     #[test]

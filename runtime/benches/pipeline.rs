@@ -1,0 +1,141 @@
+//! Throughput of the whole predictor (rectification, SAE, trackers, matching, disparity,
+//! EKF, decision) over simulated stereo throws replayed back to back, and the cost of one
+//! measurement step (from the event that completes a measurement to its warning).
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use evade_rigs::sim::PixelParams;
+use evade_rigs::sim::throw::{self, Aim, ThrowConfig};
+use evade_rigs::{Event, catalog};
+use evade_runtime::config::PredictorConfig;
+use evade_runtime::geometry::RectifiedRig;
+use evade_runtime::predictor::Predictor;
+use evade_runtime::replay::replay;
+
+/// Eight throws (hits and misses, noise 1 Hz per pixel) one after another on one clock.
+fn streams() -> [Vec<Event>; 2] {
+    let rig = catalog::load_rig("paper").expect("rig");
+    let mut out: [Vec<Event>; 2] = [Vec::new(), Vec::new()];
+    let mut offset = 0i64;
+    for seed in 0..8u64 {
+        let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
+        let mut ev: [Vec<Event>; 2] = [Vec::new(), Vec::new()];
+        throw::simulate(
+            &rig,
+            &ThrowConfig {
+                aim,
+                ..ThrowConfig::default()
+            },
+            &PixelParams {
+                noise_hz: 1.0,
+                ..PixelParams::default()
+            },
+            seed,
+            &mut |k, e| {
+                ev[k].extend_from_slice(e);
+                Ok(())
+            },
+        )
+        .expect("sim");
+        let end = ev
+            .iter()
+            .filter_map(|v| v.last())
+            .map(|e| e.t_us)
+            .max()
+            .unwrap_or(0);
+        for k in 0..2 {
+            out[k].extend(ev[k].iter().map(|e| Event {
+                t_us: e.t_us + offset,
+                ..*e
+            }));
+        }
+        offset += end + 1000;
+    }
+    out
+}
+
+/// A dense stereo stream: an LED board (25 LEDs at 1 kHz) held in front of the rig for a
+/// second, about a million events per second per camera (a DVS128's bus limit is near).
+fn dense() -> [Vec<Event>; 2] {
+    use evade_rigs::sim::board_sweep::{self, BoardSweepConfig};
+    let rig = catalog::load_rig("paper").expect("rig");
+    let board = catalog::load_board("led-board-5x5-marker").expect("board");
+    let mut out: [Vec<Event>; 2] = [Vec::new(), Vec::new()];
+    board_sweep::simulate(
+        &rig,
+        &board,
+        &BoardSweepConfig {
+            poses: 2,
+            hold_s: 0.4,
+            move_s: 0.2,
+            ..BoardSweepConfig::default()
+        },
+        &PixelParams::default(),
+        1,
+        &mut |k, e| {
+            out[k].extend_from_slice(e);
+            Ok(())
+        },
+    )
+    .expect("sim");
+    out
+}
+
+fn bench(c: &mut Criterion) {
+    let rig = catalog::load_rig("paper").expect("rig");
+    let [l, r] = streams();
+    let n = (l.len() + r.len()) as u64;
+    let mut g = c.benchmark_group("predictor");
+    g.throughput(Throughput::Elements(n));
+    g.bench_function("replay_8_throws", |b| {
+        b.iter(|| {
+            let mut p = Predictor::new(
+                RectifiedRig::new(&rig).expect("geom"),
+                &PredictorConfig::default(),
+            )
+            .expect("predictor");
+            let mut warnings = 0u32;
+            replay(&mut p, &l, &r, &mut |o| {
+                if let evade_runtime::predictor::Output::Warning { .. } = o {
+                    warnings += 1;
+                }
+            });
+            let s = p.stats();
+            (warnings, s.ticks, s.tick_ns_total, s.tick_ns_max)
+        })
+    });
+    let [dl, dr] = dense();
+    g.throughput(Throughput::Elements((dl.len() + dr.len()) as u64));
+    g.bench_function("replay_dense_led_board", |b| {
+        b.iter(|| {
+            let mut p = Predictor::new(
+                RectifiedRig::new(&rig).expect("geom"),
+                &PredictorConfig::default(),
+            )
+            .expect("predictor");
+            replay(&mut p, &dl, &dr, &mut |_| {});
+            p.stats().ticks
+        })
+    });
+    g.finish();
+    // The measurement step's cost, from the predictor's own timing.
+    let mut p = Predictor::new(
+        RectifiedRig::new(&rig).expect("geom"),
+        &PredictorConfig::default(),
+    )
+    .expect("predictor");
+    replay(&mut p, &l, &r, &mut |_| {});
+    let s = p.stats();
+    eprintln!(
+        "{n} events; {} measurement steps, mean {:.1} µs, max {:.1} µs from the completing event to the decision",
+        s.ticks,
+        s.tick_ns_total as f64 / s.ticks.max(1) as f64 / 1e3,
+        s.tick_ns_max as f64 / 1e3
+    );
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(10);
+    targets = bench
+}
+criterion_main!(benches);
