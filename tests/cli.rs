@@ -266,15 +266,6 @@ fn devices_without_cameras_says_none_found() {
 }
 
 #[test]
-fn parts_still_to_come_say_so() {
-    for sub in ["run", "eval"] {
-        let o = evade(&[sub]);
-        assert_eq!(o.status.code(), Some(2), "{sub}");
-        assert!(stderr(&o).contains("not implemented"), "{sub}");
-    }
-}
-
-#[test]
 fn sim_is_deterministic_and_writes_truth() {
     let dir = tempfile::tempdir().expect("tempdir");
     let run = |name: &str, args: &[&str]| {
@@ -708,4 +699,304 @@ fn calib_errors_are_clean() {
         all.extend_from_slice(args);
         assert_clean_failure(&evade(&all), message);
     }
+}
+
+/// JSON lines of `evade run --json`.
+fn run_json(args: &[&str]) -> (Vec<serde_json::Value>, String) {
+    let mut all = vec!["run", "--json"];
+    all.extend_from_slice(args);
+    let o = evade(&all);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: {l}")))
+        .collect();
+    (lines, stderr(&o))
+}
+
+#[test]
+fn sim_board_calib_then_throws_warn_for_a_hit_only() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = |n: &str| dir.path().join(n).to_str().expect("utf8").to_string();
+    // Calibrate the paper's rig from a simulated sweep, then predict with what calib wrote.
+    let o = evade(&[
+        "sim",
+        "board",
+        "--poses",
+        "14",
+        "--hold",
+        "0.3",
+        "--move",
+        "0.2",
+        "--seed",
+        "9",
+        "--out",
+        &p("board"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = evade(&[
+        "calib",
+        "--board",
+        "led-board-5x5-marker",
+        "--left",
+        &p("board/left.aedat"),
+        "--right",
+        &p("board/right.aedat"),
+        "--out",
+        &p("cal"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for (aim, seed, want) in [("--hit", "21", true), ("--miss", "22", false)] {
+        let out = p(&format!("throw{seed}"));
+        let o = evade(&["sim", "throw", aim, "--seed", seed, "--out", &out]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        for cal in [
+            "cal/calibration.yaml",
+            "cal/stereo.yaml",
+            "cal/camchain.yaml",
+        ] {
+            let (lines, _) = run_json(&[
+                "--calibration",
+                &p(cal),
+                "--left",
+                &format!("{out}/left.aedat"),
+                "--right",
+                &format!("{out}/right.aedat"),
+            ]);
+            let last = lines.last().expect("summary");
+            assert_eq!(last["type"], "summary", "{last}");
+            assert_eq!(last["warning"], want, "{aim} with {cal}: {last}");
+            assert!(last["events_left"].as_u64().expect("count") > 1000);
+            let kinds = |k: &str| lines.iter().filter(|l| l["type"] == k).count();
+            assert!(kinds("measurement") > 10 && kinds("state") > 5, "{aim}");
+            assert_eq!(kinds("summary"), 1);
+            if want {
+                // The first warning comes before the ball enters the safety sphere.
+                let truth: serde_yaml::Value = serde_yaml::from_str(
+                    &std::fs::read_to_string(format!("{out}/truth.yaml")).expect("truth"),
+                )
+                .expect("yaml");
+                let entry = truth["safety_entry_us"].as_i64().expect("entry");
+                let first = last["first_warning_t_us"].as_i64().expect("warned");
+                assert!(entry - first > 100_000, "margin {} µs", entry - first);
+                let w = lines
+                    .iter()
+                    .find(|l| l["type"] == "warning")
+                    .expect("warning");
+                for k in [
+                    "t_us",
+                    "t_crit_us",
+                    "miss_distance_m",
+                    "confidence_norm",
+                    "max_eigenvalue",
+                ] {
+                    assert!(w[k].is_number(), "{k}: {w}");
+                }
+            }
+        }
+    }
+    // Plots against the truth.
+    let o = evade(&[
+        "run",
+        "--calibration",
+        &p("cal/calibration.yaml"),
+        "--left",
+        &p("throw21/left.aedat"),
+        "--right",
+        &p("throw21/right.aedat"),
+        "--plot",
+        &p("plots"),
+        "--truth",
+        &p("throw21/truth.yaml"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in [
+        "fig9_uvd.svg",
+        "fig9_uvd.png",
+        "fig10_trajectory.svg",
+        "fig10_trajectory.png",
+    ] {
+        assert!(dir.path().join("plots").join(f).is_file(), "{f}");
+    }
+}
+
+#[test]
+fn run_survives_bad_streams_and_refuses_bad_calibrations() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = |n: &str| dir.path().join(n).to_str().expect("utf8").to_string();
+    let o = evade(&[
+        "sim",
+        "throw",
+        "--hit",
+        "--seed",
+        "23",
+        "--format",
+        "txt",
+        "--out",
+        &p("t"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let left = std::fs::read_to_string(p("t/left.txt")).expect("left");
+    let right = std::fs::read_to_string(p("t/right.txt")).expect("right");
+    // The right camera stops after 0.2 s: the predictor carries on and says so.
+    let cut: String = right
+        .lines()
+        .filter(|l| {
+            l.split_whitespace()
+                .next()
+                .and_then(|t| t.parse::<f64>().ok())
+                .is_none_or(|t| t < 0.2)
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(p("right_cut.txt"), cut).expect("write");
+    let (lines, err) = run_json(&[
+        "--calibration",
+        "paper",
+        "--left",
+        &p("t/left.txt"),
+        "--right",
+        &p("right_cut.txt"),
+    ]);
+    assert!(err.contains("right stream ended"), "{err}");
+    assert_eq!(lines.last().expect("summary")["type"], "summary");
+    // Time going backwards in the left stream: dropped and counted, no panic.
+    let mut l: Vec<&str> = left.lines().collect();
+    let n = l.len();
+    l.swap(n / 2, n / 2 + 200);
+    std::fs::write(p("left_back.txt"), l.join("\n") + "\n").expect("write");
+    let o = evade(&[
+        "run",
+        "--json",
+        "--calibration",
+        "paper",
+        "--left",
+        &p("left_back.txt"),
+        "--right",
+        &p("t/right.txt"),
+    ]);
+    let e = stderr(&o);
+    if o.status.success() {
+        let out = String::from_utf8_lossy(&o.stdout);
+        let last: serde_json::Value =
+            serde_json::from_str(out.lines().last().expect("line")).expect("json");
+        assert!(
+            last["dropped_backwards"][0].as_u64().expect("n") > 0,
+            "{last}"
+        );
+    } else {
+        // The text reader itself may refuse a non-monotonic file: then with a clean message.
+        assert!(
+            !e.contains("panicked") && e.contains("left_back.txt"),
+            "{e}"
+        );
+    }
+    // Bad calibrations: missing values, non-finite numbers, a resolution the recording lacks.
+    let rig = evade_rigs::catalog::load_rig("paper").expect("rig");
+    let good = rig.to_yaml();
+    let bad_nan = good.replacen("129.0", ".nan", 1);
+    let bad_missing = good.replace("extrinsics:", "extrinsic:");
+    for (name, text, message) in [
+        ("nan.yaml", bad_nan.as_str(), "nan.yaml"),
+        ("missing.yaml", bad_missing.as_str(), "extrinsic"),
+    ] {
+        std::fs::write(p(name), text).expect("write");
+        let o = evade(&[
+            "run",
+            "--calibration",
+            &p(name),
+            "--left",
+            &p("t/left.txt"),
+            "--right",
+            &p("t/right.txt"),
+        ]);
+        assert_clean_failure(&o, message);
+    }
+    // A 64x64 calibration for 128x128 recordings.
+    let mut small = rig.clone();
+    for cam in [&mut small.left, &mut small.right] {
+        cam.width = 64;
+        cam.height = 64;
+        cam.intrinsics.cx = 31.5;
+        cam.intrinsics.cy = 31.5;
+    }
+    std::fs::write(p("small.yaml"), small.to_yaml()).expect("write");
+    let o = evade(&["sim", "throw", "--hit", "--seed", "23", "--out", &p("a")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = evade(&[
+        "run",
+        "--calibration",
+        &p("small.yaml"),
+        "--left",
+        &p("a/left.aedat"),
+        "--right",
+        &p("a/right.aedat"),
+    ]);
+    assert_clean_failure(&o, "128x128 but the calibration is 64x64");
+    assert_clean_failure(
+        &evade(&[
+            "run",
+            "--calibration",
+            &p("nope.yaml"),
+            "--left",
+            "a",
+            "--right",
+            "b",
+        ]),
+        "nope.yaml",
+    );
+    assert_clean_failure(
+        &evade(&[
+            "run",
+            "--calibration",
+            "paper",
+            "--left",
+            &p("t/left.txt"),
+            "--right",
+            &p("t/right.txt"),
+            "--trigger",
+            "serial:x",
+        ]),
+        "mavlink:PORT",
+    );
+}
+
+#[test]
+fn eval_throws_writes_the_table_and_histogram() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("eval");
+    let o = evade(&[
+        "eval",
+        "throws",
+        "--n",
+        "8",
+        "--seed",
+        "40",
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        table.contains("hits predicted") && table.contains("12/15 (80 %)"),
+        "{table}"
+    );
+    for f in [
+        "throws.csv",
+        "summary.md",
+        "summary.json",
+        "margins.svg",
+        "margins.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let csv = std::fs::read_to_string(out.join("throws.csv")).expect("csv");
+    assert_eq!(csv.lines().count(), 9, "{csv}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("json"))
+            .expect("json");
+    assert_eq!(
+        s["hits"].as_u64().expect("n") + s["misses"].as_u64().expect("n"),
+        8
+    );
 }
