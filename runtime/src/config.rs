@@ -232,10 +232,28 @@ impl Default for DecisionConfig {
     }
 }
 
+/// Event filtering before the trackers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FilterConfig {
+    /// Background-activity filter: an event needs a neighbour within this many µs (0: off).
+    pub background_window_us: i64,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        FilterConfig {
+            background_window_us: 10_000,
+        }
+    }
+}
+
 /// The whole predictor.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PredictorConfig {
+    /// Event filtering.
+    pub filter: FilterConfig,
     /// Trackers.
     pub tracker: TrackerConfig,
     /// Stereo matching.

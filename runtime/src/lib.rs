@@ -9,6 +9,7 @@ pub mod decision;
 pub mod ekf;
 pub mod eval;
 pub mod geometry;
+pub mod noise;
 pub mod predictor;
 pub mod replay;
 pub mod sae;

@@ -1,6 +1,7 @@
 //! The event pipeline: raw events of both cameras in, measurements, states and warnings out.
 //!
-//! Per event (no allocation): the rectification table, the camera's SAE, its tracker bank.
+//! Per event (no allocation): the background-activity filter, the rectification table, the
+//! camera's SAE, its tracker bank.
 //! Every millisecond of stream time the banks are maintained (spawn, merge, kill); every
 //! `disparity.interval_us` the active trackers are matched, the chosen pair's disparity
 //! refined on the SAEs, and the measurement fed to the EKF, whose state is propagated to the
@@ -15,6 +16,7 @@ use crate::config::PredictorConfig;
 use crate::decision::{Decision, decide, kinematics_from_state};
 use crate::ekf::{D, Ekf, Measurement, Update, X, Y};
 use crate::geometry::RectifiedRig;
+use crate::noise::NoiseFilter;
 use crate::sae::{Around, Sae, refine};
 use crate::stereo::{Match, match_trackers};
 use crate::tracker::{Tracker, TrackerBank};
@@ -68,6 +70,8 @@ pub struct Stats {
     pub backwards: [u64; 2],
     /// Events outside the rectified image.
     pub outside: u64,
+    /// Events the background-activity filter removed.
+    pub filtered: u64,
     /// Stereo measurements.
     pub measurements: u64,
     /// Accepted EKF updates.
@@ -94,6 +98,7 @@ pub struct Predictor {
     config: PredictorConfig,
     banks: [TrackerBank; 2],
     saes: [Sae; 2],
+    filters: [NoiseFilter; 2],
     ekf: Ekf,
     last_t: [i64; 2],
     next_maintain_us: i64,
@@ -135,6 +140,7 @@ impl Predictor {
         Ok(Predictor {
             banks: [0, 1].map(|_| TrackerBank::new(&config.tracker, w, h)),
             saes: [0, 1].map(|_| Sae::new(w, h)),
+            filters: [0, 1].map(|_| NoiseFilter::new(w, h, config.filter.background_window_us)),
             ekf,
             last_t: [i64::MIN; 2],
             next_maintain_us: i64::MIN,
@@ -184,6 +190,10 @@ impl Predictor {
             return;
         }
         self.last_t[k] = e.t_us;
+        if !self.filters[k].pass(e.x, e.y, e.t_us) {
+            self.stats.filtered += 1;
+            return;
+        }
         let Some([u, v]) = self.geom.rectify(k, e.x, e.y) else {
             self.stats.outside += 1;
             return;

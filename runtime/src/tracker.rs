@@ -13,7 +13,9 @@
 //! - **Merging**: two trackers whose centres are closer than `merge_fraction` of the larger
 //!   radius (plus 1 px) are one object; the more active one stays.
 //! - **Killing**: a tracker whose decayed activity falls below `kill_activity`, or whose centre
-//!   leaves the image, is removed.
+//!   leaves the image, is removed; when the bank is full, a new object's tracker replaces the
+//!   least active tracker if that one does not count (background noise keeps weak trackers
+//!   alive, and they must not keep a ball out).
 //!
 //! Eq. 4 as printed, `gamma = (1/A) sum_j a_j / k`, is identically `1/k` because the
 //! directional activities sum to `A`; evade reads it as the share of the activity that is
@@ -271,9 +273,6 @@ impl TrackerBank {
 
     fn seed(&mut self, u: f64, v: f64, t_us: i64) {
         let c = &self.config;
-        if self.trackers.len() >= c.max_trackers {
-            return;
-        }
         let cx = ((u / c.seed_cell_px).floor().max(0.0) as usize).min(self.cols - 1);
         let cy = (v / c.seed_cell_px).floor().max(0.0) as usize;
         let Some(cell) = self.cells.get_mut(cy * self.cols + cx) else {
@@ -286,7 +285,7 @@ impl TrackerBank {
         cell.sum_v = cell.sum_v * f + v;
         cell.sum_uu = cell.sum_uu * f + u * u + v * v;
         cell.last_us = t_us;
-        if cell.count < 0.5 * c.seed_events || self.trackers.len() >= c.max_trackers {
+        if cell.count < 0.5 * c.seed_events {
             return;
         }
         // Pool the 3x3 neighbourhood, so an object on a cell border spawns one tracker.
@@ -304,6 +303,21 @@ impl TrackerBank {
         }
         if pool.count < c.seed_events {
             return;
+        }
+        // A full bank makes room by dropping its least active tracker, if that one does not
+        // count anyway (background noise keeps a few weak trackers alive).
+        if self.trackers.len() >= c.max_trackers {
+            let weakest = (0..self.trackers.len()).min_by(|&a, &b| {
+                self.trackers[a]
+                    .activity_at(t_us, c.tau_us)
+                    .total_cmp(&self.trackers[b].activity_at(t_us, c.tau_us))
+            });
+            match weakest {
+                Some(i) if !self.trackers[i].is_active(t_us, c) => {
+                    self.trackers.swap_remove(i);
+                }
+                _ => return,
+            }
         }
         for ny in cy.saturating_sub(1)..=(cy + 1).min(rows - 1) {
             for nx in cx.saturating_sub(1)..=(cx + 1).min(self.cols - 1) {

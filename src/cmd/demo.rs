@@ -1,7 +1,7 @@
-//! `evade demo`: the end-to-end demonstration. Until the predictor exists it shows what does:
-//! the shared real recordings, a simulated LED-board sweep calibrated and compared with the
-//! truth, a simulated stereo throw, and the latency bench against the emulated PX4 for the
-//! paper's three sensors; then it says what is still to come.
+//! `evade demo`: the end-to-end demonstration: the shared real recordings; a simulated
+//! LED-board sweep calibrated and compared with the truth; the latency bench against the
+//! emulated PX4 for the paper's three sensors; simulated throws predicted with the recovered
+//! calibration, beside the paper's 80 % / 75 % / 250 ms.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -65,43 +65,11 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     }
 
     let rig = catalog::load_rig("paper")?;
-    calibration_step(&mut out, &rig, args)?;
-
-    writeln!(out, "3. Simulated throws at the paper's rig")?;
-    for (aim, name) in [(Aim::Hit, "hit"), (Aim::Miss, "miss")] {
-        let mut counts = [0usize; 2];
-        let t = throw::simulate(
-            &rig,
-            &ThrowConfig {
-                aim,
-                ..ThrowConfig::default()
-            },
-            &PixelParams::default(),
-            7,
-            &mut |k, e| {
-                counts[k] += e.len();
-                Ok(())
-            },
-        )?;
-        writeln!(
-            out,
-            "   {name}: {} + {} events, closest approach {:.2} m at {:.3} s ({} the {:.1} m safety sphere)",
-            counts[0],
-            counts[1],
-            t.closest_approach_m,
-            t.closest_approach_us as f64 * 1e-6,
-            if t.enters_safety_sphere {
-                "enters"
-            } else {
-                "misses"
-            },
-            t.safety_radius_m
-        )?;
-    }
+    let recovered = calibration_step(&mut out, &rig, args)?;
 
     writeln!(
         out,
-        "4. Latency bench against the emulated PX4 (paper Table I, laptop)"
+        "3. Latency bench against the emulated PX4 (paper Table I, laptop)"
     )?;
     let trials = if args.quick { 600 } else { 2000 };
     let mut runs = Vec::new();
@@ -132,12 +100,81 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     for f in files {
         writeln!(out, "   wrote {}", f.display())?;
     }
-    writeln!(out, "still to come: {}", evade_runtime::STATUS)?;
+    throws_step(&mut out, &rig, &recovered, args)?;
+    writeln!(out, "All outputs are in {}:", args.out.display())?;
+    writeln!(
+        out,
+        "   calibration/ (calibration.yaml, left.yaml, right.yaml, stereo.yaml, camchain.yaml, report.json, pictures)"
+    )?;
+    writeln!(
+        out,
+        "   latency/ (report.md, report.json, histogram.svg/png), throws/ (throws.csv, summary.md/json, margins.svg/png), throw-plots/ (fig9_uvd, fig10_trajectory)"
+    )?;
     Ok(ExitCode::SUCCESS)
 }
 
-/// Simulates a stereo LED-board sweep on `rig`, calibrates it and compares with the truth.
-fn calibration_step(out: &mut impl Write, rig: &Rig, args: &DemoArgs) -> anyhow::Result<()> {
+/// Simulates throws with the true rig and runs the predictor with the recovered calibration.
+fn throws_step(
+    out: &mut impl Write,
+    rig: &Rig,
+    recovered: &Rig,
+    args: &DemoArgs,
+) -> anyhow::Result<()> {
+    let n = if args.quick { 10 } else { 60 };
+    writeln!(
+        out,
+        "4. {n} simulated throws (half aimed at the vehicle) at the true rig, predicted with the recovered calibration"
+    )?;
+    let started = std::time::Instant::now();
+    let eval_args = crate::cli::EvalThrowsArgs {
+        rig: "paper".into(),
+        calibration: None,
+        n,
+        seed: 1,
+        out: args.out.join("throws"),
+        noise_hz: 0.1,
+        jobs: None,
+        config: None,
+    };
+    let results = super::eval::evaluate_with(
+        &eval_args,
+        rig,
+        recovered,
+        &indicatif::ProgressBar::hidden(),
+    )?;
+    super::eval::write_report(&eval_args.out, &results)?;
+    let s = evade_runtime::eval::summarise(&results);
+    for line in super::eval::table(&s).lines() {
+        writeln!(out, "   {line}")?;
+    }
+    writeln!(out, "   ({:.1} s)", started.elapsed().as_secs_f64())?;
+    // One hit drawn as the paper's Fig. 9 and Fig. 10.
+    let mut ev: [Vec<evade_rigs::Event>; 2] = [Vec::new(), Vec::new()];
+    let truth = throw::simulate(
+        rig,
+        &ThrowConfig {
+            aim: Aim::Hit,
+            ..ThrowConfig::default()
+        },
+        &PixelParams::default(),
+        7,
+        &mut |k, e| {
+            ev[k].extend_from_slice(e);
+            Ok(())
+        },
+    )?;
+    let geom = evade_runtime::geometry::RectifiedRig::new(recovered)?;
+    let mut history = super::run_plot::History::new(&geom);
+    let mut p = evade_runtime::predictor::Predictor::new(geom, &Default::default())
+        .map_err(anyhow::Error::msg)?;
+    evade_runtime::replay::replay(&mut p, &ev[0], &ev[1], &mut |o| history.push(&o));
+    super::run_plot::write_plots(&args.out.join("throw-plots"), &history, Some(&truth))?;
+    Ok(())
+}
+
+/// Simulates a stereo LED-board sweep on `rig`, calibrates it, compares with the truth and
+/// returns the recovered rig.
+fn calibration_step(out: &mut impl Write, rig: &Rig, args: &DemoArgs) -> anyhow::Result<Rig> {
     let poses = if args.quick { 12 } else { 30 };
     writeln!(
         out,
@@ -198,5 +235,5 @@ fn calibration_step(out: &mut impl Write, rig: &Rig, args: &DemoArgs) -> anyhow:
         started.elapsed().as_secs_f64()
     )?;
     writeln!(out, "   wrote {}", dir.display())?;
-    Ok(())
+    Ok(evade_calib::output::calibrated_rig(rig, &outcome))
 }

@@ -37,6 +37,16 @@ pub fn evaluate(a: &EvalThrowsArgs, bar: &ProgressBar) -> anyhow::Result<Vec<Thr
         Some(c) => super::run::load_calibration(c)?,
         None => true_rig.clone(),
     };
+    evaluate_with(a, &true_rig, &calibration, bar)
+}
+
+/// [`evaluate`] with the rigs given.
+pub fn evaluate_with(
+    a: &EvalThrowsArgs,
+    true_rig: &evade_rigs::Rig,
+    calibration: &evade_rigs::Rig,
+    bar: &ProgressBar,
+) -> anyhow::Result<Vec<ThrowResult>> {
     let config = super::run::load_config(a.config.as_deref())?;
     if !(a.noise_hz.is_finite() && a.noise_hz >= 0.0) {
         anyhow::bail!("--noise-hz must be a non-negative number");
@@ -62,8 +72,8 @@ pub fn evaluate(a: &EvalThrowsArgs, bar: &ProgressBar) -> anyhow::Result<Vec<Thr
                     }
                     let aim = if i % 2 == 0 { Aim::Hit } else { Aim::Miss };
                     let r = run_throw(
-                        &true_rig,
-                        &calibration,
+                        true_rig,
+                        calibration,
                         aim,
                         a.seed + i,
                         &ThrowConfig::default(),
