@@ -35,16 +35,20 @@ impl NoiseFilter {
         let (x0, x1) = (x.saturating_sub(1), (x + 1).min(self.width - 1));
         let (y0, y1) = (y.saturating_sub(1), (y + 1).min(self.height - 1));
         let since = t_us - self.window_us;
+        let here = y * self.width + x;
+        // The pixel's own previous event does not count: shift it out of the window first.
+        self.last[here] = i64::MIN / 2;
         let mut support = false;
-        for yy in y0..=y1 {
-            let row = &self.last[yy * self.width..(yy + 1) * self.width];
-            for (xx, &t) in row.iter().enumerate().take(x1 + 1).skip(x0) {
-                if (xx != x || yy != y) && t >= since {
+        'rows: for yy in y0..=y1 {
+            let row = yy * self.width;
+            for t in &self.last[row + x0..=row + x1] {
+                if *t >= since {
                     support = true;
+                    break 'rows;
                 }
             }
         }
-        self.last[y * self.width + x] = t_us;
+        self.last[here] = t_us;
         support
     }
 }
