@@ -4,7 +4,7 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use evade_rigs::sim::PixelParams;
-use evade_rigs::sim::throw::{self, Aim, ThrowConfig};
+use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_rigs::{Event, catalog};
 use evade_runtime::config::PredictorConfig;
 use evade_runtime::geometry::RectifiedRig;
@@ -18,21 +18,14 @@ fn streams() -> [Vec<Event>; 2] {
     let mut offset = 0i64;
     for seed in 0..8u64 {
         let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
-        let mut ev: [Vec<Event>; 2] = [Vec::new(), Vec::new()];
-        throw::simulate(
+        let (_, ev) = evade_runtime::eval::simulate_throw(
             &rig,
-            &ThrowConfig {
-                aim,
-                ..ThrowConfig::default()
-            },
+            aim,
+            seed,
+            &ThrowConfig::default(),
             &PixelParams {
                 noise_hz: 1.0,
                 ..PixelParams::default()
-            },
-            seed,
-            &mut |k, e| {
-                ev[k].extend_from_slice(e);
-                Ok(())
             },
         )
         .expect("sim");

@@ -3,6 +3,7 @@
 
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{self, Aim, ThrowConfig};
+use evade_rigs::sim::truth::ThrowTruth;
 use evade_rigs::{Event, Rig};
 use serde::Serialize;
 
@@ -38,19 +39,17 @@ pub struct ThrowResult {
     pub resets: u64,
 }
 
-/// Simulates throw `seed` (`aim`) with `true_rig` and runs the predictor with `calibration`.
-pub fn run_throw(
-    true_rig: &Rig,
-    calibration: &Rig,
+/// Simulates throw `seed` (`aim`) with `rig`: the truth and both cameras' events.
+pub fn simulate_throw(
+    rig: &Rig,
     aim: Aim,
     seed: u64,
     throw_config: &ThrowConfig,
     pixel: &PixelParams,
-    config: &PredictorConfig,
-) -> Result<ThrowResult, String> {
+) -> Result<(ThrowTruth, [Vec<Event>; 2]), String> {
     let mut ev: [Vec<Event>; 2] = [Vec::new(), Vec::new()];
     let truth = throw::simulate(
-        true_rig,
+        rig,
         &ThrowConfig {
             aim,
             ..throw_config.clone()
@@ -63,6 +62,20 @@ pub fn run_throw(
         },
     )
     .map_err(|e| e.to_string())?;
+    Ok((truth, ev))
+}
+
+/// Simulates throw `seed` (`aim`) with `true_rig` and runs the predictor with `calibration`.
+pub fn run_throw(
+    true_rig: &Rig,
+    calibration: &Rig,
+    aim: Aim,
+    seed: u64,
+    throw_config: &ThrowConfig,
+    pixel: &PixelParams,
+    config: &PredictorConfig,
+) -> Result<ThrowResult, String> {
+    let (truth, ev) = simulate_throw(true_rig, aim, seed, throw_config, pixel)?;
     let geom = RectifiedRig::new(calibration).map_err(|e| e.to_string())?;
     let mut p = Predictor::new(geom, config)?;
     let mut first = None;

@@ -1,10 +1,11 @@
 //! Stereo measurements against the simulator's truth: the image position and disparity of
 //! the ball, over eight throws (hits and misses), median absolute errors and bias.
 
+use evade_rigs::catalog;
 use evade_rigs::sim::PixelParams;
-use evade_rigs::sim::throw::{self, Aim, ThrowConfig};
-use evade_rigs::{Event, catalog};
+use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_runtime::config::PredictorConfig;
+use evade_runtime::eval::simulate_throw;
 use evade_runtime::geometry::RectifiedRig;
 use evade_runtime::predictor::{Output, Predictor};
 use evade_runtime::replay::replay;
@@ -16,21 +17,14 @@ fn measurements_sit_on_the_true_ball() {
     let mut all = vec![[0.0f64; 3]; 0];
     for seed in 1..9u64 {
         let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
-        let mut ev: [Vec<Event>; 2] = [vec![], vec![]];
-        let truth = throw::simulate(
+        let (truth, ev) = simulate_throw(
             &rig,
-            &ThrowConfig {
-                aim,
-                ..ThrowConfig::default()
-            },
-            &PixelParams::default(),
+            aim,
             seed,
-            &mut |k, e| {
-                ev[k].extend_from_slice(e);
-                Ok(())
-            },
+            &ThrowConfig::default(),
+            &PixelParams::default(),
         )
-        .expect("ok");
+        .expect("sim");
         let g = RectifiedRig::new(&rig).expect("ok");
         let g2 = g.clone();
         let mut p = Predictor::new(g, &PredictorConfig::default()).expect("ok");

@@ -8,9 +8,10 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use evade_rigs::sim::PixelParams;
-use evade_rigs::sim::throw::{self, Aim, ThrowConfig};
+use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_rigs::{Event, catalog};
 use evade_runtime::config::PredictorConfig;
+use evade_runtime::eval::simulate_throw;
 use evade_runtime::geometry::RectifiedRig;
 use evade_runtime::predictor::{Output, Predictor};
 use evade_runtime::replay::replay;
@@ -45,22 +46,15 @@ static GLOBAL: Counting = Counting;
 
 fn throw_events(aim: Aim, seed: u64) -> [Vec<Event>; 2] {
     let rig = catalog::load_rig("paper").expect("rig");
-    let mut ev: [Vec<Event>; 2] = [Vec::new(), Vec::new()];
-    throw::simulate(
+    simulate_throw(
         &rig,
-        &ThrowConfig {
-            aim,
-            ..ThrowConfig::default()
-        },
-        &PixelParams::default(),
+        aim,
         seed,
-        &mut |k, e| {
-            ev[k].extend_from_slice(e);
-            Ok(())
-        },
+        &ThrowConfig::default(),
+        &PixelParams::default(),
     )
-    .expect("sim");
-    ev
+    .expect("sim")
+    .1
 }
 
 #[test]

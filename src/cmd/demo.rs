@@ -15,7 +15,7 @@ use evade_latency::report::{self, RunReport};
 use evade_latency::simbench::{self, SimBench};
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::board_sweep::{self, BoardSweepConfig};
-use evade_rigs::sim::throw::{self, Aim, ThrowConfig};
+use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_rigs::{Rig, catalog};
 
 use crate::cli::DemoArgs;
@@ -149,20 +149,14 @@ fn throws_step(
     }
     writeln!(out, "   ({:.1} s)", started.elapsed().as_secs_f64())?;
     // One hit drawn as the paper's Fig. 9 and Fig. 10.
-    let mut ev: [Vec<evade_rigs::Event>; 2] = [Vec::new(), Vec::new()];
-    let truth = throw::simulate(
+    let (truth, ev) = evade_runtime::eval::simulate_throw(
         rig,
-        &ThrowConfig {
-            aim: Aim::Hit,
-            ..ThrowConfig::default()
-        },
-        &PixelParams::default(),
+        Aim::Hit,
         7,
-        &mut |k, e| {
-            ev[k].extend_from_slice(e);
-            Ok(())
-        },
-    )?;
+        &ThrowConfig::default(),
+        &PixelParams::default(),
+    )
+    .map_err(anyhow::Error::msg)?;
     let geom = evade_runtime::geometry::RectifiedRig::new(recovered)?;
     let mut history = super::run_plot::History::new(&geom);
     let mut p = evade_runtime::predictor::Predictor::new(geom, &Default::default())
