@@ -299,12 +299,6 @@ impl Stream {
             self.pos = 0;
             if !self.reader.read_batch(&mut self.batch)? {
                 self.done = true;
-                eprintln!(
-                    "{} stream ended{}; carrying on with the other camera",
-                    self.name,
-                    self.last_us
-                        .map_or(String::new(), |t| format!(" at {:.3} s", t as f64 * 1e-6))
-                );
             }
         }
         Ok(self.batch.events.get(self.pos).copied())
@@ -324,8 +318,24 @@ fn replay_files(
     ];
     let wall0 = Instant::now();
     let mut t0: Option<i64> = None;
+    let mut reported = false;
     loop {
         let (a, b) = (streams[0].peek()?, streams[1].peek()?);
+        // One camera stopped while the other goes on (for more than 50 ms): say so once.
+        if !reported && a.is_some() != b.is_some() {
+            let stopped = &streams[usize::from(a.is_some())];
+            let going = a.or(b).map_or(0, |e| e.t_us);
+            if let Some(end) = stopped.last_us
+                && going > end + 50_000
+            {
+                reported = true;
+                eprintln!(
+                    "{} stream ended at {:.3} s; carrying on with the other camera",
+                    stopped.name,
+                    end as f64 * 1e-6
+                );
+            }
+        }
         let k = match (a, b) {
             (Some(l), Some(r)) => usize::from(r.t_us < l.t_us),
             (Some(_), None) => 0,
