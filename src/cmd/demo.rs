@@ -73,6 +73,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     )?;
     let trials = if args.quick { 600 } else { 2000 };
     let mut runs = Vec::new();
+    let bar = crate::progress::items(3, "latency bench");
     for sensor in ["xtion", "bluefox", "dvs"] {
         let row = paper::lookup(sensor, "laptop").context("paper row")?;
         let dir = args.out.join(format!("latency-{sensor}"));
@@ -95,7 +96,9 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
             row.on.mu_ms, row.on.sigma_ms, row.off.mu_ms, row.off.sigma_ms, r.dt_ms
         )?;
         runs.push(r);
+        bar.inc(1);
     }
+    bar.finish_and_clear();
     let files = report::write(&args.out.join("latency"), &runs)?;
     for f in files {
         writeln!(out, "   wrote {}", f.display())?;
@@ -177,6 +180,7 @@ fn calibration_step(out: &mut impl Write, rig: &Rig, args: &DemoArgs) -> anyhow:
     let board_name = "led-board-5x5-marker";
     let board = catalog::load_board(board_name)?;
     let started = std::time::Instant::now();
+    let spin = crate::progress::spinner("simulating and calibrating the sweep");
     let mut events: [Vec<evade_rigs::Event>; 2] = [Vec::new(), Vec::new()];
     board_sweep::simulate(
         rig,
@@ -203,6 +207,7 @@ fn calibration_step(out: &mut impl Write, rig: &Rig, args: &DemoArgs) -> anyhow:
     let [l, r] = [0, 1].map(|k| detect_events(&events[k], size, &board, &options.view));
     drop(events);
     let outcome = calibrate_views(l, r, &board, &options).context("calibrating the sweep")?;
+    spin.finish_and_clear();
     let dir = args.out.join("calibration");
     write_stereo(&dir, &outcome, rig, &board, board_name)?;
     let c = &outcome.calibration;

@@ -15,7 +15,7 @@ use evade_rigs::recording::AtomicFile;
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_runtime::eval::{Summary, ThrowResult, run_throw, summarise};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use plotters::prelude::*;
 
 use crate::cli::{EvalCommand, EvalThrowsArgs};
@@ -198,16 +198,7 @@ impl Figure for Margins<'_> {
 }
 
 fn throws(a: &EvalThrowsArgs) -> anyhow::Result<ExitCode> {
-    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-        ProgressBar::new(a.n)
-    } else {
-        ProgressBar::hidden()
-    };
-    bar.set_style(
-        ProgressStyle::with_template("throws [{bar:40}] {pos}/{len} ({eta})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
+    let bar = crate::progress::items(a.n, "throws");
     let results = evaluate(a, &bar)?;
     bar.finish_and_clear();
     let files = write_report(&a.out, &results)?;
