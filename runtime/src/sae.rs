@@ -107,6 +107,81 @@ fn correlation(
     s
 }
 
+const MAX_SIDE: usize = 25;
+const MAX_RIGHT: usize = 64;
+
+/// The window's shifted SAE values, read once per refinement: the left window and the right
+/// rows over every column a searched shift can reach.
+struct Patch {
+    side: (usize, usize),
+    left: [[f64; MAX_SIDE * MAX_SIDE]; 2],
+    right: [[f64; MAX_SIDE * MAX_RIGHT]; 2],
+    right_x0: i64,
+    right_w: usize,
+    x0: i64,
+}
+
+impl Patch {
+    /// `None` when the window or the searched shifts do not fit the fixed buffers.
+    fn new(
+        left: &Sae,
+        right: &Sae,
+        win: (i64, i64, i64, i64),
+        shifts: (f64, f64),
+        now: i64,
+        dt: f64,
+    ) -> Option<Self> {
+        let (x0, x1, y0, y1) = win;
+        let (w, h) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
+        let right_x0 = x0 - shifts.1.ceil() as i64 - 1;
+        let right_x1 = x1 - shifts.0.floor() as i64 + 1;
+        let right_w = (right_x1 - right_x0 + 1) as usize;
+        if w > MAX_SIDE || h > MAX_SIDE || right_w > MAX_RIGHT {
+            return None;
+        }
+        let mut p = Patch {
+            side: (w, h),
+            left: [[0.0; MAX_SIDE * MAX_SIDE]; 2],
+            right: [[0.0; MAX_SIDE * MAX_RIGHT]; 2],
+            right_x0,
+            right_w,
+            x0,
+        };
+        for pol in 0..2 {
+            for (yi, y) in (y0..=y1).enumerate() {
+                for (xi, x) in (x0..=x1).enumerate() {
+                    p.left[pol][yi * w + xi] = left.shifted(pol, x, y, now, dt);
+                }
+                for (xi, x) in (right_x0..=right_x1).enumerate() {
+                    p.right[pol][yi * right_w + xi] = right.shifted(pol, x, y, now, dt);
+                }
+            }
+        }
+        Some(p)
+    }
+
+    /// The matching score of shift `d` (see [`correlation`]).
+    fn score(&self, d: f64) -> f64 {
+        let (w, h) = self.side;
+        let mut s = 0.0;
+        for pol in 0..2 {
+            let (l, r) = (&self.left[pol], &self.right[pol]);
+            for yi in 0..h {
+                for xi in 0..w {
+                    let xr = (self.x0 + xi as i64) as f64 - d - self.right_x0 as f64;
+                    let c = xr.floor();
+                    let frac = xr - c;
+                    let i = yi * self.right_w + c as usize;
+                    let rv = r[i] + frac * (r[i + 1] - r[i]);
+                    let diff = l[yi * w + xi] - rv;
+                    s -= diff * diff;
+                }
+            }
+        }
+        s
+    }
+}
+
 /// Where to look: a left tracker's centre `(u, v)` and radius, and the disparity its match
 /// suggests.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -153,9 +228,22 @@ pub fn refine(
     }
     let mut best = (f64::NEG_INFINITY, d0);
     let steps = (c.search_px / c.coarse_step_px).round() as i64;
+    let reach_d = (steps + 1) as f64 * c.coarse_step_px;
+    let patch = Patch::new(
+        left,
+        right,
+        win,
+        (d0.round() - reach_d, d0.round() + reach_d),
+        now,
+        dt,
+    );
+    let score = |d: f64| match &patch {
+        Some(p) => p.score(d),
+        None => correlation(left, right, win, d, now, dt),
+    };
     for k in -steps..=steps {
         let d = d0.round() + k as f64 * c.coarse_step_px;
-        let s = correlation(left, right, win, d, now, dt);
+        let s = score(d);
         if s > best.0 {
             best = (s, d);
         }
@@ -164,7 +252,7 @@ pub fn refine(
     let fine = (c.coarse_step_px / c.fine_step_px).round() as i64;
     for k in -fine..=fine {
         let d = centre + k as f64 * c.fine_step_px;
-        let s = correlation(left, right, win, d, now, dt);
+        let s = score(d);
         if s > best.0 {
             best = (s, d);
         }
@@ -253,6 +341,21 @@ mod tests {
         radius: 4.0,
         disparity: 5.0,
     };
+
+    #[test]
+    fn the_patch_scores_as_the_surfaces_do() {
+        let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
+        moving(&mut l, 60.0, 50.0, 0.2, 0.1, 3.0);
+        moving(&mut r, 55.0, 50.0, 0.2, 0.1, 3.0);
+        let win = (55, 75, 45, 65);
+        let p = Patch::new(&l, &r, win, (0.0, 10.0), 40_000, 50_000.0).expect("fits");
+        for d in [0.0, 3.3, 5.0, 7.9, 10.0] {
+            let a = p.score(d);
+            let b = correlation(&l, &r, win, d, 40_000, 50_000.0);
+            assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0), "{d}: {a} vs {b}");
+        }
+        assert!(Patch::new(&l, &r, (0, 40, 0, 40), (0.0, 1.0), 0, 1.0).is_none());
+    }
 
     #[test]
     fn old_events_do_not_count() {

@@ -98,7 +98,13 @@ impl Tracker {
     fn decay(&mut self, t_us: i64, tau_us: f64, k: usize) {
         let dt = (t_us - self.last_us) as f64;
         if dt > 0.0 {
-            let f = (-dt / tau_us).exp();
+            let x = dt / tau_us;
+            // Between close events the series is exact to 1e-9 and much cheaper than exp.
+            let f = if x < 1e-3 {
+                1.0 - x * (1.0 - 0.5 * x)
+            } else {
+                (-x).exp()
+            };
             self.activity *= f;
             for a in &mut self.sectors[..k] {
                 *a *= f;
