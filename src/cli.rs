@@ -165,6 +165,9 @@ pub struct EvalThrowsArgs {
     /// Background noise, events per pixel per second.
     #[arg(long, default_value_t = 0.1)]
     pub noise_hz: f64,
+    /// Quadratic air drag of the ball, 1/m (a 10 cm, 60 g ball: about 0.04).
+    #[arg(long, default_value_t = 0.0)]
+    pub drag: f64,
     /// Worker threads (default: the machine's cores).
     #[arg(long)]
     pub jobs: Option<usize>,

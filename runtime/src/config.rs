@@ -159,8 +159,13 @@ pub struct EkfConfig {
     /// Measurement noise of the image position, px (1σ): the recent-event centroid's errors
     /// are 0.3-0.7 px and correlated in time as well.
     pub sigma_uv_px: f64,
-    /// Unmodelled acceleration (drag, spin), m/s² (1σ, white).
+    /// Unmodelled acceleration across the optical axis (spin, wind), m/s² (1σ, white): a
+    /// thrown ball's sideways accelerations are small next to gravity, which is modelled.
     pub accel_noise_mps2: f64,
+    /// Unmodelled acceleration along the optical axis, m/s²: air drag decelerates a ball
+    /// along its flight, which for a ball thrown at the vehicle is nearly the optical axis (a
+    /// 10 cm ball at 10 m/s: about 4 m/s²).
+    pub accel_noise_z_mps2: f64,
     /// Measurements for the least-squares initialisation (the paper: 4).
     pub init_measurements: usize,
     /// The first measurements must span at least this, µs.
@@ -179,7 +184,8 @@ impl Default for EkfConfig {
         EkfConfig {
             sigma_d_px: 0.5,
             sigma_uv_px: 1.0,
-            accel_noise_mps2: 2.0,
+            accel_noise_mps2: 0.5,
+            accel_noise_z_mps2: 4.0,
             init_measurements: 4,
             init_span_us: 4_000,
             gate_chi2: 14.16,

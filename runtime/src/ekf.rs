@@ -166,13 +166,14 @@ impl Ekf {
         let n = ((total * 1e6 / self.config.max_step_us).ceil() as usize).max(1);
         let dt = total / n as f64;
         let qa = self.config.accel_noise_mps2.powi(2) * dt;
+        let qz = self.config.accel_noise_z_mps2.powi(2) * dt;
         for _ in 0..n {
             let f = Matrix6::identity() + self.jacobian(&self.x) * dt;
             self.x += self.q(&self.x) * dt;
             self.p = f * self.p * f.transpose();
-            for i in [VZ, VX, VY] {
-                self.p[(i, i)] += qa;
-            }
+            self.p[(VZ, VZ)] += qz;
+            self.p[(VX, VX)] += qa;
+            self.p[(VY, VY)] += qa;
         }
         self.t_us = t_us;
     }

@@ -2,12 +2,11 @@
 //! paper's rig (half aimed at the vehicle), and throws under other conditions (a distorted,
 //! verged rig; more noise; lower contrast thresholds' mismatch; a hovering vehicle).
 //!
-//! Asserted on the paper's rig: at least 95 % of the hits predicted before they enter the
-//! safety sphere with a median margin of at least 0.30 s, and at most 10 % of the misses
-//! warned (measured: 100 %, 0.31-0.32 s, 7.5 %; the target for misses is 5 %, not met
-//! yet: the warned misses pass 0.9-1.1 m from the body, 1.8-2.2 safety radii). Other
-//! conditions are asserted looser (90 % of hits, 20 % of misses): the 4 mm lens images the
-//! ball smaller, so it is tracked later (median margin 0.18 s).
+//! Asserted on the paper's rig (the runtime issue's acceptance): at least 95 % of the hits
+//! predicted before they enter the safety sphere, a median margin of at least 0.30 s, and at
+//! most 5 % of the misses warned (measured: 100 %, 0.33 s, 1.9 %). Other conditions are
+//! asserted looser (90 % of hits, 20 % of misses): the 4 mm lens (f = 100 px) images the ball
+//! smaller, so it is tracked later (median margin 0.18 s).
 
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, HoverJitter, ThrowConfig};
@@ -69,7 +68,7 @@ fn hundred_throws_at_the_papers_rig() {
 
 #[test]
 fn other_rigs_noise_and_a_hovering_vehicle() {
-    let cases: [(&str, ThrowConfig, PixelParams); 3] = [
+    let cases: [(&str, ThrowConfig, PixelParams); 4] = [
         ("dvs128-4mm", ThrowConfig::default(), PixelParams::default()),
         (
             "paper",
@@ -84,6 +83,14 @@ fn other_rigs_noise_and_a_hovering_vehicle() {
             "paper",
             ThrowConfig {
                 hover_jitter: Some(HoverJitter::default()),
+                ..ThrowConfig::default()
+            },
+            PixelParams::default(),
+        ),
+        (
+            "paper",
+            ThrowConfig {
+                drag_per_m: 0.04,
                 ..ThrowConfig::default()
             },
             PixelParams::default(),

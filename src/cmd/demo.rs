@@ -136,6 +136,7 @@ fn throws_step(
         seed: 1,
         out: args.out.join("throws"),
         noise_hz: 0.1,
+        drag: 0.0,
         jobs: None,
         config: None,
     };

@@ -55,6 +55,13 @@ pub fn evaluate_with(
         noise_hz: a.noise_hz,
         ..PixelParams::default()
     };
+    if !(a.drag.is_finite() && a.drag >= 0.0) {
+        anyhow::bail!("--drag must be a non-negative number");
+    }
+    let throw_config = ThrowConfig {
+        drag_per_m: a.drag,
+        ..ThrowConfig::default()
+    };
     let jobs = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -76,7 +83,7 @@ pub fn evaluate_with(
                         calibration,
                         aim,
                         a.seed + i,
-                        &ThrowConfig::default(),
+                        &throw_config,
                         &pixel,
                         &config,
                     );
