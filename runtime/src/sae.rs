@@ -38,10 +38,12 @@ impl Sae {
     /// Eq. 5 for an event at rectified `(u, v)` (rounded to the pixel grid).
     #[inline]
     pub fn push(&mut self, u: f32, v: f32, on: bool, t_us: i64) {
-        let (x, y) = (u.round(), v.round());
-        if x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height {
-            let i = y as usize * self.width + x as usize;
-            self.t[on as usize][i] = t_us;
+        // Rounding by truncation of `u + 0.5`, valid (and cheaper than `round`) for u >= -0.5.
+        if u >= -0.5 && v >= -0.5 {
+            let (x, y) = ((u + 0.5) as usize, (v + 0.5) as usize);
+            if x < self.width && y < self.height {
+                self.t[on as usize][y * self.width + x] = t_us;
+            }
         }
     }
 

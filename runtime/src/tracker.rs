@@ -144,7 +144,7 @@ impl Tracker {
             return 0.0;
         }
         let z = (d2.sqrt() - self.radius) / s;
-        INV_SQRT_2PI / s * (-0.5 * z * z).exp()
+        INV_SQRT_2PI / s * gauss(z)
     }
 
     fn set_sigma(&mut self, floor: f64) {
@@ -178,6 +178,31 @@ impl Tracker {
             && (c.sigma_px.0..=c.sigma_px.1).contains(&s)
             && (c.variance_to_mean.0..=c.variance_to_mean.1).contains(&vm)
     }
+}
+
+const GAUSS_STEPS: usize = 1024;
+const GAUSS_MAX_Z: f64 = 6.0;
+
+/// `exp(-z^2 / 2)` from a table (linear interpolation, error below 1e-5), 0 beyond 6.
+#[inline]
+fn gauss(z: f64) -> f64 {
+    use std::sync::OnceLock;
+    static TABLE: OnceLock<[f64; GAUSS_STEPS + 2]> = OnceLock::new();
+    let t = TABLE.get_or_init(|| {
+        let mut t = [0.0; GAUSS_STEPS + 2];
+        for (i, v) in t.iter_mut().enumerate() {
+            let z = i as f64 * GAUSS_MAX_Z / GAUSS_STEPS as f64;
+            *v = (-0.5 * z * z).exp();
+        }
+        t
+    });
+    let x = z.abs() * (GAUSS_STEPS as f64 / GAUSS_MAX_Z);
+    if x >= GAUSS_STEPS as f64 {
+        return 0.0;
+    }
+    let i = x as usize;
+    let f = x - i as f64;
+    t[i] + f * (t[i + 1] - t[i])
 }
 
 /// The sector of direction `(dx, dy)` among `k`. Sectors are centred on the pixel grid's
@@ -279,8 +304,10 @@ impl TrackerBank {
 
     fn seed(&mut self, u: f64, v: f64, t_us: i64) {
         let c = &self.config;
-        let cx = ((u / c.seed_cell_px).floor().max(0.0) as usize).min(self.cols - 1);
-        let cy = (v / c.seed_cell_px).floor().max(0.0) as usize;
+        // Truncation equals floor for the non-negative coordinates that matter; negative ones
+        // (just outside the image) land in the border cells.
+        let cx = ((u.max(0.0) / c.seed_cell_px) as usize).min(self.cols - 1);
+        let cy = (v.max(0.0) / c.seed_cell_px) as usize;
         let Some(cell) = self.cells.get_mut(cy * self.cols + cx) else {
             return;
         };
@@ -489,6 +516,15 @@ mod tests {
             bank.maintain(500_000 + m * 1000);
         }
         assert!(bank.trackers().is_empty());
+    }
+
+    #[test]
+    fn the_gauss_table_matches_exp() {
+        for k in 0..6000 {
+            let z = k as f64 * 0.001 - 3.0;
+            assert!((gauss(z) - (-0.5 * z * z).exp()).abs() < 1e-5, "{z}");
+        }
+        assert_eq!(gauss(7.0), 0.0);
     }
 
     #[test]
