@@ -125,7 +125,13 @@ impl RectifiedRig {
 
     /// Disparity of a left point `ul` and a right point `ur` on the same rectified row.
     pub fn disparity(&self, ul: f64, ur: f64) -> f64 {
-        (ul - self.rect.c1.x) - (ur - self.rect.c2.x)
+        ul - ur - self.principal_offset_px()
+    }
+
+    /// `c_left.x - c_right.x` of the rectified pair (zero with OpenCV's zero-disparity flag,
+    /// which evade's rectification uses).
+    pub fn principal_offset_px(&self) -> f64 {
+        self.rect.c1.x - self.rect.c2.x
     }
 
     /// Eq. 10 inverted: the rectified-frame point of left pixel `(u, v)` at disparity `d`

@@ -253,7 +253,7 @@ impl Predictor {
             list.extend(self.banks[k].active(t_us).copied());
             self.active[k] = list;
         }
-        let offset = 0.0;
+        let offset = self.geom.principal_offset_px();
         match_trackers(
             &self.active[0],
             &self.active[1],

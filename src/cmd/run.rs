@@ -217,6 +217,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         "measurements": stats.measurements,
         "ekf_resets": stats.resets,
         "dropped_backwards": stats.backwards,
+        "filtered_as_noise": stats.filtered,
     });
     if let Some(mut w) = sinks.json.take() {
         writeln!(w, "{summary}")?;
