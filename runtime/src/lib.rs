@@ -1,5 +1,18 @@
-//! evade-runtime: the onboard collision predictor (in progress: so far the rectified stereo
-//! geometry, [`geometry`], and the critical time of eq. 14, [`closest`]). It must build without OpenCV.
+//! evade-runtime: the onboard collision predictor of the paper's section V, fed by two
+//! calibrated DVS event streams and ending in a maneuver decision. It builds without OpenCV.
+//!
+//! - [`config`]: every parameter, with the paper's values as defaults (and the documented
+//!   places where evade differs), loadable from YAML.
+//! - [`noise`]: the background-activity filter in front of everything.
+//! - [`geometry`]: the rectified pair (per-pixel tables) and eq. 10.
+//! - [`tracker`]: circle trackers, eqs. 1-4, and their life cycle.
+//! - [`stereo`]: matching trackers across cameras (section V-B).
+//! - [`sae`]: Surfaces of Active Events and the sub-pixel disparity, eqs. 5-7.
+//! - [`ekf`]: the mixed-state EKF, eqs. 9-12.
+//! - [`closest`]: the critical time, eqs. 13-14.
+//! - [`decision`]: propagation and the maneuver decision, eqs. 15-19.
+//! - [`predictor`]: the event pipeline tying them together; [`replay`] feeds it two event
+//!   lists; [`eval`] runs it on simulated throws.
 
 #![deny(missing_docs)]
 
@@ -15,6 +28,3 @@ pub mod replay;
 pub mod sae;
 pub mod stereo;
 pub mod tracker;
-
-/// What this crate does so far, for `evade` to report honestly.
-pub const STATUS: &str = "collision predictor: not implemented yet (rectified geometry only)";
