@@ -4,7 +4,7 @@
 //! Each event is scored against every tracker with the Gaussian radius score of eq. 1; the best
 //! tracker, if its score is high enough, is moved by the IIR filters of eq. 2 and gains
 //! activity (eq. 3) in total and in the sector of the circle the event fell in. The paper leaves
-//! the life cycle to its reference [22]; evade's choice:
+//! the life cycle to its reference \[22\]; evade's choice:
 //! - **Spawning** from unexplained events: events no tracker claims are counted, with the same
 //!   exponential decay of time constant `seed_tau_us`, in cells of `seed_cell_px`; when a
 //!   cell's 3x3 neighbourhood collects `seed_events`, a tracker spawns at their centroid with
