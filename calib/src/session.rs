@@ -145,7 +145,7 @@ fn view_features(points: &[Vector2<f64>], rows: usize, cols: usize, size: (u16, 
 }
 
 /// Picks at most `max` of `views` (indices, in order) by farthest-point sampling of
-/// [`view_features`], starting from the view nearest the mean: positions, sizes and tilts as
+/// `view_features` (centre, size and edge-length ratios), starting from the view nearest the mean: positions, sizes and tilts as
 /// different as the sweep allows.
 pub fn spread_subset(
     views: &[&[Vector2<f64>]],

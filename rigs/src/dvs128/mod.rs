@@ -2,7 +2,7 @@
 //!
 //! The nouns follow nusb's chain: [`list`] gives [`Dvs128Info`]s, [`Dvs128Info::open`] gives a
 //! [`Camera`], [`Camera::start`] streams, and [`Camera::next_batch`] decodes transfers into an
-//! [`EventBatch`](crate::EventBatch). The camera logic is written against the small
+//! [`EventBatch`]. The camera logic is written against the small
 //! [`Transport`] trait, which the nusb backend implements and tests replace with a scripted
 //! peer; decoding is the pure [`decode::Decoder`].
 //!
