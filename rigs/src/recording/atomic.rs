@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 
-/// A file that appears at its path only when it is committed ([`Sink::commit`](super::Sink::commit)) succeeds.
+/// A file that appears at its path only once [`Sink::commit`](super::Sink::commit) succeeds.
 ///
 /// Writes go to `.<name>.tmp-<pid>` in the same directory; commit syncs it and renames it over
 /// the target, so a reader sees either the old file or the complete new one. Dropping an
