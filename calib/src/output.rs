@@ -245,7 +245,6 @@ impl Figure for ViewsFigure<'_> {
         DB::ErrorType: 'static,
     {
         let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-        root.fill(&WHITE).map_err(e)?;
         let n = self.panels.len().max(1);
         let areas = root.split_evenly((1, n));
         let (w, h) = (self.size.0 as f64, self.size.1 as f64);
@@ -293,7 +292,7 @@ impl Figure for ViewsFigure<'_> {
                 )
                 .map_err(e)?;
         }
-        root.present().map_err(e)
+        Ok(())
     }
 }
 
@@ -347,7 +346,6 @@ impl Figure for ReprojectionFigure<'_> {
         DB::ErrorType: 'static,
     {
         let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-        root.fill(&WHITE).map_err(e)?;
         let n = self
             .cameras
             .iter()
@@ -402,7 +400,7 @@ impl Figure for ReprojectionFigure<'_> {
                 .draw()
                 .map_err(e)?;
         }
-        root.present().map_err(e)
+        Ok(())
     }
 }
 

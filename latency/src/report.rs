@@ -225,7 +225,6 @@ fn draw<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
     let areas = root.split_evenly((1, 2));
     for (area, (dir, pick)) in areas.iter().zip([("on", true), ("off", false)]) {
         let max_y = runs
@@ -312,7 +311,7 @@ where
                 .map_err(|e| e.to_string())?;
         }
     }
-    root.present().map_err(|e| e.to_string())
+    Ok(())
 }
 
 /// Writes `report.md`, `report.json`, `histogram.svg` and `histogram.png` into `dir`.

@@ -9,7 +9,8 @@ use plotters::style::FontStyle;
 
 /// Something that can draw itself on any plotters backend.
 pub trait Figure {
-    /// Draws on `root`; `text` is false when no font is available (draw no labels then).
+    /// Draws on `root`, already filled white (the caller presents it); `text` is false when no
+    /// font is available (draw no labels then).
     fn draw<DB: DrawingBackend>(
         &self,
         root: DrawingArea<DB, plotters::coord::Shift>,
@@ -52,15 +53,35 @@ pub fn write_svg_png(
     let text = register_font();
     let svg = dir.join(format!("{stem}.svg"));
     let tmp_svg = dir.join(format!(".{stem}.svg.tmp"));
-    figure
-        .draw(SVGBackend::new(&tmp_svg, size).into_drawing_area(), text)
-        .map_err(|e| format!("{}: {e}", svg.display()))?;
+    render(
+        SVGBackend::new(&tmp_svg, size).into_drawing_area(),
+        figure,
+        text,
+    )
+    .map_err(|e| format!("{}: {e}", svg.display()))?;
     std::fs::rename(&tmp_svg, &svg).map_err(|e| format!("{}: {e}", svg.display()))?;
     let png = dir.join(format!("{stem}.png"));
     let tmp_png = dir.join(format!(".{stem}.tmp.png"));
-    figure
-        .draw(BitMapBackend::new(&tmp_png, size).into_drawing_area(), text)
-        .map_err(|e| format!("{}: {e}", png.display()))?;
+    render(
+        BitMapBackend::new(&tmp_png, size).into_drawing_area(),
+        figure,
+        text,
+    )
+    .map_err(|e| format!("{}: {e}", png.display()))?;
     std::fs::rename(&tmp_png, &png).map_err(|e| format!("{}: {e}", png.display()))?;
     Ok([svg, png])
+}
+
+/// White background, the figure, then the file.
+fn render<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    figure: &impl Figure,
+    text: bool,
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    figure.draw(root.clone(), text)?;
+    root.present().map_err(|e| e.to_string())
 }

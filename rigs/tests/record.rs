@@ -93,6 +93,27 @@ fn words(xs: &[(u16, u16)], t0: u16) -> Vec<u8> {
     v
 }
 
+/// A master (left) and slave (right) channel recording to `lp` and `rp`.
+fn stereo(
+    left: Scripted,
+    right: Scripted,
+    lp: &Path,
+    rp: &Path,
+) -> Vec<Channel<Scripted, aedat2::Writer<File>>> {
+    vec![
+        Channel {
+            camera: Camera::new(left),
+            role: Role::Master,
+            writer: writer(lp),
+        },
+        Channel {
+            camera: Camera::new(right),
+            role: Role::Slave,
+            writer: writer(rp),
+        },
+    ]
+}
+
 fn writer(path: &Path) -> aedat2::Writer<File> {
     aedat2::Writer::new(
         File::create(path).expect("create"),
@@ -144,18 +165,7 @@ fn stereo_resets_together_and_survives_an_unplugged_slave() {
         dir.path().join("right.aedat"),
     );
     let reports = record(
-        vec![
-            Channel {
-                camera: Camera::new(left),
-                role: Role::Master,
-                writer: writer(&lp),
-            },
-            Channel {
-                camera: Camera::new(right),
-                role: Role::Slave,
-                writer: writer(&rp),
-            },
-        ],
+        stereo(left, right, &lp, &rp),
         &RecordOptions {
             duration: Some(Duration::from_secs(5)),
             ..RecordOptions::default()
@@ -220,18 +230,7 @@ fn slave_without_sync_cable_is_reset_directly() {
     };
     let (lp, rp) = (dir.path().join("l.aedat"), dir.path().join("r.aedat"));
     let reports = record(
-        vec![
-            Channel {
-                camera: Camera::new(left),
-                role: Role::Master,
-                writer: writer(&lp),
-            },
-            Channel {
-                camera: Camera::new(right),
-                role: Role::Slave,
-                writer: writer(&rp),
-            },
-        ],
+        stereo(left, right, &lp, &rp),
         &RecordOptions {
             duration: Some(Duration::from_millis(300)),
             slave_reset_wait: Duration::from_millis(50),

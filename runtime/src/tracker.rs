@@ -135,7 +135,7 @@ impl Tracker {
     /// Eq. 1: the Gaussian radius score of an event at `(u, v)` (0 beyond `z_max` standard
     /// deviations of the radius, tested on squared distances first).
     #[inline]
-    pub fn score(&self, u: f64, v: f64, z_max: f64) -> f64 {
+    pub fn score(&self, u: f64, v: f64, z_max: f64, gauss: &GaussTable) -> f64 {
         let d2 = (u - self.x).powi(2) + (v - self.y).powi(2);
         let s = self.sigma;
         let outer = self.radius + z_max * s;
@@ -144,7 +144,7 @@ impl Tracker {
             return 0.0;
         }
         let z = (d2.sqrt() - self.radius) / s;
-        INV_SQRT_2PI / s * gauss(z)
+        INV_SQRT_2PI / s * gauss.at(z)
     }
 
     fn set_sigma(&mut self, floor: f64) {
@@ -184,25 +184,32 @@ const GAUSS_STEPS: usize = 1024;
 const GAUSS_MAX_Z: f64 = 6.0;
 
 /// `exp(-z^2 / 2)` from a table (linear interpolation, error below 1e-5), 0 beyond 6.
-#[inline]
-fn gauss(z: f64) -> f64 {
-    use std::sync::OnceLock;
-    static TABLE: OnceLock<[f64; GAUSS_STEPS + 2]> = OnceLock::new();
-    let t = TABLE.get_or_init(|| {
-        let mut t = [0.0; GAUSS_STEPS + 2];
+#[derive(Clone, Debug)]
+pub struct GaussTable(Box<[f64; GAUSS_STEPS + 2]>);
+
+impl Default for GaussTable {
+    fn default() -> Self {
+        let mut t = Box::new([0.0; GAUSS_STEPS + 2]);
         for (i, v) in t.iter_mut().enumerate() {
             let z = i as f64 * GAUSS_MAX_Z / GAUSS_STEPS as f64;
             *v = (-0.5 * z * z).exp();
         }
-        t
-    });
-    let x = z.abs() * (GAUSS_STEPS as f64 / GAUSS_MAX_Z);
-    if x >= GAUSS_STEPS as f64 {
-        return 0.0;
+        GaussTable(t)
     }
-    let i = x as usize;
-    let f = x - i as f64;
-    t[i] + f * (t[i + 1] - t[i])
+}
+
+impl GaussTable {
+    /// `exp(-z^2 / 2)`.
+    #[inline]
+    pub fn at(&self, z: f64) -> f64 {
+        let x = z.abs() * (GAUSS_STEPS as f64 / GAUSS_MAX_Z);
+        if x >= GAUSS_STEPS as f64 {
+            return 0.0;
+        }
+        let i = x as usize;
+        let f = x - i as f64;
+        self.0[i] + f * (self.0[i + 1] - self.0[i])
+    }
 }
 
 /// The sector of direction `(dx, dy)` among `k`. Sectors are centred on the pixel grid's
@@ -253,6 +260,7 @@ pub struct TrackerBank {
     /// The score relative to its peak `1/(sqrt(2 pi) s)` must reach delta_p: beyond this
     /// many standard deviations it cannot.
     z_max: f64,
+    gauss: GaussTable,
 }
 
 impl TrackerBank {
@@ -269,6 +277,7 @@ impl TrackerBank {
             cols,
             next_id: 1,
             z_max: (-2.0 * config.min_score.clamp(1e-9, 1.0).ln()).sqrt(),
+            gauss: GaussTable::default(),
         }
     }
 
@@ -285,7 +294,7 @@ impl TrackerBank {
         let mut best = None;
         let mut best_p = 0.0;
         for (i, tr) in self.trackers.iter().enumerate() {
-            let p = tr.score(u, v, z_max);
+            let p = tr.score(u, v, z_max, &self.gauss);
             if p > best_p {
                 best_p = p;
                 best = Some(i);
@@ -520,11 +529,12 @@ mod tests {
 
     #[test]
     fn the_gauss_table_matches_exp() {
+        let gauss = GaussTable::default();
         for k in 0..6000 {
             let z = k as f64 * 0.001 - 3.0;
-            assert!((gauss(z) - (-0.5 * z * z).exp()).abs() < 1e-5, "{z}");
+            assert!((gauss.at(z) - (-0.5 * z * z).exp()).abs() < 1e-5, "{z}");
         }
-        assert_eq!(gauss(7.0), 0.0);
+        assert_eq!(gauss.at(7.0), 0.0);
     }
 
     #[test]

@@ -17,7 +17,7 @@ use evade_calib::session::{
 use evade_calib::views::ViewConfig;
 use evade_rigs::recording;
 use evade_rigs::{Board, Rig, catalog};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 
 use crate::cli::CalibArgs;
 
@@ -45,21 +45,6 @@ fn options(args: &CalibArgs) -> anyhow::Result<Options> {
         refine_jointly: !args.no_joint,
         max_views: args.max_views.max(evade_calib::calibrate::MIN_VIEWS),
     })
-}
-
-fn bar(len: u64, msg: &str) -> ProgressBar {
-    let bar = if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-        ProgressBar::new(len)
-    } else {
-        ProgressBar::hidden()
-    };
-    bar.set_style(
-        ProgressStyle::with_template("{msg} [{bar:40}] {bytes}/{total_bytes} ({eta})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    bar.set_message(msg.to_string());
-    bar
 }
 
 /// Reads one recording and finds its views.
@@ -118,7 +103,7 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
         let len = std::fs::metadata(events)
             .with_context(|| format!("cannot read {}", events.display()))?
             .len();
-        let b = bar(len, "detecting");
+        let b = crate::progress::bytes(len, "detecting");
         let views = detect_file(events, size, &board, &options, &b, 0)?;
         b.finish_and_clear();
         let outcome = calibrate_mono_views(views, &board, &options)
@@ -155,7 +140,7 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
                 .with_context(|| format!("cannot read {}", p.display()))
         };
         let (ll, rl) = (len(&lp)?, len(&rp)?);
-        let b = bar(ll + rl, "detecting");
+        let b = crate::progress::bytes(ll + rl, "detecting");
         let l = detect_file(&lp, size, &board, &options, &b, 0)?;
         let r = detect_file(&rp, size, &board, &options, &b, ll)?;
         b.finish_and_clear();

@@ -157,7 +157,6 @@ impl Figure for Margins<'_> {
         DB::ErrorType: 'static,
     {
         let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-        root.fill(&WHITE).map_err(e)?;
         let bin = 0.025;
         let top = self.0.iter().fold(0.5f64, |a, &b| a.max(b)) + bin;
         let nb = (top / bin).ceil() as usize;
@@ -200,7 +199,7 @@ impl Figure for Margins<'_> {
                 RED.stroke_width(2),
             ))
             .map_err(e)?;
-        root.present().map_err(e)
+        Ok(())
     }
 }
 

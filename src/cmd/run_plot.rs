@@ -90,7 +90,6 @@ impl Figure for Fig9<'_> {
         DB::ErrorType: 'static,
     {
         let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-        root.fill(&WHITE).map_err(e)?;
         let h = self.0;
         let tr = range(
             h.measurements
@@ -144,7 +143,7 @@ impl Figure for Fig9<'_> {
                     .map_err(e)?;
             }
         }
-        root.present().map_err(e)
+        Ok(())
     }
 }
 
@@ -160,7 +159,6 @@ impl Figure for Fig10<'_> {
         DB::ErrorType: 'static,
     {
         let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-        root.fill(&WHITE).map_err(e)?;
         let (h, truth) = (self.0, self.1);
         let truth_pts: Vec<Vector3<f64>> = truth
             .map(|t| t.trajectory.iter().map(|s| Vector3::from(s.p_m)).collect())
@@ -210,7 +208,7 @@ impl Figure for Fig10<'_> {
                 )
                 .map_err(e)?;
         }
-        root.present().map_err(e)
+        Ok(())
     }
 }
 
