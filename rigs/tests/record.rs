@@ -19,6 +19,8 @@ use evade_rigs::{EventBatch, Polarity};
 
 enum Step {
     Data(Vec<u8>),
+    /// Nothing arrives for this long.
+    Pause(Duration),
     Unplug,
 }
 
@@ -67,6 +69,10 @@ impl Transport for Scripted {
             Some(Step::Data(d)) => {
                 out.extend_from_slice(&d);
                 Ok(true)
+            }
+            Some(Step::Pause(d)) => {
+                std::thread::sleep(d);
+                Ok(false)
             }
             Some(Step::Unplug) => Err(UsbError::Disconnected {
                 serial: self.serial.clone(),
@@ -150,7 +156,14 @@ fn stereo_resets_together_and_survives_an_unplugged_slave() {
         after_reset: vec![Step::Data(words(&[(10, 11), (12, 13), (14, 15)], 5))],
         linked: vec![(
             Arc::clone(&right_q),
-            vec![Step::Data(words(&[(20, 21), (22, 23)], 7)), Step::Unplug],
+            // The slave unplugs a while after the reset: its failure stops the master too, so
+            // without the pause a loaded machine could stop the master before it read its
+            // post-reset transfer (seen once in CI).
+            vec![
+                Step::Data(words(&[(20, 21), (22, 23)], 7)),
+                Step::Pause(Duration::from_millis(300)),
+                Step::Unplug,
+            ],
         )],
     };
     let right = Scripted {
