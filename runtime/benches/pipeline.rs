@@ -110,6 +110,17 @@ fn bench(c: &mut Criterion) {
         })
     });
     g.finish();
+    c.bench_function("predictor_setup", |b| {
+        b.iter(|| {
+            Predictor::new(
+                RectifiedRig::new(&rig).expect("geom"),
+                &PredictorConfig::default(),
+            )
+            .expect("predictor")
+            .stats()
+            .ticks
+        })
+    });
     // The measurement step's cost, from the predictor's own timing.
     let mut p = Predictor::new(
         RectifiedRig::new(&rig).expect("geom"),

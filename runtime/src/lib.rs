@@ -3,6 +3,7 @@
 //!
 //! - [`config`]: every parameter, with the paper's values as defaults (and the documented
 //!   places where evade differs), loadable from YAML.
+//! - [`decay`]: the fast `exp(-x)` of the per-event decays.
 //! - [`noise`]: the background-activity filter in front of everything.
 //! - [`geometry`]: the rectified pair (per-pixel tables) and eq. 10.
 //! - [`tracker`]: circle trackers, eqs. 1-4, and their life cycle.
@@ -18,10 +19,12 @@
 
 pub mod closest;
 pub mod config;
+pub mod decay;
 pub mod decision;
 pub mod ekf;
 pub mod eval;
 pub mod geometry;
+mod grid;
 pub mod noise;
 pub mod predictor;
 pub mod replay;

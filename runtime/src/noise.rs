@@ -3,12 +3,17 @@
 //! in space and time; sensor noise (leak and shot events, 0.1-5 Hz per pixel) is not.
 
 /// Per-camera filter state on the raw pixel grid.
+///
+/// Each pixel keeps the time its most recent *neighbour* fired: an event reads its own pixel
+/// (one load, no search) and stamps its eight neighbours. The map has a one-pixel border so
+/// that the stamps need no bounds checks.
 #[derive(Clone, Debug)]
 pub struct NoiseFilter {
     width: usize,
     height: usize,
     window_us: i64,
-    last: Vec<i64>,
+    /// `(width + 2) x (height + 2)`, row-major, pixel `(x, y)` at `(y + 1) * stride + x + 1`.
+    neighbour_us: Vec<i64>,
 }
 
 impl NoiseFilter {
@@ -18,7 +23,7 @@ impl NoiseFilter {
             width: width as usize,
             height: height as usize,
             window_us,
-            last: vec![i64::MIN / 2; width as usize * height as usize],
+            neighbour_us: vec![i64::MIN / 2; (width as usize + 2) * (height as usize + 2)],
         }
     }
 
@@ -32,23 +37,15 @@ impl NoiseFilter {
         if x >= self.width || y >= self.height {
             return false;
         }
-        let (x0, x1) = (x.saturating_sub(1), (x + 1).min(self.width - 1));
-        let (y0, y1) = (y.saturating_sub(1), (y + 1).min(self.height - 1));
-        let since = t_us - self.window_us;
-        let here = y * self.width + x;
-        // The pixel's own previous event does not count: shift it out of the window first.
-        self.last[here] = i64::MIN / 2;
-        let mut support = false;
-        'rows: for yy in y0..=y1 {
-            let row = yy * self.width;
-            for t in &self.last[row + x0..=row + x1] {
-                if *t >= since {
-                    support = true;
-                    break 'rows;
-                }
-            }
-        }
-        self.last[here] = t_us;
+        let stride = self.width + 2;
+        let here = (y + 1) * stride + x + 1;
+        let support = self.neighbour_us[here] >= t_us - self.window_us;
+        let above = here - stride - 1;
+        let below = here + stride - 1;
+        self.neighbour_us[above..above + 3].fill(t_us);
+        self.neighbour_us[below..below + 3].fill(t_us);
+        self.neighbour_us[here - 1] = t_us;
+        self.neighbour_us[here + 1] = t_us;
         support
     }
 }

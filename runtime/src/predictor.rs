@@ -17,7 +17,7 @@ use crate::decision::{Decision, decide, kinematics_from_state};
 use crate::ekf::{D, Ekf, Measurement, Update, X, Y};
 use crate::geometry::RectifiedRig;
 use crate::noise::NoiseFilter;
-use crate::sae::{Around, Sae, refine};
+use crate::sae::{Around, Refiner, Sae};
 use crate::stereo::{Match, match_trackers};
 use crate::tracker::{Tracker, TrackerBank};
 
@@ -98,6 +98,7 @@ pub struct Predictor {
     config: PredictorConfig,
     banks: [TrackerBank; 2],
     saes: [Sae; 2],
+    refiner: Refiner,
     filters: [NoiseFilter; 2],
     ekf: Ekf,
     last_t: [i64; 2],
@@ -140,6 +141,7 @@ impl Predictor {
         Ok(Predictor {
             banks: [0, 1].map(|_| TrackerBank::new(&config.tracker, w, h)),
             saes: [0, 1].map(|_| Sae::new(w, h)),
+            refiner: Refiner::new(&config.disparity),
             filters: [0, 1].map(|_| NoiseFilter::new(w, h, config.filter.background_window_us)),
             ekf,
             last_t: [i64::MIN; 2],
@@ -272,13 +274,7 @@ impl Predictor {
             radius: m.left.radius,
             disparity: m.disparity,
         };
-        let Some(r) = refine(
-            &self.saes[0],
-            &self.saes[1],
-            &at,
-            t_us,
-            &self.config.disparity,
-        ) else {
+        let Some(r) = self.refiner.refine(&self.saes[0], &self.saes[1], &at, t_us) else {
             return;
         };
         self.stats.measurements += 1;

@@ -47,21 +47,24 @@ impl Sae {
         }
     }
 
-    /// Eq. 7 at integer pixel `(x, y)`.
+    /// The last event time of polarity `p` at integer pixel `(x, y)`; `i64::MIN` for never and
+    /// outside the image.
     #[inline]
-    fn shifted(&self, p: usize, x: i64, y: i64, now: i64, dt: f64) -> f64 {
+    fn at(&self, p: usize, x: i64, y: i64) -> i64 {
         if x < 0 || y < 0 || x as usize >= self.width || y as usize >= self.height {
-            return 0.0;
+            return i64::MIN;
         }
-        let t = self.t[p][y as usize * self.width + x as usize];
-        if t == i64::MIN {
-            return 0.0;
-        }
-        ((t - now) as f64 + dt).max(0.0)
+        self.t[p][y as usize * self.width + x as usize]
+    }
+
+    /// Eq. 7 at integer pixel `(x, y)`.
+    #[cfg(test)]
+    fn shifted(&self, p: usize, x: i64, y: i64, now: i64, dt: f64) -> f64 {
+        ramp(self.at(p, x, y), now, dt)
     }
 
     /// Eq. 7 at sub-pixel column `x` (linear interpolation along the row).
-    #[inline]
+    #[cfg(test)]
     fn shifted_at(&self, p: usize, x: f64, y: i64, now: i64, dt: f64) -> f64 {
         let x0 = x.floor();
         let w = x - x0;
@@ -84,6 +87,7 @@ pub struct Refined {
     pub peak: f64,
 }
 
+#[cfg(test)]
 fn correlation(
     left: &Sae,
     right: &Sae,
@@ -109,79 +113,173 @@ fn correlation(
     s
 }
 
+/// The largest window side: [`refine`] caps the window's reach at 12 px.
 const MAX_SIDE: usize = 25;
-const MAX_RIGHT: usize = 64;
+const MAX_REACH: i64 = 12;
+/// Coarse scores kept for the fine step's choice of side.
+const MAX_COARSE: usize = 65;
+/// An empty column span.
+const EMPTY: (usize, usize) = (usize::MAX, 0);
 
-/// The window's shifted SAE values, read once per refinement: the left window and the right
-/// rows over every column a searched shift can reach.
+/// Eq. 7 for a raw SAE time `t` (`i64::MIN` for never, which saturates to nothing).
+#[inline]
+fn ramp(t: i64, now: i64, dt: f64) -> f64 {
+    (t.saturating_sub(now) as f64 + dt).max(0.0)
+}
+
+/// The window's shifted SAE values, read once per refinement into buffers allocated once:
+/// the left window (row stride = its width) and the right rows over every column a searched
+/// shift can reach (row stride = their width).
+#[derive(Clone, Debug)]
 struct Patch {
     side: (usize, usize),
-    left: [[f64; MAX_SIDE * MAX_SIDE]; 2],
-    right: [[f64; MAX_SIDE * MAX_RIGHT]; 2],
+    left: [Vec<f64>; 2],
+    right: [Vec<f64>; 2],
     right_x0: i64,
     right_w: usize,
     x0: i64,
+    /// Per polarity and row, the columns holding the row's non-zero values, first and last
+    /// (`(usize::MAX, 0)` for none): of the left window, and of the right rows (in their own
+    /// columns). Zeros on both sides add nothing to a squared difference, so the scores skip
+    /// them; a ball's outline leaves most of its window empty.
+    left_span: [[(usize, usize); MAX_SIDE]; 2],
+    right_span: [[(usize, usize); MAX_SIDE]; 2],
+    /// Centre of mass of the left window's events of the last `centroid_dt_us`: weight and
+    /// weighted column and row sums.
+    centroid: (f64, f64, f64),
 }
 
 impl Patch {
-    /// `None` when the window or the searched shifts do not fit the fixed buffers.
-    fn new(
+    /// Buffers for windows up to `MAX_SIDE` and shifts reaching `shift_reach` px either way.
+    fn with_reach(shift_reach: f64) -> Self {
+        let right_w = MAX_SIDE + 2 * (shift_reach.max(0.0).ceil() as usize + 2);
+        Patch {
+            side: (0, 0),
+            left: [0, 1].map(|_| vec![0.0; MAX_SIDE * MAX_SIDE]),
+            right: [0, 1].map(|_| vec![0.0; MAX_SIDE * right_w]),
+            right_x0: 0,
+            right_w: 0,
+            x0: 0,
+            left_span: [[EMPTY; MAX_SIDE]; 2],
+            right_span: [[EMPTY; MAX_SIDE]; 2],
+            centroid: (0.0, 0.0, 0.0),
+        }
+    }
+
+    /// Reads the window `win` and the right columns for shifts in `shifts`; `false` when they
+    /// do not fit the buffers.
+    #[allow(clippy::too_many_arguments)]
+    fn fill(
+        &mut self,
         left: &Sae,
         right: &Sae,
         win: (i64, i64, i64, i64),
         shifts: (f64, f64),
         now: i64,
         dt: f64,
-    ) -> Option<Self> {
+        centroid_dt: f64,
+    ) -> bool {
         let (x0, x1, y0, y1) = win;
         let (w, h) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
         let right_x0 = x0 - shifts.1.ceil() as i64 - 1;
         let right_x1 = x1 - shifts.0.floor() as i64 + 1;
         let right_w = (right_x1 - right_x0 + 1) as usize;
-        if w > MAX_SIDE || h > MAX_SIDE || right_w > MAX_RIGHT {
-            return None;
+        if w > MAX_SIDE || h > MAX_SIDE || right_w * h > self.right[0].len() {
+            return false;
         }
-        let mut p = Patch {
-            side: (w, h),
-            left: [[0.0; MAX_SIDE * MAX_SIDE]; 2],
-            right: [[0.0; MAX_SIDE * MAX_RIGHT]; 2],
-            right_x0,
-            right_w,
-            x0,
-        };
+        self.side = (w, h);
+        self.right_x0 = right_x0;
+        self.right_w = right_w;
+        self.x0 = x0;
+        let (mut sw, mut su, mut sv) = (0.0, 0.0, 0.0);
         for pol in 0..2 {
             for (yi, y) in (y0..=y1).enumerate() {
+                let lrow = &mut self.left[pol][yi * w..(yi + 1) * w];
+                let mut span = EMPTY;
                 for (xi, x) in (x0..=x1).enumerate() {
-                    p.left[pol][yi * w + xi] = left.shifted(pol, x, y, now, dt);
+                    let t = left.at(pol, x, y);
+                    let l = ramp(t, now, dt);
+                    lrow[xi] = l;
+                    if l > 0.0 {
+                        span = (span.0.min(xi), xi);
+                    }
+                    let c = ramp(t, now, centroid_dt);
+                    sw += c;
+                    su += c * x as f64;
+                    sv += c * y as f64;
                 }
+                self.left_span[pol][yi] = span;
+                let rrow = &mut self.right[pol][yi * right_w..(yi + 1) * right_w];
+                let mut span = EMPTY;
                 for (xi, x) in (right_x0..=right_x1).enumerate() {
-                    p.right[pol][yi * right_w + xi] = right.shifted(pol, x, y, now, dt);
+                    let r = ramp(right.at(pol, x, y), now, dt);
+                    rrow[xi] = r;
+                    if r > 0.0 {
+                        span = (span.0.min(xi), xi);
+                    }
                 }
+                self.right_span[pol][yi] = span;
             }
         }
-        Some(p)
+        self.centroid = (sw, su, sv);
+        true
     }
 
-    /// The matching score of shift `d` (see [`correlation`]).
+    /// The matching score of shift `d` (see [`correlation`]). The shift's whole-pixel offset
+    /// and interpolation weight are the same for every pixel of the window.
     fn score(&self, d: f64) -> f64 {
         let (w, h) = self.side;
+        let base = (self.x0 - self.right_x0) as f64 - d;
+        let whole = base.floor();
+        let frac = base - whole;
+        let off = whole as usize;
         let mut s = 0.0;
         for pol in 0..2 {
-            let (l, r) = (&self.left[pol], &self.right[pol]);
             for yi in 0..h {
-                for xi in 0..w {
-                    let xr = (self.x0 + xi as i64) as f64 - d - self.right_x0 as f64;
-                    let c = xr.floor();
-                    let frac = xr - c;
-                    let i = yi * self.right_w + c as usize;
-                    let rv = r[i] + frac * (r[i + 1] - r[i]);
-                    let diff = l[yi * w + xi] - rv;
-                    s -= diff * diff;
+                let (la, lb) = self.left_span[pol][yi];
+                let (ra, rb) = self.right_span[pol][yi];
+                // Window columns whose left value or either right neighbour is non-zero.
+                let a = la.min(ra.saturating_sub(off + 1));
+                let b = if rb >= off { lb.max(rb - off) } else { lb };
+                if a == usize::MAX {
+                    continue;
                 }
+                let (a, b) = (a.min(w - 1), b.min(w - 1));
+                if a > b {
+                    continue;
+                }
+                let l = &self.left[pol][yi * w + a..=yi * w + b];
+                let r0 = yi * self.right_w + off + a;
+                let r = &self.right[pol][r0..=r0 + (b - a) + 1];
+                s -= row_ssd(l, &r[..=b - a], &r[1..], frac);
             }
         }
         s
     }
+}
+
+/// `sum (l - (a + frac (b - a)))^2` over a row, in four independent lanes (so it vectorises).
+#[inline]
+fn row_ssd(l: &[f64], a: &[f64], b: &[f64], frac: f64) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (lc, ac, bc) = (l.chunks_exact(4), a.chunks_exact(4), b.chunks_exact(4));
+    let tail = lc
+        .remainder()
+        .iter()
+        .zip(ac.remainder())
+        .zip(bc.remainder())
+        .map(|((l, a), b)| {
+            let e = l - (a + frac * (b - a));
+            e * e
+        })
+        .sum::<f64>();
+    for ((l, a), b) in lc.zip(ac).zip(bc) {
+        for j in 0..4 {
+            let e = l[j] - (a[j] + frac * (b[j] - a[j]));
+            acc[j] += e * e;
+        }
+    }
+    acc[0] + acc[1] + acc[2] + acc[3] + tail
 }
 
 /// Where to look: a left tracker's centre `(u, v)` and radius, and the disparity its match
@@ -198,8 +296,103 @@ pub struct Around {
     pub disparity: f64,
 }
 
-/// Eqs. 6-7: refines the disparity around `at`; `None` when the window holds no recent events
-/// or the best shift is not positive.
+/// The disparity refinement of eqs. 6-7 with its working buffers, allocated once (a
+/// measurement allocates nothing).
+#[derive(Clone, Debug)]
+pub struct Refiner {
+    config: DisparityConfig,
+    patch: Patch,
+}
+
+impl Refiner {
+    /// A refiner for `config`.
+    pub fn new(config: &DisparityConfig) -> Self {
+        let steps = (config.search_px / config.coarse_step_px).round();
+        let reach = (steps + 1.0) * config.coarse_step_px + 1.0;
+        Refiner {
+            config: config.clone(),
+            patch: Patch::with_reach(reach),
+        }
+    }
+
+    /// Eqs. 6-7: refines the disparity around `at`; `None` when the window holds no recent
+    /// events, the best shift is not positive, or the searched shifts do not fit the buffers
+    /// (a search wider than the configuration's).
+    pub fn refine(&mut self, left: &Sae, right: &Sae, at: &Around, now: i64) -> Option<Refined> {
+        let c = &self.config;
+        let (u, v, r, d0) = (at.u, at.v, at.radius, at.disparity);
+        if !(u.is_finite() && v.is_finite() && r.is_finite() && d0.is_finite()) {
+            return None;
+        }
+        // Bounded, so one measurement's cost is bounded however large the object looks.
+        let reach = (c.window_radii * r + 2.0)
+            .ceil()
+            .clamp(0.0, MAX_REACH as f64) as i64;
+        let (cx, cy) = (u.round() as i64, v.round() as i64);
+        let win = (cx - reach, cx + reach, cy - reach, cy + reach);
+        let steps = (c.search_px / c.coarse_step_px).round() as i64;
+        let reach_d = (steps + 1) as f64 * c.coarse_step_px;
+        let centre0 = d0.round();
+        if !self.patch.fill(
+            left,
+            right,
+            win,
+            (centre0 - reach_d, centre0 + reach_d),
+            now,
+            c.delta_t_us,
+            c.centroid_dt_us,
+        ) {
+            return None;
+        }
+        let (sw, su, sv) = self.patch.centroid;
+        if sw <= 0.0 {
+            return None;
+        }
+        // 1 px steps over the search range.
+        let mut best = (f64::NEG_INFINITY, d0);
+        let mut best_k = 0;
+        let mut coarse = [f64::NEG_INFINITY; MAX_COARSE];
+        for k in -steps..=steps {
+            let d = centre0 + k as f64 * c.coarse_step_px;
+            let s = self.patch.score(d);
+            if let Some(slot) = coarse.get_mut((k + steps) as usize) {
+                *slot = s;
+            }
+            if s > best.0 {
+                best = (s, d);
+                best_k = k;
+            }
+        }
+        // The better whole-pixel neighbour brackets the optimum with the best shift: 0.1 px
+        // steps from the best towards it (and one step the other way, in case the optimum
+        // is just past the best).
+        let centre = best.1;
+        let neighbour = |k: i64| centre0 + k as f64 * c.coarse_step_px;
+        let score_at = |patch: &Patch, k: i64| match usize::try_from(k + steps) {
+            Ok(i) if k.abs() <= steps && i < MAX_COARSE => coarse[i],
+            _ => patch.score(neighbour(k)),
+        };
+        let below = score_at(&self.patch, best_k - 1);
+        let above = score_at(&self.patch, best_k + 1);
+        let towards = if above > below { 1.0 } else { -1.0 };
+        let fine = (c.coarse_step_px / c.fine_step_px).round() as i64;
+        for k in (-1..fine).filter(|&k| k != 0) {
+            let d = centre + towards * k as f64 * c.fine_step_px;
+            let s = self.patch.score(d);
+            if s > best.0 {
+                best = (s, d);
+            }
+        }
+        (best.1 > 0.0 && best.0.is_finite()).then_some(Refined {
+            u: su / sw,
+            v: sv / sw,
+            d: best.1,
+            peak: best.0,
+        })
+    }
+}
+
+/// [`Refiner::refine`] with a refiner made for the call (allocates; for one-off use).
 pub fn refine(
     left: &Sae,
     right: &Sae,
@@ -207,64 +400,7 @@ pub fn refine(
     now: i64,
     c: &DisparityConfig,
 ) -> Option<Refined> {
-    let (u, v, r, d0) = (at.u, at.v, at.radius, at.disparity);
-    // Bounded, so one measurement's cost is bounded however large the object looks.
-    let reach = (c.window_radii * r + 2.0).ceil().min(12.0) as i64;
-    let (cx, cy) = (u.round() as i64, v.round() as i64);
-    let win = (cx - reach, cx + reach, cy - reach, cy + reach);
-    let dt = c.delta_t_us;
-    // Centre of mass of the left window's recent events (eq. 7 with `centroid_dt_us`).
-    let (mut sw, mut su, mut sv) = (0.0, 0.0, 0.0);
-    for p in 0..2 {
-        for y in win.2..=win.3 {
-            for x in win.0..=win.1 {
-                let w = left.shifted(p, x, y, now, c.centroid_dt_us);
-                sw += w;
-                su += w * x as f64;
-                sv += w * y as f64;
-            }
-        }
-    }
-    if sw <= 0.0 {
-        return None;
-    }
-    let mut best = (f64::NEG_INFINITY, d0);
-    let steps = (c.search_px / c.coarse_step_px).round() as i64;
-    let reach_d = (steps + 1) as f64 * c.coarse_step_px;
-    let patch = Patch::new(
-        left,
-        right,
-        win,
-        (d0.round() - reach_d, d0.round() + reach_d),
-        now,
-        dt,
-    );
-    let score = |d: f64| match &patch {
-        Some(p) => p.score(d),
-        None => correlation(left, right, win, d, now, dt),
-    };
-    for k in -steps..=steps {
-        let d = d0.round() + k as f64 * c.coarse_step_px;
-        let s = score(d);
-        if s > best.0 {
-            best = (s, d);
-        }
-    }
-    let centre = best.1;
-    let fine = (c.coarse_step_px / c.fine_step_px).round() as i64;
-    for k in -fine..=fine {
-        let d = centre + k as f64 * c.fine_step_px;
-        let s = score(d);
-        if s > best.0 {
-            best = (s, d);
-        }
-    }
-    (best.1 > 0.0 && best.0.is_finite()).then_some(Refined {
-        u: su / sw,
-        v: sv / sw,
-        d: best.1,
-        peak: best.0,
-    })
+    Refiner::new(c).refine(left, right, at, now)
 }
 
 #[cfg(test)]
@@ -350,13 +486,43 @@ mod tests {
         moving(&mut l, 60.0, 50.0, 0.2, 0.1, 3.0);
         moving(&mut r, 55.0, 50.0, 0.2, 0.1, 3.0);
         let win = (55, 75, 45, 65);
-        let p = Patch::new(&l, &r, win, (0.0, 10.0), 40_000, 50_000.0).expect("fits");
+        let mut p = Patch::with_reach(12.0);
+        assert!(p.fill(&l, &r, win, (0.0, 10.0), 40_000, 50_000.0, 10_000.0));
         for d in [0.0, 3.3, 5.0, 7.9, 10.0] {
             let a = p.score(d);
             let b = correlation(&l, &r, win, d, 40_000, 50_000.0);
             assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0), "{d}: {a} vs {b}");
         }
-        assert!(Patch::new(&l, &r, (0, 40, 0, 40), (0.0, 1.0), 0, 1.0).is_none());
+        assert!(!p.fill(&l, &r, (0, 40, 0, 40), (0.0, 1.0), 0, 1.0, 1.0));
+    }
+
+    #[test]
+    fn skipping_empty_columns_changes_no_score() {
+        // Sparse random surfaces (a few events per row, some rows empty), every shift.
+        let mut seed: u64 = 3;
+        let mut next = |m: u64| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 33) % m
+        };
+        for _ in 0..20 {
+            let (mut l, mut r) = (Sae::new(64, 64), Sae::new(64, 64));
+            for _ in 0..(5 + next(40)) {
+                let (x, y, t) = (next(64) as f32, next(64) as f32, next(50_000) as i64);
+                l.push(x, y, next(2) == 0, t);
+                let (x, y, t) = (next(64) as f32, next(64) as f32, next(50_000) as i64);
+                r.push(x, y, next(2) == 0, t);
+            }
+            let win = (20, 44, 20, 44);
+            let mut p = Patch::with_reach(12.0);
+            assert!(p.fill(&l, &r, win, (-6.0, 10.0), 50_000, 50_000.0, 10_000.0));
+            for k in -60..=100 {
+                let d = k as f64 * 0.1;
+                let (a, b) = (p.score(d), correlation(&l, &r, win, d, 50_000, 50_000.0));
+                assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0), "{d}: {a} vs {b}");
+            }
+        }
     }
 
     #[test]

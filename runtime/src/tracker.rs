@@ -23,9 +23,17 @@
 //! for events in one sector only. The per-event path allocates nothing.
 
 use crate::config::TrackerConfig;
+use crate::decay::exp_neg;
+use crate::grid::Grid;
 
 const MAX_SECTORS: usize = 32;
 const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
+/// The score's `sigma = sqrt(variance)` (and its reciprocal) is refreshed every this many
+/// events of a tracker (and at each maintenance), not every event: with `alpha_sigma` 0.005
+/// the variance moves by at most 4 % in between, and the square root and division leave the
+/// per-event chain.
+const SIGMA_REFRESH: u64 = 8;
+const SQRT_2PI: f64 = 2.506_628_274_631_000_2;
 
 /// One circle tracker.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -43,6 +51,8 @@ pub struct Tracker {
     /// `max(sqrt(variance), sigma_floor)`, kept with the variance (one square root per
     /// update rather than one per score).
     sigma: f64,
+    /// `1 / sigma`.
+    inv_sigma: f64,
     activity: f64,
     sectors: [f64; MAX_SECTORS],
     last_us: i64,
@@ -67,6 +77,7 @@ impl Tracker {
             radius,
             variance: (0.5 * radius).powi(2).max(0.25),
             sigma: (0.5 * radius).max(0.5),
+            inv_sigma: 1.0 / (0.5 * radius).max(0.5),
             activity: 0.0,
             sectors: [0.0; MAX_SECTORS],
             last_us: t_us,
@@ -95,16 +106,11 @@ impl Tracker {
         self.moved_from = (self.x, self.y, t_us);
     }
 
-    fn decay(&mut self, t_us: i64, tau_us: f64, k: usize) {
+    /// Decays the activities to `t_us` (`inv_tau_us` = 1 / tau).
+    fn decay(&mut self, t_us: i64, inv_tau_us: f64, k: usize) {
         let dt = (t_us - self.last_us) as f64;
         if dt > 0.0 {
-            let x = dt / tau_us;
-            // Between close events the series is exact to 1e-9 and much cheaper than exp.
-            let f = if x < 1e-3 {
-                1.0 - x * (1.0 - 0.5 * x)
-            } else {
-                (-x).exp()
-            };
+            let f = exp_neg(dt * inv_tau_us);
             self.activity *= f;
             for a in &mut self.sectors[..k] {
                 *a *= f;
@@ -120,7 +126,7 @@ impl Tracker {
 
     /// Activity decayed to `t_us`.
     pub fn activity_at(&self, t_us: i64, tau_us: f64) -> f64 {
-        self.activity * (-((t_us - self.last_us).max(0) as f64) / tau_us).exp()
+        self.activity * exp_neg((t_us - self.last_us) as f64 / tau_us)
     }
 
     /// Uniformity `gamma` (eq. 4, read as in the module docs) over `k` sectors.
@@ -136,30 +142,47 @@ impl Tracker {
     /// deviations of the radius, tested on squared distances first).
     #[inline]
     pub fn score(&self, u: f64, v: f64, z_max: f64, gauss: &GaussTable) -> f64 {
-        let d2 = (u - self.x).powi(2) + (v - self.y).powi(2);
+        self.scored(u, v, z_max, gauss).0
+    }
+
+    /// [`Tracker::score`] and the event's distance from the centre (0 when the score is 0).
+    #[inline]
+    fn scored(&self, u: f64, v: f64, z_max: f64, gauss: &GaussTable) -> (f64, f64) {
+        let (dx, dy) = (u - self.x, v - self.y);
+        let d2 = dx * dx + dy * dy;
         let s = self.sigma;
         let outer = self.radius + z_max * s;
         let inner = (self.radius - z_max * s).max(0.0);
         if d2 > outer * outer || d2 < inner * inner {
-            return 0.0;
+            return (0.0, 0.0);
         }
-        let z = (d2.sqrt() - self.radius) / s;
-        INV_SQRT_2PI / s * gauss.at(z)
+        let d = d2.sqrt();
+        let z = (d - self.radius) * self.inv_sigma;
+        (INV_SQRT_2PI * self.inv_sigma * gauss.at(z), d)
+    }
+
+    /// The outer radius of the annulus where [`Tracker::score`] is not zero.
+    #[inline]
+    fn outer(&self, z_max: f64) -> f64 {
+        self.radius + z_max * self.sigma
     }
 
     fn set_sigma(&mut self, floor: f64) {
         self.sigma = self.variance.sqrt().max(floor);
+        self.inv_sigma = 1.0 / self.sigma;
     }
 
-    /// Eq. 2 and eq. 3 for an event at `(u, v)` with score `p`.
-    fn update(&mut self, u: f64, v: f64, p: f64, c: &TrackerConfig) {
+    /// Eq. 2 and eq. 3 for an event at `(u, v)`, at distance `d` from the centre, with score
+    /// `p`.
+    fn update(&mut self, u: f64, v: f64, d: f64, p: f64, c: &TrackerConfig) {
         let (dx, dy) = (u - self.x, v - self.y);
-        let d = (dx * dx + dy * dy).sqrt();
         self.x += c.alpha_p * dx;
         self.y += c.alpha_p * dy;
         self.radius += c.alpha_r * (d - self.radius);
         self.variance += c.alpha_sigma * ((d - self.radius).powi(2) - self.variance);
-        self.set_sigma(c.sigma_floor_px);
+        if self.events % SIGMA_REFRESH == 0 {
+            self.set_sigma(c.sigma_floor_px);
+        }
         self.activity += p;
         let j = sector(dx, dy, c.sectors);
         self.sectors[j] += p;
@@ -219,20 +242,22 @@ impl GaussTable {
 #[inline]
 fn sector(dx: f64, dy: f64, k: usize) -> usize {
     if k == 8 {
+        // Without branches (an event's direction is as good as random): the octant from the
+        // signs and from whether the direction is within 22.5° of an axis.
         const TAN_22_5: f64 = 0.414_213_562_373_095;
+        // Index bits: dx >= 0, dy >= 0, near the x axis, near the y axis.
+        const OCTANT: [u8; 16] = [
+            5, 7, 3, 1, // diagonal: (-,-), (+,-), (-,+), (+,+)
+            4, 0, 4, 0, // near the x axis: left or right
+            6, 6, 2, 2, // near the y axis: up or down
+            4, 0, 4, 0, // both (only dx = dy = 0): as the x axis
+        ];
         let (ax, ay) = (dx.abs(), dy.abs());
-        return if ay <= ax * TAN_22_5 {
-            if dx >= 0.0 { 0 } else { 4 }
-        } else if ax <= ay * TAN_22_5 {
-            if dy >= 0.0 { 2 } else { 6 }
-        } else {
-            match (dx > 0.0, dy > 0.0) {
-                (true, true) => 1,
-                (false, true) => 3,
-                (false, false) => 5,
-                (true, false) => 7,
-            }
-        };
+        let i = (dx >= 0.0) as usize
+            | ((dy >= 0.0) as usize) << 1
+            | ((ay <= ax * TAN_22_5) as usize) << 2
+            | ((ax <= ay * TAN_22_5) as usize) << 3;
+        return OCTANT[i] as usize;
     }
     let turn = (dy.atan2(dx) / std::f64::consts::TAU + 0.5 / k as f64).rem_euclid(1.0);
     ((turn * k as f64) as usize).min(k - 1)
@@ -261,6 +286,16 @@ pub struct TrackerBank {
     /// many standard deviations it cannot.
     z_max: f64,
     gauss: GaussTable,
+    /// The bank is full of trackers that count (found by a seed, cleared by `maintain`): seeds
+    /// skip pooling their neighbourhood until then, as nothing could spawn.
+    no_room: bool,
+    /// Which trackers each image cell's events can belong to.
+    grid: Grid,
+    /// `1 / tau_us`, `1 / seed_tau_us` and `1 / seed_cell_px` (multiplications per event, not
+    /// divisions).
+    inv_tau_us: f64,
+    inv_seed_tau_us: f64,
+    inv_seed_cell_px: f64,
 }
 
 impl TrackerBank {
@@ -278,6 +313,11 @@ impl TrackerBank {
             next_id: 1,
             z_max: (-2.0 * config.min_score.clamp(1e-9, 1.0).ln()).sqrt(),
             gauss: GaussTable::default(),
+            no_room: false,
+            grid: Grid::new(width as f64, height as f64),
+            inv_tau_us: 1.0 / config.tau_us,
+            inv_seed_tau_us: 1.0 / config.seed_tau_us,
+            inv_seed_cell_px: 1.0 / config.seed_cell_px,
         }
     }
 
@@ -292,19 +332,36 @@ impl TrackerBank {
         let c = &self.config;
         let z_max = self.z_max;
         let mut best = None;
-        let mut best_p = 0.0;
-        for (i, tr) in self.trackers.iter().enumerate() {
-            let p = tr.score(u, v, z_max, &self.gauss);
+        let (mut best_p, mut best_d) = (0.0, 0.0);
+        let mut consider = |i: usize, tr: &Tracker| {
+            let (p, d) = tr.scored(u, v, z_max, &self.gauss);
             if p > best_p {
-                best_p = p;
+                (best_p, best_d) = (p, d);
                 best = Some(i);
+            }
+        };
+        match self.grid.candidates(u, v) {
+            Some(mut bits) => {
+                while bits != 0 {
+                    let i = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    if let Some(tr) = self.trackers.get(i) {
+                        consider(i, tr);
+                    }
+                }
+            }
+            None => {
+                for (i, tr) in self.trackers.iter().enumerate() {
+                    consider(i, tr);
+                }
             }
         }
         if let Some(i) = best {
             let tr = &mut self.trackers[i];
-            if best_p * tr.sigma / INV_SQRT_2PI >= c.min_score {
-                tr.decay(t_us, c.tau_us, c.sectors);
-                tr.update(u, v, best_p, c);
+            if best_p * tr.sigma * SQRT_2PI >= c.min_score {
+                tr.decay(t_us, self.inv_tau_us, c.sectors);
+                tr.update(u, v, best_d, best_p, c);
+                self.grid.cover(i, tr.x, tr.y, tr.outer(z_max));
                 return;
             }
         }
@@ -315,19 +372,19 @@ impl TrackerBank {
         let c = &self.config;
         // Truncation equals floor for the non-negative coordinates that matter; negative ones
         // (just outside the image) land in the border cells.
-        let cx = ((u.max(0.0) / c.seed_cell_px) as usize).min(self.cols - 1);
-        let cy = (v.max(0.0) / c.seed_cell_px) as usize;
+        let cx = ((u.max(0.0) * self.inv_seed_cell_px) as usize).min(self.cols - 1);
+        let cy = (v.max(0.0) * self.inv_seed_cell_px) as usize;
         let Some(cell) = self.cells.get_mut(cy * self.cols + cx) else {
             return;
         };
         let dt = (t_us - cell.last_us).max(0) as f64;
-        let f = (-dt / c.seed_tau_us).exp();
+        let f = exp_neg(dt * self.inv_seed_tau_us);
         cell.count = cell.count * f + 1.0;
         cell.sum_u = cell.sum_u * f + u;
         cell.sum_v = cell.sum_v * f + v;
         cell.sum_uu = cell.sum_uu * f + u * u + v * v;
         cell.last_us = t_us;
-        if cell.count < 0.5 * c.seed_events {
+        if cell.count < 0.5 * c.seed_events || self.no_room {
             return;
         }
         // Pool the 3x3 neighbourhood, so an object on a cell border spawns one tracker.
@@ -336,7 +393,7 @@ impl TrackerBank {
         for ny in cy.saturating_sub(1)..=(cy + 1).min(rows - 1) {
             for nx in cx.saturating_sub(1)..=(cx + 1).min(self.cols - 1) {
                 let n = &self.cells[ny * self.cols + nx];
-                let f = (-((t_us - n.last_us).max(0) as f64) / c.seed_tau_us).exp();
+                let f = exp_neg((t_us - n.last_us) as f64 * self.inv_seed_tau_us);
                 pool.count += n.count * f;
                 pool.sum_u += n.sum_u * f;
                 pool.sum_v += n.sum_v * f;
@@ -358,7 +415,11 @@ impl TrackerBank {
                 Some(i) if !self.trackers[i].is_active(t_us, c) => {
                     self.trackers.swap_remove(i);
                 }
-                _ => return,
+                _ => {
+                    // Every tracker counts: no room until the next maintenance.
+                    self.no_room = true;
+                    return;
+                }
             }
         }
         for ny in cy.saturating_sub(1)..=(cy + 1).min(rows - 1) {
@@ -379,6 +440,15 @@ impl TrackerBank {
         tr.set_sigma(c.sigma_floor_px);
         self.next_id = self.next_id.wrapping_add(1);
         self.trackers.push(tr);
+        self.regrid();
+    }
+
+    /// Registers every tracker in the grid afresh (after the slots changed).
+    fn regrid(&mut self) {
+        self.grid.clear();
+        for (i, tr) in self.trackers.iter().enumerate() {
+            self.grid.cover(i, tr.x, tr.y, tr.outer(self.z_max));
+        }
     }
 
     /// Kills inactive trackers and those outside the image, and merges overlapping ones
@@ -386,6 +456,7 @@ impl TrackerBank {
     pub fn maintain(&mut self, t_us: i64) {
         let c = &self.config;
         let (w, h) = (self.width, self.height);
+        self.no_room = false;
         for tr in &mut self.trackers {
             tr.advance(t_us, c.velocity_tau_us);
         }
@@ -414,6 +485,7 @@ impl TrackerBank {
             }
             i += 1;
         }
+        self.regrid();
     }
 
     /// The trackers that count at `t_us` (section V-A's conditions).
