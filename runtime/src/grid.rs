@@ -47,7 +47,8 @@ impl Grid {
         if u.is_nan() || v.is_nan() || u < 0.0 || v < 0.0 {
             return None;
         }
-        let (cx, cy) = ((u / CELL_PX) as usize, (v / CELL_PX) as usize);
+        // Through i32 (one conversion instruction; `u`, `v` are non-negative here).
+        let (cx, cy) = ((u / CELL_PX) as i32 as usize, (v / CELL_PX) as i32 as usize);
         (cx < self.cols && cy < self.rows).then(|| self.masks[cy * self.cols + cx])
     }
 

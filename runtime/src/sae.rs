@@ -40,7 +40,8 @@ impl Sae {
     pub fn push(&mut self, u: f32, v: f32, on: bool, t_us: i64) {
         // Rounding by truncation of `u + 0.5`, valid (and cheaper than `round`) for u >= -0.5.
         if u >= -0.5 && v >= -0.5 {
-            let (x, y) = ((u + 0.5) as usize, (v + 0.5) as usize);
+            // (Through i32: one conversion instruction, where a float to usize needs several.)
+            let (x, y) = ((u + 0.5) as i32 as usize, (v + 0.5) as i32 as usize);
             if x < self.width && y < self.height {
                 self.t[on as usize][y * self.width + x] = t_us;
             }

@@ -206,14 +206,14 @@ impl Tracker {
 const GAUSS_STEPS: usize = 1024;
 const GAUSS_MAX_Z: f64 = 6.0;
 
-/// `exp(-z^2 / 2)` from a table (linear interpolation, error below 1e-5), 0 beyond 6.
+/// `exp(-z^2 / 2)` from a table (linear interpolation, error below 1e-5), 0 from 6 on.
 #[derive(Clone, Debug)]
 pub struct GaussTable(Box<[f64; GAUSS_STEPS + 2]>);
 
 impl Default for GaussTable {
     fn default() -> Self {
         let mut t = Box::new([0.0; GAUSS_STEPS + 2]);
-        for (i, v) in t.iter_mut().enumerate() {
+        for (i, v) in t.iter_mut().enumerate().take(GAUSS_STEPS) {
             let z = i as f64 * GAUSS_MAX_Z / GAUSS_STEPS as f64;
             *v = (-0.5 * z * z).exp();
         }
@@ -225,11 +225,9 @@ impl GaussTable {
     /// `exp(-z^2 / 2)`.
     #[inline]
     pub fn at(&self, z: f64) -> f64 {
-        let x = z.abs() * (GAUSS_STEPS as f64 / GAUSS_MAX_Z);
-        if x >= GAUSS_STEPS as f64 {
-            return 0.0;
-        }
-        let i = x as usize;
+        // Clamped rather than tested: the last two entries are 0.
+        let x = (z.abs() * (GAUSS_STEPS as f64 / GAUSS_MAX_Z)).min(GAUSS_STEPS as f64);
+        let i = x as i32 as usize;
         let f = x - i as f64;
         self.0[i] + f * (self.0[i + 1] - self.0[i])
     }
@@ -372,8 +370,8 @@ impl TrackerBank {
         let c = &self.config;
         // Truncation equals floor for the non-negative coordinates that matter; negative ones
         // (just outside the image) land in the border cells.
-        let cx = ((u.max(0.0) * self.inv_seed_cell_px) as usize).min(self.cols - 1);
-        let cy = (v.max(0.0) * self.inv_seed_cell_px) as usize;
+        let cx = ((u.max(0.0) * self.inv_seed_cell_px) as i32 as usize).min(self.cols - 1);
+        let cy = (v.max(0.0) * self.inv_seed_cell_px) as i32 as usize;
         let Some(cell) = self.cells.get_mut(cy * self.cols + cx) else {
             return;
         };
