@@ -121,20 +121,32 @@ fn bench(c: &mut Criterion) {
             .ticks
         })
     });
-    // The measurement step's cost, from the predictor's own timing.
-    let mut p = Predictor::new(
-        RectifiedRig::new(&rig).expect("geom"),
-        &PredictorConfig::default(),
-    )
-    .expect("predictor");
-    replay(&mut p, &l, &r, &mut |_| {});
-    let s = p.stats();
-    eprintln!(
-        "{n} events; {} measurement steps, mean {:.1} µs, max {:.1} µs from the completing event to the decision",
-        s.ticks,
-        s.tick_ns_total as f64 / s.ticks.max(1) as f64 / 1e3,
-        s.tick_ns_max as f64 / 1e3
-    );
+    // The measurement step's cost, from the predictor's own timing, and the real-time factor
+    // of each stream (recording time over processing time).
+    for (name, l, r) in [("8 throws", &l, &r), ("dense LED board", &dl, &dr)] {
+        let mut p = Predictor::new(
+            RectifiedRig::new(&rig).expect("geom"),
+            &PredictorConfig::default(),
+        )
+        .expect("predictor");
+        let started = std::time::Instant::now();
+        replay(&mut p, l, r, &mut |_| {});
+        let wall_s = started.elapsed().as_secs_f64();
+        let span = |v: &[Event]| v.last().map_or(0, |e| e.t_us) - v.first().map_or(0, |e| e.t_us);
+        let rec_s = span(l).max(span(r)) as f64 * 1e-6;
+        let s = p.stats();
+        let n = (l.len() + r.len()) as f64;
+        eprintln!(
+            "{name}: {n} events in {rec_s:.2} s of recording ({:.2} M events/s recorded), processed in {:.1} ms ({:.1} M events/s, {:.0}x real time); {} measurement steps, mean {:.1} µs, max {:.1} µs from the completing event to the decision",
+            n / rec_s / 1e6,
+            wall_s * 1e3,
+            n / wall_s / 1e6,
+            rec_s / wall_s,
+            s.ticks,
+            s.tick_ns_total as f64 / s.ticks.max(1) as f64 / 1e3,
+            s.tick_ns_max as f64 / 1e3
+        );
+    }
 }
 
 criterion_group! {
