@@ -4,8 +4,11 @@
 //! The disparity of a matched tracker pair is the shift that best matches the left and right
 //! *shifted* SAEs (eq. 7: `max(Sigma - t_now + Delta T, 0)`, so only the last `Delta T` count,
 //! the most recent most) over a window around the left tracker (eq. 6), evaluated in 1 px
-//! steps, then in 0.1 px steps around the best, with the right SAE linearly interpolated along
-//! the row. With disparity `d = u_left - u_right`, the right surface is read at `u - d`.
+//! steps, then in 0.1 px steps from the best towards the better of its whole-pixel neighbours
+//! (the two bracket the optimum), with the right SAE linearly interpolated along the row. With
+//! disparity `d = u_left - u_right`, the right surface is read at `u - d`. A measurement reads
+//! the window once into buffers allocated with the [`Refiner`], and skips the columns where
+//! both surfaces are empty.
 //!
 //! Where eq. 6 maximises the raw product of the two surfaces, evade minimises their sum of
 //! squared differences: on the SAE's time ramps the product prefers shifts towards the most
