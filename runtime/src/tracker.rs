@@ -55,7 +55,8 @@ pub struct Tracker {
     inv_sigma: f64,
     activity: f64,
     sectors: [f64; MAX_SECTORS],
-    last_us: i64,
+    /// The time the stored activities are as of (see `weight`).
+    ref_us: i64,
     /// Spawn time, µs.
     pub born_us: i64,
     /// Image velocity, px/µs.
@@ -80,7 +81,7 @@ impl Tracker {
             inv_sigma: 1.0 / (0.5 * radius).max(0.5),
             activity: 0.0,
             sectors: [0.0; MAX_SECTORS],
-            last_us: t_us,
+            ref_us: t_us,
             born_us: t_us,
             vx: 0.0,
             vy: 0.0,
@@ -106,30 +107,47 @@ impl Tracker {
         self.moved_from = (self.x, self.y, t_us);
     }
 
-    /// Decays the activities to `t_us` (`inv_tau_us` = 1 / tau).
-    fn decay(&mut self, t_us: i64, inv_tau_us: f64, k: usize) {
-        let dt = (t_us - self.last_us) as f64;
-        if dt > 0.0 {
-            let f = exp_neg(dt * inv_tau_us);
+    /// The weight of an event at `t_us` in the stored activities, `exp((t - ref) / tau)`
+    /// (`inv_tau_us` = 1 / tau): the activities are kept as of the reference time `ref_us`
+    /// and decayed lazily, so an event adds to one sector instead of decaying all of them.
+    /// Far from the reference, the activities are rebased to `t_us` first (weight 1).
+    #[inline]
+    fn weight(&mut self, t_us: i64, inv_tau_us: f64) -> f64 {
+        let x = (t_us - self.ref_us) as f64 * inv_tau_us;
+        if x <= 0.0 {
+            return 1.0;
+        }
+        if x < 0.0625 {
+            // exp(x) to fifth order (the next term is below 1e-10 here).
+            let x2 = x * x;
+            return (1.0 + x)
+                + x2 * (0.5 + x * (1.0 / 6.0))
+                + x2 * x2 * (1.0 / 24.0 + x * (1.0 / 120.0));
+        }
+        self.rebase(t_us, inv_tau_us);
+        1.0
+    }
+
+    /// Decays the stored activities to `t_us` and makes it the reference time.
+    fn rebase(&mut self, t_us: i64, inv_tau_us: f64) {
+        if t_us > self.ref_us {
+            let f = exp_neg((t_us - self.ref_us) as f64 * inv_tau_us);
             self.activity *= f;
-            for a in &mut self.sectors[..k] {
+            for a in &mut self.sectors {
                 *a *= f;
             }
-            self.last_us = t_us;
+            self.ref_us = t_us;
         }
     }
 
-    /// Activity `A` (eq. 3) as of the last update.
-    pub fn activity(&self) -> f64 {
-        self.activity
-    }
-
-    /// Activity decayed to `t_us`.
+    /// Activity `A` (eq. 3) decayed to `t_us` (not after the last event: an older time gives
+    /// the activity at the reference time).
     pub fn activity_at(&self, t_us: i64, tau_us: f64) -> f64 {
-        self.activity * exp_neg((t_us - self.last_us) as f64 / tau_us)
+        self.activity * exp_neg((t_us - self.ref_us) as f64 / tau_us)
     }
 
-    /// Uniformity `gamma` (eq. 4, read as in the module docs) over `k` sectors.
+    /// Uniformity `gamma` (eq. 4, read as in the module docs) over `k` sectors (a ratio, the
+    /// same at any time).
     pub fn uniformity(&self, k: usize) -> f64 {
         if self.activity <= 0.0 {
             return 0.0;
@@ -173,8 +191,8 @@ impl Tracker {
     }
 
     /// Eq. 2 and eq. 3 for an event at `(u, v)`, at distance `d` from the centre, with score
-    /// `p`.
-    fn update(&mut self, u: f64, v: f64, d: f64, p: f64, c: &TrackerConfig) {
+    /// `p` and activity weight `w` (see `weight`).
+    fn update(&mut self, u: f64, v: f64, d: f64, p: f64, w: f64, c: &TrackerConfig) {
         let (dx, dy) = (u - self.x, v - self.y);
         self.x += c.alpha_p * dx;
         self.y += c.alpha_p * dy;
@@ -183,9 +201,9 @@ impl Tracker {
         if self.events % SIGMA_REFRESH == 0 {
             self.set_sigma(c.sigma_floor_px);
         }
-        self.activity += p;
+        self.activity += p * w;
         let j = sector(dx, dy, c.sectors);
-        self.sectors[j] += p;
+        self.sectors[j] += p * w;
         self.events += 1;
     }
 
@@ -357,8 +375,8 @@ impl TrackerBank {
         if let Some(i) = best {
             let tr = &mut self.trackers[i];
             if best_p * tr.sigma * SQRT_2PI >= c.min_score {
-                tr.decay(t_us, self.inv_tau_us, c.sectors);
-                tr.update(u, v, best_d, best_p, c);
+                let w = tr.weight(t_us, self.inv_tau_us);
+                tr.update(u, v, best_d, best_p, w, c);
                 self.grid.cover(i, tr.x, tr.y, tr.outer(z_max));
                 return;
             }
@@ -457,6 +475,7 @@ impl TrackerBank {
         self.no_room = false;
         for tr in &mut self.trackers {
             tr.advance(t_us, c.velocity_tau_us);
+            tr.rebase(t_us, self.inv_tau_us);
         }
         self.trackers.retain(|tr| {
             tr.activity_at(t_us, c.tau_us) >= c.kill_activity || t_us - tr.born_us < c.tau_us as i64
@@ -595,6 +614,43 @@ mod tests {
             bank.maintain(500_000 + m * 1000);
         }
         assert!(bank.trackers().is_empty());
+    }
+
+    #[test]
+    fn lazily_decayed_activity_equals_the_direct_sum() {
+        let c = TrackerConfig::default();
+        let inv_tau = 1.0 / c.tau_us;
+        let mut tr = Tracker::new(1, 50.0, 50.0, 4.0, 0);
+        // Close events, a gap far beyond the series' range (a rebase), close events again.
+        let times: Vec<i64> = (0..200)
+            .map(|k| k * 37)
+            .chain((0..50).map(|k| 900_000 + k * 5))
+            .collect();
+        let mut want = 0.0;
+        for (k, &t) in times.iter().enumerate() {
+            let p = 0.1 + 0.01 * (k % 7) as f64;
+            let a = k as f64 * 2.4;
+            let w = tr.weight(t, inv_tau);
+            tr.update(50.0 + 4.0 * a.cos(), 50.0 + 4.0 * a.sin(), 4.0, p, w, &c);
+            want = want * (-((t - times[k.saturating_sub(1)]) as f64) * inv_tau).exp() + p;
+        }
+        let end = *times.last().expect("events");
+        for later in [0, 1_000, 50_000] {
+            let got = tr.activity_at(end + later, c.tau_us);
+            let direct = want * (-(later as f64) * inv_tau).exp();
+            assert!(
+                (got - direct).abs() <= 1e-9 * direct,
+                "{later}: {got} vs {direct}"
+            );
+        }
+        // A maintenance rebase changes nothing that can be observed.
+        let (a, g) = (
+            tr.activity_at(end + 2_000, c.tau_us),
+            tr.uniformity(c.sectors),
+        );
+        tr.rebase(end + 1_000, inv_tau);
+        assert!((tr.activity_at(end + 2_000, c.tau_us) - a).abs() <= 1e-12 * a);
+        assert!((tr.uniformity(c.sectors) - g).abs() <= 1e-12);
     }
 
     #[test]
