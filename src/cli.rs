@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 
 /// See a thrown object coming with two event cameras and decide in time to dodge it.
 #[derive(Parser, Debug)]
@@ -76,9 +76,11 @@ pub struct CalibArgs {
     /// Also estimate k3 (OpenCV's CALIB_FIX_K3 is on by default).
     #[arg(long)]
     pub k3: bool,
-    /// Fix tangential distortion at zero (CALIB_ZERO_TANGENT_DIST).
-    #[arg(long)]
-    pub zero_tangent: bool,
+    /// Tangential distortion p1, p2: `auto` fits them only when they reduce the residuals
+    /// significantly (an F-test at p < 0.001), `fit` always, `zero` never
+    /// (CALIB_ZERO_TANGENT_DIST).
+    #[arg(long, value_enum, default_value_t = TangentialArg::Auto)]
+    pub tangential: TangentialArg,
     /// Keep each camera's mono intrinsics in the stereo fit (no joint refinement).
     #[arg(long)]
     pub no_joint: bool,
@@ -91,6 +93,17 @@ pub struct CalibArgs {
     /// Windows whose LEDs agree within this many pixels belong to one still view.
     #[arg(long, default_value_t = 0.3)]
     pub still_px: f64,
+}
+
+/// `evade calib --tangential`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum TangentialArg {
+    /// Fit p1, p2 only when they reduce the residuals significantly.
+    Auto,
+    /// Always fit p1, p2.
+    Fit,
+    /// Keep p1, p2 at zero.
+    Zero,
 }
 
 /// `evade run`.

@@ -49,6 +49,118 @@ pub mod flags {
     pub const ZERO_TANGENT_DIST: i32 = opencv::calib3d::CALIB_ZERO_TANGENT_DIST;
 }
 
+/// How the tangential distortion coefficients `p1`, `p2` are chosen.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Tangential {
+    /// Fitted only when they reduce the residuals significantly: the model without them is
+    /// fitted too, and an F-test decides at `p <` [`TANGENTIAL_P_VALUE`] (for a stereo rig on
+    /// the joint fit of both cameras, for one camera on its own fit). On a small sensor the
+    /// decentering terms trade off against the principal point (a pair the data do not need
+    /// moves it by tenths of a pixel or more), so an unneeded pair costs accuracy.
+    #[default]
+    Auto,
+    /// Always fitted (OpenCV's default).
+    Fit,
+    /// Always zero (`CALIB_ZERO_TANGENT_DIST`).
+    Zero,
+}
+
+/// The significance level at which [`Tangential::Auto`] keeps `p1`, `p2`. Strict, because the
+/// test's i.i.d. model is optimistic: detection errors are correlated within a view (pixel
+/// locking, per-pixel threshold mismatch), and on simulated lenses without decentering the
+/// joint F-statistic reached 6.2 (nominal p = 6e-5) in one sweep of five, while a lens with a
+/// typical decentering of 1e-3 gives 39-71 (p < 1e-30).
+pub const TANGENTIAL_P_VALUE: f64 = 1e-6;
+
+/// The lens model fitted: OpenCV's calibration flags and the choice of the tangential terms.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LensModel {
+    /// OpenCV calibration flags (`CALIB_ZERO_TANGENT_DIST` among them overrides `tangential`).
+    pub flags: i32,
+    /// How `p1`, `p2` are chosen.
+    pub tangential: Tangential,
+}
+
+impl Default for LensModel {
+    /// `CALIB_FIX_K3`, tangential terms only when significant.
+    fn default() -> Self {
+        LensModel {
+            flags: calib3d::CALIB_FIX_K3,
+            tangential: Tangential::Auto,
+        }
+    }
+}
+
+/// The outcome of [`Tangential::Auto`]'s F-test.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TangentialTest {
+    /// `((RSS_without - RSS_with) / q) / (RSS_with / dof)`, with `q` the number of tangential
+    /// coefficients tested.
+    pub f_statistic: f64,
+    /// `P(F(q, dof) > f)`.
+    pub p_value: f64,
+    /// `q`: 2 for one camera, 4 for a stereo rig's joint fit.
+    pub coefficients: usize,
+    /// Residual degrees of freedom of the model with them.
+    pub dof: usize,
+}
+
+impl TangentialTest {
+    /// The test of `q` coefficients from the RMS errors (per point) of the fits without and
+    /// with them over `points` points, the model with them having `parameters` parameters.
+    fn new(rms_without: f64, rms_with: f64, points: usize, q: usize, parameters: usize) -> Self {
+        use statrs::distribution::{ContinuousCDF, FisherSnedecor};
+        let (rss0, rss1) = (
+            rms_without * rms_without * points as f64,
+            rms_with * rms_with * points as f64,
+        );
+        let dof = (2 * points).saturating_sub(parameters).max(1);
+        let f_statistic = if rss1 > 0.0 {
+            ((rss0 - rss1) / q as f64).max(0.0) / (rss1 / dof as f64)
+        } else {
+            f64::INFINITY
+        };
+        let p_value = if q == 2 {
+            f2_survival(f_statistic, dof)
+        } else {
+            FisherSnedecor::new(q as f64, dof as f64).map_or(1.0, |d| d.sf(f_statistic))
+        };
+        TangentialTest {
+            f_statistic,
+            p_value,
+            coefficients: q,
+            dof,
+        }
+    }
+
+    /// Whether the coefficients are kept.
+    pub fn significant(&self) -> bool {
+        self.p_value < TANGENTIAL_P_VALUE
+    }
+}
+
+/// Free radial coefficients under `flags` (of k1, k2, k3).
+fn free_radial(flags: i32) -> usize {
+    3 - [
+        calib3d::CALIB_FIX_K1,
+        calib3d::CALIB_FIX_K2,
+        calib3d::CALIB_FIX_K3,
+    ]
+    .iter()
+    .filter(|&&f| flags & f != 0)
+    .count()
+}
+
+/// `P(F > f)` for an F distribution with 2 and `dof` degrees of freedom (closed form for a
+/// numerator of 2: `(1 + 2 f / dof)^(-dof / 2)`).
+pub fn f2_survival(f: f64, dof: usize) -> f64 {
+    if f.is_nan() || f <= 0.0 {
+        return 1.0;
+    }
+    let d = dof.max(1) as f64;
+    (-0.5 * d * (2.0 * f / d).ln_1p()).exp()
+}
+
 /// A board pose: board frame → camera frame.
 pub type BoardPose = (Rotation3<f64>, Vector3<f64>);
 
@@ -98,6 +210,11 @@ pub struct MonoCalibration {
     pub rejected: Vec<(usize, f64)>,
     /// Board poses of the used views (board → camera).
     pub poses: Vec<BoardPose>,
+    /// The OpenCV flags of the final fit (with `CALIB_ZERO_TANGENT_DIST` when the tangential
+    /// terms were left out).
+    pub flags: i32,
+    /// [`Tangential::Auto`]'s test, when it ran.
+    pub tangential_test: Option<TangentialTest>,
 }
 
 fn k_of(k: &Mat) -> Result<Intrinsics, CalibError> {
@@ -212,18 +329,24 @@ fn fit_mono(
     Ok((camera, rms, poses))
 }
 
-/// Calibrates one camera from ordered views (row-major board points).
+/// Calibrates one camera from ordered views (row-major board points): a first fit, views
+/// whose error exceeds mean + 2 sigma dropped, a refit; with [`Tangential::Auto`], the refit
+/// with and without `p1`, `p2`, keeping them only when significant.
 pub fn calibrate_mono(
     views: &[Vec<Vector2<f64>>],
     board: &Board,
     size: (u16, u16),
-    flags: i32,
+    model: LensModel,
 ) -> Result<MonoCalibration, CalibError> {
     if views.len() < MIN_VIEWS {
         return Err(CalibError::TooFewViews {
             got: views.len(),
             need: MIN_VIEWS,
         });
+    }
+    let mut flags = model.flags;
+    if model.tangential == Tangential::Zero {
+        flags |= calib3d::CALIB_ZERO_TANGENT_DIST;
     }
     let all: Vec<&Vec<Vector2<f64>>> = views.iter().collect();
     let (camera, _, poses) = fit_mono(&all, board, size, flags)?;
@@ -263,7 +386,21 @@ pub fn calibrate_mono(
         });
     }
     let used: Vec<&Vec<Vector2<f64>>> = keep.iter().map(|&i| &views[i]).collect();
-    let (camera, rms, poses) = fit_mono(&used, board, size, flags)?;
+    let (mut camera, mut rms, mut poses) = fit_mono(&used, board, size, flags)?;
+    let mut tangential_test = None;
+    if model.tangential == Tangential::Auto && flags & calib3d::CALIB_ZERO_TANGENT_DIST == 0 {
+        let without = flags | calib3d::CALIB_ZERO_TANGENT_DIST;
+        let (camera0, rms0, poses0) = fit_mono(&used, board, size, without)?;
+        let points = used.iter().map(|v| v.len()).sum::<usize>();
+        // fx, fy, cx, cy, the free radial terms, p1, p2, and six pose parameters per view.
+        let parameters = 4 + free_radial(flags) + 2 + 6 * used.len();
+        let test = TangentialTest::new(rms0, rms, points, 2, parameters);
+        tracing::debug!("tangential terms: {test:?}");
+        if !test.significant() {
+            (camera, rms, poses, flags) = (camera0, rms0, poses0, without);
+        }
+        tangential_test = Some(test);
+    }
     let per_view_px = keep
         .iter()
         .zip(&poses)
@@ -275,6 +412,8 @@ pub fn calibrate_mono(
         per_view_px,
         rejected,
         poses,
+        flags,
+        tangential_test,
     })
 }
 
@@ -297,6 +436,9 @@ pub struct StereoCalibration {
     pub pairs: Vec<(usize, usize)>,
     /// Per pair: RMS reprojection error over both cameras with the final model, px.
     pub per_pair_px: Vec<f64>,
+    /// [`Tangential::Auto`]'s test on the joint fit, when it ran (the joint fit's choice
+    /// replaces the cameras' own).
+    pub tangential_test: Option<TangentialTest>,
 }
 
 fn mat3(m: &Mat) -> Matrix3<f64> {
@@ -325,11 +467,11 @@ pub fn calibrate_stereo(
     pairs: &[(usize, usize)],
     board: &Board,
     sizes: [(u16, u16); 2],
-    flags: i32,
+    model: LensModel,
     refine_jointly: bool,
 ) -> Result<StereoCalibration, CalibError> {
-    let left = calibrate_mono(left_views, board, sizes[0], flags)?;
-    let right = calibrate_mono(right_views, board, sizes[1], flags)?;
+    let left = calibrate_mono(left_views, board, sizes[0], model)?;
+    let right = calibrate_mono(right_views, board, sizes[1], model)?;
     // A view that is an outlier in either camera leaves the stereo fit too.
     let pairs: Vec<(usize, usize)> = pairs
         .iter()
@@ -386,14 +528,51 @@ pub fn calibrate_stereo(
     )
     .map_err(cv("stereoCalibrate"))?;
     let (mut left, mut right) = (left, right);
+    let mut tangential_test = None;
     if refine_jointly {
-        let joint = (flags & !calib3d::CALIB_FIX_INTRINSIC) | calib3d::CALIB_USE_INTRINSIC_GUESS;
-        rms = calib3d::stereo_calibrate(
-            &obj, &il, &ir, &mut k1, &mut d1, &mut k2, &mut d2, size, &mut r, &mut t, &mut e,
-            &mut f, joint, crit,
-        )
-        .map_err(cv("stereoCalibrate (joint)"))?;
+        let base =
+            (model.flags & !calib3d::CALIB_FIX_INTRINSIC) | calib3d::CALIB_USE_INTRINSIC_GUESS;
+        let free = base & !calib3d::CALIB_ZERO_TANGENT_DIST;
+        let zero = base | calib3d::CALIB_ZERO_TANGENT_DIST;
+        let joint_fit = |flags: i32| -> Result<_, CalibError> {
+            let (mut k1, mut d1, mut k2, mut d2) = (k1.clone(), d1.clone(), k2.clone(), d2.clone());
+            let (mut r, mut t, mut e, mut f) = (r.clone(), t.clone(), e.clone(), f.clone());
+            let rms = calib3d::stereo_calibrate(
+                &obj, &il, &ir, &mut k1, &mut d1, &mut k2, &mut d2, size, &mut r, &mut t, &mut e,
+                &mut f, flags, crit,
+            )
+            .map_err(cv("stereoCalibrate (joint)"))?;
+            Ok((rms, k1, d1, k2, d2, r, t, e, f))
+        };
+        let tangential = if model.flags & calib3d::CALIB_ZERO_TANGENT_DIST != 0 {
+            Tangential::Zero
+        } else {
+            model.tangential
+        };
+        let (chosen, joint) = match tangential {
+            Tangential::Fit => (joint_fit(free)?, free),
+            Tangential::Zero => (joint_fit(zero)?, zero),
+            Tangential::Auto => {
+                let with = joint_fit(free)?;
+                let without = joint_fit(zero)?;
+                let points = 2 * pairs.len() * board.leds().count();
+                // Both cameras' intrinsics and distortion, the extrinsics, one board pose per
+                // pair.
+                let parameters = 2 * (4 + free_radial(model.flags) + 2) + 6 + 6 * pairs.len();
+                let test = TangentialTest::new(without.0, with.0, points, 4, parameters);
+                tracing::debug!("tangential terms (joint fit): {test:?}");
+                tangential_test = Some(test);
+                if test.significant() {
+                    (with, free)
+                } else {
+                    (without, zero)
+                }
+            }
+        };
+        (rms, k1, d1, k2, d2, r, t, e, f) = chosen;
         for (mono, k, d) in [(&mut left, &k1, &d1), (&mut right, &k2, &d2)] {
+            mono.flags = (mono.flags & !calib3d::CALIB_ZERO_TANGENT_DIST)
+                | (joint & calib3d::CALIB_ZERO_TANGENT_DIST);
             mono.camera.intrinsics = k_of(k)?;
             mono.camera.distortion = d_of(d)?;
             mono.camera.validate().map_err(|m| CalibError::OpenCv {
@@ -439,5 +618,6 @@ pub fn calibrate_stereo(
         f: mat3(&f),
         pairs: pairs.to_vec(),
         per_pair_px,
+        tangential_test,
     })
 }

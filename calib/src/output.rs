@@ -15,7 +15,7 @@ use nalgebra::Vector2;
 use plotters::prelude::*;
 use serde_json::{Value, json};
 
-use crate::calibrate::{MonoCalibration, view_reprojection};
+use crate::calibrate::{MonoCalibration, TangentialTest, view_reprojection};
 use crate::session::{CameraViews, MonoOutcome, RejectedView, StereoOutcome};
 
 /// A file could not be written.
@@ -68,6 +68,20 @@ fn per_view(views: &CameraViews, mono: &MonoCalibration) -> Vec<Value> {
         .collect()
 }
 
+/// Whether the tangential terms are in the final model, and the test that chose (if one ran).
+fn tangential_json(fitted: bool, test: Option<TangentialTest>) -> Value {
+    json!({
+        "fitted": fitted,
+        "test": test.map(|t| json!({
+            "coefficients": t.coefficients,
+            "f_statistic": t.f_statistic,
+            "p_value": t.p_value,
+            "dof": t.dof,
+            "keep_below_p": crate::calibrate::TANGENTIAL_P_VALUE,
+        })),
+    })
+}
+
 fn camera_report(views: &CameraViews, mono: &MonoCalibration) -> Value {
     json!({
         "events": views.events,
@@ -77,6 +91,10 @@ fn camera_report(views: &CameraViews, mono: &MonoCalibration) -> Value {
         "views_used": mono.per_view_px.len(),
         "rms_px": mono.rms_px,
         "camera": camera_json(&mono.camera),
+        "tangential": tangential_json(
+            mono.flags & crate::calibrate::flags::ZERO_TANGENT_DIST == 0,
+            mono.tangential_test,
+        ),
         "per_view": per_view(views, mono),
     })
 }
@@ -97,6 +115,10 @@ pub fn stereo_report(outcome: &StereoOutcome, board_name: &str) -> Value {
         "rotation_deg": c.extrinsics.r.angle().to_degrees(),
         "T_m": [c.extrinsics.t.x, c.extrinsics.t.y, c.extrinsics.t.z],
         "rectified_f_px": rect.f_px,
+        "tangential": tangential_json(
+            c.left.flags & crate::calibrate::flags::ZERO_TANGENT_DIST == 0,
+            c.tangential_test,
+        ),
         "pairs": c.pairs,
         "per_view": {
             "left": per_view(l, &c.left),

@@ -9,7 +9,7 @@ use nalgebra::Vector2;
 use serde::Serialize;
 
 use crate::calibrate::{
-    CalibError, MonoCalibration, StereoCalibration, calibrate_mono, calibrate_stereo,
+    CalibError, LensModel, MonoCalibration, StereoCalibration, calibrate_mono, calibrate_stereo,
 };
 use crate::views::{View, ViewConfig, Window, WindowDetector, pair, still_views};
 
@@ -18,8 +18,9 @@ use crate::views::{View, ViewConfig, Window, WindowDetector, pair, still_views};
 pub struct Options {
     /// View detection.
     pub view: ViewConfig,
-    /// OpenCV calibration flags (`CALIB_FIX_K3` by default).
-    pub flags: i32,
+    /// The lens model: OpenCV flags (`CALIB_FIX_K3` by default) and the choice of the
+    /// tangential terms (kept when significant, by default).
+    pub model: LensModel,
     /// After `stereoCalibrate` with fixed intrinsics, refine everything jointly.
     pub refine_jointly: bool,
     /// Calibrate from at most this many views (pairs), chosen to spread over image position,
@@ -31,7 +32,7 @@ impl Default for Options {
     fn default() -> Self {
         Options {
             view: ViewConfig::default(),
-            flags: opencv::calib3d::CALIB_FIX_K3,
+            model: LensModel::default(),
             refine_jointly: true,
             max_views: 40,
         }
@@ -281,7 +282,7 @@ pub fn calibrate_views(
         &local,
         board,
         [left.size, right.size],
-        options.flags,
+        options.model,
         options.refine_jointly,
     )?;
     for (mono, map) in [
@@ -364,7 +365,7 @@ pub fn calibrate_mono_views(
         .iter()
         .map(|&i| camera.views[i].points.clone())
         .collect();
-    let mut calibration = calibrate_mono(&v, board, camera.size, options.flags)?;
+    let mut calibration = calibrate_mono(&v, board, camera.size, options.model)?;
     for x in calibration
         .per_view_px
         .iter_mut()

@@ -1,13 +1,10 @@
 //! The calibrator's acceptance runs: simulated LED-board sweeps of 30 poses on 20 seeds, with
 //! and without a marker LED, background noise at 1 Hz per pixel, holds of 0.2-0.3 s.
 //!
-//! Asserted on every seed: every used view is ordered as the board is, in both cameras;
-//! focal lengths within 0.5 %, baseline within 1 %, stereo RMS at most 0.15 px. The issue's
-//! principal-point (0.5 px) and rotation (0.2°) targets are met on about half of the seeds
-//! only: with this sweep, detection noise of ≈0.085 px RMS per LED leaves the principal point
-//! and the tangential coefficients correlated (feeding OpenCV the *true* LED positions plus
-//! 0.085 px of noise gives the same spread), so those two are asserted at 1.5 px and 0.4°
-//! and the strict pass count is printed.
+//! Asserted on every seed (the calibrator's defaults: CALIB_FIX_K3, tangential terms only
+//! when significant): every used view is ordered as the board is, in both cameras; focal
+//! lengths within 0.5 %, principal points within 0.5 px, baseline within 1 %, relative
+//! rotation within 0.2°, stereo RMS at most 0.15 px.
 
 mod common;
 
@@ -84,7 +81,6 @@ fn run(rig: &str, board: &str, seed: u64) -> Errors {
 fn seeds(board: &str, range: std::ops::Range<u64>) {
     let mut worst = [0.0f64; 5];
     let mut failures = Vec::new();
-    let mut strict_misses = Vec::new();
     for seed in range {
         let e = run("paper", board, seed);
         eprintln!(
@@ -105,20 +101,17 @@ fn seeds(board: &str, range: std::ops::Range<u64>) {
         ]) {
             *w = w.max(v);
         }
-        if !(e.principal_px <= 0.5 && e.rotation_deg <= 0.2) {
-            strict_misses.push(seed);
-        }
         if !(e.focal <= 0.005
-            && e.principal_px <= 1.5
+            && e.principal_px <= 0.5
             && e.baseline <= 0.01
-            && e.rotation_deg <= 0.4
+            && e.rotation_deg <= 0.2
             && e.rms_px <= 0.15)
         {
             failures.push(seed);
         }
     }
     eprintln!(
-        "{board}: worst focal {:.3} %, principal {:.3} px, baseline {:.3} %, rotation {:.3} deg, RMS {:.3} px; seeds outside 0.5 px / 0.2°: {strict_misses:?}",
+        "{board}: worst focal {:.3} %, principal {:.3} px, baseline {:.3} %, rotation {:.3} deg, RMS {:.3} px",
         worst[0] * 100.0,
         worst[1],
         worst[2] * 100.0,

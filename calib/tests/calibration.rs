@@ -23,7 +23,7 @@ fn run(rig_name: &str, board_name: &str, seed: u64) -> (f64, f64, f64, f64, f64,
         &pairs,
         board,
         [(128, 128), (128, 128)],
-        opencv::calib3d::CALIB_FIX_K3,
+        evade_calib::calibrate::LensModel::default(),
         true,
     )
     .expect("calibrates");
@@ -64,8 +64,8 @@ fn stereo_calibration_recovers_the_true_rig() {
             f * 100.0,
             b * 100.0
         );
-        // Loose bounds (a broken pipeline fails them); issue 4's targets (0.5 %, 0.5 px, 1 %,
-        // 0.2°, 0.15 px on every seed) are not met on every seed yet.
+        // Loose bounds for these short sweeps (14 poses; a broken pipeline fails them): the
+        // issue's targets are asserted on 30-pose sweeps in acceptance.rs.
         assert!(
             f < 0.01 && c < 2.0 && b < 0.02 && r < 2.0 && rms < 0.2,
             "{rig} seed {seed}"

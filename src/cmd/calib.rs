@@ -28,20 +28,23 @@ fn options(args: &CalibArgs) -> anyhow::Result<Options> {
     if !(args.still_px.is_finite() && args.still_px > 0.0) {
         bail!("--still-px must be positive");
     }
+    use evade_calib::calibrate::{LensModel, Tangential};
     let mut flags = 0;
     if !args.k3 {
         flags |= evade_calib::calibrate::flags::FIX_K3;
     }
-    if args.zero_tangent {
-        flags |= evade_calib::calibrate::flags::ZERO_TANGENT_DIST;
-    }
+    let tangential = match args.tangential {
+        crate::cli::TangentialArg::Auto => Tangential::Auto,
+        crate::cli::TangentialArg::Fit => Tangential::Fit,
+        crate::cli::TangentialArg::Zero => Tangential::Zero,
+    };
     Ok(Options {
         view: ViewConfig {
             window_us: (args.window_ms * 1000.0).round() as i64,
             still_px: args.still_px,
             ..ViewConfig::default()
         },
-        flags,
+        model: LensModel { flags, tangential },
         refine_jointly: !args.no_joint,
         max_views: args.max_views.max(evade_calib::calibrate::MIN_VIEWS),
     })
