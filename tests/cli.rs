@@ -630,6 +630,13 @@ fn sim_board_then_calib_recovers_the_rig() {
     );
     assert!(report["views_rejected"].is_array());
     assert!(report["rms_px"]["stereo"].as_f64().expect("rms") < 0.2);
+    // The paper rig's lenses have no decentering: the joint test leaves p1, p2 out, and the
+    // calibration files carry zeros.
+    let tangential = &report["tangential"];
+    assert_eq!(tangential["fitted"], false, "{tangential}");
+    let p = tangential["test"]["p_value"].as_f64().expect("p value");
+    assert!(p >= 1e-6 && p <= 1.0, "{tangential}");
+    assert_eq!(tangential["test"]["coefficients"], 4);
     assert!(
         report["per_view"]["left"]
             .as_array()
