@@ -635,7 +635,7 @@ fn sim_board_then_calib_recovers_the_rig() {
     let tangential = &report["tangential"];
     assert_eq!(tangential["fitted"], false, "{tangential}");
     let p = tangential["test"]["p_value"].as_f64().expect("p value");
-    assert!(p >= 1e-6 && p <= 1.0, "{tangential}");
+    assert!((1e-6..=1.0).contains(&p), "{tangential}");
     assert_eq!(tangential["test"]["coefficients"], 4);
     assert!(
         report["per_view"]["left"]

@@ -15,6 +15,9 @@ pub struct Blob {
     pub pixels: usize,
     /// Index of the blink frequency the blob matches best.
     pub frequency: usize,
+    /// Some pixel of the blob is on the image's outermost row or column: the spot may be cut
+    /// off (an LED just outside the image lights the edge), so its centre cannot be trusted.
+    pub at_border: bool,
 }
 
 /// Pixels kept when a blob is split: those with at least this fraction of its peak's events.
@@ -87,7 +90,10 @@ pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
         for part in components(&group, &in_core, w, h, &mut seen) {
             let (mut sx, mut sy, mut sm) = (0.0, 0.0, 0.0);
             let mut per_freq = vec![0u64; nf];
+            let mut at_border = false;
             for &i in &part {
+                let (x, y) = (i % w, i / w);
+                at_border |= x == 0 || y == 0 || x + 1 == w || y + 1 == h;
                 let c = events[i] as f64;
                 sx += c * (i % w) as f64;
                 sy += c * (i / w) as f64;
@@ -103,6 +109,7 @@ pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
                     mass: sm,
                     pixels: part.len(),
                     frequency: (0..nf).max_by_key(|&k| per_freq[k]).unwrap_or(0),
+                    at_border,
                 });
             }
         }

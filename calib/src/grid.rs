@@ -35,6 +35,10 @@ pub enum GridError {
         /// LEDs on the board.
         want: usize,
     },
+    /// An LED's spot touches the image border (the board is partly out of view; the spot may
+    /// be cut off, its centre biased).
+    #[error("an LED at the image border")]
+    AtBorder,
     /// Two blobs almost on top of each other.
     #[error("two LEDs only {0:.2} px apart")]
     TooClose(f64),
@@ -51,6 +55,7 @@ impl GridError {
     pub fn kind(&self) -> &'static str {
         match self {
             GridError::Count { .. } => "wrong LED count (board partly out of view or moving)",
+            GridError::AtBorder => "LED at the image border (board partly out of view)",
             GridError::TooClose(_) => "LEDs too close",
             GridError::NotAGrid(_) => "not a grid",
             GridError::Ambiguous(_) => "ambiguous orientation",
@@ -167,6 +172,9 @@ pub fn order(
             found: blobs.len(),
             want: n,
         });
+    }
+    if blobs.iter().any(|b| b.at_border) {
+        return Err(GridError::AtBorder);
     }
     let pts: Vec<Vector2<f64>> = blobs.iter().map(|b| Vector2::new(b.x, b.y)).collect();
     let mut closest = f64::MAX;

@@ -139,3 +139,78 @@ fn one_view_per_hold_paired_across_cameras() {
     let pairs = pair(&per_cam[0], &per_cam[1]);
     assert_eq!(pairs, (0..5).map(|i| (i, i)).collect::<Vec<_>>());
 }
+
+#[test]
+fn boards_partly_out_of_view_are_rejected_not_misordered() {
+    use evade_rigs::sim::board_sweep::BoardSweepConfig;
+    // LEDs may lie up to 25 px outside the image: some holds show part of the board only.
+    let config = BoardSweepConfig {
+        poses: 12,
+        hold_s: 0.25,
+        move_s: 0.2,
+        margin_px: -25.0,
+        ..BoardSweepConfig::default()
+    };
+    for (board_name, seed) in [("led-board-5x5-marker", 31), ("led-board-5x5", 32)] {
+        let s = common::sweep_with("paper", board_name, &config, 1.0, seed);
+        let vc = ViewConfig::default();
+        let (mut partial_holds, mut count_rejections, mut checked) = (0, 0, 0);
+        for k in 0..2 {
+            let ws = windows(&s.events[k], 128, 128, &s.board, &vc);
+            count_rejections += ws
+                .iter()
+                .filter(|w| {
+                    matches!(
+                        w.grid,
+                        Err(GridError::Count { .. }) | Err(GridError::AtBorder)
+                    )
+                })
+                .count();
+            for v in still_views(&ws, &vc) {
+                let mid = (v.start_us + v.end_us) / 2;
+                let Some(hold) = s
+                    .truth
+                    .holds
+                    .iter()
+                    .find(|h| h.start_us <= mid && mid <= h.end_us)
+                else {
+                    continue;
+                };
+                let truth = s.projected_leds(hold, k);
+                let inside = truth
+                    .iter()
+                    .all(|p| p.x >= 0.0 && p.y >= 0.0 && p.x < 128.0 && p.y < 128.0);
+                assert!(
+                    inside,
+                    "{board_name} camera {k}: a view in a hold with LEDs outside the image"
+                );
+                for (p, t) in v.points.iter().zip(&truth) {
+                    assert!(
+                        (p - t).norm() < 1.0,
+                        "{board_name}: misordered {p:?} vs {t:?}"
+                    );
+                }
+                checked += 1;
+            }
+            partial_holds += s
+                .truth
+                .holds
+                .iter()
+                .filter(|h| {
+                    s.projected_leds(h, k)
+                        .iter()
+                        .any(|p| p.x < 0.0 || p.y < 0.0 || p.x >= 128.0 || p.y >= 128.0)
+                })
+                .count();
+        }
+        assert!(
+            partial_holds >= 2,
+            "{board_name}: {partial_holds} partial holds"
+        );
+        assert!(
+            count_rejections >= partial_holds,
+            "{board_name}: {count_rejections}"
+        );
+        assert!(checked >= 4, "{board_name}: {checked} views");
+    }
+}

@@ -25,20 +25,31 @@ pub fn sweep(
     noise_hz: f64,
     seed: u64,
 ) -> Sweep {
-    let rig = catalog::load_rig(rig).expect("rig");
-    let board = catalog::load_board(board).expect("board");
     let config = BoardSweepConfig {
         poses,
         hold_s,
         move_s,
         ..BoardSweepConfig::default()
     };
+    sweep_with(rig, board, &config, noise_hz, seed)
+}
+
+/// Simulates a sweep as `config` says, noise `noise_hz` per pixel.
+pub fn sweep_with(
+    rig: &str,
+    board: &str,
+    config: &BoardSweepConfig,
+    noise_hz: f64,
+    seed: u64,
+) -> Sweep {
+    let rig = catalog::load_rig(rig).expect("rig");
+    let board = catalog::load_board(board).expect("board");
     let params = PixelParams {
         noise_hz,
         ..PixelParams::default()
     };
     let mut events: [Vec<Event>; 2] = [Vec::new(), Vec::new()];
-    let truth = board_sweep::simulate(&rig, &board, &config, &params, seed, &mut |k, e| {
+    let truth = board_sweep::simulate(&rig, &board, config, &params, seed, &mut |k, e| {
         events[k].extend_from_slice(e);
         Ok(())
     })
