@@ -53,12 +53,30 @@ impl Sae {
 
     /// The last event time of polarity `p` at integer pixel `(x, y)`; `i64::MIN` for never and
     /// outside the image.
-    #[inline]
+    #[cfg(test)]
     fn at(&self, p: usize, x: i64, y: i64) -> i64 {
         if x < 0 || y < 0 || x as usize >= self.width || y as usize >= self.height {
             return i64::MIN;
         }
         self.t[p][y as usize * self.width + x as usize]
+    }
+
+    /// The last event times of polarity `p` on row `y` from column `x0` on, into `out`
+    /// (`i64::MIN` outside the image).
+    #[inline]
+    fn read_row(&self, p: usize, y: i64, x0: i64, out: &mut [i64]) {
+        out.fill(i64::MIN);
+        if y < 0 || y as usize >= self.height {
+            return;
+        }
+        let row = &self.t[p][y as usize * self.width..(y as usize + 1) * self.width];
+        let first = x0.max(0);
+        let last = (x0 + out.len() as i64 - 1).min(self.width as i64 - 1);
+        if first <= last {
+            let (a, b) = (first as usize, last as usize);
+            let o = (first - x0) as usize;
+            out[o..o + (b - a + 1)].copy_from_slice(&row[a..=b]);
+        }
     }
 
     /// Eq. 7 at integer pixel `(x, y)`.
@@ -125,6 +143,18 @@ const MAX_COARSE: usize = 65;
 /// An empty column span.
 const EMPTY: (usize, usize) = (usize::MAX, 0);
 
+/// The first and last index of a non-zero value ([`EMPTY`] for none).
+#[inline]
+fn span(row: &[f64]) -> (usize, usize) {
+    match (
+        row.iter().position(|&v| v > 0.0),
+        row.iter().rposition(|&v| v > 0.0),
+    ) {
+        (Some(a), Some(b)) => (a, b),
+        _ => EMPTY,
+    }
+}
+
 /// Eq. 7 for a raw SAE time `t` (`i64::MIN` for never, which saturates to nothing).
 #[inline]
 fn ramp(t: i64, now: i64, dt: f64) -> f64 {
@@ -151,6 +181,8 @@ struct Patch {
     /// Centre of mass of the left window's events of the last `centroid_dt_us`: weight and
     /// weighted column and row sums.
     centroid: (f64, f64, f64),
+    /// One row of raw SAE times.
+    raw: Vec<i64>,
 }
 
 impl Patch {
@@ -167,6 +199,7 @@ impl Patch {
             left_span: [[EMPTY; MAX_SIDE]; 2],
             right_span: [[EMPTY; MAX_SIDE]; 2],
             centroid: (0.0, 0.0, 0.0),
+            raw: vec![i64::MIN; right_w.max(MAX_SIDE)],
         }
     }
 
@@ -188,7 +221,11 @@ impl Patch {
         let right_x0 = x0 - shifts.1.ceil() as i64 - 1;
         let right_x1 = x1 - shifts.0.floor() as i64 + 1;
         let right_w = (right_x1 - right_x0 + 1) as usize;
-        if w > MAX_SIDE || h > MAX_SIDE || right_w * h > self.right[0].len() {
+        if w > MAX_SIDE
+            || h > MAX_SIDE
+            || right_w > self.raw.len()
+            || right_w * h > self.right[0].len()
+        {
             return false;
         }
         self.side = (w, h);
@@ -196,33 +233,27 @@ impl Patch {
         self.right_w = right_w;
         self.x0 = x0;
         let (mut sw, mut su, mut sv) = (0.0, 0.0, 0.0);
+        let raw = &mut self.raw[..right_w.max(w)];
         for pol in 0..2 {
             for (yi, y) in (y0..=y1).enumerate() {
+                left.read_row(pol, y, x0, &mut raw[..w]);
                 let lrow = &mut self.left[pol][yi * w..(yi + 1) * w];
-                let mut span = EMPTY;
-                for (xi, x) in (x0..=x1).enumerate() {
-                    let t = left.at(pol, x, y);
-                    let l = ramp(t, now, dt);
-                    lrow[xi] = l;
-                    if l > 0.0 {
-                        span = (span.0.min(xi), xi);
-                    }
+                let mut row_weight = 0.0;
+                for (xi, (l, &t)) in lrow.iter_mut().zip(raw.iter()).enumerate() {
+                    *l = ramp(t, now, dt);
                     let c = ramp(t, now, centroid_dt);
-                    sw += c;
-                    su += c * x as f64;
-                    sv += c * y as f64;
+                    row_weight += c;
+                    su += c * (x0 + xi as i64) as f64;
                 }
-                self.left_span[pol][yi] = span;
+                sw += row_weight;
+                sv += row_weight * y as f64;
+                self.left_span[pol][yi] = span(lrow);
+                right.read_row(pol, y, right_x0, &mut raw[..right_w]);
                 let rrow = &mut self.right[pol][yi * right_w..(yi + 1) * right_w];
-                let mut span = EMPTY;
-                for (xi, x) in (right_x0..=right_x1).enumerate() {
-                    let r = ramp(right.at(pol, x, y), now, dt);
-                    rrow[xi] = r;
-                    if r > 0.0 {
-                        span = (span.0.min(xi), xi);
-                    }
+                for (r, &t) in rrow.iter_mut().zip(raw.iter()) {
+                    *r = ramp(t, now, dt);
                 }
-                self.right_span[pol][yi] = span;
+                self.right_span[pol][yi] = span(rrow);
             }
         }
         self.centroid = (sw, su, sv);
