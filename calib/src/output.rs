@@ -130,6 +130,14 @@ pub fn stereo_report(outcome: &StereoOutcome, board_name: &str) -> Value {
     })
 }
 
+/// Creates `dir` and its parents.
+fn create_dir(dir: &Path) -> Result<(), WriteError> {
+    std::fs::create_dir_all(dir).map_err(|e| WriteError {
+        path: dir.into(),
+        cause: e.to_string(),
+    })
+}
+
 /// Writes a stereo calibration's files into `dir`; returns what was written.
 pub fn write_stereo(
     dir: &Path,
@@ -138,10 +146,7 @@ pub fn write_stereo(
     board: &Board,
     board_name: &str,
 ) -> Result<Vec<PathBuf>, WriteError> {
-    std::fs::create_dir_all(dir).map_err(|e| WriteError {
-        path: dir.into(),
-        cause: e.to_string(),
-    })?;
+    create_dir(dir)?;
     let c = &outcome.calibration;
     let file = StereoCalibrationFile {
         rig: calibrated_rig(base_rig, outcome),
@@ -213,10 +218,7 @@ pub fn write_mono(
     board: &Board,
     board_name: &str,
 ) -> Result<Vec<PathBuf>, WriteError> {
-    std::fs::create_dir_all(dir).map_err(|e| WriteError {
-        path: dir.into(),
-        cause: e.to_string(),
-    })?;
+    create_dir(dir)?;
     let c = &outcome.calibration;
     let mut written = Vec::new();
     put(
