@@ -109,7 +109,6 @@ impl TangentialTest {
     /// The test of `q` coefficients from the RMS errors (per point) of the fits without and
     /// with them over `points` points, the model with them having `parameters` parameters.
     fn new(rms_without: f64, rms_with: f64, points: usize, q: usize, parameters: usize) -> Self {
-        use statrs::distribution::{ContinuousCDF, FisherSnedecor};
         let (rss0, rss1) = (
             rms_without * rms_without * points as f64,
             rms_with * rms_with * points as f64,
@@ -120,11 +119,7 @@ impl TangentialTest {
         } else {
             f64::INFINITY
         };
-        let p_value = if q == 2 {
-            f2_survival(f_statistic, dof)
-        } else {
-            FisherSnedecor::new(q as f64, dof as f64).map_or(1.0, |d| d.sf(f_statistic))
-        };
+        let p_value = f_survival(q, f_statistic, dof);
         TangentialTest {
             f_statistic,
             p_value,
@@ -151,14 +146,13 @@ fn free_radial(flags: i32) -> usize {
     .count()
 }
 
-/// `P(F > f)` for an F distribution with 2 and `dof` degrees of freedom (closed form for a
-/// numerator of 2: `(1 + 2 f / dof)^(-dof / 2)`).
-pub fn f2_survival(f: f64, dof: usize) -> f64 {
+/// `P(F > f)` for an F distribution with `q` and `dof` degrees of freedom (1 for `f <= 0`).
+pub fn f_survival(q: usize, f: f64, dof: usize) -> f64 {
+    use statrs::distribution::{ContinuousCDF, FisherSnedecor};
     if f.is_nan() || f <= 0.0 {
         return 1.0;
     }
-    let d = dof.max(1) as f64;
-    (-0.5 * d * (2.0 * f / d).ln_1p()).exp()
+    FisherSnedecor::new(q.max(1) as f64, dof.max(1) as f64).map_or(1.0, |d| d.sf(f))
 }
 
 /// A board pose: board frame → camera frame.

@@ -3,7 +3,7 @@
 //! (and the principal point is then better), kept when it has some; and the F distribution's
 //! survival function against hand-computed values.
 
-use evade_calib::calibrate::{LensModel, Tangential, calibrate_mono, f2_survival, flags};
+use evade_calib::calibrate::{LensModel, Tangential, calibrate_mono, f_survival, flags};
 use evade_rigs::sim::board_sweep::{BoardSweepConfig, sample_poses};
 use evade_rigs::{CameraModel, catalog};
 use nalgebra::Vector2;
@@ -100,12 +100,12 @@ fn tangential_terms_are_fitted_only_when_the_lens_has_them() {
 }
 
 #[test]
-fn f2_survival_matches_tabulated_values() {
+fn f_survival_matches_tabulated_values() {
     // The 5 % critical value of F(2, 10) is 4.1028; of F(2, 30), 3.3158.
-    assert!((f2_survival(4.1028, 10) - 0.05).abs() < 1e-4);
-    assert!((f2_survival(3.3158, 30) - 0.05).abs() < 1e-4);
+    assert!((f_survival(2, 4.1028, 10) - 0.05).abs() < 1e-4);
+    assert!((f_survival(2, 3.3158, 30) - 0.05).abs() < 1e-4);
     // Large dof: chi-square(2) / 2, whose survival is exp(-f).
-    assert!((f2_survival(6.9078, 1_000_000_000) - 1e-3).abs() < 1e-6);
-    assert_eq!(f2_survival(0.0, 10), 1.0);
-    assert_eq!(f2_survival(-1.0, 10), 1.0);
+    assert!((f_survival(2, 6.9078, 1_000_000_000) - 1e-3).abs() < 1e-6);
+    assert_eq!(f_survival(2, 0.0, 10), 1.0);
+    assert_eq!(f_survival(2, -1.0, 10), 1.0);
 }

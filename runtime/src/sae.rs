@@ -427,14 +427,9 @@ impl Refiner {
     }
 }
 
-/// [`Refiner::refine`] with a refiner made for the call (allocates; for one-off use).
-pub fn refine(
-    left: &Sae,
-    right: &Sae,
-    at: &Around,
-    now: i64,
-    c: &DisparityConfig,
-) -> Option<Refined> {
+/// [`Refiner::refine`] with a refiner made for the call (allocates: tests only).
+#[cfg(test)]
+fn refine(left: &Sae, right: &Sae, at: &Around, now: i64, c: &DisparityConfig) -> Option<Refined> {
     Refiner::new(c).refine(left, right, at, now)
 }
 
