@@ -297,6 +297,7 @@ impl PredictorConfig {
             ("tracker.seed_cell_px", t.seed_cell_px),
             ("tracker.seed_tau_us", t.seed_tau_us),
             ("tracker.seed_radius_px", t.seed_radius_px),
+            ("tracker.sigma_floor_px", t.sigma_floor_px),
             ("disparity.delta_t_us", self.disparity.delta_t_us),
             ("disparity.fine_step_px", self.disparity.fine_step_px),
             ("disparity.centroid_dt_us", self.disparity.centroid_dt_us),

@@ -17,6 +17,7 @@
 
 #![deny(missing_docs)]
 
+mod camera;
 pub mod closest;
 pub mod config;
 pub mod decay;
@@ -24,7 +25,7 @@ pub mod decision;
 pub mod ekf;
 pub mod eval;
 pub mod geometry;
-mod grid;
+mod lanes;
 pub mod noise;
 pub mod predictor;
 pub mod replay;

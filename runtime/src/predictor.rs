@@ -12,14 +12,14 @@ use std::time::Instant;
 use evade_rigs::Event;
 use nalgebra::Vector3;
 
+use crate::camera::{Camera, Fate};
 use crate::config::PredictorConfig;
 use crate::decision::{Decision, decide, kinematics_from_state};
 use crate::ekf::{D, Ekf, Measurement, Update, X, Y};
 use crate::geometry::RectifiedRig;
-use crate::noise::NoiseFilter;
-use crate::sae::{Around, Refiner, Sae};
+use crate::sae::{Around, Refiner};
 use crate::stereo::{Match, match_trackers};
-use crate::tracker::{Tracker, TrackerBank};
+use crate::tracker::Tracker;
 
 /// What the predictor reports.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -96,12 +96,9 @@ pub struct Stats {
 pub struct Predictor {
     geom: RectifiedRig,
     config: PredictorConfig,
-    banks: [TrackerBank; 2],
-    saes: [Sae; 2],
+    cams: [Camera; 2],
     refiner: Refiner,
-    filters: [NoiseFilter; 2],
     ekf: Ekf,
-    last_t: [i64; 2],
     next_maintain_us: i64,
     next_measure_us: i64,
     active: [Vec<Tracker>; 2],
@@ -121,7 +118,6 @@ impl Predictor {
     /// A predictor for a rectified rig.
     pub fn new(geom: RectifiedRig, config: &PredictorConfig) -> Result<Self, String> {
         config.validate()?;
-        let (w, h) = geom.size();
         let rig = geom.rig();
         let r_safe = config
             .decision
@@ -139,12 +135,9 @@ impl Predictor {
         );
         let n = config.tracker.max_trackers;
         Ok(Predictor {
-            banks: [0, 1].map(|_| TrackerBank::new(&config.tracker, w, h)),
-            saes: [0, 1].map(|_| Sae::new(w, h)),
+            cams: [0, 1].map(|k| Camera::new(&geom, k, config)),
             refiner: Refiner::new(&config.disparity),
-            filters: [0, 1].map(|_| NoiseFilter::new(w, h, config.filter.background_window_us)),
             ekf,
-            last_t: [i64::MIN; 2],
             next_maintain_us: i64::MIN,
             next_measure_us: i64::MIN,
             active: [Vec::with_capacity(n), Vec::with_capacity(n)],
@@ -178,40 +171,50 @@ impl Predictor {
 
     /// The trackers of camera `k`.
     pub fn trackers(&self, k: usize) -> &[Tracker] {
-        self.banks[k & 1].trackers()
+        self.cams[k & 1].bank.trackers()
     }
 
     /// Feeds one event of camera `k` (0 left); events must come in time order across both
     /// cameras (a camera's event older than its previous one is dropped and counted).
-    #[inline]
     pub fn push(&mut self, k: usize, e: &Event, out: &mut dyn FnMut(Output)) {
         let k = k & 1;
         self.stats.events[k] += 1;
-        if e.t_us < self.last_t[k] {
-            self.stats.backwards[k] += 1;
-            return;
+        match self.cams[k].accept(e) {
+            Fate::Backwards => {
+                self.stats.backwards[k] += 1;
+                return;
+            }
+            Fate::Filtered => {
+                self.stats.filtered += 1;
+                return;
+            }
+            Fate::Outside => {
+                self.stats.outside += 1;
+                return;
+            }
+            Fate::Kept(b) => self.cams[k].bank.push_block(&[b]),
         }
-        self.last_t[k] = e.t_us;
-        if !self.filters[k].pass(e.x, e.y, e.t_us) {
-            self.stats.filtered += 1;
-            return;
-        }
-        let Some([u, v]) = self.geom.rectify(k, e.x, e.y) else {
-            self.stats.outside += 1;
-            return;
-        };
-        self.saes[k].push(u, v, e.polarity.is_on(), e.t_us);
-        self.banks[k].push(u as f64, v as f64, e.t_us);
-        if e.t_us >= self.next_maintain_us {
-            self.next_maintain_us = e.t_us + 1000;
-            for b in &mut self.banks {
-                b.maintain(e.t_us);
+        self.tick(e.t_us, out);
+    }
+
+    /// The time of the next maintenance or measurement: events before it touch only their
+    /// own camera.
+    fn next_tick_us(&self) -> i64 {
+        self.next_maintain_us.min(self.next_measure_us)
+    }
+
+    /// Runs the maintenance and the measurement that are due at `t_us`.
+    fn tick(&mut self, t_us: i64, out: &mut dyn FnMut(Output)) {
+        if t_us >= self.next_maintain_us {
+            self.next_maintain_us = t_us + 1000;
+            for c in &mut self.cams {
+                c.bank.maintain(t_us);
             }
         }
-        if e.t_us >= self.next_measure_us {
-            self.next_measure_us = e.t_us + self.config.disparity.interval_us;
+        if t_us >= self.next_measure_us {
+            self.next_measure_us = t_us + self.config.disparity.interval_us;
             let started = Instant::now();
-            self.measure(e.t_us, out);
+            self.measure(t_us, out);
             let ns = started.elapsed().as_nanos() as u64;
             self.stats.ticks += 1;
             self.stats.tick_ns_total += ns;
@@ -219,10 +222,46 @@ impl Predictor {
         }
     }
 
-    /// Feeds a batch of camera `k`'s events.
+    /// Feeds a batch of camera `k`'s events: the same as [`Predictor::push`] for each, with
+    /// the events between ticks taken in one tight loop.
     pub fn push_all(&mut self, k: usize, events: &[Event], out: &mut dyn FnMut(Output)) {
-        for e in events {
-            self.push(k, e, out);
+        let k = k & 1;
+        let mut rest = events;
+        while !rest.is_empty() {
+            let until = self.next_tick_us();
+            let taken = self.cams[k].run(rest, until, &mut self.stats);
+            rest = &rest[taken..];
+            if let Some((e, later)) = rest.split_first() {
+                self.push(k, e, out);
+                rest = later;
+            }
+        }
+    }
+
+    /// Feeds both cameras' time-ordered events, merged by time (left first on ties): the same
+    /// as [`Predictor::push`] for each event in merged order. Between ticks the cameras share
+    /// nothing, so each camera's events up to the next tick are taken in one tight loop, and
+    /// only the event that reaches the tick goes through [`Predictor::push`].
+    pub fn push_streams(&mut self, left: &[Event], right: &[Event], out: &mut dyn FnMut(Output)) {
+        let (mut i, mut j) = (0, 0);
+        loop {
+            let until = self.next_tick_us();
+            let [l, r] = &mut self.cams;
+            i += l.run(&left[i..], until, &mut self.stats);
+            j += r.run(&right[j..], until, &mut self.stats);
+            let take_left = match (left.get(i), right.get(j)) {
+                (Some(a), Some(b)) => a.t_us <= b.t_us,
+                (Some(_), None) => true,
+                (None, Some(_)) => false,
+                (None, None) => return,
+            };
+            if take_left {
+                self.push(0, &left[i], out);
+                i += 1;
+            } else {
+                self.push(1, &right[j], out);
+                j += 1;
+            }
         }
     }
 
@@ -252,7 +291,7 @@ impl Predictor {
         for k in 0..2 {
             let mut list = std::mem::take(&mut self.active[k]);
             list.clear();
-            list.extend(self.banks[k].active(t_us).copied());
+            list.extend(self.cams[k].bank.active(t_us).copied());
             self.active[k] = list;
         }
         let offset = self.geom.principal_offset_px();
@@ -274,7 +313,10 @@ impl Predictor {
             radius: m.left.radius,
             disparity: m.disparity,
         };
-        let Some(r) = self.refiner.refine(&self.saes[0], &self.saes[1], &at, t_us) else {
+        let Some(r) = self
+            .refiner
+            .refine(&self.cams[0].sae, &self.cams[1].sae, &at, t_us)
+        else {
             return;
         };
         self.stats.measurements += 1;

@@ -41,13 +41,31 @@ impl Sae {
     /// Eq. 5 for an event at rectified `(u, v)` (rounded to the pixel grid).
     #[inline]
     pub fn push(&mut self, u: f32, v: f32, on: bool, t_us: i64) {
+        self.set(self.cell(u, v), on, t_us);
+    }
+
+    /// The cell of rectified `(u, v)` (the nearest pixel), [`Sae::OUTSIDE`] when it is not in
+    /// the image: computed once per raw pixel by the predictor's tables.
+    pub fn cell(&self, u: f32, v: f32) -> u32 {
         // Rounding by truncation of `u + 0.5`, valid (and cheaper than `round`) for u >= -0.5.
         if u >= -0.5 && v >= -0.5 {
             // (Through i32: one conversion instruction, where a float to usize needs several.)
             let (x, y) = ((u + 0.5) as i32 as usize, (v + 0.5) as i32 as usize);
             if x < self.width && y < self.height {
-                self.t[on as usize][y * self.width + x] = t_us;
+                return (y * self.width + x) as u32;
             }
+        }
+        Self::OUTSIDE
+    }
+
+    /// No cell.
+    pub const OUTSIDE: u32 = u32::MAX;
+
+    /// Eq. 5 for an event at `cell` (from [`Sae::cell`]; [`Sae::OUTSIDE`] records nothing).
+    #[inline]
+    pub fn set(&mut self, cell: u32, on: bool, t_us: i64) {
+        if let Some(t) = self.t[on as usize].get_mut(cell as usize) {
+            *t = t_us;
         }
     }
 

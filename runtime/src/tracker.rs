@@ -24,7 +24,7 @@
 
 use crate::config::TrackerConfig;
 use crate::decay::exp_neg;
-use crate::grid::Grid;
+use crate::lanes::{Lanes, NO_SLOT};
 
 const MAX_SECTORS: usize = 32;
 const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
@@ -33,7 +33,6 @@ const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
 /// the variance moves by at most 4 % in between, and the square root and division leave the
 /// per-event chain.
 const SIGMA_REFRESH: u64 = 8;
-const SQRT_2PI: f64 = 2.506_628_274_631_000_2;
 
 /// One circle tracker.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -53,6 +52,9 @@ pub struct Tracker {
     sigma: f64,
     /// `1 / sigma`.
     inv_sigma: f64,
+    /// `ln(1 / sigma)`: the log of eq. 1's score is `ln(1/sigma) - z^2/2` plus a constant,
+    /// so trackers are compared without evaluating the Gaussian.
+    ln_inv_sigma: f64,
     activity: f64,
     sectors: [f64; MAX_SECTORS],
     /// The time the stored activities are as of (see `weight`).
@@ -79,6 +81,7 @@ impl Tracker {
             variance: (0.5 * radius).powi(2).max(0.25),
             sigma: (0.5 * radius).max(0.5),
             inv_sigma: 1.0 / (0.5 * radius).max(0.5),
+            ln_inv_sigma: -(0.5 * radius).max(0.5).ln(),
             activity: 0.0,
             sectors: [0.0; MAX_SECTORS],
             ref_us: t_us,
@@ -163,31 +166,53 @@ impl Tracker {
         self.scored(u, v, z_max, gauss).0
     }
 
+    /// The standardised radius residual `z = (d - mu_r) / sigma` of an event at `(u, v)` and
+    /// its distance `d` from the centre.
+    #[inline]
+    fn residual(&self, u: f64, v: f64) -> (f64, f64) {
+        let (dx, dy) = (u - self.x, v - self.y);
+        let d = (dx * dx + dy * dy).sqrt();
+        ((d - self.radius) * self.inv_sigma, d)
+    }
+
     /// [`Tracker::score`] and the event's distance from the centre (0 when the score is 0).
     #[inline]
     fn scored(&self, u: f64, v: f64, z_max: f64, gauss: &GaussTable) -> (f64, f64) {
-        let (dx, dy) = (u - self.x, v - self.y);
-        let d2 = dx * dx + dy * dy;
-        let s = self.sigma;
-        let outer = self.radius + z_max * s;
-        let inner = (self.radius - z_max * s).max(0.0);
-        if d2 > outer * outer || d2 < inner * inner {
+        let (z, d) = self.residual(u, v);
+        if z.abs() > z_max {
             return (0.0, 0.0);
         }
-        let d = d2.sqrt();
-        let z = (d - self.radius) * self.inv_sigma;
-        (INV_SQRT_2PI * self.inv_sigma * gauss.at(z), d)
+        (self.peak() * gauss.at(z), d)
     }
 
-    /// The outer radius of the annulus where [`Tracker::score`] is not zero.
+    /// Eq. 1's peak, `1 / (sqrt(2 pi) sigma)`.
     #[inline]
-    fn outer(&self, z_max: f64) -> f64 {
-        self.radius + z_max * self.sigma
+    fn peak(&self) -> f64 {
+        INV_SQRT_2PI * self.inv_sigma
+    }
+
+    /// What the lane snapshot needs: centre, radius, `1/sigma`, `ln(1/sigma)`.
+    pub(crate) fn lane_state(&self) -> (f64, f64, f64, f64, f64) {
+        (
+            self.x,
+            self.y,
+            self.radius,
+            self.inv_sigma,
+            self.ln_inv_sigma,
+        )
+    }
+
+    /// Sets the radius spread to `sigma` (tests).
+    #[cfg(test)]
+    pub(crate) fn set_spread(&mut self, sigma: f64, floor: f64) {
+        self.variance = sigma * sigma;
+        self.set_sigma(floor);
     }
 
     fn set_sigma(&mut self, floor: f64) {
         self.sigma = self.variance.sqrt().max(floor);
         self.inv_sigma = 1.0 / self.sigma;
+        self.ln_inv_sigma = -self.sigma.ln();
     }
 
     /// Eq. 2 and eq. 3 for an event at `(u, v)`, at distance `d` from the centre, with score
@@ -279,6 +304,20 @@ fn sector(dx: f64, dy: f64, k: usize) -> usize {
     ((turn * k as f64) as usize).min(k - 1)
 }
 
+/// Most events [`TrackerBank::push_block`] assigns at once.
+pub const BLOCK: usize = 16;
+
+/// An event for [`TrackerBank::push_block`]: rectified position and time.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BlockEvent {
+    /// Column, rectified px.
+    pub u: f64,
+    /// Row, rectified px.
+    pub v: f64,
+    /// Time, µs.
+    pub t_us: i64,
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 struct SeedCell {
     count: f64,
@@ -305,8 +344,8 @@ pub struct TrackerBank {
     /// The bank is full of trackers that count (found by a seed, cleared by `maintain`): seeds
     /// skip pooling their neighbourhood until then, as nothing could spawn.
     no_room: bool,
-    /// Which trackers each image cell's events can belong to.
-    grid: Grid,
+    /// The trackers' snapshot that assigns a block's events.
+    lanes: Lanes,
     /// `1 / tau_us`, `1 / seed_tau_us` and `1 / seed_cell_px` (multiplications per event, not
     /// divisions).
     inv_tau_us: f64,
@@ -319,6 +358,7 @@ impl TrackerBank {
     pub fn new(config: &TrackerConfig, width: u16, height: u16) -> Self {
         let cols = (width as f64 / config.seed_cell_px).ceil().max(1.0) as usize;
         let rows = (height as f64 / config.seed_cell_px).ceil().max(1.0) as usize;
+        let z_max = (-2.0 * config.min_score.clamp(1e-9, 1.0).ln()).sqrt();
         TrackerBank {
             config: config.clone(),
             width: width as f64,
@@ -327,10 +367,10 @@ impl TrackerBank {
             cells: vec![SeedCell::default(); cols * rows],
             cols,
             next_id: 1,
-            z_max: (-2.0 * config.min_score.clamp(1e-9, 1.0).ln()).sqrt(),
+            z_max,
             gauss: GaussTable::default(),
             no_room: false,
-            grid: Grid::new(width as f64, height as f64),
+            lanes: Lanes::new(config.max_trackers, z_max, config.sigma_floor_px),
             inv_tau_us: 1.0 / config.tau_us,
             inv_seed_tau_us: 1.0 / config.seed_tau_us,
             inv_seed_cell_px: 1.0 / config.seed_cell_px,
@@ -342,56 +382,74 @@ impl TrackerBank {
         &self.trackers
     }
 
-    /// Feeds one event at rectified `(u, v)` and time `t_us`.
-    #[inline]
+    /// Feeds one event at rectified `(u, v)` and time `t_us` (see [`TrackerBank::push_block`]).
     pub fn push(&mut self, u: f64, v: f64, t_us: i64) {
-        let c = &self.config;
-        let z_max = self.z_max;
-        let mut best = None;
-        let (mut best_p, mut best_d) = (0.0, 0.0);
-        let mut consider = |i: usize, tr: &Tracker| {
-            let (p, d) = tr.scored(u, v, z_max, &self.gauss);
-            if p > best_p {
-                (best_p, best_d) = (p, d);
-                best = Some(i);
-            }
-        };
-        match self.grid.candidates(u, v) {
-            Some(mut bits) => {
-                while bits != 0 {
-                    let i = bits.trailing_zeros() as usize;
-                    bits &= bits - 1;
-                    if let Some(tr) = self.trackers.get(i) {
-                        consider(i, tr);
-                    }
-                }
-            }
-            None => {
-                for (i, tr) in self.trackers.iter().enumerate() {
-                    consider(i, tr);
-                }
-            }
-        }
-        if let Some(i) = best {
-            let tr = &mut self.trackers[i];
-            if best_p * tr.sigma * SQRT_2PI >= c.min_score {
-                let w = tr.weight(t_us, self.inv_tau_us);
-                tr.update(u, v, best_d, best_p, w, c);
-                self.grid.cover(i, tr.x, tr.y, tr.outer(z_max));
-                return;
-            }
-        }
-        self.seed(u, v, t_us);
+        self.push_block(&[BlockEvent { u, v, t_us }]);
     }
 
-    fn seed(&mut self, u: f64, v: f64, t_us: i64) {
+    /// Feeds a run of events, in order.
+    ///
+    /// An event belongs to the tracker of the highest score (eq. 1) if that score, relative
+    /// to its peak, reaches `min_score`, i.e. if its residual is within `z_max`; it then
+    /// moves that tracker (eqs. 2-3). Otherwise it is unexplained and feeds the seeding
+    /// cells.
+    ///
+    /// The events are taken [`BLOCK`] at a time: a block's events are first assigned to
+    /// their trackers, all against the trackers as they are at the block's start
+    /// (independent computations, vectorised over the trackers; see `lanes`), then applied
+    /// one by one, each against the state its predecessors left: its residual is taken
+    /// afresh, and an event no longer within `z_max` of its tracker is unexplained. When an
+    /// unexplained event spawns a tracker, the rest of the block is assigned again. The
+    /// result differs from assigning each event after its predecessor's update only where
+    /// an event's best tracker changes within a block's span (16 events, microseconds at a
+    /// DVS128's peak rates), and the per-event chain of dependent loads, square roots and
+    /// unpredictable branches leaves the critical path.
+    pub fn push_block(&mut self, events: &[BlockEvent]) {
+        let mut rest = events;
+        while !rest.is_empty() {
+            let chunk = &rest[..rest.len().min(BLOCK)];
+            self.lanes.load(&self.trackers);
+            let mut slots = [NO_SLOT; BLOCK];
+            for (slot, e) in slots.iter_mut().zip(chunk) {
+                *slot = self.lanes.assign(e.u, e.v);
+            }
+            let mut done = chunk.len();
+            for (j, (e, &slot)) in chunk.iter().zip(&slots).enumerate() {
+                if self.apply(slot, e) {
+                    done = j + 1;
+                    break;
+                }
+            }
+            rest = &rest[done..];
+        }
+    }
+
+    /// Applies an event assigned to `slot` (eqs. 2-3), or seeds with it if it is unexplained;
+    /// `true` when a tracker spawned (the slots changed).
+    #[inline]
+    fn apply(&mut self, slot: usize, e: &BlockEvent) -> bool {
+        if let Some(tr) = self.trackers.get_mut(slot) {
+            let (z, d) = tr.residual(e.u, e.v);
+            if z.abs() <= self.z_max {
+                let p = tr.peak() * self.gauss.at(z);
+                let w = tr.weight(e.t_us, self.inv_tau_us);
+                tr.update(e.u, e.v, d, p, w, &self.config);
+                return false;
+            }
+        }
+        self.seed(e.u, e.v, e.t_us)
+    }
+
+    /// Counts an unexplained event in its seeding cell and spawns a tracker when the cell's
+    /// neighbourhood is full; `true` when one spawned.
+    fn seed(&mut self, u: f64, v: f64, t_us: i64) -> bool {
         let c = &self.config;
         // Truncation equals floor for the non-negative coordinates that matter; negative ones
         // (just outside the image) land in the border cells.
         let cx = ((u.max(0.0) * self.inv_seed_cell_px) as i32 as usize).min(self.cols - 1);
         let cy = (v.max(0.0) * self.inv_seed_cell_px) as i32 as usize;
         let Some(cell) = self.cells.get_mut(cy * self.cols + cx) else {
-            return;
+            return false;
         };
         let dt = (t_us - cell.last_us).max(0) as f64;
         let f = exp_neg(dt * self.inv_seed_tau_us);
@@ -401,7 +459,7 @@ impl TrackerBank {
         cell.sum_uu = cell.sum_uu * f + u * u + v * v;
         cell.last_us = t_us;
         if cell.count < 0.5 * c.seed_events || self.no_room {
-            return;
+            return false;
         }
         // Pool the 3x3 neighbourhood, so an object on a cell border spawns one tracker.
         let rows = self.cells.len() / self.cols;
@@ -417,7 +475,7 @@ impl TrackerBank {
             }
         }
         if pool.count < c.seed_events {
-            return;
+            return false;
         }
         // A full bank makes room by dropping its least active tracker, if that one does not
         // count anyway (background noise keeps a few weak trackers alive).
@@ -434,7 +492,7 @@ impl TrackerBank {
                 _ => {
                     // Every tracker counts: no room until the next maintenance.
                     self.no_room = true;
-                    return;
+                    return false;
                 }
             }
         }
@@ -456,15 +514,7 @@ impl TrackerBank {
         tr.set_sigma(c.sigma_floor_px);
         self.next_id = self.next_id.wrapping_add(1);
         self.trackers.push(tr);
-        self.regrid();
-    }
-
-    /// Registers every tracker in the grid afresh (after the slots changed).
-    fn regrid(&mut self) {
-        self.grid.clear();
-        for (i, tr) in self.trackers.iter().enumerate() {
-            self.grid.cover(i, tr.x, tr.y, tr.outer(self.z_max));
-        }
+        true
     }
 
     /// Kills inactive trackers and those outside the image, and merges overlapping ones
@@ -502,7 +552,6 @@ impl TrackerBank {
             }
             i += 1;
         }
-        self.regrid();
     }
 
     /// The trackers that count at `t_us` (section V-A's conditions).
@@ -614,6 +663,56 @@ mod tests {
             bank.maintain(500_000 + m * 1000);
         }
         assert!(bank.trackers().is_empty());
+    }
+
+    #[test]
+    fn blocks_follow_circles_as_single_events_do() {
+        let c = TrackerConfig::default();
+        let mut single = TrackerBank::new(&c, 128, 128);
+        let mut blocks = single.clone();
+        let mut buf = Vec::new();
+        let mut a = 0.0f64;
+        // Two circles, one moving at 40 px/s, their events interleaved, and sparse noise.
+        for m in 0..400i64 {
+            let cx = 30.0 + 0.04 * m as f64;
+            for k in 0..48i64 {
+                a += 2.399_963;
+                let t = m * 1000 + k * 20;
+                let (u, v) = if k % 3 == 0 {
+                    (90.0 + 5.0 * a.cos(), 40.0 + 5.0 * a.sin())
+                } else if k == 47 {
+                    ((m * 37 % 128) as f64, (m * 91 % 128) as f64)
+                } else {
+                    (cx + 3.0 * a.cos(), 70.0 + 3.0 * a.sin())
+                };
+                single.push(u, v, t);
+                buf.push(BlockEvent { u, v, t_us: t });
+            }
+            blocks.push_block(&buf);
+            buf.clear();
+            single.maintain(m * 1000 + 999);
+            blocks.maintain(m * 1000 + 999);
+        }
+        let t = 400_000;
+        let (s, b): (Vec<_>, Vec<_>) = (single.active(t).collect(), blocks.active(t).collect());
+        assert_eq!(s.len(), 2, "{s:?}");
+        assert_eq!(b.len(), 2, "{b:?}");
+        for tr in &s {
+            let twin = b
+                .iter()
+                .min_by(|p, q| {
+                    let d = |o: &&Tracker| (o.x - tr.x).powi(2) + (o.y - tr.y).powi(2);
+                    d(p).total_cmp(&d(q))
+                })
+                .expect("two");
+            assert!(
+                (twin.x - tr.x).abs() < 0.05 && (twin.y - tr.y).abs() < 0.05,
+                "{tr:?} {twin:?}"
+            );
+            assert!((twin.radius - tr.radius).abs() < 0.05, "{tr:?} {twin:?}");
+            let (p, q) = (tr.activity_at(t, c.tau_us), twin.activity_at(t, c.tau_us));
+            assert!((p - q).abs() < 0.02 * p, "{p} {q}");
+        }
     }
 
     #[test]

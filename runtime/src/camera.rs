@@ -1,0 +1,139 @@
+//! One camera's per-event path: time order, the background-activity filter, the rectification
+//! table, the SAE (eq. 5) and the tracker bank (eqs. 1-4). The two cameras' paths share
+//! nothing between the predictor's ticks, so each runs over its own events in a tight loop.
+
+use evade_rigs::Event;
+
+use crate::config::PredictorConfig;
+use crate::geometry::RectifiedRig;
+use crate::noise::NoiseFilter;
+use crate::predictor::Stats;
+use crate::sae::Sae;
+use crate::tracker::{BLOCK, BlockEvent, TrackerBank};
+
+/// What the table holds for a raw pixel: its rectified position (NaN when it has none) and
+/// its SAE cell.
+#[derive(Clone, Copy, Debug)]
+struct Pixel {
+    u: f32,
+    v: f32,
+    cell: u32,
+}
+
+/// What became of an event.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Fate {
+    /// Older than the camera's previous event: dropped.
+    Backwards,
+    /// Removed by the background-activity filter.
+    Filtered,
+    /// Its pixel has no rectified position.
+    Outside,
+    /// Recorded in the SAE; the tracker bank is to take it.
+    Kept(BlockEvent),
+}
+
+/// One camera's state.
+#[derive(Clone, Debug)]
+pub(crate) struct Camera {
+    k: usize,
+    width: usize,
+    pixels: Vec<Pixel>,
+    filter: NoiseFilter,
+    /// The camera's Surface of Active Events.
+    pub(crate) sae: Sae,
+    /// The camera's trackers.
+    pub(crate) bank: TrackerBank,
+    last_us: i64,
+}
+
+impl Camera {
+    /// Camera `k` (0 left) of `geom`.
+    pub(crate) fn new(geom: &RectifiedRig, k: usize, config: &PredictorConfig) -> Self {
+        let (w, h) = geom.size();
+        let sae = Sae::new(w, h);
+        let mut pixels = Vec::with_capacity(w as usize * h as usize);
+        for y in 0..h {
+            for x in 0..w {
+                pixels.push(match geom.rectify(k, x, y) {
+                    Some([u, v]) => Pixel {
+                        u,
+                        v,
+                        cell: sae.cell(u, v),
+                    },
+                    None => Pixel {
+                        u: f32::NAN,
+                        v: f32::NAN,
+                        cell: Sae::OUTSIDE,
+                    },
+                });
+            }
+        }
+        Camera {
+            k,
+            width: w as usize,
+            pixels,
+            filter: NoiseFilter::new(w, h, config.filter.background_window_us),
+            sae,
+            bank: TrackerBank::new(&config.tracker, w, h),
+            last_us: i64::MIN,
+        }
+    }
+
+    /// Takes one event up to the tracker bank: time order, filter, rectification, SAE.
+    #[inline]
+    pub(crate) fn accept(&mut self, e: &Event) -> Fate {
+        if e.t_us < self.last_us {
+            return Fate::Backwards;
+        }
+        self.last_us = e.t_us;
+        if !self.filter.pass(e.x, e.y, e.t_us) {
+            return Fate::Filtered;
+        }
+        let (x, y) = (e.x as usize, e.y as usize);
+        let p = match self.pixels.get(y * self.width + x) {
+            Some(p) if x < self.width && !p.u.is_nan() => *p,
+            _ => return Fate::Outside,
+        };
+        self.sae.set(p.cell, e.polarity.is_on(), e.t_us);
+        Fate::Kept(BlockEvent {
+            u: p.u as f64,
+            v: p.v as f64,
+            t_us: e.t_us,
+        })
+    }
+
+    /// Feeds `events` up to the first at or after `until_us` (exclusive) through the whole
+    /// per-event path, the tracker bank in blocks; returns how many it took.
+    pub(crate) fn run(&mut self, events: &[Event], until_us: i64, stats: &mut Stats) -> usize {
+        let mut block = [BlockEvent::default(); BLOCK];
+        let mut n = 0;
+        let (mut backwards, mut filtered, mut outside) = (0, 0, 0);
+        let mut taken = events.len();
+        for (i, e) in events.iter().enumerate() {
+            if e.t_us >= until_us {
+                taken = i;
+                break;
+            }
+            match self.accept(e) {
+                Fate::Kept(b) => {
+                    block[n] = b;
+                    n += 1;
+                    if n == BLOCK {
+                        self.bank.push_block(&block);
+                        n = 0;
+                    }
+                }
+                Fate::Backwards => backwards += 1,
+                Fate::Filtered => filtered += 1,
+                Fate::Outside => outside += 1,
+            }
+        }
+        self.bank.push_block(&block[..n]);
+        stats.events[self.k] += taken as u64;
+        stats.backwards[self.k] += backwards;
+        stats.filtered += filtered;
+        stats.outside += outside;
+        taken
+    }
+}

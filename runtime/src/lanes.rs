@@ -1,0 +1,202 @@
+//! Which tracker an event belongs to (eq. 1's highest score), for every tracker at once.
+//!
+//! A snapshot of the trackers' centres, radii and spreads is held in `f32` lanes of eight;
+//! an event is scored against all of them by fixed-width loops without branches, which the
+//! compiler turns into vector instructions. A lane's score is the log of eq. 1 up to a
+//! constant, `ln(1/sigma) - z^2/2`, shifted to be positive and with the tracker's slot in its
+//! lowest mantissa bits, so one integer maximum over the lanes gives both the best score and
+//! its slot. Lanes whose residual exceeds `z_max` score zero.
+//!
+//! The `f32` snapshot only chooses; the chosen tracker's update (eqs. 2-3) recomputes the
+//! residual in `f64` from its current state.
+
+use crate::tracker::Tracker;
+
+/// Trackers per lane group.
+pub(crate) const LANES: usize = 8;
+/// Bits of a packed score that hold the slot (up to 64 trackers).
+const SLOT_BITS: u32 = 6;
+const SLOT_MASK: u32 = (1 << SLOT_BITS) - 1;
+/// Packed scores lie in `(0, KEY_TOP]`: with 17 mantissa bits left, scores closer than
+/// `KEY_TOP * 2^-17` (0.02 % of the score at `KEY_TOP` 32) tie and the higher slot wins.
+const KEY_TOP: f32 = 32.0;
+/// No tracker.
+pub(crate) const NO_SLOT: usize = usize::MAX;
+
+/// Eight trackers' snapshot.
+#[derive(Clone, Copy, Debug)]
+struct Group {
+    x: [f32; LANES],
+    y: [f32; LANES],
+    radius: [f32; LANES],
+    inv_sigma: [f32; LANES],
+    /// `ln(1/sigma)` plus the bank's offset.
+    key0: [f32; LANES],
+}
+
+/// An empty lane: an infinitely distant centre never scores.
+const EMPTY: Group = Group {
+    x: [f32::INFINITY; LANES],
+    y: [f32::INFINITY; LANES],
+    radius: [0.0; LANES],
+    inv_sigma: [1.0; LANES],
+    key0: [0.0; LANES],
+};
+
+/// The lane snapshot of one tracker bank.
+#[derive(Clone, Debug)]
+pub(crate) struct Lanes {
+    groups: Vec<Group>,
+    used: usize,
+    z2_max: f32,
+    /// Added to `ln(1/sigma)` so that the best possible score, at `sigma_floor`, is
+    /// `KEY_TOP`.
+    offset: f64,
+}
+
+impl Lanes {
+    /// Lanes for up to `max_trackers` trackers, gate `z_max`, spreads of at least
+    /// `sigma_floor`.
+    pub(crate) fn new(max_trackers: usize, z_max: f64, sigma_floor: f64) -> Self {
+        Lanes {
+            groups: vec![EMPTY; max_trackers.div_ceil(LANES).max(1)],
+            used: 0,
+            z2_max: (z_max * z_max) as f32,
+            offset: KEY_TOP as f64 + sigma_floor.ln(),
+        }
+    }
+
+    /// Takes the snapshot of `trackers` (at most 64; more are ignored).
+    pub(crate) fn load(&mut self, trackers: &[Tracker]) {
+        let trackers = &trackers[..trackers.len().min(1 << SLOT_BITS)];
+        let used = trackers.len().div_ceil(LANES);
+        if used > self.groups.len() {
+            self.groups.resize(used, EMPTY);
+        }
+        for (g, chunk) in self.groups.iter_mut().zip(trackers.chunks(LANES)) {
+            *g = EMPTY;
+            for (l, tr) in chunk.iter().enumerate() {
+                let (x, y, radius, inv_sigma, ln_inv_sigma) = tr.lane_state();
+                g.x[l] = x as f32;
+                g.y[l] = y as f32;
+                g.radius[l] = radius as f32;
+                g.inv_sigma[l] = inv_sigma as f32;
+                g.key0[l] = (ln_inv_sigma + self.offset) as f32;
+            }
+        }
+        self.used = used;
+    }
+
+    /// The slot of the tracker with the highest score for an event at `(u, v)` whose residual
+    /// is within `z_max`, or [`NO_SLOT`].
+    #[inline]
+    // One index over six arrays of the same lane width: the form the compiler vectorises.
+    #[allow(clippy::needless_range_loop)]
+    pub(crate) fn assign(&self, u: f64, v: f64) -> usize {
+        let (u, v) = (u as f32, v as f32);
+        let mut best = [0i32; LANES];
+        for (gi, g) in self.groups[..self.used].iter().enumerate() {
+            let base = (gi * LANES) as u32;
+            for l in 0..LANES {
+                let (dx, dy) = (u - g.x[l], v - g.y[l]);
+                let z = ((dx * dx + dy * dy).sqrt() - g.radius[l]) * g.inv_sigma[l];
+                let z2 = z * z;
+                let key = (g.key0[l] - 0.5 * z2).max(f32::MIN_POSITIVE);
+                let packed = ((key.to_bits() & !SLOT_MASK) | (base + l as u32)) as i32;
+                // Comparisons with NaN are false: a non-finite tracker never scores.
+                let inside = -((z2 <= self.z2_max) as i32);
+                best[l] = best[l].max(packed & inside);
+            }
+        }
+        let top = best.iter().fold(0, |a, &b| a.max(b));
+        if top == 0 {
+            NO_SLOT
+        } else {
+            (top as u32 & SLOT_MASK) as usize
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The reference: the highest score of eq. 1 (in `f64`) within `z_max`.
+    fn direct(trackers: &[Tracker], u: f64, v: f64, z_max: f64) -> Option<(usize, f64)> {
+        trackers
+            .iter()
+            .enumerate()
+            .filter_map(|(i, tr)| {
+                let (x, y, r, is, lis) = tr.lane_state();
+                let z = (((u - x).powi(2) + (v - y).powi(2)).sqrt() - r) * is;
+                (z.abs() <= z_max).then_some((i, lis - 0.5 * z * z))
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
+    #[test]
+    fn the_lanes_choose_the_highest_score_within_the_gate() {
+        let z_max = (-2.0f64 * 0.05f64.ln()).sqrt();
+        let mut s: u64 = 5;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for n in [1usize, 3, 8, 9, 23, 64] {
+            let mut lanes = Lanes::new(n, z_max, 0.5);
+            let mut agree = 0;
+            let mut close = 0;
+            for _ in 0..200 {
+                let trackers: Vec<Tracker> = (0..n)
+                    .map(|i| {
+                        let mut t = Tracker::new(
+                            i as u32,
+                            30.0 + 40.0 * rnd(),
+                            30.0 + 40.0 * rnd(),
+                            1.0 + 8.0 * rnd(),
+                            0,
+                        );
+                        t.set_spread(0.2 + 6.0 * rnd(), 0.5);
+                        t
+                    })
+                    .collect();
+                lanes.load(&trackers);
+                for _ in 0..50 {
+                    let (u, v) = (20.0 + 60.0 * rnd(), 20.0 + 60.0 * rnd());
+                    let got = lanes.assign(u, v);
+                    match direct(&trackers, u, v, z_max) {
+                        None => assert_eq!(got, NO_SLOT, "{u} {v}"),
+                        Some((i, key)) if got == i => {
+                            let _ = key;
+                            agree += 1;
+                        }
+                        Some((_, key)) => {
+                            // Only a near tie (or a residual at the gate) may differ.
+                            let (x, y, r, is, lis) = trackers[got].lane_state();
+                            let z = (((u - x).powi(2) + (v - y).powi(2)).sqrt() - r) * is;
+                            assert!(
+                                (lis - 0.5 * z * z - key).abs() < 1e-3 || z.abs() > z_max - 1e-3,
+                                "{u} {v}: {got} vs best"
+                            );
+                            close += 1;
+                        }
+                    }
+                }
+            }
+            assert!(close * 1000 <= agree, "{n}: {close} near ties in {agree}");
+        }
+    }
+
+    #[test]
+    fn non_finite_trackers_never_win() {
+        let mut lanes = Lanes::new(8, 2.0, 0.5);
+        let mut bad = Tracker::new(0, f64::NAN, 5.0, 2.0, 0);
+        bad.set_spread(1.0, 0.5);
+        let good = Tracker::new(1, 50.0, 50.0, 2.0, 0);
+        lanes.load(&[bad, good]);
+        assert_eq!(lanes.assign(52.0, 50.0), 1);
+        assert_eq!(lanes.assign(5.0, 5.0), NO_SLOT);
+    }
+}
