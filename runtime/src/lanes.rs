@@ -4,7 +4,7 @@
 //! an event is scored against all of them by fixed-width loops without branches, which the
 //! compiler turns into vector instructions. A lane's score is the log of eq. 1 up to a
 //! constant, `ln(1/sigma) - z^2/2`, shifted to be positive and with the tracker's slot in its
-//! lowest mantissa bits, so one integer maximum over the lanes gives both the best score and
+//! lowest mantissa bits, so one maximum over the lanes gives both the best score and
 //! its slot. Lanes whose residual exceeds `z_max` score zero.
 //!
 //! The `f32` snapshot only chooses; the chosen tracker's update (eqs. 2-3) recomputes the
@@ -32,6 +32,8 @@ struct Group {
     inv_sigma: [f32; LANES],
     /// `ln(1/sigma)` plus the bank's offset.
     key0: [f32; LANES],
+    /// Each lane's slot (its tracker's index in the bank).
+    slot: [u32; LANES],
 }
 
 /// An empty lane: an infinitely distant centre never scores.
@@ -41,6 +43,7 @@ const EMPTY: Group = Group {
     radius: [0.0; LANES],
     inv_sigma: [1.0; LANES],
     key0: [0.0; LANES],
+    slot: [0; LANES],
 };
 
 /// The lane snapshot of one tracker bank.
@@ -73,8 +76,16 @@ impl Lanes {
         if used > self.groups.len() {
             self.groups.resize(used, EMPTY);
         }
-        for (g, chunk) in self.groups.iter_mut().zip(trackers.chunks(LANES)) {
+        for (gi, (g, chunk)) in self
+            .groups
+            .iter_mut()
+            .zip(trackers.chunks(LANES))
+            .enumerate()
+        {
             *g = EMPTY;
+            for (l, slot) in g.slot.iter_mut().enumerate() {
+                *slot = (gi * LANES + l) as u32;
+            }
             for (l, tr) in chunk.iter().enumerate() {
                 let (x, y, radius, inv_sigma, ln_inv_sigma) = tr.lane_state();
                 g.x[l] = x as f32;
@@ -94,25 +105,32 @@ impl Lanes {
     #[allow(clippy::needless_range_loop)]
     pub(crate) fn assign(&self, u: f64, v: f64) -> usize {
         let (u, v) = (u as f32, v as f32);
-        let mut best = [0i32; LANES];
-        for (gi, g) in self.groups[..self.used].iter().enumerate() {
-            let base = (gi * LANES) as u32;
+        let mut best = [0.0f32; LANES];
+        for g in &self.groups[..self.used] {
             for l in 0..LANES {
                 let (dx, dy) = (u - g.x[l], v - g.y[l]);
                 let z = ((dx * dx + dy * dy).sqrt() - g.radius[l]) * g.inv_sigma[l];
                 let z2 = z * z;
-                let key = (g.key0[l] - 0.5 * z2).max(f32::MIN_POSITIVE);
-                let packed = ((key.to_bits() & !SLOT_MASK) | (base + l as u32)) as i32;
+                let key = g.key0[l] - 0.5 * z2;
                 // Comparisons with NaN are false: a non-finite tracker never scores.
-                let inside = -((z2 <= self.z2_max) as i32);
-                best[l] = best[l].max(packed & inside);
+                let inside = 0u32.wrapping_sub((z2 <= self.z2_max) as u32);
+                let packed = f32::from_bits(((key.to_bits() & !SLOT_MASK) | g.slot[l]) & inside);
+                // Positive floats order as their bits do, so the slot bits only break ties;
+                // a (degenerate) negative key never beats an empty lane's 0.
+                best[l] = if packed > best[l] { packed } else { best[l] };
             }
         }
-        let top = best.iter().fold(0, |a, &b| a.max(b));
-        if top == 0 {
-            NO_SLOT
+        // A tree of lane-wise maxima (vector instructions), not a chain of eight.
+        let max = |a: f32, b: f32| if a > b { a } else { b };
+        let mut half = [0.0f32; LANES / 2];
+        for (l, h) in half.iter_mut().enumerate() {
+            *h = max(best[l], best[l + LANES / 2]);
+        }
+        let top = max(max(half[0], half[2]), max(half[1], half[3]));
+        if top > 0.0 {
+            (top.to_bits() & SLOT_MASK) as usize
         } else {
-            (top as u32 & SLOT_MASK) as usize
+            NO_SLOT
         }
     }
 }

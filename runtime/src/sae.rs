@@ -281,17 +281,48 @@ impl Patch {
     /// The matching score of shift `d` (see [`correlation`]). The shift's whole-pixel offset
     /// and interpolation weight are the same for every pixel of the window.
     fn score(&self, d: f64) -> f64 {
-        let (w, h) = self.side;
+        let (off, frac) = self.split(d);
+        if frac == 0.0 {
+            let mut s = 0.0;
+            self.rows(off, |l, a, _| s -= row_ssd0(l, a));
+            s
+        } else {
+            self.quadratic(off).at(frac)
+        }
+    }
+
+    /// Shift `d` as the right rows' whole-pixel offset and the interpolation weight.
+    fn split(&self, d: f64) -> (usize, f64) {
         let base = (self.x0 - self.right_x0) as f64 - d;
         let whole = base.floor();
-        let frac = base - whole;
-        let off = whole as usize;
-        let mut s = 0.0;
+        (whole as usize, base - whole)
+    }
+
+    /// The score of every shift with whole-pixel offset `off` (see [`Quadratic`]).
+    fn quadratic(&self, off: usize) -> Quadratic {
+        let mut q = Quadratic {
+            off,
+            sums: [0.0; 3],
+        };
+        self.rows(off, |l, a, b| {
+            let s = row_sums(l, a, b);
+            for (acc, v) in q.sums.iter_mut().zip(s) {
+                *acc += v;
+            }
+        });
+        q
+    }
+
+    /// Calls `f(l, a, b)` for each row's left values and its right neighbours at offset
+    /// `off` and `off + 1`, over the columns whose left value or either right neighbour is
+    /// non-zero (the others add nothing).
+    #[inline]
+    fn rows(&self, off: usize, mut f: impl FnMut(&[f64], &[f64], &[f64])) {
+        let (w, h) = self.side;
         for pol in 0..2 {
             for yi in 0..h {
                 let (la, lb) = self.left_span[pol][yi];
                 let (ra, rb) = self.right_span[pol][yi];
-                // Window columns whose left value or either right neighbour is non-zero.
                 let a = la.min(ra.saturating_sub(off + 1));
                 let b = if rb >= off { lb.max(rb - off) } else { lb };
                 if a == usize::MAX {
@@ -304,35 +335,78 @@ impl Patch {
                 let l = &self.left[pol][yi * w + a..=yi * w + b];
                 let r0 = yi * self.right_w + off + a;
                 let r = &self.right[pol][r0..=r0 + (b - a) + 1];
-                s -= row_ssd(l, &r[..=b - a], &r[1..], frac);
+                f(l, &r[..=b - a], &r[1..]);
             }
         }
-        s
     }
 }
 
-/// `sum (l - (a + frac (b - a)))^2` over a row, in four independent lanes (so it vectorises).
+/// The scores of all shifts sharing one whole-pixel offset: with linear interpolation the
+/// squared difference is a quadratic in the weight `f`,
+/// `sum (l - a - f (b - a))^2 = S_ll - 2 f S_lb + f^2 S_bb` with `S_ll = sum (l - a)^2`,
+/// `S_lb = sum (l - a)(b - a)` and `S_bb = sum (b - a)^2`, so the 0.1 px steps within one
+/// pixel cost one pass over the window, not one each.
+#[derive(Clone, Copy, Debug)]
+struct Quadratic {
+    off: usize,
+    sums: [f64; 3],
+}
+
+impl Quadratic {
+    /// The score (negative SSD) at weight `frac`.
+    fn at(&self, frac: f64) -> f64 {
+        let [ll, lb, bb] = self.sums;
+        -(ll - 2.0 * frac * lb + frac * frac * bb)
+    }
+}
+
+/// `sum (l - a)^2` over a row, in four independent lanes (so it vectorises).
 #[inline]
-fn row_ssd(l: &[f64], a: &[f64], b: &[f64], frac: f64) -> f64 {
+fn row_ssd0(l: &[f64], a: &[f64]) -> f64 {
     let mut acc = [0.0f64; 4];
-    let (lc, ac, bc) = (l.chunks_exact(4), a.chunks_exact(4), b.chunks_exact(4));
+    let (lc, ac) = (l.chunks_exact(4), a.chunks_exact(4));
     let tail = lc
         .remainder()
         .iter()
         .zip(ac.remainder())
-        .zip(bc.remainder())
-        .map(|((l, a), b)| {
-            let e = l - (a + frac * (b - a));
-            e * e
-        })
+        .map(|(l, a)| (l - a) * (l - a))
         .sum::<f64>();
-    for ((l, a), b) in lc.zip(ac).zip(bc) {
+    for (l, a) in lc.zip(ac) {
         for j in 0..4 {
-            let e = l[j] - (a[j] + frac * (b[j] - a[j]));
+            let e = l[j] - a[j];
             acc[j] += e * e;
         }
     }
     acc[0] + acc[1] + acc[2] + acc[3] + tail
+}
+
+/// `[sum (l - a)^2, sum (l - a)(b - a), sum (b - a)^2]` over a row (see [`Quadratic`]), in
+/// four independent lanes.
+#[inline]
+fn row_sums(l: &[f64], a: &[f64], b: &[f64]) -> [f64; 3] {
+    let mut acc = [[0.0f64; 4]; 3];
+    let (lc, ac, bc) = (l.chunks_exact(4), a.chunks_exact(4), b.chunks_exact(4));
+    let mut tail = [0.0; 3];
+    for ((l, a), b) in lc
+        .remainder()
+        .iter()
+        .zip(ac.remainder())
+        .zip(bc.remainder())
+    {
+        let (e, g) = (l - a, b - a);
+        tail[0] += e * e;
+        tail[1] += e * g;
+        tail[2] += g * g;
+    }
+    for ((l, a), b) in lc.zip(ac).zip(bc) {
+        for j in 0..4 {
+            let (e, g) = (l[j] - a[j], b[j] - a[j]);
+            acc[0][j] += e * e;
+            acc[1][j] += e * g;
+            acc[2][j] += g * g;
+        }
+    }
+    [0, 1, 2].map(|i| acc[i][0] + acc[i][1] + acc[i][2] + acc[i][3] + tail[i])
 }
 
 /// Where to look: a left tracker's centre `(u, v)` and radius, and the disparity its match
@@ -429,9 +503,22 @@ impl Refiner {
         let above = score_at(&self.patch, best_k + 1);
         let towards = if above > below { 1.0 } else { -1.0 };
         let fine = (c.coarse_step_px / c.fine_step_px).round() as i64;
+        // The fine shifts fall in two whole-pixel offsets: one pass over the window each.
+        let mut quads: [Option<Quadratic>; 2] = [None; 2];
         for k in (-1..fine).filter(|&k| k != 0) {
             let d = centre + towards * k as f64 * c.fine_step_px;
-            let s = self.patch.score(d);
+            let (off, frac) = self.patch.split(d);
+            let q = match quads.iter().flatten().find(|q| q.off == off) {
+                Some(q) => *q,
+                None => {
+                    let q = self.patch.quadratic(off);
+                    if let Some(free) = quads.iter_mut().find(|q| q.is_none()) {
+                        *free = Some(q);
+                    }
+                    q
+                }
+            };
+            let s = q.at(frac);
             if s > best.0 {
                 best = (s, d);
             }
