@@ -45,6 +45,9 @@ pub(crate) struct Camera {
     /// The camera's trackers.
     pub(crate) bank: TrackerBank,
     last_us: i64,
+    /// The processor has AVX2 (see [`Camera::run`]).
+    #[cfg(target_arch = "x86_64")]
+    avx2: bool,
 }
 
 impl Camera {
@@ -77,11 +80,13 @@ impl Camera {
             sae,
             bank: TrackerBank::new(&config.tracker, w, h),
             last_us: i64::MIN,
+            #[cfg(target_arch = "x86_64")]
+            avx2: std::arch::is_x86_feature_detected!("avx2"),
         }
     }
 
     /// Takes one event up to the tracker bank: time order, filter, rectification, SAE.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn accept(&mut self, e: &Event) -> Fate {
         if e.t_us < self.last_us {
             return Fate::Backwards;
@@ -105,7 +110,30 @@ impl Camera {
 
     /// Feeds `events` up to the first at or after `until_us` (exclusive) through the whole
     /// per-event path, the tracker bank in blocks; returns how many it took.
+    ///
+    /// On x86-64 processors with AVX2 the same code runs compiled for AVX2 (eight tracker
+    /// lanes per instruction, three-operand forms): chosen at run time, so the binary still
+    /// runs on any x86-64. The results are bit-identical (no fused multiply-adds).
     pub(crate) fn run(&mut self, events: &[Event], until_us: i64, stats: &mut Stats) -> usize {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `run_avx2` needs AVX2 only, and `avx2` is set by run-time detection.
+            #[allow(unsafe_code)]
+            return unsafe { self.run_avx2(events, until_us, stats) };
+        }
+        self.run_any(events, until_us, stats)
+    }
+
+    /// [`Camera::run`] compiled for AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn run_avx2(&mut self, events: &[Event], until_us: i64, stats: &mut Stats) -> usize {
+        self.run_any(events, until_us, stats)
+    }
+
+    /// [`Camera::run`] for the instruction set it is compiled for (inlined into each).
+    #[inline(always)]
+    fn run_any(&mut self, events: &[Event], until_us: i64, stats: &mut Stats) -> usize {
         let mut block = [BlockEvent::default(); BLOCK];
         let mut n = 0;
         let (mut backwards, mut filtered, mut outside) = (0, 0, 0);
@@ -135,5 +163,49 @@ impl Camera {
         stats.filtered += filtered;
         stats.outside += outside;
         taken
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use evade_rigs::catalog;
+    use evade_rigs::sim::PixelParams;
+    use evade_rigs::sim::throw::{Aim, ThrowConfig};
+
+    #[test]
+    fn the_avx2_path_equals_the_generic_one() {
+        let rig = catalog::load_rig("paper").expect("rig");
+        let geom = RectifiedRig::new(&rig).expect("geometry");
+        let config = PredictorConfig::default();
+        let (_, ev) = crate::eval::simulate_throw(
+            &rig,
+            Aim::Hit,
+            7,
+            &ThrowConfig::default(),
+            &PixelParams {
+                noise_hz: 2.0,
+                ..PixelParams::default()
+            },
+        )
+        .expect("sim");
+        let mut dispatched = Camera::new(&geom, 0, &config);
+        if !dispatched.avx2 {
+            eprintln!("skipped: this processor has no AVX2");
+            return;
+        }
+        let mut generic = Camera::new(&geom, 0, &config);
+        let (mut sa, mut sb) = (Stats::default(), Stats::default());
+        let mut trackers_seen = 0;
+        // In runs of 1 ms, as between ticks, comparing the banks after each.
+        for chunk in ev[0].chunk_by(|a, b| a.t_us / 1000 == b.t_us / 1000) {
+            let until = chunk[0].t_us / 1000 * 1000 + 1000;
+            assert_eq!(dispatched.run(chunk, until, &mut sa), chunk.len());
+            assert_eq!(generic.run_any(chunk, until, &mut sb), chunk.len());
+            assert_eq!(dispatched.bank.trackers(), generic.bank.trackers());
+            trackers_seen += dispatched.bank.trackers().len();
+        }
+        assert_eq!(sa, sb);
+        assert!(sa.events[0] > 10_000 && trackers_seen > 100, "{sa:?}");
     }
 }

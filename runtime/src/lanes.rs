@@ -100,7 +100,7 @@ impl Lanes {
 
     /// The slot of the tracker with the highest score for an event at `(u, v)` whose residual
     /// is within `z_max`, or [`NO_SLOT`].
-    #[inline]
+    #[inline(always)]
     // One index over six arrays of the same lane width: the form the compiler vectorises.
     #[allow(clippy::needless_range_loop)]
     pub(crate) fn assign(&self, u: f64, v: f64) -> usize {

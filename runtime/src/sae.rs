@@ -224,6 +224,7 @@ impl Patch {
     /// Reads the window `win` and the right columns for shifts in `shifts`; `false` when they
     /// do not fit the buffers.
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     fn fill(
         &mut self,
         left: &Sae,
@@ -280,6 +281,7 @@ impl Patch {
 
     /// The matching score of shift `d` (see [`correlation`]). The shift's whole-pixel offset
     /// and interpolation weight are the same for every pixel of the window.
+    #[inline(always)]
     fn score(&self, d: f64) -> f64 {
         let (off, frac) = self.split(d);
         if frac == 0.0 {
@@ -292,6 +294,7 @@ impl Patch {
     }
 
     /// Shift `d` as the right rows' whole-pixel offset and the interpolation weight.
+    #[inline(always)]
     fn split(&self, d: f64) -> (usize, f64) {
         let base = (self.x0 - self.right_x0) as f64 - d;
         let whole = base.floor();
@@ -299,6 +302,7 @@ impl Patch {
     }
 
     /// The score of every shift with whole-pixel offset `off` (see [`Quadratic`]).
+    #[inline(always)]
     fn quadratic(&self, off: usize) -> Quadratic {
         let mut q = Quadratic {
             off,
@@ -316,7 +320,7 @@ impl Patch {
     /// Calls `f(l, a, b)` for each row's left values and its right neighbours at offset
     /// `off` and `off + 1`, over the columns whose left value or either right neighbour is
     /// non-zero (the others add nothing).
-    #[inline]
+    #[inline(always)]
     fn rows(&self, off: usize, mut f: impl FnMut(&[f64], &[f64], &[f64])) {
         let (w, h) = self.side;
         for pol in 0..2 {
@@ -361,7 +365,7 @@ impl Quadratic {
 }
 
 /// `sum (l - a)^2` over a row, in four independent lanes (so it vectorises).
-#[inline]
+#[inline(always)]
 fn row_ssd0(l: &[f64], a: &[f64]) -> f64 {
     let mut acc = [0.0f64; 4];
     let (lc, ac) = (l.chunks_exact(4), a.chunks_exact(4));
@@ -382,7 +386,7 @@ fn row_ssd0(l: &[f64], a: &[f64]) -> f64 {
 
 /// `[sum (l - a)^2, sum (l - a)(b - a), sum (b - a)^2]` over a row (see [`Quadratic`]), in
 /// four independent lanes.
-#[inline]
+#[inline(always)]
 fn row_sums(l: &[f64], a: &[f64], b: &[f64]) -> [f64; 3] {
     let mut acc = [[0.0f64; 4]; 3];
     let (lc, ac, bc) = (l.chunks_exact(4), a.chunks_exact(4), b.chunks_exact(4));
@@ -429,6 +433,9 @@ pub struct Around {
 pub struct Refiner {
     config: DisparityConfig,
     patch: Patch,
+    /// The processor has AVX2 (see [`Refiner::refine`]).
+    #[cfg(target_arch = "x86_64")]
+    avx2: bool,
 }
 
 impl Refiner {
@@ -439,13 +446,37 @@ impl Refiner {
         Refiner {
             config: config.clone(),
             patch: Patch::with_reach(reach),
+            #[cfg(target_arch = "x86_64")]
+            avx2: std::arch::is_x86_feature_detected!("avx2"),
         }
     }
 
     /// Eqs. 6-7: refines the disparity around `at`; `None` when the window holds no recent
     /// events, the best shift is not positive, or the searched shifts do not fit the buffers
     /// (a search wider than the configuration's).
+    ///
+    /// On x86-64 processors with AVX2 the same code runs compiled for AVX2 (chosen at run
+    /// time; bit-identical results).
     pub fn refine(&mut self, left: &Sae, right: &Sae, at: &Around, now: i64) -> Option<Refined> {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `refine_avx2` needs AVX2 only, and `avx2` is set by run-time detection.
+            #[allow(unsafe_code)]
+            return unsafe { self.refine_avx2(left, right, at, now) };
+        }
+        self.refine_any(left, right, at, now)
+    }
+
+    /// [`Refiner::refine`] compiled for AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn refine_avx2(&mut self, left: &Sae, right: &Sae, at: &Around, now: i64) -> Option<Refined> {
+        self.refine_any(left, right, at, now)
+    }
+
+    /// [`Refiner::refine`] for the instruction set it is compiled for (inlined into each).
+    #[inline(always)]
+    fn refine_any(&mut self, left: &Sae, right: &Sae, at: &Around, now: i64) -> Option<Refined> {
         let c = &self.config;
         let (u, v, r, d0) = (at.u, at.v, at.radius, at.disparity);
         if !(u.is_finite() && v.is_finite() && r.is_finite() && d0.is_finite()) {
@@ -669,5 +700,30 @@ mod tests {
         // 60 ms later, everything is older than Delta T = 50 ms (and than the centroid window).
         assert_eq!(refine(&l, &r, &AT, 60_000, &c), None);
         assert!(refine(&l, &r, &AT, 5_000, &c).is_some());
+    }
+
+    #[test]
+    fn the_avx2_refinement_equals_the_generic_one() {
+        let c = DisparityConfig::default();
+        let mut dispatched = Refiner::new(&c);
+        if !dispatched.avx2 {
+            eprintln!("skipped: this processor has no AVX2");
+            return;
+        }
+        let mut generic = Refiner::new(&c);
+        let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
+        moving(&mut l, 60.0, 50.0, 0.2, 0.1, 3.0);
+        moving(&mut r, 55.7, 50.0, 0.2, 0.1, 3.0);
+        for d in [3.0, 4.0, 5.0, 6.0, 7.0] {
+            let at = Around {
+                u: 68.0,
+                v: 54.0,
+                radius: 3.0,
+                disparity: d,
+            };
+            let a = dispatched.refine(&l, &r, &at, 40_000);
+            assert!(a.is_some());
+            assert_eq!(a, generic.refine_any(&l, &r, &at, 40_000));
+        }
     }
 }

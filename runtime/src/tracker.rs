@@ -114,12 +114,11 @@ impl Tracker {
     /// (`inv_tau_us` = 1 / tau): the activities are kept as of the reference time `ref_us`
     /// and decayed lazily, so an event adds to one sector instead of decaying all of them.
     /// Far from the reference, the activities are rebased to `t_us` first (weight 1).
-    #[inline]
+    #[inline(always)]
     fn weight(&mut self, t_us: i64, inv_tau_us: f64) -> f64 {
-        let x = (t_us - self.ref_us) as f64 * inv_tau_us;
-        if x <= 0.0 {
-            return 1.0;
-        }
+        // Clamped rather than tested: events often share a time stamp, and a branch on it
+        // would be as good as random (the polynomial gives exactly 1 at 0).
+        let x = ((t_us - self.ref_us) as f64 * inv_tau_us).max(0.0);
         if x < 0.0625 {
             // exp(x) to fifth order (the next term is below 1e-10 here).
             let x2 = x * x;
@@ -217,6 +216,7 @@ impl Tracker {
 
     /// Eq. 2 and eq. 3 for an event at `(u, v)`, at distance `d` from the centre, with score
     /// `p` and activity weight `w` (see `weight`).
+    #[inline(always)]
     fn update(&mut self, u: f64, v: f64, d: f64, p: f64, w: f64, c: &TrackerConfig) {
         let (dx, dy) = (u - self.x, v - self.y);
         self.x += c.alpha_p * dx;
@@ -404,6 +404,7 @@ impl TrackerBank {
     /// an event's best tracker changes within a block's span (16 events, microseconds at a
     /// DVS128's peak rates), and the per-event chain of dependent loads, square roots and
     /// unpredictable branches leaves the critical path.
+    #[inline(always)]
     pub fn push_block(&mut self, events: &[BlockEvent]) {
         let mut rest = events;
         while !rest.is_empty() {
@@ -426,7 +427,7 @@ impl TrackerBank {
 
     /// Applies an event assigned to `slot` (eqs. 2-3), or seeds with it if it is unexplained;
     /// `true` when a tracker spawned (the slots changed).
-    #[inline]
+    #[inline(always)]
     fn apply(&mut self, slot: usize, e: &BlockEvent) -> bool {
         if let Some(tr) = self.trackers.get_mut(slot) {
             let (z, d) = tr.residual(e.u, e.v);
