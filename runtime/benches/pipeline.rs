@@ -2,7 +2,7 @@
 //! EKF, decision) over simulated stereo throws replayed back to back, and the cost of one
 //! measurement step (from the event that completes a measurement to its warning).
 
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_rigs::{Event, catalog};
@@ -79,35 +79,42 @@ fn bench(c: &mut Criterion) {
     let n = (l.len() + r.len()) as u64;
     let mut g = c.benchmark_group("predictor");
     g.throughput(Throughput::Elements(n));
+    // A fresh predictor per run, built outside the timing (its tables are built once per
+    // flight: `predictor_setup` below).
+    let fresh = || {
+        Predictor::new(
+            RectifiedRig::new(&rig).expect("geom"),
+            &PredictorConfig::default(),
+        )
+        .expect("predictor")
+    };
     g.bench_function("replay_8_throws", |b| {
-        b.iter(|| {
-            let mut p = Predictor::new(
-                RectifiedRig::new(&rig).expect("geom"),
-                &PredictorConfig::default(),
-            )
-            .expect("predictor");
-            let mut warnings = 0u32;
-            replay(&mut p, &l, &r, &mut |o| {
-                if let evade_runtime::predictor::Output::Warning { .. } = o {
-                    warnings += 1;
-                }
-            });
-            let s = p.stats();
-            (warnings, s.ticks, s.tick_ns_total, s.tick_ns_max)
-        })
+        b.iter_batched(
+            fresh,
+            |mut p| {
+                let mut warnings = 0u32;
+                replay(&mut p, &l, &r, &mut |o| {
+                    if let evade_runtime::predictor::Output::Warning { .. } = o {
+                        warnings += 1;
+                    }
+                });
+                let s = p.stats();
+                (warnings, s.ticks, s.tick_ns_total, s.tick_ns_max)
+            },
+            BatchSize::LargeInput,
+        )
     });
     let [dl, dr] = dense();
     g.throughput(Throughput::Elements((dl.len() + dr.len()) as u64));
     g.bench_function("replay_dense_led_board", |b| {
-        b.iter(|| {
-            let mut p = Predictor::new(
-                RectifiedRig::new(&rig).expect("geom"),
-                &PredictorConfig::default(),
-            )
-            .expect("predictor");
-            replay(&mut p, &dl, &dr, &mut |_| {});
-            p.stats().ticks
-        })
+        b.iter_batched(
+            fresh,
+            |mut p| {
+                replay(&mut p, &dl, &dr, &mut |_| {});
+                p.stats().ticks
+            },
+            BatchSize::LargeInput,
+        )
     });
     g.finish();
     c.bench_function("predictor_setup", |b| {

@@ -70,6 +70,7 @@ impl Lanes {
     }
 
     /// Takes the snapshot of `trackers` (at most 64; more are ignored).
+    #[inline(always)]
     pub(crate) fn load(&mut self, trackers: &[Tracker]) {
         let trackers = &trackers[..trackers.len().min(1 << SLOT_BITS)];
         let used = trackers.len().div_ceil(LANES);
@@ -87,12 +88,15 @@ impl Lanes {
                 *slot = (gi * LANES + l) as u32;
             }
             for (l, tr) in chunk.iter().enumerate() {
-                let (x, y, radius, inv_sigma, ln_inv_sigma) = tr.lane_state();
+                let (x, y, radius, inv_sigma) = tr.lane_state();
                 g.x[l] = x as f32;
                 g.y[l] = y as f32;
                 g.radius[l] = radius as f32;
                 g.inv_sigma[l] = inv_sigma as f32;
-                g.key0[l] = (ln_inv_sigma + self.offset) as f32;
+            }
+            let offset = self.offset as f32;
+            for (k, &inv_sigma) in g.key0.iter_mut().zip(&g.inv_sigma) {
+                *k = ln(inv_sigma) + offset;
             }
         }
         self.used = used;
@@ -135,6 +139,24 @@ impl Lanes {
     }
 }
 
+/// `ln(x)` for the score keys, in `f32` and without branches (so the lanes' keys vectorise):
+/// the exponent bits plus `2 atanh(s)`, `s = (m - 1) / (m + 1)`, of the mantissa `m` reduced
+/// to `[sqrt(1/2), sqrt(2))` (`|s| <= 0.172`), to the seventh power; absolute error below
+/// `1e-5 max(1, |ln x|)` for positive normal `x`. Other `x` give keys that never win: a
+/// spread is at least `sigma_floor`, so `1/sigma` is positive and finite.
+#[inline(always)]
+fn ln(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let mantissa = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000);
+    let high = (mantissa > std::f32::consts::SQRT_2) as u32;
+    let m = f32::from_bits(mantissa.to_bits() - (high << 23));
+    let e = ((bits >> 23) & 0xff) as i32 - 127 + high as i32;
+    let s = (m - 1.0) / (m + 1.0);
+    let s2 = s * s;
+    let series = 1.0 + s2 * (1.0 / 3.0 + s2 * (1.0 / 5.0 + s2 * (1.0 / 7.0)));
+    e as f32 * std::f32::consts::LN_2 + 2.0 * s * series
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -145,9 +167,9 @@ mod tests {
             .iter()
             .enumerate()
             .filter_map(|(i, tr)| {
-                let (x, y, r, is, lis) = tr.lane_state();
+                let (x, y, r, is) = tr.lane_state();
                 let z = (((u - x).powi(2) + (v - y).powi(2)).sqrt() - r) * is;
-                (z.abs() <= z_max).then_some((i, lis - 0.5 * z * z))
+                (z.abs() <= z_max).then_some((i, is.ln() - 0.5 * z * z))
             })
             .max_by(|a, b| a.1.total_cmp(&b.1))
     }
@@ -192,10 +214,11 @@ mod tests {
                         }
                         Some((_, key)) => {
                             // Only a near tie (or a residual at the gate) may differ.
-                            let (x, y, r, is, lis) = trackers[got].lane_state();
+                            let (x, y, r, is) = trackers[got].lane_state();
                             let z = (((u - x).powi(2) + (v - y).powi(2)).sqrt() - r) * is;
                             assert!(
-                                (lis - 0.5 * z * z - key).abs() < 1e-3 || z.abs() > z_max - 1e-3,
+                                (is.ln() - 0.5 * z * z - key).abs() < 1e-3
+                                    || z.abs() > z_max - 1e-3,
                                 "{u} {v}: {got} vs best"
                             );
                             close += 1;
@@ -216,5 +239,23 @@ mod tests {
         lanes.load(&[bad, good]);
         assert_eq!(lanes.assign(52.0, 50.0), 1);
         assert_eq!(lanes.assign(5.0, 5.0), NO_SLOT);
+    }
+
+    #[test]
+    fn the_key_logarithm_matches_libm() {
+        let mut x = 1e-30f32;
+        while x < 1e30 {
+            for f in [1.0f32, 1.1, 1.414, 1.4143, 1.7, 1.99999] {
+                let y = x * f;
+                let err = (ln(y) as f64 - (y as f64).ln()).abs();
+                assert!(
+                    err <= 1e-5 * (y as f64).ln().abs().max(1.0),
+                    "{y}: {}",
+                    ln(y)
+                );
+            }
+            x *= 2.9;
+        }
+        assert_eq!(ln(1.0), 0.0);
     }
 }

@@ -28,7 +28,7 @@ impl NoiseFilter {
     }
 
     /// Records the event at `(x, y, t_us)` and says whether it passes.
-    #[inline]
+    #[inline(always)]
     pub fn pass(&mut self, x: u16, y: u16, t_us: i64) -> bool {
         if self.window_us <= 0 {
             return true;

@@ -28,10 +28,9 @@ use crate::lanes::{Lanes, NO_SLOT};
 
 const MAX_SECTORS: usize = 32;
 const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
-/// The score's `sigma = sqrt(variance)` (and its reciprocal) is refreshed every this many
-/// events of a tracker (and at each maintenance), not every event: with `alpha_sigma` 0.005
-/// the variance moves by at most 4 % in between, and the square root and division leave the
-/// per-event chain.
+/// The score's `1 / sigma` is refreshed every this many events of a tracker (and at each
+/// maintenance), not every event: with `alpha_sigma` 0.005 the variance moves by at most 4 %
+/// in between, and the square root and division leave the per-event path.
 const SIGMA_REFRESH: u64 = 8;
 
 /// One circle tracker.
@@ -47,14 +46,9 @@ pub struct Tracker {
     pub radius: f64,
     /// Radius variance `sigma_r^2`, px².
     pub variance: f64,
-    /// `max(sqrt(variance), sigma_floor)`, kept with the variance (one square root per
-    /// update rather than one per score).
-    sigma: f64,
-    /// `1 / sigma`.
+    /// `1 / sigma` with `sigma = max(sqrt(variance), sigma_floor)`, kept with the variance
+    /// (one square root and division per update rather than one per score).
     inv_sigma: f64,
-    /// `ln(1 / sigma)`: the log of eq. 1's score is `ln(1/sigma) - z^2/2` plus a constant,
-    /// so trackers are compared without evaluating the Gaussian.
-    ln_inv_sigma: f64,
     activity: f64,
     sectors: [f64; MAX_SECTORS],
     /// The time the stored activities are as of (see `weight`).
@@ -79,9 +73,7 @@ impl Tracker {
             y,
             radius,
             variance: (0.5 * radius).powi(2).max(0.25),
-            sigma: (0.5 * radius).max(0.5),
             inv_sigma: 1.0 / (0.5 * radius).max(0.5),
-            ln_inv_sigma: -(0.5 * radius).max(0.5).ln(),
             activity: 0.0,
             sectors: [0.0; MAX_SECTORS],
             ref_us: t_us,
@@ -190,15 +182,9 @@ impl Tracker {
         INV_SQRT_2PI * self.inv_sigma
     }
 
-    /// What the lane snapshot needs: centre, radius, `1/sigma`, `ln(1/sigma)`.
-    pub(crate) fn lane_state(&self) -> (f64, f64, f64, f64, f64) {
-        (
-            self.x,
-            self.y,
-            self.radius,
-            self.inv_sigma,
-            self.ln_inv_sigma,
-        )
+    /// What the lane snapshot needs: centre, radius, `1/sigma`.
+    pub(crate) fn lane_state(&self) -> (f64, f64, f64, f64) {
+        (self.x, self.y, self.radius, self.inv_sigma)
     }
 
     /// Sets the radius spread to `sigma` (tests).
@@ -209,9 +195,7 @@ impl Tracker {
     }
 
     fn set_sigma(&mut self, floor: f64) {
-        self.sigma = self.variance.sqrt().max(floor);
-        self.inv_sigma = 1.0 / self.sigma;
-        self.ln_inv_sigma = -self.sigma.ln();
+        self.inv_sigma = 1.0 / self.variance.sqrt().max(floor);
     }
 
     /// Eq. 2 and eq. 3 for an event at `(u, v)`, at distance `d` from the centre, with score
@@ -527,6 +511,7 @@ impl TrackerBank {
         for tr in &mut self.trackers {
             tr.advance(t_us, c.velocity_tau_us);
             tr.rebase(t_us, self.inv_tau_us);
+            tr.set_sigma(c.sigma_floor_px);
         }
         self.trackers.retain(|tr| {
             tr.activity_at(t_us, c.tau_us) >= c.kill_activity || t_us - tr.born_us < c.tau_us as i64
