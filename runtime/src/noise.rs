@@ -4,16 +4,16 @@
 
 /// Per-camera filter state on the raw pixel grid.
 ///
-/// Each pixel keeps the time its most recent *neighbour* fired: an event reads its own pixel
-/// (one load, no search) and stamps its eight neighbours. The map has a one-pixel border so
-/// that the stamps need no bounds checks.
+/// Each pixel keeps the time it last fired: an event reads its eight neighbours' times (eight
+/// loads, cheaper than stamping eight neighbours with stores) and stamps its own pixel. The map
+/// has a one-pixel border that never fires, so the neighbours need no bounds tests.
 #[derive(Clone, Debug)]
 pub struct NoiseFilter {
     width: usize,
     height: usize,
     window_us: i64,
     /// `(width + 2) x (height + 2)`, row-major, pixel `(x, y)` at `(y + 1) * stride + x + 1`.
-    neighbour_us: Vec<i64>,
+    last_us: Vec<i64>,
 }
 
 impl NoiseFilter {
@@ -23,7 +23,7 @@ impl NoiseFilter {
             width: width as usize,
             height: height as usize,
             window_us,
-            neighbour_us: vec![i64::MIN / 2; (width as usize + 2) * (height as usize + 2)],
+            last_us: vec![i64::MIN / 2; (width as usize + 2) * (height as usize + 2)],
         }
     }
 
@@ -39,13 +39,18 @@ impl NoiseFilter {
         }
         let stride = self.width + 2;
         let here = (y + 1) * stride + x + 1;
-        let support = self.neighbour_us[here] >= t_us - self.window_us;
-        let above = here - stride - 1;
-        let below = here + stride - 1;
-        self.neighbour_us[above..above + 3].fill(t_us);
-        self.neighbour_us[below..below + 3].fill(t_us);
-        self.neighbour_us[here - 1] = t_us;
-        self.neighbour_us[here + 1] = t_us;
+        let m = &self.last_us;
+        let (above, below) = (here - stride - 1, here + stride - 1);
+        let newest = m[above]
+            .max(m[above + 1])
+            .max(m[above + 2])
+            .max(m[here - 1])
+            .max(m[here + 1])
+            .max(m[below])
+            .max(m[below + 1])
+            .max(m[below + 2]);
+        let support = newest >= t_us - self.window_us;
+        self.last_us[here] = t_us;
         support
     }
 }
@@ -68,5 +73,30 @@ mod tests {
         assert!(!f.pass(8, 0, 200_001));
         let mut off = NoiseFilter::new(8, 8, 0);
         assert!(off.pass(5, 5, 0));
+    }
+
+    #[test]
+    fn matches_a_search_of_all_earlier_events() {
+        let (w, h, window) = (12u16, 9u16, 3_000i64);
+        let mut f = NoiseFilter::new(w, h, window);
+        let mut seen: Vec<(u16, u16, i64)> = Vec::new();
+        let mut s: u64 = 11;
+        let mut t = 0i64;
+        for _ in 0..5_000 {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let (x, y) = ((s >> 33) as u16 % (w + 1), (s >> 45) as u16 % (h + 1));
+            t += ((s >> 20) % 400) as i64;
+            let inside = x < w && y < h;
+            let expected = inside
+                && seen.iter().any(|&(a, b, u)| {
+                    (a, b) != (x, y) && a.abs_diff(x) <= 1 && b.abs_diff(y) <= 1 && u >= t - window
+                });
+            assert_eq!(f.pass(x, y, t), expected, "({x}, {y}) at {t}");
+            if inside {
+                seen.push((x, y, t));
+            }
+        }
     }
 }
