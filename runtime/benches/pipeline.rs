@@ -4,7 +4,7 @@
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use evade_rigs::sim::PixelParams;
-use evade_rigs::sim::throw::{Aim, ThrowConfig};
+use evade_rigs::sim::throw::Aim;
 use evade_rigs::{Event, catalog};
 use evade_runtime::config::PredictorConfig;
 use evade_runtime::geometry::RectifiedRig;
@@ -18,17 +18,7 @@ fn streams() -> [Vec<Event>; 2] {
     let mut offset = 0i64;
     for seed in 0..8u64 {
         let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
-        let (_, ev) = evade_runtime::eval::simulate_throw(
-            &rig,
-            aim,
-            seed,
-            &ThrowConfig::default(),
-            &PixelParams {
-                noise_hz: 1.0,
-                ..PixelParams::default()
-            },
-        )
-        .expect("sim");
+        let (_, ev) = evade_runtime::eval::simulate_noisy_throw(&rig, aim, seed, 1.0).expect("sim");
         let end = ev
             .iter()
             .filter_map(|v| v.last())

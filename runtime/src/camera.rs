@@ -170,25 +170,14 @@ impl Camera {
 mod tests {
     use super::*;
     use evade_rigs::catalog;
-    use evade_rigs::sim::PixelParams;
-    use evade_rigs::sim::throw::{Aim, ThrowConfig};
+    use evade_rigs::sim::throw::Aim;
 
     #[test]
     fn the_avx2_path_equals_the_generic_one() {
         let rig = catalog::load_rig("paper").expect("rig");
         let geom = RectifiedRig::new(&rig).expect("geometry");
         let config = PredictorConfig::default();
-        let (_, ev) = crate::eval::simulate_throw(
-            &rig,
-            Aim::Hit,
-            7,
-            &ThrowConfig::default(),
-            &PixelParams {
-                noise_hz: 2.0,
-                ..PixelParams::default()
-            },
-        )
-        .expect("sim");
+        let (_, ev) = crate::eval::simulate_noisy_throw(&rig, Aim::Hit, 7, 2.0).expect("sim");
         let mut dispatched = Camera::new(&geom, 0, &config);
         if !dispatched.avx2 {
             eprintln!("skipped: this processor has no AVX2");

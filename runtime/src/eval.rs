@@ -65,6 +65,21 @@ pub fn simulate_throw(
     Ok((truth, ev))
 }
 
+/// [`simulate_throw`] with the default throw and pixels but background noise of `noise_hz`
+/// per pixel: the streams of the runtime's tests and benches.
+pub fn simulate_noisy_throw(
+    rig: &Rig,
+    aim: Aim,
+    seed: u64,
+    noise_hz: f64,
+) -> Result<(ThrowTruth, [Vec<Event>; 2]), String> {
+    let pixel = PixelParams {
+        noise_hz,
+        ..PixelParams::default()
+    };
+    simulate_throw(rig, aim, seed, &ThrowConfig::default(), &pixel)
+}
+
 /// Simulates throw `seed` (`aim`) with `true_rig` and runs the predictor with `calibration`.
 pub fn run_throw(
     true_rig: &Rig,

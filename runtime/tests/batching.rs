@@ -2,11 +2,10 @@
 //! streams one event at a time: the same events reach the same stages and the same ticks,
 //! and the trackers' block-wise assignment gives the same predictions.
 
-use evade_rigs::sim::PixelParams;
-use evade_rigs::sim::throw::{Aim, ThrowConfig};
+use evade_rigs::sim::throw::Aim;
 use evade_rigs::{Event, catalog};
 use evade_runtime::config::PredictorConfig;
-use evade_runtime::eval::simulate_throw;
+use evade_runtime::eval::simulate_noisy_throw;
 use evade_runtime::geometry::RectifiedRig;
 use evade_runtime::predictor::{Output, Predictor, Stats};
 
@@ -14,17 +13,7 @@ use evade_runtime::predictor::{Output, Predictor, Stats};
 /// (which the background filter drops).
 fn streams(seed: u64) -> [Vec<Event>; 2] {
     let rig = catalog::load_rig("paper").expect("rig");
-    let (_, mut ev) = simulate_throw(
-        &rig,
-        Aim::Hit,
-        seed,
-        &ThrowConfig::default(),
-        &PixelParams {
-            noise_hz: 1.0,
-            ..PixelParams::default()
-        },
-    )
-    .expect("sim");
+    let (_, mut ev) = simulate_noisy_throw(&rig, Aim::Hit, seed, 1.0).expect("sim");
     for (k, s) in ev.iter_mut().enumerate() {
         for i in (1000 + 37 * k..s.len()).step_by(997) {
             s[i].t_us -= 5_000;
