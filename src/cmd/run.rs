@@ -322,21 +322,6 @@ fn replay_files(
     let mut reported = false;
     loop {
         let (a, b) = (streams[0].peek()?, streams[1].peek()?);
-        // One camera stopped while the other goes on (for more than 50 ms): say so once.
-        if !reported && a.is_some() != b.is_some() {
-            let stopped = &streams[usize::from(a.is_some())];
-            let going = a.or(b).map_or(0, |e| e.t_us);
-            if let Some(end) = stopped.last_us
-                && going > end + 50_000
-            {
-                reported = true;
-                eprintln!(
-                    "{} stream ended at {:.3} s; carrying on with the other camera",
-                    stopped.name,
-                    end as f64 * 1e-6
-                );
-            }
-        }
         let k = match (a, b) {
             (Some(l), Some(r)) => usize::from(r.t_us < l.t_us),
             (Some(_), None) => 0,
@@ -346,18 +331,93 @@ fn replay_files(
         let Some(e) = (if k == 0 { a } else { b }) else {
             break;
         };
+        let other = if k == 0 { b } else { a };
+        if other.is_none() && !reported {
+            // The other camera stopped: say so once this one goes on for more than 50 ms (as
+            // of the last event the next call takes).
+            let upto = if args.realtime {
+                e.t_us
+            } else {
+                let s = &streams[k];
+                s.batch.events.last().map_or(e.t_us, |l| l.t_us.max(e.t_us))
+            };
+            reported = report_stop(&streams[1 - k], upto);
+        }
         let s = &mut streams[k];
-        s.pos += 1;
-        s.last_us = Some(e.t_us);
         if args.realtime {
+            s.pos += 1;
+            s.last_us = Some(e.t_us);
             let start = *t0.get_or_insert(e.t_us);
             let due = Duration::from_micros((e.t_us - start).max(0) as u64);
             let now = wall0.elapsed();
             if due > now + Duration::from_micros(200) {
                 std::thread::sleep(due - now);
             }
+            predictor.push(k, &e, &mut |o| sinks.take(o));
+            continue;
         }
-        predictor.push(k, &e, &mut |o| sinks.take(o));
+        // As fast as it can: the run of this stream's buffered events that the merge takes
+        // before the other stream's head (left first on ties), in one call.
+        let buffered = &s.batch.events[s.pos..];
+        // (At least the head, which the merge chose: progress whatever the times.)
+        let run = &buffered[..merge_run(buffered, k, other.map(|o| o.t_us)).max(1)];
+        s.pos += run.len();
+        s.last_us = run.last().map(|e| e.t_us);
+        predictor.push_all(k, run, &mut |o| sinks.take(o));
     }
     Ok(())
+}
+
+/// Says that `stopped`'s stream ended if the other has gone on to `going_us`, more than 50 ms
+/// past its last event; `true` when it said so.
+fn report_stop(stopped: &Stream, going_us: i64) -> bool {
+    match stopped.last_us {
+        Some(end) if going_us > end + 50_000 => {
+            eprintln!(
+                "{} stream ended at {:.3} s; carrying on with the other camera",
+                stopped.name,
+                end as f64 * 1e-6
+            );
+            true
+        }
+        _ => false,
+    }
+}
+
+/// How many leading events of camera `k`'s `events` a time merge takes before the other
+/// camera's next event at `other_us` (the left camera, 0, first on ties): all of them when the
+/// other camera has ended.
+fn merge_run(events: &[Event], k: usize, other_us: Option<i64>) -> usize {
+    let Some(other) = other_us else {
+        return events.len();
+    };
+    events
+        .iter()
+        .position(|e| {
+            if k == 0 {
+                e.t_us > other
+            } else {
+                e.t_us >= other
+            }
+        })
+        .unwrap_or(events.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use evade_rigs::Polarity;
+
+    #[test]
+    fn merge_runs_stop_where_the_other_stream_comes_first() {
+        let ev = |t: i64| Event::new(t, 1, 1, Polarity::On);
+        let times = [ev(10), ev(20), ev(20), ev(30)];
+        // Left wins ties: it takes 10, 20, 20 before a right event at 20.
+        assert_eq!(merge_run(&times, 0, Some(20)), 3);
+        // Right yields on ties: before a left event at 20 it takes only 10.
+        assert_eq!(merge_run(&times, 1, Some(20)), 1);
+        assert_eq!(merge_run(&times, 1, Some(5)), 0);
+        assert_eq!(merge_run(&times, 0, Some(99)), 4);
+        assert_eq!(merge_run(&times, 1, None), 4);
+    }
 }
