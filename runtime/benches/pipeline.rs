@@ -1,6 +1,7 @@
 //! Throughput of the whole predictor (rectification, SAE, trackers, matching, disparity,
-//! EKF, decision) over simulated stereo throws replayed back to back, and the cost of one
-//! measurement step (from the event that completes a measurement to its warning).
+//! EKF, decision) over simulated stereo throws replayed back to back, a dense simulated LED
+//! board and a real DVS128 recording, and the cost of one measurement step (from the event
+//! that completes a measurement to its warning).
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use evade_rigs::sim::PixelParams;
@@ -63,6 +64,30 @@ fn dense() -> [Vec<Event>; 2] {
     out
 }
 
+/// A real DVS128 recording (`shared/realdata/eber_pendulo2.aedat`: a pendulum, 160 k events
+/// in 12 s) as the left stream and the same events 6 px to the left as the right: recorded
+/// event statistics (sensor noise, bursts, polarities) through the whole pipeline. `None`,
+/// with a message, when the shared data is absent.
+fn recorded() -> Option<[Vec<Event>; 2]> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/realdata/eber_pendulo2.aedat");
+    let Ok(mut reader) = evade_rigs::recording::open(&path) else {
+        eprintln!("skipped the recorded stream: {} not found", path.display());
+        return None;
+    };
+    let mut left = Vec::new();
+    let mut batch = evade_rigs::EventBatch::default();
+    while reader.read_batch(&mut batch).expect("read") {
+        left.extend_from_slice(&batch.events);
+    }
+    let right = left
+        .iter()
+        .filter(|e| e.x >= 6)
+        .map(|e| Event { x: e.x - 6, ..*e })
+        .collect();
+    Some([left, right])
+}
+
 fn bench(c: &mut Criterion) {
     let rig = catalog::load_rig("paper").expect("rig");
     let [l, r] = streams();
@@ -106,6 +131,20 @@ fn bench(c: &mut Criterion) {
             BatchSize::LargeInput,
         )
     });
+    let recorded = recorded();
+    if let Some([rl, rr]) = &recorded {
+        g.throughput(Throughput::Elements((rl.len() + rr.len()) as u64));
+        g.bench_function("replay_recorded_pendulum", |b| {
+            b.iter_batched(
+                fresh,
+                |mut p| {
+                    replay(&mut p, rl, rr, &mut |_| {});
+                    p.stats().ticks
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
     g.finish();
     c.bench_function("predictor_setup", |b| {
         b.iter(|| {
@@ -120,7 +159,11 @@ fn bench(c: &mut Criterion) {
     });
     // The measurement step's cost, from the predictor's own timing, and the real-time factor
     // of each stream (recording time over processing time).
-    for (name, l, r) in [("8 throws", &l, &r), ("dense LED board", &dl, &dr)] {
+    let mut streams = vec![("8 throws", &l, &r), ("dense LED board", &dl, &dr)];
+    if let Some([rl, rr]) = &recorded {
+        streams.push(("recorded pendulum", rl, rr));
+    }
+    for (name, l, r) in streams {
         let mut p = Predictor::new(
             RectifiedRig::new(&rig).expect("geom"),
             &PredictorConfig::default(),
