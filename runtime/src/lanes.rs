@@ -46,6 +46,17 @@ const EMPTY: Group = Group {
     slot: [0; LANES],
 };
 
+impl Group {
+    /// Empty lanes for group `index` (its lanes' slots set).
+    fn empty(index: usize) -> Self {
+        let mut g = EMPTY;
+        for (l, slot) in g.slot.iter_mut().enumerate() {
+            *slot = (index * LANES + l) as u32;
+        }
+        g
+    }
+}
+
 /// The lane snapshot of one tracker bank.
 #[derive(Clone, Debug)]
 pub(crate) struct Lanes {
@@ -62,7 +73,9 @@ impl Lanes {
     /// `sigma_floor`.
     pub(crate) fn new(max_trackers: usize, z_max: f64, sigma_floor: f64) -> Self {
         Lanes {
-            groups: vec![EMPTY; max_trackers.div_ceil(LANES).max(1)],
+            groups: (0..max_trackers.div_ceil(LANES).max(1))
+                .map(Group::empty)
+                .collect(),
             used: 0,
             z2_max: (z_max * z_max) as f32,
             offset: KEY_TOP as f64 + sigma_floor.ln(),
@@ -74,19 +87,13 @@ impl Lanes {
     pub(crate) fn load(&mut self, trackers: &[Tracker]) {
         let trackers = &trackers[..trackers.len().min(1 << SLOT_BITS)];
         let used = trackers.len().div_ceil(LANES);
-        if used > self.groups.len() {
-            self.groups.resize(used, EMPTY);
-        }
-        for (gi, (g, chunk)) in self
-            .groups
-            .iter_mut()
-            .zip(trackers.chunks(LANES))
-            .enumerate()
-        {
-            *g = EMPTY;
-            for (l, slot) in g.slot.iter_mut().enumerate() {
-                *slot = (gi * LANES + l) as u32;
-            }
+        let have = self.groups.len();
+        self.groups.extend((have..used).map(Group::empty));
+        for (g, chunk) in self.groups.iter_mut().zip(trackers.chunks(LANES)) {
+            *g = Group {
+                slot: g.slot,
+                ..EMPTY
+            };
             for (l, tr) in chunk.iter().enumerate() {
                 let (x, y, radius, inv_sigma) = tr.lane_state();
                 g.x[l] = x as f32;
