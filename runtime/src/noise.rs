@@ -6,7 +6,7 @@
 ///
 /// Each pixel keeps the time it last fired: an event reads its eight neighbours' times (eight
 /// loads, cheaper than stamping eight neighbours with stores) and stamps its own pixel. The map
-/// has a one-pixel border that never fires, so the neighbours need no bounds tests.
+/// has a one-pixel border that never fires, so every pixel has eight neighbours in the map.
 #[derive(Clone, Debug)]
 pub struct NoiseFilter {
     width: usize,

@@ -332,37 +332,33 @@ fn replay_files(
             break;
         };
         let other = if k == 0 { b } else { a };
-        if other.is_none() && !reported {
-            // The other camera stopped: say so once this one goes on for more than 50 ms (as
-            // of the last event the next call takes).
-            let upto = if args.realtime {
-                e.t_us
-            } else {
-                let s = &streams[k];
-                s.batch.events.last().map_or(e.t_us, |l| l.t_us.max(e.t_us))
-            };
-            reported = report_stop(&streams[1 - k], upto);
+        // The run of this stream's buffered events that the merge takes before the other
+        // stream's head (left first on ties), fed in one call; one event when paced. At least
+        // the head, which the merge chose: progress whatever the times.
+        let buffered = &streams[k].batch.events[streams[k].pos..];
+        let n = if args.realtime {
+            1
+        } else {
+            merge_run(buffered, k, other.map(|o| o.t_us)).max(1)
         }
-        let s = &mut streams[k];
+        .min(buffered.len());
+        let last_us = buffered[..n].last().map_or(e.t_us, |l| l.t_us);
+        if other.is_none() && !reported {
+            // The other camera stopped: say so once this one goes on for more than 50 ms.
+            reported = report_stop(&streams[1 - k], last_us);
+        }
         if args.realtime {
-            s.pos += 1;
-            s.last_us = Some(e.t_us);
             let start = *t0.get_or_insert(e.t_us);
             let due = Duration::from_micros((e.t_us - start).max(0) as u64);
             let now = wall0.elapsed();
             if due > now + Duration::from_micros(200) {
                 std::thread::sleep(due - now);
             }
-            predictor.push(k, &e, &mut |o| sinks.take(o));
-            continue;
         }
-        // As fast as it can: the run of this stream's buffered events that the merge takes
-        // before the other stream's head (left first on ties), in one call.
-        let buffered = &s.batch.events[s.pos..];
-        // (At least the head, which the merge chose: progress whatever the times.)
-        let run = &buffered[..merge_run(buffered, k, other.map(|o| o.t_us)).max(1)];
-        s.pos += run.len();
-        s.last_us = run.last().map(|e| e.t_us);
+        let s = &mut streams[k];
+        let run = &s.batch.events[s.pos..s.pos + n];
+        s.pos += n;
+        s.last_us = Some(last_us);
         predictor.push_all(k, run, &mut |o| sinks.take(o));
     }
     Ok(())
