@@ -4,16 +4,18 @@
 
 /// Per-camera filter state on the raw pixel grid.
 ///
-/// Each pixel keeps the time it last fired: an event reads its eight neighbours' times (eight
-/// loads, cheaper than stamping eight neighbours with stores) and stamps its own pixel. The map
-/// has a one-pixel border that never fires, so every pixel has eight neighbours in the map.
+/// Each pixel keeps the time its most recent *neighbour* fired: an event reads its own pixel
+/// (one load, no maximum over eight) and stamps its eight neighbours (eight stores in three
+/// runs of the 3x3 window, one bounds test each). As times only grow, a pixel's stamp is the
+/// newest of its neighbours' times. The map has a one-pixel border, so every pixel has eight
+/// neighbours in the map.
 #[derive(Clone, Debug)]
 pub struct NoiseFilter {
     width: usize,
     height: usize,
     window_us: i64,
     /// `(width + 2) x (height + 2)`, row-major, pixel `(x, y)` at `(y + 1) * stride + x + 1`.
-    last_us: Vec<i64>,
+    neighbour_us: Vec<i64>,
 }
 
 impl NoiseFilter {
@@ -23,11 +25,13 @@ impl NoiseFilter {
             width: width as usize,
             height: height as usize,
             window_us,
-            last_us: vec![i64::MIN / 2; (width as usize + 2) * (height as usize + 2)],
+            neighbour_us: vec![i64::MIN / 2; (width as usize + 2) * (height as usize + 2)],
         }
     }
 
-    /// Records the event at `(x, y, t_us)` and says whether it passes.
+    /// Records the event at `(x, y, t_us)` and says whether it passes. Times must not go
+    /// backwards (the camera path drops such events first): the stamps are the latest
+    /// neighbour's time, the newest only in time order.
     #[inline(always)]
     pub fn pass(&mut self, x: u16, y: u16, t_us: i64) -> bool {
         if self.window_us <= 0 {
@@ -37,20 +41,26 @@ impl NoiseFilter {
         if x >= self.width || y >= self.height {
             return false;
         }
+        // The 3x3 window around the pixel: three rows of three, `stride` apart.
         let stride = self.width + 2;
-        let here = (y + 1) * stride + x + 1;
-        let m = &self.last_us;
-        let (above, below) = (here - stride - 1, here + stride - 1);
-        let newest = m[above]
-            .max(m[above + 1])
-            .max(m[above + 2])
-            .max(m[here - 1])
-            .max(m[here + 1])
-            .max(m[below])
-            .max(m[below + 1])
-            .max(m[below + 2]);
-        let support = newest >= t_us - self.window_us;
-        self.last_us[here] = t_us;
+        let corner = y * stride + x;
+        let Some(win) = self.neighbour_us.get_mut(corner..corner + 2 * stride + 3) else {
+            return false;
+        };
+        let support = match win.get_mut(stride..).and_then(|m| m.first_chunk_mut::<3>()) {
+            Some([west, own, east]) => {
+                *west = t_us;
+                *east = t_us;
+                *own >= t_us - self.window_us
+            }
+            None => return false,
+        };
+        if let Some(above) = win.first_chunk_mut::<3>() {
+            *above = [t_us; 3];
+        }
+        if let Some(below) = win.last_chunk_mut::<3>() {
+            *below = [t_us; 3];
+        }
         support
     }
 }
