@@ -9,7 +9,7 @@ use crate::geometry::RectifiedRig;
 use crate::noise::NoiseFilter;
 use crate::predictor::Stats;
 use crate::sae::Sae;
-use crate::tracker::{BLOCK, BlockEvent, TrackerBank};
+use crate::tracker::{BLOCK, Block, BlockEvent, TrackerBank};
 
 /// What the table holds for a raw pixel: its rectified position (NaN when it has none) and
 /// its SAE cell.
@@ -134,7 +134,7 @@ impl Camera {
     /// [`Camera::run`] for the instruction set it is compiled for (inlined into each).
     #[inline(always)]
     fn run_any(&mut self, events: &[Event], until_us: i64, stats: &mut Stats) -> usize {
-        let mut block = [BlockEvent::default(); BLOCK];
+        let mut block = Block::default();
         let mut n = 0;
         let (mut backwards, mut filtered, mut outside) = (0, 0, 0);
         let mut taken = events.len();
@@ -145,10 +145,10 @@ impl Camera {
             }
             match self.accept(e) {
                 Fate::Kept(b) => {
-                    block[n] = b;
+                    block.set(n, &b);
                     n += 1;
                     if n == BLOCK {
-                        self.bank.push_block(&block);
+                        self.bank.push_columns(&block, BLOCK);
                         n = 0;
                     }
                 }
@@ -157,7 +157,7 @@ impl Camera {
                 Fate::Outside => outside += 1,
             }
         }
-        self.bank.push_block(&block[..n]);
+        self.bank.push_columns(&block, n);
         stats.events[self.k] += taken as u64;
         stats.backwards[self.k] += backwards;
         stats.filtered += filtered;

@@ -1,66 +1,43 @@
-//! Which tracker an event belongs to (eq. 1's highest score), for every tracker at once.
+//! Which tracker an event belongs to (eq. 1's highest score), for a block of events at once.
 //!
-//! A snapshot of the trackers' centres, radii and spreads is held in `f32` lanes of eight;
-//! an event is scored against all of them by fixed-width loops without branches, which the
-//! compiler turns into vector instructions. A lane's score is the log of eq. 1 up to a
-//! constant, `ln(1/sigma) - z^2/2`, shifted to be positive and with the tracker's slot in its
-//! lowest mantissa bits, so one maximum over the lanes gives both the best score and
-//! its slot. Lanes whose residual exceeds `z_max` score zero.
+//! A snapshot of the trackers' centres, radii and spreads is held in `f32`; the events of a
+//! block are scored against each tracker in turn by fixed-width loops over the block without
+//! branches, which the compiler turns into vector instructions (eight events per AVX2
+//! instruction), and each event keeps its running maximum in its own lane, so no maximum
+//! across lanes is needed. A score is the log of eq. 1 up to a constant,
+//! `ln(1/sigma) - z^2/2`, shifted to be positive and with the tracker's slot in its lowest
+//! mantissa bits, so one maximum gives both the best score and its slot; as the packed
+//! scores of different trackers always differ, the order the trackers are visited in does
+//! not change the result. Residuals beyond `z_max` score zero.
 //!
 //! The `f32` snapshot only chooses; the chosen tracker's update (eqs. 2-3) recomputes the
 //! residual in `f64` from its current state.
 
-use crate::tracker::Tracker;
+use crate::tracker::{BLOCK, Tracker};
 
-/// Trackers per lane group.
-pub(crate) const LANES: usize = 8;
+/// Trackers whose `ln(1/sigma)` is computed together (one vector).
+const LANES: usize = 8;
 /// Bits of a packed score that hold the slot (up to 64 trackers).
 const SLOT_BITS: u32 = 6;
 const SLOT_MASK: u32 = (1 << SLOT_BITS) - 1;
+/// Most trackers the snapshot holds.
+const MAX_TRACKERS: usize = 1 << SLOT_BITS;
 /// Packed scores lie in `(0, KEY_TOP]`: with 17 mantissa bits left, scores closer than
 /// `KEY_TOP * 2^-17` (0.02 % of the score at `KEY_TOP` 32) tie and the higher slot wins.
 const KEY_TOP: f32 = 32.0;
 /// No tracker.
-pub(crate) const NO_SLOT: usize = usize::MAX;
+pub(crate) const NO_SLOT: u32 = u32::MAX;
 
-/// Eight trackers' snapshot.
-#[derive(Clone, Copy, Debug)]
-struct Group {
-    x: [f32; LANES],
-    y: [f32; LANES],
-    radius: [f32; LANES],
-    inv_sigma: [f32; LANES],
-    /// `ln(1/sigma)` plus the bank's offset.
-    key0: [f32; LANES],
-    /// Each lane's slot (its tracker's index in the bank).
-    slot: [u32; LANES],
-}
-
-/// An empty lane: an infinitely distant centre never scores.
-const EMPTY: Group = Group {
-    x: [f32::INFINITY; LANES],
-    y: [f32::INFINITY; LANES],
-    radius: [0.0; LANES],
-    inv_sigma: [1.0; LANES],
-    key0: [0.0; LANES],
-    slot: [0; LANES],
-};
-
-impl Group {
-    /// Empty lanes for group `index` (its lanes' slots set).
-    fn empty(index: usize) -> Self {
-        let mut g = EMPTY;
-        for (l, slot) in g.slot.iter_mut().enumerate() {
-            *slot = (index * LANES + l) as u32;
-        }
-        g
-    }
-}
-
-/// The lane snapshot of one tracker bank.
+/// The trackers' snapshot, one array per quantity, indexed by slot (the tracker's index in
+/// the bank).
 #[derive(Clone, Debug)]
 pub(crate) struct Lanes {
-    groups: Vec<Group>,
+    x: [f32; MAX_TRACKERS],
+    y: [f32; MAX_TRACKERS],
+    radius: [f32; MAX_TRACKERS],
+    inv_sigma: [f32; MAX_TRACKERS],
+    /// `ln(1/sigma)` plus the bank's offset.
+    key0: [f32; MAX_TRACKERS],
     used: usize,
     z2_max: f32,
     /// Added to `ln(1/sigma)` so that the best possible score, at `sigma_floor`, is
@@ -69,13 +46,14 @@ pub(crate) struct Lanes {
 }
 
 impl Lanes {
-    /// Lanes for up to `max_trackers` trackers, gate `z_max`, spreads of at least
-    /// `sigma_floor`.
-    pub(crate) fn new(max_trackers: usize, z_max: f64, sigma_floor: f64) -> Self {
+    /// A snapshot for gate `z_max` and spreads of at least `sigma_floor`.
+    pub(crate) fn new(z_max: f64, sigma_floor: f64) -> Self {
         Lanes {
-            groups: (0..max_trackers.div_ceil(LANES).max(1))
-                .map(Group::empty)
-                .collect(),
+            x: [0.0; MAX_TRACKERS],
+            y: [0.0; MAX_TRACKERS],
+            radius: [0.0; MAX_TRACKERS],
+            inv_sigma: [1.0; MAX_TRACKERS],
+            key0: [0.0; MAX_TRACKERS],
             used: 0,
             z2_max: (z_max * z_max) as f32,
             offset: KEY_TOP as f64 + sigma_floor.ln(),
@@ -85,64 +63,73 @@ impl Lanes {
     /// Takes the snapshot of `trackers` (at most 64; more are ignored).
     #[inline(always)]
     pub(crate) fn load(&mut self, trackers: &[Tracker]) {
-        let trackers = &trackers[..trackers.len().min(1 << SLOT_BITS)];
-        let used = trackers.len().div_ceil(LANES);
-        let have = self.groups.len();
-        self.groups.extend((have..used).map(Group::empty));
-        for (g, chunk) in self.groups.iter_mut().zip(trackers.chunks(LANES)) {
-            *g = Group {
-                slot: g.slot,
-                ..EMPTY
-            };
-            for (l, tr) in chunk.iter().enumerate() {
-                let (x, y, radius, inv_sigma) = tr.lane_state();
-                g.x[l] = x as f32;
-                g.y[l] = y as f32;
-                g.radius[l] = radius as f32;
-                g.inv_sigma[l] = inv_sigma as f32;
-            }
-            let offset = self.offset as f32;
-            for (k, &inv_sigma) in g.key0.iter_mut().zip(&g.inv_sigma) {
+        let trackers = &trackers[..trackers.len().min(MAX_TRACKERS)];
+        for (i, tr) in trackers.iter().enumerate() {
+            let (x, y, radius, inv_sigma) = tr.lane_state();
+            self.x[i] = x as f32;
+            self.y[i] = y as f32;
+            self.radius[i] = radius as f32;
+            self.inv_sigma[i] = inv_sigma as f32;
+        }
+        let offset = self.offset as f32;
+        let groups = trackers.len().div_ceil(LANES);
+        for (keys, inv) in self
+            .key0
+            .chunks_exact_mut(LANES)
+            .zip(self.inv_sigma.chunks_exact(LANES))
+            .take(groups)
+        {
+            for (k, &inv_sigma) in keys.iter_mut().zip(inv) {
                 *k = ln(inv_sigma) + offset;
             }
         }
-        self.used = used;
+        self.used = trackers.len();
     }
 
-    /// The slot of the tracker with the highest score for an event at `(u, v)` whose residual
-    /// is within `z_max`, or [`NO_SLOT`].
+    /// For each event of a block at `(u[l], v[l])`: the slot of the tracker with the highest
+    /// score whose residual is within `z_max`, or [`NO_SLOT`]. All [`BLOCK`] entries are
+    /// computed, used or not.
     #[inline(always)]
-    // One index over six arrays of the same lane width: the form the compiler vectorises.
+    // One index over the block's arrays of the same width: the form the compiler vectorises.
     #[allow(clippy::needless_range_loop)]
-    pub(crate) fn assign(&self, u: f64, v: f64) -> usize {
-        let (u, v) = (u as f32, v as f32);
-        let mut best = [0.0f32; LANES];
-        for g in &self.groups[..self.used] {
-            for l in 0..LANES {
-                let (dx, dy) = (u - g.x[l], v - g.y[l]);
-                let z = ((dx * dx + dy * dy).sqrt() - g.radius[l]) * g.inv_sigma[l];
+    pub(crate) fn assign(&self, u: &[f64; BLOCK], v: &[f64; BLOCK]) -> [u32; BLOCK] {
+        let mut uf = [0.0f32; BLOCK];
+        let mut vf = [0.0f32; BLOCK];
+        for l in 0..BLOCK {
+            uf[l] = u[l] as f32;
+            vf[l] = v[l] as f32;
+        }
+        let mut best = [0.0f32; BLOCK];
+        let n = self.used;
+        for (slot, ((((&x, &y), &r), &inv_sigma), &key0)) in self.x[..n]
+            .iter()
+            .zip(&self.y[..n])
+            .zip(&self.radius[..n])
+            .zip(&self.inv_sigma[..n])
+            .zip(&self.key0[..n])
+            .enumerate()
+        {
+            let slot = slot as u32;
+            for l in 0..BLOCK {
+                let (dx, dy) = (uf[l] - x, vf[l] - y);
+                let z = ((dx * dx + dy * dy).sqrt() - r) * inv_sigma;
                 let z2 = z * z;
-                let key = g.key0[l] - 0.5 * z2;
+                let key = key0 - 0.5 * z2;
                 // Comparisons with NaN are false: a non-finite tracker never scores.
                 let inside = 0u32.wrapping_sub((z2 <= self.z2_max) as u32);
-                let packed = f32::from_bits(((key.to_bits() & !SLOT_MASK) | g.slot[l]) & inside);
+                let packed = f32::from_bits(((key.to_bits() & !SLOT_MASK) | slot) & inside);
                 // Positive floats order as their bits do, so the slot bits only break ties;
-                // a (degenerate) negative key never beats an empty lane's 0.
+                // a (degenerate) negative key never beats no tracker's 0.
                 best[l] = if packed > best[l] { packed } else { best[l] };
             }
         }
-        // A tree of lane-wise maxima (vector instructions), not a chain of eight.
-        let max = |a: f32, b: f32| if a > b { a } else { b };
-        let mut half = [0.0f32; LANES / 2];
-        for (l, h) in half.iter_mut().enumerate() {
-            *h = max(best[l], best[l + LANES / 2]);
+        // Without branches (whether an event has a tracker is as good as random).
+        let mut slots = [NO_SLOT; BLOCK];
+        for l in 0..BLOCK {
+            let none = ((best[l] > 0.0) as u32).wrapping_sub(1);
+            slots[l] = (best[l].to_bits() & SLOT_MASK) | none;
         }
-        let top = max(max(half[0], half[2]), max(half[1], half[3]));
-        if top > 0.0 {
-            (top.to_bits() & SLOT_MASK) as usize
-        } else {
-            NO_SLOT
-        }
+        slots
     }
 }
 
@@ -168,6 +155,15 @@ fn ln(x: f32) -> f32 {
 mod tests {
     use super::*;
 
+    /// One event's slot.
+    fn assign_one(lanes: &Lanes, u: f64, v: f64) -> usize {
+        let to_index = |s: u32| if s == NO_SLOT { usize::MAX } else { s as usize };
+        let mut block = ([0.0; BLOCK], [0.0; BLOCK]);
+        block.0[3] = u;
+        block.1[3] = v;
+        to_index(lanes.assign(&block.0, &block.1)[3])
+    }
+
     /// The reference: the highest score of eq. 1 (in `f64`) within `z_max`.
     fn direct(trackers: &[Tracker], u: f64, v: f64, z_max: f64) -> Option<(usize, f64)> {
         trackers
@@ -192,7 +188,7 @@ mod tests {
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         for n in [1usize, 3, 8, 9, 23, 64] {
-            let mut lanes = Lanes::new(n, z_max, 0.5);
+            let mut lanes = Lanes::new(z_max, 0.5);
             let mut agree = 0;
             let mut close = 0;
             for _ in 0..200 {
@@ -212,9 +208,9 @@ mod tests {
                 lanes.load(&trackers);
                 for _ in 0..50 {
                     let (u, v) = (20.0 + 60.0 * rnd(), 20.0 + 60.0 * rnd());
-                    let got = lanes.assign(u, v);
+                    let got = assign_one(&lanes, u, v);
                     match direct(&trackers, u, v, z_max) {
-                        None => assert_eq!(got, NO_SLOT, "{u} {v}"),
+                        None => assert_eq!(got, usize::MAX, "{u} {v}"),
                         Some((i, key)) if got == i => {
                             let _ = key;
                             agree += 1;
@@ -239,13 +235,13 @@ mod tests {
 
     #[test]
     fn non_finite_trackers_never_win() {
-        let mut lanes = Lanes::new(8, 2.0, 0.5);
+        let mut lanes = Lanes::new(2.0, 0.5);
         let mut bad = Tracker::new(0, f64::NAN, 5.0, 2.0, 0);
         bad.set_spread(1.0, 0.5);
         let good = Tracker::new(1, 50.0, 50.0, 2.0, 0);
         lanes.load(&[bad, good]);
-        assert_eq!(lanes.assign(52.0, 50.0), 1);
-        assert_eq!(lanes.assign(5.0, 5.0), NO_SLOT);
+        assert_eq!(assign_one(&lanes, 52.0, 50.0), 1);
+        assert_eq!(assign_one(&lanes, 5.0, 5.0), usize::MAX);
     }
 
     #[test]

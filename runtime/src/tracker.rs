@@ -24,7 +24,7 @@
 
 use crate::config::TrackerConfig;
 use crate::decay::exp_neg;
-use crate::lanes::{Lanes, NO_SLOT};
+use crate::lanes::Lanes;
 
 const MAX_SECTORS: usize = 32;
 const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
@@ -51,7 +51,8 @@ pub struct Tracker {
     inv_sigma: f64,
     activity: f64,
     sectors: [f64; MAX_SECTORS],
-    /// The time the stored activities are as of (see `weight`).
+    /// The time the stored activities are as of: the bank's reference time (see
+    /// [`TrackerBank::push_columns`]).
     ref_us: i64,
     /// Spawn time, µs.
     pub born_us: i64,
@@ -100,26 +101,6 @@ impl Tracker {
         self.x += self.vx * dt;
         self.y += self.vy * dt;
         self.moved_from = (self.x, self.y, t_us);
-    }
-
-    /// The weight of an event at `t_us` in the stored activities, `exp((t - ref) / tau)`
-    /// (`inv_tau_us` = 1 / tau): the activities are kept as of the reference time `ref_us`
-    /// and decayed lazily, so an event adds to one sector instead of decaying all of them.
-    /// Far from the reference, the activities are rebased to `t_us` first (weight 1).
-    #[inline(always)]
-    fn weight(&mut self, t_us: i64, inv_tau_us: f64) -> f64 {
-        // Clamped rather than tested: events often share a time stamp, and a branch on it
-        // would be as good as random (the polynomial gives exactly 1 at 0).
-        let x = ((t_us - self.ref_us) as f64 * inv_tau_us).max(0.0);
-        if x < 0.0625 {
-            // exp(x) to fifth order (the next term is below 1e-10 here).
-            let x2 = x * x;
-            return (1.0 + x)
-                + x2 * (0.5 + x * (1.0 / 6.0))
-                + x2 * x2 * (1.0 / 24.0 + x * (1.0 / 120.0));
-        }
-        self.rebase(t_us, inv_tau_us);
-        1.0
     }
 
     /// Decays the stored activities to `t_us` and makes it the reference time.
@@ -199,7 +180,7 @@ impl Tracker {
     }
 
     /// Eq. 2 and eq. 3 for an event at `(u, v)`, at distance `d` from the centre, with score
-    /// `p` and activity weight `w` (see `weight`).
+    /// `p` and activity weight `w` (see [`TrackerBank::push_columns`]).
     #[inline(always)]
     fn update(&mut self, u: f64, v: f64, d: f64, p: f64, w: f64, c: &TrackerConfig) {
         let (dx, dy) = (u - self.x, v - self.y);
@@ -230,6 +211,17 @@ impl Tracker {
     }
 }
 
+/// Events whose time is at most this fraction of `tau` after the reference time are
+/// weighted by the series of [`growth`]; later ones first move the reference.
+const GROWTH_RANGE: f64 = 0.0625;
+
+/// `exp(x)` for `0 <= x < GROWTH_RANGE`, to fifth order (the next term is below 1e-10).
+#[inline(always)]
+fn growth(x: f64) -> f64 {
+    let x2 = x * x;
+    (1.0 + x) + x2 * (0.5 + x * (1.0 / 6.0)) + x2 * x2 * (1.0 / 24.0 + x * (1.0 / 120.0))
+}
+
 const GAUSS_STEPS: usize = 1024;
 const GAUSS_MAX_Z: f64 = 6.0;
 
@@ -254,7 +246,7 @@ impl GaussTable {
     pub fn at(&self, z: f64) -> f64 {
         // Clamped rather than tested: the last two entries are 0.
         let x = (z.abs() * (GAUSS_STEPS as f64 / GAUSS_MAX_Z)).min(GAUSS_STEPS as f64);
-        let i = x as i32 as usize;
+        let i = (x as i32 as usize).min(GAUSS_STEPS);
         let f = x - i as f64;
         self.0[i] + f * (self.0[i + 1] - self.0[i])
     }
@@ -302,6 +294,38 @@ pub struct BlockEvent {
     pub t_us: i64,
 }
 
+/// Up to [`BLOCK`] events in columns, the form their assignment is vectorised in (see
+/// [`TrackerBank::push_columns`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Block {
+    /// Columns, rectified px.
+    pub u: [f64; BLOCK],
+    /// Rows, rectified px.
+    pub v: [f64; BLOCK],
+    /// Times, µs.
+    pub t_us: [i64; BLOCK],
+}
+
+impl Default for Block {
+    fn default() -> Self {
+        Block {
+            u: [0.0; BLOCK],
+            v: [0.0; BLOCK],
+            t_us: [0; BLOCK],
+        }
+    }
+}
+
+impl Block {
+    /// Sets entry `l` (below [`BLOCK`]) to `e`.
+    #[inline(always)]
+    pub fn set(&mut self, l: usize, e: &BlockEvent) {
+        self.u[l] = e.u;
+        self.v[l] = e.v;
+        self.t_us[l] = e.t_us;
+    }
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 struct SeedCell {
     count: f64,
@@ -335,6 +359,8 @@ pub struct TrackerBank {
     inv_tau_us: f64,
     inv_seed_tau_us: f64,
     inv_seed_cell_px: f64,
+    /// The time all trackers' stored activities are as of.
+    ref_us: i64,
 }
 
 impl TrackerBank {
@@ -354,10 +380,11 @@ impl TrackerBank {
             z_max,
             gauss: GaussTable::default(),
             no_room: false,
-            lanes: Lanes::new(config.max_trackers, z_max, config.sigma_floor_px),
+            lanes: Lanes::new(z_max, config.sigma_floor_px),
             inv_tau_us: 1.0 / config.tau_us,
             inv_seed_tau_us: 1.0 / config.seed_tau_us,
             inv_seed_cell_px: 1.0 / config.seed_cell_px,
+            ref_us: 0,
         }
     }
 
@@ -380,7 +407,7 @@ impl TrackerBank {
     ///
     /// The events are taken [`BLOCK`] at a time: a block's events are first assigned to
     /// their trackers, all against the trackers as they are at the block's start
-    /// (independent computations, vectorised over the trackers; see `lanes`), then applied
+    /// (independent computations, vectorised over the block's events; see `lanes`), then applied
     /// one by one, each against the state its predecessors left: its residual is taken
     /// afresh, and an event no longer within `z_max` of its tracker is unexplained. When an
     /// unexplained event spawns a tracker, the rest of the block is assigned again. The
@@ -388,41 +415,97 @@ impl TrackerBank {
     /// an event's best tracker changes within a block's span (16 events, microseconds at a
     /// DVS128's peak rates), and the per-event chain of dependent loads, square roots and
     /// unpredictable branches leaves the critical path.
-    #[inline(always)]
     pub fn push_block(&mut self, events: &[BlockEvent]) {
-        let mut rest = events;
-        while !rest.is_empty() {
-            let chunk = &rest[..rest.len().min(BLOCK)];
-            self.lanes.load(&self.trackers);
-            let mut slots = [NO_SLOT; BLOCK];
-            for (slot, e) in slots.iter_mut().zip(chunk) {
-                *slot = self.lanes.assign(e.u, e.v);
+        let mut block = Block::default();
+        for chunk in events.chunks(BLOCK) {
+            for (l, e) in chunk.iter().enumerate() {
+                block.set(l, e);
             }
-            let mut done = chunk.len();
-            for (j, (e, &slot)) in chunk.iter().zip(&slots).enumerate() {
-                if self.apply(slot, e) {
+            self.push_columns(&block, chunk.len());
+        }
+    }
+
+    /// [`TrackerBank::push_block`] for the first `n` events of `block` (at most [`BLOCK`]).
+    ///
+    /// Activities (eq. 3) decay with `tau`; rather than decaying every activity at every
+    /// event, all trackers keep theirs as of one reference time `ref`, and an event at `t`
+    /// adds its score weighted by `exp((t - ref) / tau)`. The weights depend on the event
+    /// only, so a block's are computed together (vectorised). An event beyond
+    /// `GROWTH_RANGE tau` of the reference first makes its time the reference, decaying
+    /// all activities to it; maintenance does so every millisecond.
+    #[inline(always)]
+    pub fn push_columns(&mut self, block: &Block, n: usize) {
+        let n = n.min(BLOCK);
+        if self.trackers.is_empty() && n > 0 {
+            // Nothing to decay: any time can be the reference.
+            self.ref_us = block.t_us[0];
+        }
+        let mut start = 0;
+        while start < n {
+            self.lanes.load(&self.trackers);
+            let slots = self.lanes.assign(&block.u, &block.v);
+            let weights = self.weights(&block.t_us);
+            let mut done = n;
+            for j in start..n {
+                let (u, v, t_us, w) = (block.u[j], block.v[j], block.t_us[j], weights[j]);
+                if w.is_nan() {
+                    // Far from the reference: move it, and take this event again.
+                    self.rebase(t_us);
+                    done = j;
+                    break;
+                }
+                if self.apply(slots[j], u, v, t_us, w) {
                     done = j + 1;
                     break;
                 }
             }
-            rest = &rest[done..];
+            start = done;
         }
     }
 
-    /// Applies an event assigned to `slot` (eqs. 2-3), or seeds with it if it is unexplained;
-    /// `true` when a tracker spawned (the slots changed).
+    /// Each event's activity weight `exp((t - ref) / tau)`, NaN beyond `GROWTH_RANGE tau`
+    /// (events before the reference weigh 1).
     #[inline(always)]
-    fn apply(&mut self, slot: usize, e: &BlockEvent) -> bool {
-        if let Some(tr) = self.trackers.get_mut(slot) {
-            let (z, d) = tr.residual(e.u, e.v);
+    // One index over the block's arrays of the same width: the form the compiler vectorises.
+    #[allow(clippy::needless_range_loop)]
+    fn weights(&self, t_us: &[i64; BLOCK]) -> [f64; BLOCK] {
+        let mut w = [0.0; BLOCK];
+        for l in 0..BLOCK {
+            let x = (t_us[l].wrapping_sub(self.ref_us) as f64 * self.inv_tau_us).max(0.0);
+            w[l] = if x < GROWTH_RANGE {
+                growth(x)
+            } else {
+                f64::NAN
+            };
+        }
+        w
+    }
+
+    /// Makes `t_us` the reference time, decaying all activities to it (not backwards).
+    fn rebase(&mut self, t_us: i64) {
+        if t_us > self.ref_us {
+            for tr in &mut self.trackers {
+                tr.rebase(t_us, self.inv_tau_us);
+            }
+            self.ref_us = t_us;
+        }
+    }
+
+    /// Applies an event at `(u, v, t_us)` with activity weight `w` assigned to `slot`
+    /// (eqs. 2-3), or seeds with it if it is unexplained; `true` when a tracker spawned (the
+    /// slots changed).
+    #[inline(always)]
+    fn apply(&mut self, slot: u32, u: f64, v: f64, t_us: i64, w: f64) -> bool {
+        // No tracker (`u32::MAX`) is no index.
+        if let Some(tr) = self.trackers.get_mut(slot as usize) {
+            let (z, d) = tr.residual(u, v);
             if z.abs() <= self.z_max {
                 let p = tr.peak() * self.gauss.at(z);
-                let w = tr.weight(e.t_us, self.inv_tau_us);
-                tr.update(e.u, e.v, d, p, w, &self.config);
+                tr.update(u, v, d, p, w, &self.config);
                 return false;
             }
         }
-        self.seed(e.u, e.v, e.t_us)
+        self.seed(u, v, t_us)
     }
 
     /// Counts an unexplained event in its seeding cell and spawns a tracker when the cell's
@@ -495,6 +578,8 @@ impl TrackerBank {
             .sqrt();
         let r = spread.max(c.seed_radius_px);
         let mut tr = Tracker::new(self.next_id, mu, mv, r, t_us);
+        // Without activity yet, as of the bank's reference time like the others.
+        tr.ref_us = self.ref_us;
         tr.variance = (0.5 * r).powi(2);
         tr.set_sigma(c.sigma_floor_px);
         self.next_id = self.next_id.wrapping_add(1);
@@ -510,9 +595,10 @@ impl TrackerBank {
         self.no_room = false;
         for tr in &mut self.trackers {
             tr.advance(t_us, c.velocity_tau_us);
-            tr.rebase(t_us, self.inv_tau_us);
             tr.set_sigma(c.sigma_floor_px);
         }
+        self.rebase(t_us);
+        let c = &self.config;
         self.trackers.retain(|tr| {
             tr.activity_at(t_us, c.tau_us) >= c.kill_activity || t_us - tr.born_us < c.tau_us as i64
         });
@@ -705,20 +791,30 @@ mod tests {
     fn lazily_decayed_activity_equals_the_direct_sum() {
         let c = TrackerConfig::default();
         let inv_tau = 1.0 / c.tau_us;
-        let mut tr = Tracker::new(1, 50.0, 50.0, 4.0, 0);
-        // Close events, a gap far beyond the series' range (a rebase), close events again.
+        let mut bank = TrackerBank::new(&c, 128, 128);
+        bank.trackers.push(Tracker::new(1, 50.0, 50.0, 4.0, 0));
+        // Close events, a gap far beyond the series' range (the reference moves), close
+        // events again, and a maintenance among them.
         let times: Vec<i64> = (0..200)
             .map(|k| k * 37)
             .chain((0..50).map(|k| 900_000 + k * 5))
+            .chain((0..50).map(|k| 910_000 + k * 300))
             .collect();
         let mut want = 0.0;
         for (k, &t) in times.iter().enumerate() {
-            let p = 0.1 + 0.01 * (k % 7) as f64;
             let a = k as f64 * 2.4;
-            let w = tr.weight(t, inv_tau);
-            tr.update(50.0 + 4.0 * a.cos(), 50.0 + 4.0 * a.sin(), 4.0, p, w, &c);
+            let (u, v) = (50.0 + 4.0 * a.cos(), 50.0 + 4.0 * a.sin());
+            if t == 915_000 {
+                bank.maintain(t);
+            }
+            let p = bank.trackers()[0].score(u, v, bank.z_max, &bank.gauss);
+            assert!(p > 0.0, "event {k} is the tracker's");
+            bank.push(u, v, t);
             want = want * (-((t - times[k.saturating_sub(1)]) as f64) * inv_tau).exp() + p;
         }
+        assert_eq!(bank.trackers().len(), 1);
+        let tr = bank.trackers()[0];
+        assert_eq!(tr.events, times.len() as u64);
         let end = *times.last().expect("events");
         for later in [0, 1_000, 50_000] {
             let got = tr.activity_at(end + later, c.tau_us);
@@ -728,14 +824,45 @@ mod tests {
                 "{later}: {got} vs {direct}"
             );
         }
-        // A maintenance rebase changes nothing that can be observed.
+        // Moving the reference changes nothing that can be observed (to the 1e-8 of
+        // `exp_neg`).
         let (a, g) = (
             tr.activity_at(end + 2_000, c.tau_us),
             tr.uniformity(c.sectors),
         );
-        tr.rebase(end + 1_000, inv_tau);
-        assert!((tr.activity_at(end + 2_000, c.tau_us) - a).abs() <= 1e-12 * a);
+        bank.rebase(end + 1_000);
+        let tr = bank.trackers()[0];
+        assert_eq!(tr.ref_us, end + 1_000);
+        assert!((tr.activity_at(end + 2_000, c.tau_us) - a).abs() <= 2e-8 * a);
         assert!((tr.uniformity(c.sectors) - g).abs() <= 1e-12);
+    }
+
+    #[test]
+    fn block_weights_are_the_exponential_or_nan_beyond_the_range() {
+        let c = TrackerConfig::default();
+        let mut bank = TrackerBank::new(&c, 128, 128);
+        bank.ref_us = 1_000_000;
+        let mut t = [0i64; BLOCK];
+        for (l, t) in t.iter_mut().enumerate() {
+            *t = 1_000_000 + (l as i64 - 2) * 500;
+        }
+        let w = bank.weights(&t);
+        for l in 0..BLOCK {
+            let x = ((t[l] - bank.ref_us) as f64 / c.tau_us).max(0.0);
+            if x < GROWTH_RANGE {
+                assert!(
+                    (w[l] - x.exp()).abs() <= 1e-10,
+                    "{l}: {} vs {}",
+                    w[l],
+                    x.exp()
+                );
+            } else {
+                assert!(w[l].is_nan(), "{l}: {}", w[l]);
+            }
+        }
+        // Before the reference: weight 1; within range up to 6.25 ms at tau 100 ms.
+        assert_eq!(w[0], 1.0);
+        assert!(w[BLOCK - 4].is_finite() && w[BLOCK - 1].is_nan());
     }
 
     #[test]
