@@ -281,7 +281,7 @@ fn sector(dx: f64, dy: f64, k: usize) -> usize {
 }
 
 /// Most events [`TrackerBank::push_block`] assigns at once.
-pub const BLOCK: usize = 16;
+pub const BLOCK: usize = 32;
 
 /// An event for [`TrackerBank::push_block`]: rectified position and time.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -412,7 +412,7 @@ impl TrackerBank {
     /// afresh, and an event no longer within `z_max` of its tracker is unexplained. When an
     /// unexplained event spawns a tracker, the rest of the block is assigned again. The
     /// result differs from assigning each event after its predecessor's update only where
-    /// an event's best tracker changes within a block's span (16 events, microseconds at a
+    /// an event's best tracker changes within a block's span (32 events, microseconds at a
     /// DVS128's peak rates), and the per-event chain of dependent loads, square roots and
     /// unpredictable branches leaves the critical path.
     pub fn push_block(&mut self, events: &[BlockEvent]) {
@@ -862,7 +862,7 @@ mod tests {
         }
         // Before the reference: weight 1; within range up to 6.25 ms at tau 100 ms.
         assert_eq!(w[0], 1.0);
-        assert!(w[BLOCK - 4].is_finite() && w[BLOCK - 1].is_nan());
+        assert!(w[14].is_finite() && w[15].is_nan());
     }
 
     #[test]
