@@ -510,6 +510,7 @@ impl TrackerBank {
 
     /// Counts an unexplained event in its seeding cell and spawns a tracker when the cell's
     /// neighbourhood is full; `true` when one spawned.
+    #[inline(always)]
     fn seed(&mut self, u: f64, v: f64, t_us: i64) -> bool {
         let c = &self.config;
         // Truncation equals floor for the non-negative coordinates that matter; negative ones
@@ -529,6 +530,15 @@ impl TrackerBank {
         if cell.count < 0.5 * c.seed_events || self.no_room {
             return false;
         }
+        self.pool_and_spawn(cx, cy, t_us)
+    }
+
+    /// The rest of [`TrackerBank::seed`] once a cell holds half a seed: pools the cell's
+    /// neighbourhood and spawns a tracker if it is full; `true` when one spawned. (Apart from
+    /// the per-event path, which keeps the common case, a cell update, inline.)
+    #[inline(never)]
+    fn pool_and_spawn(&mut self, cx: usize, cy: usize, t_us: i64) -> bool {
+        let c = &self.config;
         // Pool the 3x3 neighbourhood, so an object on a cell border spawns one tracker.
         let rows = self.cells.len() / self.cols;
         let mut pool = SeedCell::default();
