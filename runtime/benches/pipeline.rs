@@ -1,7 +1,7 @@
 //! Throughput of the whole predictor (rectification, SAE, trackers, matching, disparity,
 //! EKF, decision) over simulated stereo throws replayed back to back, a dense simulated LED
-//! board and a real DVS128 recording, and the cost of one measurement step (from the event
-//! that completes a measurement to its warning).
+//! board and a real DVS128 recording (as recorded, and 100 times faster), and the cost of one
+//! measurement step (from the event that completes a measurement to its warning).
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use evade_rigs::sim::PixelParams;
@@ -88,6 +88,20 @@ fn recorded() -> Option<[Vec<Event>; 2]> {
     Some([left, right])
 }
 
+/// `stream` replayed `k` times faster: the same events (a real scene's spatial structure and
+/// order) at `k` times the rate, so that the per-event path rather than the measurement steps
+/// sets the pace.
+fn faster(stream: &[Event], k: i64) -> Vec<Event> {
+    let t0 = stream.first().map_or(0, |e| e.t_us);
+    stream
+        .iter()
+        .map(|e| Event {
+            t_us: t0 + (e.t_us - t0) / k,
+            ..*e
+        })
+        .collect()
+}
+
 fn bench(c: &mut Criterion) {
     let rig = catalog::load_rig("paper").expect("rig");
     let [l, r] = streams();
@@ -145,6 +159,22 @@ fn bench(c: &mut Criterion) {
             )
         });
     }
+    let recorded_fast = recorded
+        .as_ref()
+        .map(|[rl, rr]| [faster(rl, 100), faster(rr, 100)]);
+    if let Some([fl, fr]) = &recorded_fast {
+        g.throughput(Throughput::Elements((fl.len() + fr.len()) as u64));
+        g.bench_function("replay_recorded_pendulum_100x", |b| {
+            b.iter_batched(
+                fresh,
+                |mut p| {
+                    replay(&mut p, fl, fr, &mut |_| {});
+                    p.stats().ticks
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
     g.finish();
     c.bench_function("predictor_setup", |b| {
         b.iter(|| {
@@ -162,6 +192,9 @@ fn bench(c: &mut Criterion) {
     let mut streams = vec![("8 throws", &l, &r), ("dense LED board", &dl, &dr)];
     if let Some([rl, rr]) = &recorded {
         streams.push(("recorded pendulum", rl, rr));
+    }
+    if let Some([fl, fr]) = &recorded_fast {
+        streams.push(("recorded pendulum, 100x faster", fl, fr));
     }
     for (name, l, r) in streams {
         let mut p = Predictor::new(
