@@ -326,14 +326,19 @@ impl Block {
     }
 }
 
+/// A seeding cell's unexplained events, each weighted by its growth factor (see
+/// [`TrackerBank::seed_growth`]): their count and the sums for their centroid and spread.
 #[derive(Clone, Copy, Debug, Default)]
 struct SeedCell {
     count: f64,
     sum_u: f64,
     sum_v: f64,
     sum_uu: f64,
-    last_us: i64,
 }
+
+/// The seeding cells' reference time moves when an event comes this many `seed_tau` after it
+/// (growth factors up to `e^16`, 9e6).
+const SEED_GROWTH_MAX: f64 = 16.0;
 
 /// The trackers of one camera.
 #[derive(Clone, Debug)]
@@ -361,6 +366,8 @@ pub struct TrackerBank {
     inv_seed_cell_px: f64,
     /// The time all trackers' stored activities are as of.
     ref_us: i64,
+    /// The time the seeding cells' sums are as of (`None` before the first unexplained event).
+    seed_ref_us: Option<i64>,
 }
 
 impl TrackerBank {
@@ -385,6 +392,7 @@ impl TrackerBank {
             inv_seed_tau_us: 1.0 / config.seed_tau_us,
             inv_seed_cell_px: 1.0 / config.seed_cell_px,
             ref_us: 0,
+            seed_ref_us: None,
         }
     }
 
@@ -512,32 +520,57 @@ impl TrackerBank {
     /// neighbourhood is full; `true` when one spawned.
     #[inline(always)]
     fn seed(&mut self, u: f64, v: f64, t_us: i64) -> bool {
-        let c = &self.config;
         // Truncation equals floor for the non-negative coordinates that matter; negative ones
         // (just outside the image) land in the border cells.
         let cx = ((u.max(0.0) * self.inv_seed_cell_px) as i32 as usize).min(self.cols - 1);
         let cy = (v.max(0.0) * self.inv_seed_cell_px) as i32 as usize;
-        let Some(cell) = self.cells.get_mut(cy * self.cols + cx) else {
-            return false;
-        };
-        let dt = (t_us - cell.last_us).max(0) as f64;
-        let f = exp_neg(dt * self.inv_seed_tau_us);
-        cell.count = cell.count * f + 1.0;
-        cell.sum_u = cell.sum_u * f + u;
-        cell.sum_v = cell.sum_v * f + v;
-        cell.sum_uu = cell.sum_uu * f + u * u + v * v;
-        cell.last_us = t_us;
-        if cell.count < 0.5 * c.seed_events || self.no_room {
+        let at = cy * self.cols + cx;
+        if at >= self.cells.len() {
             return false;
         }
-        self.pool_and_spawn(cx, cy, t_us)
+        let g = self.seed_growth(t_us);
+        let half = 0.5 * self.config.seed_events * g;
+        let cell = &mut self.cells[at];
+        cell.count += g;
+        cell.sum_u += g * u;
+        cell.sum_v += g * v;
+        cell.sum_uu += g * (u * u + v * v);
+        if cell.count < half || self.no_room {
+            return false;
+        }
+        self.pool_and_spawn(cx, cy, t_us, g)
+    }
+
+    /// The growth factor `exp((t - ref) / seed_tau)` of an unexplained event at `t_us`
+    /// (1 before the reference). The cells keep their sums as of one reference time, each
+    /// event weighted by its growth factor, so that the counts decay with `seed_tau`
+    /// (`sum_i exp(-(t - t_i) / seed_tau)` is the stored count divided by the factor at `t`)
+    /// without a decay per cell and event; an event beyond `SEED_GROWTH_MAX seed_tau` of the
+    /// reference first makes its time the reference, decaying all cells to it.
+    #[inline(always)]
+    fn seed_growth(&mut self, t_us: i64) -> f64 {
+        let ref_us = *self.seed_ref_us.get_or_insert(t_us);
+        let x = (t_us.wrapping_sub(ref_us) as f64 * self.inv_seed_tau_us).max(0.0);
+        if x <= SEED_GROWTH_MAX {
+            return 1.0 / exp_neg(x);
+        }
+        let f = exp_neg(x);
+        for cell in &mut self.cells {
+            cell.count *= f;
+            cell.sum_u *= f;
+            cell.sum_v *= f;
+            cell.sum_uu *= f;
+        }
+        self.seed_ref_us = Some(t_us);
+        1.0
     }
 
     /// The rest of [`TrackerBank::seed`] once a cell holds half a seed: pools the cell's
     /// neighbourhood and spawns a tracker if it is full; `true` when one spawned. (Apart from
     /// the per-event path, which keeps the common case, a cell update, inline.)
+    /// `g` is the event's growth factor.
     #[inline(never)]
-    fn pool_and_spawn(&mut self, cx: usize, cy: usize, t_us: i64) -> bool {
+    fn pool_and_spawn(&mut self, cx: usize, cy: usize, t_us: i64, g: f64) -> bool {
         let c = &self.config;
         // Pool the 3x3 neighbourhood, so an object on a cell border spawns one tracker.
         let rows = self.cells.len() / self.cols;
@@ -545,23 +578,24 @@ impl TrackerBank {
         for ny in cy.saturating_sub(1)..=(cy + 1).min(rows - 1) {
             for nx in cx.saturating_sub(1)..=(cx + 1).min(self.cols - 1) {
                 let n = &self.cells[ny * self.cols + nx];
-                let f = exp_neg((t_us - n.last_us) as f64 * self.inv_seed_tau_us);
-                pool.count += n.count * f;
-                pool.sum_u += n.sum_u * f;
-                pool.sum_v += n.sum_v * f;
-                pool.sum_uu += n.sum_uu * f;
+                pool.count += n.count;
+                pool.sum_u += n.sum_u;
+                pool.sum_v += n.sum_v;
+                pool.sum_uu += n.sum_uu;
             }
         }
-        if pool.count < c.seed_events {
+        if pool.count < c.seed_events * g {
             return false;
         }
         // A full bank makes room by dropping its least active tracker, if that one does not
         // count anyway (background noise keeps a few weak trackers alive).
         if self.trackers.len() >= c.max_trackers {
+            // All activities are kept as of the bank's reference time: the stored values
+            // order as the decayed ones do.
             let weakest = (0..self.trackers.len()).min_by(|&a, &b| {
                 self.trackers[a]
-                    .activity_at(t_us, c.tau_us)
-                    .total_cmp(&self.trackers[b].activity_at(t_us, c.tau_us))
+                    .activity
+                    .total_cmp(&self.trackers[b].activity)
             });
             match weakest {
                 Some(i) if !self.trackers[i].is_active(t_us, c) => {
@@ -576,10 +610,7 @@ impl TrackerBank {
         }
         for ny in cy.saturating_sub(1)..=(cy + 1).min(rows - 1) {
             for nx in cx.saturating_sub(1)..=(cx + 1).min(self.cols - 1) {
-                self.cells[ny * self.cols + nx] = SeedCell {
-                    last_us: t_us,
-                    ..SeedCell::default()
-                };
+                self.cells[ny * self.cols + nx] = SeedCell::default();
             }
         }
         let (mu, mv) = (pool.sum_u / pool.count, pool.sum_v / pool.count);
@@ -845,6 +876,37 @@ mod tests {
         assert_eq!(tr.ref_us, end + 1_000);
         assert!((tr.activity_at(end + 2_000, c.tau_us) - a).abs() <= 2e-8 * a);
         assert!((tr.uniformity(c.sectors) - g).abs() <= 1e-12);
+    }
+
+    #[test]
+    fn seeding_counts_decay_as_the_direct_sum() {
+        let c = TrackerConfig::default();
+        let mut bank = TrackerBank::new(&c, 128, 128);
+        let inv_tau = 1.0 / c.seed_tau_us;
+        // One event per 4 ms in one cell (never half a seed, so nothing pools or spawns),
+        // with a gap beyond the growth range (the reference moves) in between.
+        let times: Vec<i64> = (0..40)
+            .map(|k| 7_000 + k * 4_000)
+            .chain((0..40).map(|k| 400_000 + k * 4_000))
+            .collect();
+        let count_at = |bank: &TrackerBank, t: i64| {
+            let r = bank.seed_ref_us.expect("seeded");
+            bank.cells[bank.cols + 2].count * exp_neg((t - r) as f64 * inv_tau)
+        };
+        for (k, &t) in times.iter().enumerate() {
+            bank.push(20.0 + (k % 3) as f64, 12.0, t);
+            let direct: f64 = times[..=k]
+                .iter()
+                .map(|&s| (-((t - s) as f64) * inv_tau).exp())
+                .sum();
+            let got = count_at(&bank, t);
+            assert!(
+                (got - direct).abs() <= 1e-7 * direct,
+                "{t}: {got} vs {direct}"
+            );
+        }
+        assert!(bank.seed_ref_us > Some(7_000), "the reference moved");
+        assert!(bank.trackers().is_empty());
     }
 
     #[test]
