@@ -28,10 +28,6 @@ use crate::lanes::Lanes;
 
 const MAX_SECTORS: usize = 32;
 const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
-/// The score's `1 / sigma` is refreshed every this many events of a tracker (and at each
-/// maintenance), not every event: with `alpha_sigma` 0.005 the variance moves by at most 4 %
-/// in between, and the square root and division leave the per-event path.
-const SIGMA_REFRESH: u64 = 8;
 
 /// One circle tracker.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -46,8 +42,11 @@ pub struct Tracker {
     pub radius: f64,
     /// Radius variance `sigma_r^2`, px².
     pub variance: f64,
-    /// `1 / sigma` with `sigma = max(sqrt(variance), sigma_floor)`, kept with the variance
-    /// (one square root and division per update rather than one per score).
+    /// `1 / sigma` with `sigma = max(sqrt(variance), sigma_floor)`, kept with the variance:
+    /// each update takes one Newton step of the inverse square root from the last value
+    /// (the variance moves by a few per cent at most per event, so the step leaves an error
+    /// below 1e-4, and no square root or division is on the per-event path); set exactly at
+    /// each maintenance.
     inv_sigma: f64,
     activity: f64,
     sectors: [f64; MAX_SECTORS],
@@ -180,17 +179,28 @@ impl Tracker {
     }
 
     /// Eq. 2 and eq. 3 for an event at `(u, v)`, at distance `d` from the centre, with score
-    /// `p` and activity weight `w` (see [`TrackerBank::push_columns`]).
+    /// `p` and activity weight `w` (see [`TrackerBank::push_columns`]);
+    /// `max_inv_sigma` is `1 / sigma_floor`.
     #[inline(always)]
-    fn update(&mut self, u: f64, v: f64, d: f64, p: f64, w: f64, c: &TrackerConfig) {
+    #[allow(clippy::too_many_arguments)]
+    fn update(
+        &mut self,
+        u: f64,
+        v: f64,
+        d: f64,
+        p: f64,
+        w: f64,
+        max_inv_sigma: f64,
+        c: &TrackerConfig,
+    ) {
         let (dx, dy) = (u - self.x, v - self.y);
         self.x += c.alpha_p * dx;
         self.y += c.alpha_p * dy;
         self.radius += c.alpha_r * (d - self.radius);
         self.variance += c.alpha_sigma * ((d - self.radius).powi(2) - self.variance);
-        if self.events % SIGMA_REFRESH == 0 {
-            self.set_sigma(c.sigma_floor_px);
-        }
+        // Newton's step for 1/sqrt(variance), `y (3 - variance y^2) / 2`, then the floor.
+        let y = self.inv_sigma;
+        self.inv_sigma = (y * (1.5 - 0.5 * self.variance * y * y)).min(max_inv_sigma);
         self.activity += p * w;
         let j = sector(dx, dy, c.sectors);
         self.sectors[j] += p * w;
@@ -366,6 +376,8 @@ pub struct TrackerBank {
     inv_seed_cell_px: f64,
     /// The time all trackers' stored activities are as of.
     ref_us: i64,
+    /// `1 / sigma_floor_px`.
+    max_inv_sigma: f64,
     /// The time the seeding cells' sums are as of (`None` before the first unexplained event).
     seed_ref_us: Option<i64>,
 }
@@ -392,6 +404,7 @@ impl TrackerBank {
             inv_seed_tau_us: 1.0 / config.seed_tau_us,
             inv_seed_cell_px: 1.0 / config.seed_cell_px,
             ref_us: 0,
+            max_inv_sigma: 1.0 / config.sigma_floor_px,
             seed_ref_us: None,
         }
     }
@@ -509,7 +522,7 @@ impl TrackerBank {
             let (z, d) = tr.residual(u, v);
             if z.abs() <= self.z_max {
                 let p = tr.peak() * self.gauss.at(z);
-                tr.update(u, v, d, p, w, &self.config);
+                tr.update(u, v, d, p, w, self.max_inv_sigma, &self.config);
                 return false;
             }
         }
@@ -876,6 +889,39 @@ mod tests {
         assert_eq!(tr.ref_us, end + 1_000);
         assert!((tr.activity_at(end + 2_000, c.tau_us) - a).abs() <= 2e-8 * a);
         assert!((tr.uniformity(c.sectors) - g).abs() <= 1e-12);
+    }
+
+    #[test]
+    fn newton_steps_keep_the_inverse_spread_exact() {
+        let c = TrackerConfig::default();
+        let mut bank = TrackerBank::new(&c, 128, 128);
+        bank.trackers.push(Tracker::new(1, 60.0, 60.0, 6.0, 0));
+        let mut s: u64 = 3;
+        let mut worst = 0.0f64;
+        let mut above_floor = 0u32;
+        for k in 0..20_000i64 {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            // Radii spread by up to +-1.5 px, then (after 10 000 events) by +-0.2 px: the
+            // variance falls below the floor and the floor takes over.
+            let spread = if k < 10_000 { 1.5 } else { 0.2 };
+            let r = 6.0 + spread * (2.0 * ((s >> 11) as f64 / (1u64 << 53) as f64) - 1.0);
+            let a = k as f64 * 2.4;
+            bank.push(60.0 + r * a.cos(), 60.0 + r * a.sin(), k * 20);
+            let tr = &bank.trackers()[0];
+            let exact = 1.0 / tr.variance.sqrt().max(c.sigma_floor_px);
+            above_floor += (tr.variance.sqrt() > 1.2 * c.sigma_floor_px) as u32;
+            worst = worst.max((tr.inv_sigma - exact).abs() / exact);
+        }
+        assert_eq!(bank.trackers()[0].events, 20_000);
+        assert!(
+            above_floor > 5_000,
+            "the Newton steps were exercised: {above_floor}"
+        );
+        assert!(worst < 1e-4, "worst relative error {worst}");
+        let tr = &bank.trackers()[0];
+        assert_eq!(tr.inv_sigma, 1.0 / c.sigma_floor_px, "at the floor: {tr:?}");
     }
 
     #[test]
