@@ -133,47 +133,29 @@ fn bench(c: &mut Criterion) {
             BatchSize::LargeInput,
         )
     });
-    let [dl, dr] = dense();
-    g.throughput(Throughput::Elements((dl.len() + dr.len()) as u64));
-    g.bench_function("replay_dense_led_board", |b| {
-        b.iter_batched(
-            fresh,
-            |mut p| {
-                replay(&mut p, &dl, &dr, &mut |_| {});
-                p.stats().ticks
-            },
-            BatchSize::LargeInput,
-        )
-    });
-    let recorded = recorded();
-    if let Some([rl, rr]) = &recorded {
-        g.throughput(Throughput::Elements((rl.len() + rr.len()) as u64));
-        g.bench_function("replay_recorded_pendulum", |b| {
+    // A stream whose outputs are not looked at (the warnings are counted above).
+    let mut replay_stream = |name: &str, l: &[Event], r: &[Event]| {
+        g.throughput(Throughput::Elements((l.len() + r.len()) as u64));
+        g.bench_function(name, |b| {
             b.iter_batched(
                 fresh,
                 |mut p| {
-                    replay(&mut p, rl, rr, &mut |_| {});
+                    replay(&mut p, l, r, &mut |_| {});
                     p.stats().ticks
                 },
                 BatchSize::LargeInput,
             )
         });
-    }
+    };
+    let [dl, dr] = dense();
+    replay_stream("replay_dense_led_board", &dl, &dr);
+    let recorded = recorded();
     let recorded_fast = recorded
         .as_ref()
         .map(|[rl, rr]| [faster(rl, 100), faster(rr, 100)]);
-    if let Some([fl, fr]) = &recorded_fast {
-        g.throughput(Throughput::Elements((fl.len() + fr.len()) as u64));
-        g.bench_function("replay_recorded_pendulum_100x", |b| {
-            b.iter_batched(
-                fresh,
-                |mut p| {
-                    replay(&mut p, fl, fr, &mut |_| {});
-                    p.stats().ticks
-                },
-                BatchSize::LargeInput,
-            )
-        });
+    if let (Some([rl, rr]), Some([fl, fr])) = (&recorded, &recorded_fast) {
+        replay_stream("replay_recorded_pendulum", rl, rr);
+        replay_stream("replay_recorded_pendulum_100x", fl, fr);
     }
     g.finish();
     c.bench_function("predictor_setup", |b| {
