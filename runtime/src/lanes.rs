@@ -86,6 +86,45 @@ impl Lanes {
         self.used = trackers.len();
     }
 
+    /// [`Lanes::assign`] for one event at `(u, v)`: the trackers in vector lanes, eight at a
+    /// time, and a tree of maxima at the end. The packed scores and so the slot are the same.
+    #[inline(always)]
+    // One index over arrays of the same lane width: the form the compiler vectorises.
+    #[allow(clippy::needless_range_loop)]
+    pub(crate) fn assign_one(&self, u: f64, v: f64) -> u32 {
+        let (u, v) = (u as f32, v as f32);
+        let mut best = [0.0f32; LANES];
+        for g in 0..self.used.div_ceil(LANES) {
+            let at = g * LANES;
+            let (x, y) = (&self.x[at..at + LANES], &self.y[at..at + LANES]);
+            let (r, inv) = (
+                &self.radius[at..at + LANES],
+                &self.inv_sigma[at..at + LANES],
+            );
+            let key0 = &self.key0[at..at + LANES];
+            for l in 0..LANES {
+                let slot = (at + l) as u32;
+                let (dx, dy) = (u - x[l], v - y[l]);
+                let z = ((dx * dx + dy * dy).sqrt() - r[l]) * inv[l];
+                let z2 = z * z;
+                let key = key0[l] - 0.5 * z2;
+                // Lanes past the last tracker hold stale values: masked out with the gate.
+                let live = z2 <= self.z2_max && (slot as usize) < self.used;
+                let inside = 0u32.wrapping_sub(live as u32);
+                let packed = f32::from_bits(((key.to_bits() & !SLOT_MASK) | slot) & inside);
+                best[l] = if packed > best[l] { packed } else { best[l] };
+            }
+        }
+        let max = |a: f32, b: f32| if a > b { a } else { b };
+        let mut half = [0.0f32; LANES / 2];
+        for (l, h) in half.iter_mut().enumerate() {
+            *h = max(best[l], best[l + LANES / 2]);
+        }
+        let top = max(max(half[0], half[2]), max(half[1], half[3]));
+        let none = ((top > 0.0) as u32).wrapping_sub(1);
+        (top.to_bits() & SLOT_MASK) | none
+    }
+
     /// For each event of a block at `(u[l], v[l])`: the slot of the tracker with the highest
     /// score whose residual is within `z_max`, or [`NO_SLOT`]. All [`BLOCK`] entries are
     /// computed, used or not.
@@ -155,13 +194,15 @@ fn ln(x: f32) -> f32 {
 mod tests {
     use super::*;
 
-    /// One event's slot.
-    fn assign_one(lanes: &Lanes, u: f64, v: f64) -> usize {
+    /// One event's slot, by the block assignment (checked against the one-event form).
+    fn slot_of(lanes: &Lanes, u: f64, v: f64) -> usize {
         let to_index = |s: u32| if s == NO_SLOT { usize::MAX } else { s as usize };
         let mut block = ([0.0; BLOCK], [0.0; BLOCK]);
         block.0[3] = u;
         block.1[3] = v;
-        to_index(lanes.assign(&block.0, &block.1)[3])
+        let slot = lanes.assign(&block.0, &block.1)[3];
+        assert_eq!(lanes.assign_one(u, v), slot, "one event at ({u}, {v})");
+        to_index(slot)
     }
 
     /// The reference: the highest score of eq. 1 (in `f64`) within `z_max`.
@@ -208,7 +249,7 @@ mod tests {
                 lanes.load(&trackers);
                 for _ in 0..50 {
                     let (u, v) = (20.0 + 60.0 * rnd(), 20.0 + 60.0 * rnd());
-                    let got = assign_one(&lanes, u, v);
+                    let got = slot_of(&lanes, u, v);
                     match direct(&trackers, u, v, z_max) {
                         None => assert_eq!(got, usize::MAX, "{u} {v}"),
                         Some((i, key)) if got == i => {
@@ -234,14 +275,26 @@ mod tests {
     }
 
     #[test]
+    fn trackers_gone_since_the_last_snapshot_never_win() {
+        let mut lanes = Lanes::new(2.0, 0.5);
+        let at = |x: f64| Tracker::new(0, x, 50.0, 2.0, 0);
+        lanes.load(&[at(10.0), at(30.0), at(50.0), at(70.0)]);
+        assert_eq!(slot_of(&lanes, 72.0, 50.0), 3);
+        // Two trackers now: the stale lanes 2 and 3 must not score.
+        lanes.load(&[at(10.0), at(30.0)]);
+        assert_eq!(slot_of(&lanes, 72.0, 50.0), usize::MAX);
+        assert_eq!(slot_of(&lanes, 32.0, 50.0), 1);
+    }
+
+    #[test]
     fn non_finite_trackers_never_win() {
         let mut lanes = Lanes::new(2.0, 0.5);
         let mut bad = Tracker::new(0, f64::NAN, 5.0, 2.0, 0);
         bad.set_spread(1.0, 0.5);
         let good = Tracker::new(1, 50.0, 50.0, 2.0, 0);
         lanes.load(&[bad, good]);
-        assert_eq!(assign_one(&lanes, 52.0, 50.0), 1);
-        assert_eq!(assign_one(&lanes, 5.0, 5.0), usize::MAX);
+        assert_eq!(slot_of(&lanes, 52.0, 50.0), 1);
+        assert_eq!(slot_of(&lanes, 5.0, 5.0), usize::MAX);
     }
 
     #[test]

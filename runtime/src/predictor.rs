@@ -192,7 +192,7 @@ impl Predictor {
                 self.stats.outside += 1;
                 return;
             }
-            Fate::Kept(b) => self.cams[k].bank.push_block(&[b]),
+            Fate::Kept(b) => self.cams[k].bank.push(b.u, b.v, b.t_us),
         }
         self.tick(e.t_us, out);
     }

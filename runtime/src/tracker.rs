@@ -414,9 +414,20 @@ impl TrackerBank {
         &self.trackers
     }
 
-    /// Feeds one event at rectified `(u, v)` and time `t_us` (see [`TrackerBank::push_block`]).
+    /// Feeds one event at rectified `(u, v)` and time `t_us`: the same as a
+    /// [`TrackerBank::push_block`] of that event, without a block's fixed cost.
     pub fn push(&mut self, u: f64, v: f64, t_us: i64) {
-        self.push_block(&[BlockEvent { u, v, t_us }]);
+        if self.trackers.is_empty() {
+            self.ref_us = t_us;
+        }
+        let mut w = self.weight(t_us);
+        if w.is_nan() {
+            self.rebase(t_us);
+            w = self.weight(t_us);
+        }
+        self.lanes.load(&self.trackers);
+        let slot = self.lanes.assign_one(u, v);
+        self.apply(slot, u, v, t_us, w);
     }
 
     /// Feeds a run of events, in order.
@@ -492,14 +503,20 @@ impl TrackerBank {
     fn weights(&self, t_us: &[i64; BLOCK]) -> [f64; BLOCK] {
         let mut w = [0.0; BLOCK];
         for l in 0..BLOCK {
-            let x = (t_us[l].wrapping_sub(self.ref_us) as f64 * self.inv_tau_us).max(0.0);
-            w[l] = if x < GROWTH_RANGE {
-                growth(x)
-            } else {
-                f64::NAN
-            };
+            w[l] = self.weight(t_us[l]);
         }
         w
+    }
+
+    /// One event's activity weight (see [`TrackerBank::weights`]).
+    #[inline(always)]
+    fn weight(&self, t_us: i64) -> f64 {
+        let x = (t_us.wrapping_sub(self.ref_us) as f64 * self.inv_tau_us).max(0.0);
+        if x < GROWTH_RANGE {
+            growth(x)
+        } else {
+            f64::NAN
+        }
     }
 
     /// Makes `t_us` the reference time, decaying all activities to it (not backwards).
