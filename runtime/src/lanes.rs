@@ -104,25 +104,18 @@ impl Lanes {
             let key0 = &self.key0[at..at + LANES];
             for l in 0..LANES {
                 let slot = (at + l) as u32;
-                let (dx, dy) = (u - x[l], v - y[l]);
-                let z = ((dx * dx + dy * dy).sqrt() - r[l]) * inv[l];
-                let z2 = z * z;
-                let key = key0[l] - 0.5 * z2;
-                // Lanes past the last tracker hold stale values: masked out with the gate.
-                let live = z2 <= self.z2_max && (slot as usize) < self.used;
-                let inside = 0u32.wrapping_sub(live as u32);
-                let packed = f32::from_bits(((key.to_bits() & !SLOT_MASK) | slot) & inside);
-                best[l] = if packed > best[l] { packed } else { best[l] };
+                let lane = [x[l], y[l], r[l], inv[l], key0[l]];
+                let p = packed_score(u, v, lane, slot, self.z2_max);
+                // Lanes past the last tracker hold stale values.
+                let p = if (slot as usize) < self.used { p } else { 0.0 };
+                best[l] = max(p, best[l]);
             }
         }
-        let max = |a: f32, b: f32| if a > b { a } else { b };
         let mut half = [0.0f32; LANES / 2];
         for (l, h) in half.iter_mut().enumerate() {
             *h = max(best[l], best[l + LANES / 2]);
         }
-        let top = max(max(half[0], half[2]), max(half[1], half[3]));
-        let none = ((top > 0.0) as u32).wrapping_sub(1);
-        (top.to_bits() & SLOT_MASK) | none
+        slot_of_best(max(max(half[0], half[2]), max(half[1], half[3])))
     }
 
     /// For each event of a block at `(u[l], v[l])`: the slot of the tracker with the highest
@@ -148,28 +141,49 @@ impl Lanes {
             .zip(&self.key0[..n])
             .enumerate()
         {
-            let slot = slot as u32;
+            let lane = [x, y, r, inv_sigma, key0];
             for l in 0..BLOCK {
-                let (dx, dy) = (uf[l] - x, vf[l] - y);
-                let z = ((dx * dx + dy * dy).sqrt() - r) * inv_sigma;
-                let z2 = z * z;
-                let key = key0 - 0.5 * z2;
-                // Comparisons with NaN are false: a non-finite tracker never scores.
-                let inside = 0u32.wrapping_sub((z2 <= self.z2_max) as u32);
-                let packed = f32::from_bits(((key.to_bits() & !SLOT_MASK) | slot) & inside);
-                // Positive floats order as their bits do, so the slot bits only break ties;
-                // a (degenerate) negative key never beats no tracker's 0.
-                best[l] = if packed > best[l] { packed } else { best[l] };
+                best[l] = max(
+                    packed_score(uf[l], vf[l], lane, slot as u32, self.z2_max),
+                    best[l],
+                );
             }
         }
-        // Without branches (whether an event has a tracker is as good as random).
         let mut slots = [NO_SLOT; BLOCK];
         for l in 0..BLOCK {
-            let none = ((best[l] > 0.0) as u32).wrapping_sub(1);
-            slots[l] = (best[l].to_bits() & SLOT_MASK) | none;
+            slots[l] = slot_of_best(best[l]);
         }
         slots
     }
+}
+
+/// The log of eq. 1 for an event at `(u, v)` and the tracker in `slot` whose snapshot `lane`
+/// is `[x, y, radius, 1/sigma, key0]`, packed with the slot (see the module docs); 0 beyond
+/// `z2_max` (comparisons with NaN are false: a non-finite tracker never scores).
+#[inline(always)]
+fn packed_score(u: f32, v: f32, lane: [f32; 5], slot: u32, z2_max: f32) -> f32 {
+    let [x, y, r, inv_sigma, key0] = lane;
+    let (dx, dy) = (u - x, v - y);
+    let z = ((dx * dx + dy * dy).sqrt() - r) * inv_sigma;
+    let z2 = z * z;
+    let key = key0 - 0.5 * z2;
+    let inside = 0u32.wrapping_sub((z2 <= z2_max) as u32);
+    f32::from_bits(((key.to_bits() & !SLOT_MASK) | slot) & inside)
+}
+
+/// The larger of two packed scores: positive floats order as their bits do, so the slot bits
+/// only break ties, and a (degenerate) negative key never beats no tracker's 0.
+#[inline(always)]
+fn max(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
+}
+
+/// The slot of the best packed score, [`NO_SLOT`] for 0 (without branches: whether an event
+/// has a tracker is as good as random).
+#[inline(always)]
+fn slot_of_best(best: f32) -> u32 {
+    let none = ((best > 0.0) as u32).wrapping_sub(1);
+    (best.to_bits() & SLOT_MASK) | none
 }
 
 /// `ln(x)` for the score keys, in `f32` and without branches (so the lanes' keys vectorise):

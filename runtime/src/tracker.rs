@@ -417,9 +417,7 @@ impl TrackerBank {
     /// Feeds one event at rectified `(u, v)` and time `t_us`: the same as a
     /// [`TrackerBank::push_block`] of that event, without a block's fixed cost.
     pub fn push(&mut self, u: f64, v: f64, t_us: i64) {
-        if self.trackers.is_empty() {
-            self.ref_us = t_us;
-        }
+        self.restart_reference(t_us);
         let mut w = self.weight(t_us);
         if w.is_nan() {
             self.rebase(t_us);
@@ -468,9 +466,8 @@ impl TrackerBank {
     #[inline(always)]
     pub fn push_columns(&mut self, block: &Block, n: usize) {
         let n = n.min(BLOCK);
-        if self.trackers.is_empty() && n > 0 {
-            // Nothing to decay: any time can be the reference.
-            self.ref_us = block.t_us[0];
+        if n > 0 {
+            self.restart_reference(block.t_us[0]);
         }
         let mut start = 0;
         while start < n {
@@ -516,6 +513,14 @@ impl TrackerBank {
             growth(x)
         } else {
             f64::NAN
+        }
+    }
+
+    /// With no tracker there is nothing to decay: makes `t_us` the reference time.
+    #[inline(always)]
+    fn restart_reference(&mut self, t_us: i64) {
+        if self.trackers.is_empty() {
+            self.ref_us = t_us;
         }
     }
 
