@@ -2,8 +2,9 @@
 //!
 //! A file is a block of `#` header lines (CRLF) followed by fixed-size records: a big-endian
 //! signed int32 address and int32 timestamp in µs (AEDAT 1.0: an int16 address). The header
-//! ends at the first byte that is not `#`, whether or not a `#End Of ASCII Header` line is
-//! present. Timestamps are kept as jAER wrote them, negative values included.
+//! ends after the `#End Of ASCII Header` line, or, in files without one, at the first byte that
+//! is not `#`. A header line is at most [`MAX_HEADER_LINE`] bytes and the header at most
+//! [`MAX_HEADER`]. Timestamps are kept as jAER wrote them, negative values included.
 //!
 //! Address layouts, chosen from the header's `# AEChip:` line:
 //! - DVS128 (the default): bit 15 marks an external-input (sync) event; otherwise
@@ -83,6 +84,10 @@ pub struct Header {
 }
 
 const CHUNK: usize = 1 << 20;
+/// The longest header line accepted, in bytes (jAER's are under 200).
+pub const MAX_HEADER_LINE: usize = 64 << 10;
+/// The largest ASCII header accepted, in bytes (jAER's are a few KiB).
+pub const MAX_HEADER: usize = 16 << 20;
 
 /// Streaming AEDAT 2.0/1.0 reader.
 pub struct Reader<R> {
@@ -309,9 +314,23 @@ fn parse_header<R: Read>(src: &mut Chunked<R>, path: &Path) -> Result<Header> {
         if src.window()[0] != b'#' {
             break;
         }
+        if src.offset() > MAX_HEADER as u64 {
+            return Err(Error::corrupt(
+                path,
+                src.offset(),
+                format!("the ASCII header runs past {MAX_HEADER} bytes without ending"),
+            ));
+        }
         let line_end = loop {
             if let Some(i) = src.window().iter().position(|&b| b == b'\n') {
                 break Some(i + 1);
+            }
+            if src.window().len() > MAX_HEADER_LINE {
+                return Err(Error::corrupt(
+                    path,
+                    src.offset(),
+                    format!("header line longer than {MAX_HEADER_LINE} bytes"),
+                ));
             }
             if src.fill().map_err(|e| Error::io(path, e))? == 0 {
                 break None;
@@ -349,6 +368,10 @@ fn parse_header<R: Read>(src: &mut Chunked<R>, path: &Path) -> Result<Header> {
             header.has_end_line = true;
         }
         src.consume(line_end);
+        if header.has_end_line {
+            // The records start here, even if the first address begins with the byte '#'.
+            break;
+        }
     }
     if first {
         return Err(Error::UnknownFormat {

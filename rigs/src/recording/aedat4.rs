@@ -27,6 +27,10 @@ use crate::event::{Event, EventBatch, Polarity, SpecialEvent, SpecialKind};
 const MAGIC: &[u8; 14] = b"#!AER-DAT4.0\r\n";
 /// Packets larger than this are taken as a lie about sizes rather than allocated.
 const MAX_PACKET: usize = 256 << 20;
+/// The default limit on one packet's decompressed size (see [`Reader::set_max_unpacked`]).
+/// DV writes packets of a few thousand events (tens of KiB unpacked); 64 MiB holds four million
+/// events, so only a decompression bomb exceeds it.
+pub const DEFAULT_MAX_UNPACKED: usize = 64 << 20;
 /// Headers larger than this are taken as a lie about sizes.
 const MAX_HEADER: usize = 16 << 20;
 
@@ -73,6 +77,8 @@ pub struct Reader<R> {
     lz4_descriptor: [u8; 2],
     /// A reused ZSTD context (created on the first ZSTD packet).
     zstd: Option<zstd::bulk::Decompressor<'static>>,
+    /// The limit on one packet's decompressed size, in bytes.
+    max_unpacked: usize,
 }
 
 impl<R: Read + Send> Reader<R> {
@@ -183,7 +189,15 @@ impl<R: Read + Send> Reader<R> {
             lz4: FrameDecoder::new(Cursor::new(Vec::new())),
             lz4_descriptor: [0; 2],
             zstd: None,
+            max_unpacked: DEFAULT_MAX_UNPACKED,
         })
+    }
+
+    /// Sets the limit on one packet's decompressed size (default [`DEFAULT_MAX_UNPACKED`]); a
+    /// packet that unpacks to more is reported as corrupt instead of being held in memory, so
+    /// memory stays proportional to this limit whatever the file says.
+    pub fn set_max_unpacked(&mut self, bytes: usize) {
+        self.max_unpacked = bytes;
     }
 
     /// The streams the header declares.
@@ -266,9 +280,18 @@ impl<R: Read + Send> Reader<R> {
         let corrupt = |what: &str, e: io::Error| {
             Error::corrupt(&self.path, at, format!("corrupt {what} packet: {e}"))
         };
+        let limit = self.max_unpacked;
+        let too_big = || {
+            io::Error::other(format!(
+                "it unpacks to more than the {limit}-byte limit on a packet (a decompression bomb?)"
+            ))
+        };
         self.plain.clear();
         match self.compression {
             Compression::None => {
+                if self.body.len() > limit {
+                    return Err(corrupt("stored", too_big()));
+                }
                 std::mem::swap(&mut self.plain, &mut self.body);
             }
             Compression::Lz4 => {
@@ -281,19 +304,25 @@ impl<R: Read + Send> Reader<R> {
                 let cursor = self.lz4.get_mut();
                 std::mem::swap(cursor.get_mut(), &mut self.body);
                 cursor.set_position(0);
-                let r = self.lz4.read_to_end(&mut self.plain);
+                let r = (&mut self.lz4)
+                    .take(limit as u64 + 1)
+                    .read_to_end(&mut self.plain);
                 std::mem::swap(self.lz4.get_mut().get_mut(), &mut self.body);
+                let r = r.and_then(|n| if n > limit { Err(too_big()) } else { Ok(n) });
                 if let Err(e) = r {
-                    // A failed frame leaves the decoder mid-frame: start afresh.
+                    // A failed (or cut) frame leaves the decoder mid-frame: start afresh.
                     self.lz4 = FrameDecoder::new(Cursor::new(Vec::new()));
+                    self.plain = Vec::new();
                     return Err(corrupt("LZ4", e));
                 }
             }
             Compression::Zstd => {
                 let known = zstd::zstd_safe::get_frame_content_size(&self.body)
                     .ok()
-                    .flatten()
-                    .filter(|&n| n <= MAX_PACKET as u64 * 4);
+                    .flatten();
+                if known.is_some_and(|n| n > limit as u64) {
+                    return Err(corrupt("ZSTD", too_big()));
+                }
                 match known {
                     Some(n) => {
                         if self.zstd.is_none() {
@@ -309,12 +338,22 @@ impl<R: Read + Send> Reader<R> {
                             .map_err(|e| corrupt("ZSTD", e))?;
                     }
                     None => {
-                        // No declared size: stream it.
+                        // No declared size: stream it, up to the limit, with a window no
+                        // larger than the limit.
                         let mut d = zstd::stream::read::Decoder::with_buffer(&self.body[..])
                             .map_err(|e| corrupt("ZSTD", e))?
                             .single_frame();
-                        d.read_to_end(&mut self.plain)
+                        let window_log = usize::BITS - limit.max(1 << 10).leading_zeros();
+                        d.window_log_max(window_log.min(31))
                             .map_err(|e| corrupt("ZSTD", e))?;
+                        let n = (&mut d)
+                            .take(limit as u64 + 1)
+                            .read_to_end(&mut self.plain)
+                            .map_err(|e| corrupt("ZSTD", e))?;
+                        if n > limit {
+                            self.plain = Vec::new();
+                            return Err(corrupt("ZSTD", too_big()));
+                        }
                     }
                 }
             }
@@ -365,14 +404,14 @@ impl<R: Read + Send> Reader<R> {
         let Some(elements) = packet.elements().map_err(bad)? else {
             return Ok(());
         };
-        let (w, h) = self
-            .info
-            .geometry
-            .map_or((i16::MAX, i16::MAX), |g| (g.width as i16, g.height as i16));
+        // In i32: a declared sizeX or sizeY of 32768 or more does not fit the i16 coordinates.
+        let (w, h) = self.info.geometry.map_or((1 << 15, 1 << 15), |g| {
+            (i32::from(g.width), i32::from(g.height))
+        });
         batch.events.reserve(elements.len());
         for e in elements.iter() {
             let (x, y) = (e.x(), e.y());
-            if !(0..w).contains(&x) || !(0..h).contains(&y) {
+            if !(0..w).contains(&i32::from(x)) || !(0..h).contains(&i32::from(y)) {
                 return Err(Error::corrupt(
                     &self.path,
                     at,

@@ -1,6 +1,7 @@
 //! The Event Camera Dataset's text format: one event per line, `t x y p`, with t in seconds
 //! (`0.000123000`), x and y integers with the origin top left, and p `1` for ON, `0` (or `-1`)
-//! for OFF. Blank lines and lines starting with `#` are skipped.
+//! for OFF. Blank lines and lines starting with `#` are skipped. A line is at most
+//! [`MAX_LINE`] bytes.
 //!
 //! The parser is hand-written over bytes (no float parsing on the common path) because text is
 //! the slowest format to decode; timestamps are rounded to the nearest microsecond.
@@ -14,6 +15,9 @@ use crate::error::{Error, Result};
 use crate::event::{Event, EventBatch, Polarity};
 
 const CHUNK: usize = 1 << 20;
+/// The longest line accepted, in bytes, comments included (an event line is about 30); a
+/// stream without line ends (`/dev/zero`) is rejected at this length instead of held whole.
+pub const MAX_LINE: usize = 64 << 10;
 
 /// Whether `head` looks like the start of a text recording: its first non-comment line holds
 /// four numbers.
@@ -95,6 +99,14 @@ impl<R: Read + Send> EventReader for Reader<R> {
                 continue;
             }
             // No complete line in the window: read more, or take the unterminated last line.
+            if self.src.window().len() > MAX_LINE {
+                return Err(Error::BadLine {
+                    path: self.path.clone(),
+                    line: self.line + 1,
+                    offset: self.src.offset(),
+                    reason: format!("line longer than {MAX_LINE} bytes without a line end"),
+                });
+            }
             if self.src.fill().map_err(|e| Error::io(&self.path, e))? == 0 {
                 let rest = self.src.window();
                 if rest.is_empty() {

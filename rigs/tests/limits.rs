@@ -1,0 +1,265 @@
+//! Every reader is bounded whatever the input (issue 18, items 1, 2, 12 and 13): decompression
+//! bombs, lines that never end and endless headers are errors naming the file, the byte offset
+//! and the limit, instead of memory that grows with the lie; valid files that used to be
+//! rejected (a DAVIS record starting with `#`, AEDAT 4 arrays of 32768 columns or more) read.
+
+use std::io::{self, Read, Write};
+use std::path::Path;
+
+use evade_rigs::recording::aedat4::{self, Compression};
+use evade_rigs::recording::{self, AtomicFile, EventReader, EventWriter, Geometry, WriteOptions};
+use evade_rigs::{Event, EventBatch, Polarity};
+
+/// Reads every batch of `r`: the pixel events, or the error's message.
+fn drain(r: &mut dyn EventReader) -> Result<Vec<Event>, String> {
+    let mut b = EventBatch::default();
+    let mut out = Vec::new();
+    loop {
+        match r.read_batch(&mut b) {
+            Ok(true) => out.extend_from_slice(&b.events),
+            Ok(false) => return Ok(out),
+            Err(e) => return Err(e.to_string()),
+        }
+    }
+}
+
+/// An AEDAT 4 file's header (magic, length, IOHeader) as evade's writer makes it, no packets.
+fn aedat4_header(compression: Compression, geometry: Option<Geometry>) -> Vec<u8> {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("h.aedat4");
+    let opts = WriteOptions {
+        geometry,
+        ..WriteOptions::default()
+    };
+    let w = aedat4::Writer::new(
+        AtomicFile::create(&path).expect("create"),
+        &path,
+        &opts,
+        compression,
+    )
+    .expect("writer");
+    Box::new(w).finish().expect("finish");
+    std::fs::read(&path).expect("read")
+}
+
+/// `header` followed by one packet of stream 0 holding `body`.
+fn with_packet(mut header: Vec<u8>, body: &[u8]) -> Vec<u8> {
+    header.extend_from_slice(&0i32.to_le_bytes());
+    header.extend_from_slice(&(body.len() as i32).to_le_bytes());
+    header.extend_from_slice(body);
+    header
+}
+
+fn zstd_frame(plain: &[u8], declare_size: bool) -> Vec<u8> {
+    let mut out = Vec::new();
+    let mut enc = zstd::stream::write::Encoder::new(&mut out, 1).expect("encoder");
+    enc.include_contentsize(declare_size).expect("flag");
+    if declare_size {
+        enc.set_pledged_src_size(Some(plain.len() as u64))
+            .expect("pledge");
+    }
+    enc.write_all(plain).expect("compress");
+    enc.finish().expect("finish");
+    out
+}
+
+fn lz4_frame(plain: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    let mut enc = lz4_flex::frame::FrameEncoder::new(&mut out);
+    enc.write_all(plain).expect("compress");
+    enc.finish().expect("finish");
+    out
+}
+
+fn read_aedat4(bytes: &[u8], limit: Option<usize>) -> Result<Vec<Event>, String> {
+    let mut r =
+        aedat4::Reader::new(bytes, Path::new("bomb.aedat4"), None).map_err(|e| e.to_string())?;
+    if let Some(l) = limit {
+        r.set_max_unpacked(l);
+    }
+    drain(&mut r)
+}
+
+#[test]
+fn decompression_bombs_stop_at_the_unpacked_limit() {
+    // 2 MiB of zeros packs into a few hundred bytes; with a 1 MiB limit each codec refuses it,
+    // whether or not the ZSTD frame declares its size.
+    let plain = vec![0u8; 2 << 20];
+    let cases = [
+        ("ZSTD", Compression::Zstd, zstd_frame(&plain, true)),
+        ("ZSTD", Compression::Zstd, zstd_frame(&plain, false)),
+        ("LZ4", Compression::Lz4, lz4_frame(&plain)),
+        ("stored", Compression::None, plain.clone()),
+    ];
+    for (name, c, body) in cases {
+        let bytes = with_packet(aedat4_header(c, None), &body);
+        let at = aedat4_header(c, None).len();
+        let msg = read_aedat4(&bytes, Some(1 << 20)).expect_err(name);
+        assert!(
+            msg.contains("bomb.aedat4")
+                && msg.contains(&format!("at byte {at}"))
+                && msg.contains("1048576-byte limit")
+                && msg.contains(name),
+            "{name}: {msg}"
+        );
+    }
+}
+
+#[test]
+fn the_default_limit_refuses_a_gigabyte_zstd_packet_without_allocating_it() {
+    // A tiny frame that declares 1 GiB of content: refused from its header, before any
+    // allocation (the old reader reserved the declared size).
+    let plain = vec![0u8; aedat4::DEFAULT_MAX_UNPACKED + 1];
+    let bytes = with_packet(
+        aedat4_header(Compression::Zstd, None),
+        &zstd_frame(&plain, true),
+    );
+    let msg = read_aedat4(&bytes, None).expect_err("bomb");
+    assert!(msg.contains("limit on a packet"), "{msg}");
+    let lz = with_packet(aedat4_header(Compression::Lz4, None), &lz4_frame(&plain));
+    let msg = read_aedat4(&lz, None).expect_err("bomb");
+    assert!(msg.contains("limit on a packet"), "{msg}");
+}
+
+#[test]
+fn a_packet_below_the_limit_still_reads() {
+    // The limit is exclusive of valid data: evade's own files read with a limit just above
+    // their largest packet.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("ok.aedat4");
+    let mut w = recording::create(&path, recording::Format::Aedat4, &WriteOptions::default())
+        .expect("create");
+    let mut b = EventBatch::default();
+    for i in 0..5000 {
+        b.events
+            .push(Event::new(i, (i % 128) as u16, 3, Polarity::On));
+    }
+    w.write_batch(&b).expect("write");
+    w.finish().expect("finish");
+    let bytes = std::fs::read(&path).expect("read");
+    // 5000 events of 16 bytes plus the FlatBuffer's framing.
+    assert_eq!(
+        read_aedat4(&bytes, Some(100_000)).expect("reads").len(),
+        5000
+    );
+    let msg = read_aedat4(&bytes, Some(50_000)).expect_err("over the limit");
+    assert!(msg.contains("50000-byte limit"), "{msg}");
+}
+
+/// A reader that never ends.
+fn endless(pattern: &'static [u8]) -> impl Read + Send {
+    struct Cycle(&'static [u8], usize);
+    impl Read for Cycle {
+        fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+            for b in buf.iter_mut() {
+                *b = self.0[self.1 % self.0.len()];
+                self.1 += 1;
+            }
+            Ok(buf.len())
+        }
+    }
+    Cycle(pattern, 0)
+}
+
+#[test]
+fn a_text_line_that_never_ends_is_an_error() {
+    let path = Path::new("zero.txt");
+    let mut r = recording::text::Reader::new(endless(b"\0"), path).expect("reader");
+    let msg = drain(&mut r).expect_err("endless line");
+    assert!(
+        msg.contains("zero.txt") && msg.contains("line 1") && msg.contains("longer than 65536"),
+        "{msg}"
+    );
+    // After valid lines, the long one is named by its number.
+    let mut text = b"0.000001 1 2 1\n0.000002 3 4 0\n".to_vec();
+    text.extend(std::iter::repeat_n(b'7', recording::text::MAX_LINE + 10));
+    let mut r = recording::text::Reader::new(&text[..], path).expect("reader");
+    let msg = drain(&mut r).expect_err("long line");
+    assert!(msg.contains("line 3") && msg.contains("byte 30"), "{msg}");
+}
+
+#[test]
+fn a_text_link_to_dev_zero_is_an_error() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let link = dir.path().join("zero.txt");
+    std::os::unix::fs::symlink("/dev/zero", &link).expect("symlink");
+    let mut r = recording::open(&link).expect("opens as text by its extension");
+    let msg = drain(r.as_mut()).expect_err("endless");
+    assert!(msg.contains("longer than"), "{msg}");
+}
+
+#[test]
+fn aedat2_headers_are_bounded() {
+    let path = Path::new("h.aedat");
+    // One header line that never ends.
+    let head: &'static [u8] = b"#!AER-DAT2.0\r\n# x";
+    let endless_line = head.chain(endless(b"x"));
+    let msg = recording::aedat2::Reader::new(endless_line, path)
+        .err()
+        .expect("endless line")
+        .to_string();
+    assert!(
+        msg.contains("h.aedat") && msg.contains("at byte 14") && msg.contains("header line"),
+        "{msg}"
+    );
+    // Header lines that never stop coming.
+    let endless_lines = b"#!AER-DAT2.0\r\n".as_slice().chain(endless(b"# more\r\n"));
+    let msg = recording::aedat2::Reader::new(endless_lines, path)
+        .err()
+        .expect("endless header")
+        .to_string();
+    assert!(msg.contains("ASCII header runs past"), "{msg}");
+}
+
+#[test]
+fn a_davis_record_starting_with_hash_after_the_end_line_is_an_event() {
+    // jAER DAVIS address: y (from the bottom) in bits 30..22, x (from the right) in bits 21..12,
+    // polarity bit 11. First byte 0x23 is '#': raw y = 0x8C = 140.
+    let raw_x = 17u32;
+    let addr = 0x2300_0000 | (raw_x << 12) | (1 << 11);
+    assert_eq!(addr.to_be_bytes()[0], b'#');
+    let mut bytes = b"#!AER-DAT2.0\r\n# AEChip: eu.seebetter.ini.chips.davis.DAVIS240C\r\n\
+        #End Of ASCII Header\r\n"
+        .to_vec();
+    let header_len = bytes.len() as u64;
+    for (a, t) in [(addr, 100i32), (addr & !(1 << 11), 250)] {
+        bytes.extend_from_slice(&a.to_be_bytes());
+        bytes.extend_from_slice(&t.to_be_bytes());
+    }
+    let mut r = recording::aedat2::Reader::new(&bytes[..], Path::new("d.aedat")).expect("reads");
+    assert_eq!(r.header().len, header_len);
+    assert!(r.header().has_end_line);
+    let events = drain(&mut r).expect("events");
+    let y = (180 - 1 - 140) as u16;
+    let x = (240 - 1 - raw_x) as u16;
+    assert_eq!(
+        events,
+        vec![
+            Event::new(100, x, y, Polarity::On),
+            Event::new(250, x, y, Polarity::Off)
+        ]
+    );
+}
+
+#[test]
+fn aedat4_arrays_of_32768_columns_or_more_read() {
+    let geometry = Geometry {
+        width: 40_000,
+        height: 33_000,
+    };
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("wide.aedat4");
+    let opts = WriteOptions {
+        geometry: Some(geometry),
+        ..WriteOptions::default()
+    };
+    let mut w = recording::create(&path, recording::Format::Aedat4, &opts).expect("create");
+    let mut b = EventBatch::default();
+    b.events.push(Event::new(5, 30_000, 32_000, Polarity::On));
+    b.events.push(Event::new(6, 0, 0, Polarity::Off));
+    w.write_batch(&b).expect("write");
+    w.finish().expect("finish");
+    let mut r = recording::open(&path).expect("open");
+    assert_eq!(r.info().geometry, Some(geometry));
+    assert_eq!(drain(r.as_mut()).expect("reads"), b.events);
+}
