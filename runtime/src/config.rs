@@ -280,67 +280,237 @@ impl PredictorConfig {
         Ok(c)
     }
 
-    /// Checks ranges: positive smoothing factors below 1, positive times, ordered intervals.
+    /// Checks every value for range and finiteness (each section with its own function), so
+    /// that a configuration that loads cannot crash, hang or allocate without bound, and
+    /// cannot silently disable the predictor (a NaN threshold that no value passes).
     pub fn validate(&self) -> Result<(), String> {
-        let t = &self.tracker;
+        self.filter.validate()?;
+        self.tracker.validate()?;
+        self.stereo.validate()?;
+        self.disparity.validate()?;
+        self.ekf.validate()?;
+        self.decision.validate()
+    }
+}
+
+/// A value `v` of key `k` must be finite and in `[lo, hi]` (`(lo, hi]` when `open_low`).
+fn in_range(k: &str, v: f64, lo: f64, hi: f64, open_low: bool) -> Result<(), String> {
+    let low_ok = if open_low { v > lo } else { v >= lo };
+    if v.is_finite() && low_ok && v <= hi {
+        return Ok(());
+    }
+    let low = if open_low { "(" } else { "[" };
+    Err(format!(
+        "{k}: must be a finite number in {low}{lo}, {hi}], got {v}"
+    ))
+}
+
+/// `v` in `(0, hi]`.
+fn positive(k: &str, v: f64, hi: f64) -> Result<(), String> {
+    in_range(k, v, 0.0, hi, true)
+}
+
+/// `v` in `[0, hi]`.
+fn non_negative(k: &str, v: f64, hi: f64) -> Result<(), String> {
+    in_range(k, v, 0.0, hi, false)
+}
+
+/// An integer `v` in `[lo, hi]`.
+fn count(
+    k: &str,
+    v: impl TryInto<i128> + Copy + std::fmt::Display,
+    lo: i128,
+    hi: i128,
+) -> Result<(), String> {
+    if v.try_into().is_ok_and(|v| (lo..=hi).contains(&v)) {
+        Ok(())
+    } else {
+        Err(format!("{k}: must be an integer in [{lo}, {hi}], got {v}"))
+    }
+}
+
+/// An interval `[low, high]` with `0 <= low <= high <= hi`, finite.
+fn interval(k: &str, (a, b): (f64, f64), hi: f64) -> Result<(), String> {
+    if a.is_finite() && b.is_finite() && 0.0 <= a && a <= b && b <= hi {
+        Ok(())
+    } else {
+        Err(format!(
+            "{k}: want [low, high] with 0 <= low <= high <= {hi}, got [{a}, {b}]"
+        ))
+    }
+}
+
+/// Times up to 1000 s, µs.
+const MAX_TIME_US: f64 = 1e9;
+/// Image distances up to 10 000 px.
+const MAX_PX: f64 = 1e4;
+/// The coarse search and the fine steps between two coarse ones each take at most this many
+/// correlations, so one measurement's cost is bounded.
+const MAX_STEPS: f64 = 1000.0;
+
+impl FilterConfig {
+    /// Range checks of [`FilterConfig`].
+    pub fn validate(&self) -> Result<(), String> {
+        count(
+            "filter.background_window_us",
+            self.background_window_us,
+            0,
+            MAX_TIME_US as i128,
+        )
+    }
+}
+
+impl TrackerConfig {
+    /// Range checks of [`TrackerConfig`]: smoothing factors in (0, 1), positive times and
+    /// sizes, ordered non-negative intervals, and seed cells of at least a pixel (the seed
+    /// grid is the image divided by them).
+    pub fn validate(&self) -> Result<(), String> {
         for (k, v) in [
-            ("tracker.alpha_p", t.alpha_p),
-            ("tracker.alpha_r", t.alpha_r),
-            ("tracker.alpha_sigma", t.alpha_sigma),
+            ("tracker.alpha_p", self.alpha_p),
+            ("tracker.alpha_r", self.alpha_r),
+            ("tracker.alpha_sigma", self.alpha_sigma),
         ] {
             if !(v > 0.0 && v < 1.0) {
                 return Err(format!("{k}: must be in (0, 1), got {v}"));
             }
         }
-        let positive = [
-            ("tracker.tau_us", t.tau_us),
-            ("tracker.seed_cell_px", t.seed_cell_px),
-            ("tracker.seed_tau_us", t.seed_tau_us),
-            ("tracker.seed_radius_px", t.seed_radius_px),
-            ("tracker.sigma_floor_px", t.sigma_floor_px),
-            ("disparity.delta_t_us", self.disparity.delta_t_us),
-            ("disparity.fine_step_px", self.disparity.fine_step_px),
-            ("disparity.centroid_dt_us", self.disparity.centroid_dt_us),
-            ("disparity.coarse_step_px", self.disparity.coarse_step_px),
-            ("ekf.sigma_d_px", self.ekf.sigma_d_px),
-            ("ekf.sigma_uv_px", self.ekf.sigma_uv_px),
-            ("ekf.gate_chi2", self.ekf.gate_chi2),
-            ("ekf.max_step_us", self.ekf.max_step_us),
-            ("decision.confidence_sigma", self.decision.confidence_sigma),
-            ("decision.horizon_s", self.decision.horizon_s),
-        ];
-        for (k, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{k}: must be positive, got {v}"));
-            }
+        positive("tracker.tau_us", self.tau_us, MAX_TIME_US)?;
+        count("tracker.sectors", self.sectors, 2, 32)?;
+        non_negative("tracker.min_activity", self.min_activity, 1e9)?;
+        non_negative("tracker.min_uniformity", self.min_uniformity, 1.0)?;
+        non_negative(
+            "tracker.uniformity_min_radius_px",
+            self.uniformity_min_radius_px,
+            MAX_PX,
+        )?;
+        interval("tracker.radius_px", self.radius_px, MAX_PX)?;
+        if self.radius_px.1 <= 0.0 {
+            return Err("tracker.radius_px: the upper radius must be positive".into());
         }
-        if t.sectors < 2 || t.sectors > 32 {
-            return Err(format!("tracker.sectors: must be 2-32, got {}", t.sectors));
-        }
-        if t.max_trackers == 0 || t.max_trackers > 64 {
+        interval("tracker.sigma_px", self.sigma_px, MAX_PX)?;
+        interval("tracker.variance_to_mean", self.variance_to_mean, 1e6)?;
+        non_negative("tracker.min_score", self.min_score, 1.0)?;
+        positive("tracker.sigma_floor_px", self.sigma_floor_px, MAX_PX)?;
+        count("tracker.max_trackers", self.max_trackers, 1, 64)?;
+        in_range(
+            "tracker.seed_cell_px",
+            self.seed_cell_px,
+            1.0,
+            MAX_PX,
+            false,
+        )?;
+        positive("tracker.seed_events", self.seed_events, 1e9)?;
+        positive("tracker.seed_tau_us", self.seed_tau_us, MAX_TIME_US)?;
+        positive("tracker.seed_radius_px", self.seed_radius_px, MAX_PX)?;
+        non_negative("tracker.velocity_tau_us", self.velocity_tau_us, MAX_TIME_US)?;
+        non_negative("tracker.kill_activity", self.kill_activity, 1e9)?;
+        non_negative("tracker.merge_fraction", self.merge_fraction, 100.0)?;
+        count(
+            "tracker.merge_min_age_us",
+            self.merge_min_age_us,
+            0,
+            MAX_TIME_US as i128,
+        )
+    }
+}
+
+impl StereoConfig {
+    /// Range checks of [`StereoConfig`].
+    pub fn validate(&self) -> Result<(), String> {
+        non_negative(
+            "stereo.max_row_difference_px",
+            self.max_row_difference_px,
+            MAX_PX,
+        )?;
+        in_range(
+            "stereo.max_radius_ratio",
+            self.max_radius_ratio,
+            1.0,
+            1e6,
+            false,
+        )?;
+        positive("stereo.max_disparity_px", self.max_disparity_px, MAX_PX)
+    }
+}
+
+impl DisparityConfig {
+    /// Range checks of [`DisparityConfig`]: the search of eq. 7 takes at most 1000 coarse
+    /// and 1000 fine steps, so one measurement's time and memory are bounded.
+    pub fn validate(&self) -> Result<(), String> {
+        positive("disparity.delta_t_us", self.delta_t_us, MAX_TIME_US)?;
+        positive("disparity.window_radii", self.window_radii, 100.0)?;
+        positive("disparity.search_px", self.search_px, 512.0)?;
+        positive("disparity.coarse_step_px", self.coarse_step_px, 64.0)?;
+        positive(
+            "disparity.fine_step_px",
+            self.fine_step_px,
+            self.coarse_step_px,
+        )
+        .map_err(|e| format!("{e} (at most disparity.coarse_step_px)"))?;
+        if self.search_px / self.coarse_step_px > MAX_STEPS {
             return Err(format!(
-                "tracker.max_trackers: must be 1-64, got {}",
-                t.max_trackers
+                "disparity.coarse_step_px: {} px makes {:.0} steps over search_px {} (at most {MAX_STEPS})",
+                self.coarse_step_px,
+                self.search_px / self.coarse_step_px,
+                self.search_px
             ));
         }
-        for (k, (a, b)) in [
-            ("tracker.radius_px", t.radius_px),
-            ("tracker.sigma_px", t.sigma_px),
-            ("tracker.variance_to_mean", t.variance_to_mean),
-        ] {
-            if !(a.is_finite() && b.is_finite() && a <= b) {
-                return Err(format!(
-                    "{k}: want [low, high] with low <= high, got [{a}, {b}]"
-                ));
-            }
+        if self.coarse_step_px / self.fine_step_px > MAX_STEPS {
+            return Err(format!(
+                "disparity.fine_step_px: {} px makes {:.0} steps per coarse step (at most {MAX_STEPS})",
+                self.fine_step_px,
+                self.coarse_step_px / self.fine_step_px
+            ));
         }
-        if self.ekf.init_measurements < 2 {
-            return Err("ekf.init_measurements: at least 2".into());
+        positive("disparity.centroid_dt_us", self.centroid_dt_us, MAX_TIME_US)?;
+        count(
+            "disparity.interval_us",
+            self.interval_us,
+            1,
+            MAX_TIME_US as i128,
+        )
+    }
+}
+
+impl EkfConfig {
+    /// Range checks of [`EkfConfig`]: at most 1000 initial measurements, integration steps
+    /// of at least 10 µs (a second's prediction takes at most 100 000 of them).
+    pub fn validate(&self) -> Result<(), String> {
+        positive("ekf.sigma_d_px", self.sigma_d_px, MAX_PX)?;
+        positive("ekf.sigma_uv_px", self.sigma_uv_px, MAX_PX)?;
+        non_negative("ekf.accel_noise_mps2", self.accel_noise_mps2, 1e4)?;
+        non_negative("ekf.accel_noise_z_mps2", self.accel_noise_z_mps2, 1e4)?;
+        count("ekf.init_measurements", self.init_measurements, 2, 1000)?;
+        count(
+            "ekf.init_span_us",
+            self.init_span_us,
+            0,
+            MAX_TIME_US as i128,
+        )?;
+        positive("ekf.gate_chi2", self.gate_chi2, 1e6)?;
+        count("ekf.max_rejections", self.max_rejections, 1, 1_000_000)?;
+        in_range("ekf.max_step_us", self.max_step_us, 10.0, 1e6, false)
+    }
+}
+
+impl DecisionConfig {
+    /// Range checks of [`DecisionConfig`].
+    pub fn validate(&self) -> Result<(), String> {
+        positive("decision.confidence_sigma", self.confidence_sigma, 100.0)?;
+        if let Some(v) = self.max_eigenvalue_m2 {
+            positive("decision.max_eigenvalue_m2", v, 1e12)?;
         }
-        if self.disparity.interval_us <= 0 {
-            return Err("disparity.interval_us: must be positive".into());
+        count("decision.consecutive", self.consecutive, 1, 1_000_000)?;
+        count(
+            "decision.min_track_updates",
+            self.min_track_updates,
+            0,
+            1_000_000_000,
+        )?;
+        if let Some(r) = self.safety_radius_m {
+            positive("decision.safety_radius_m", r, 1e4)?;
         }
-        Ok(())
+        positive("decision.horizon_s", self.horizon_s, 1e4)
     }
 }
 
@@ -383,5 +553,88 @@ mod tests {
                 .expect_err("rejected")
                 .contains("alpha_p")
         );
+    }
+
+    /// Issue 18 item 7: values that used to load and then crashed, hung, allocated without
+    /// bound or silently disabled the predictor are errors naming the key.
+    #[test]
+    fn bad_values_are_rejected_at_load_naming_the_key() {
+        let cases = [
+            (
+                "ekf:\n  init_measurements: 18446744073709551615\n",
+                "ekf.init_measurements",
+            ),
+            ("tracker:\n  seed_cell_px: 1e-9\n", "tracker.seed_cell_px"),
+            ("disparity:\n  search_px: 1e9\n", "disparity.search_px"),
+            (
+                "disparity:\n  coarse_step_px: 1e-9\n",
+                "disparity.coarse_step_px",
+            ),
+            (
+                "disparity:\n  fine_step_px: 1e-9\n",
+                "disparity.fine_step_px",
+            ),
+            ("disparity:\n  fine_step_px: 2\n", "disparity.fine_step_px"),
+            ("ekf:\n  max_step_us: 1e-300\n", "ekf.max_step_us"),
+            (
+                "stereo:\n  max_disparity_px: .nan\n",
+                "stereo.max_disparity_px",
+            ),
+            (
+                "stereo:\n  max_disparity_px: -3\n",
+                "stereo.max_disparity_px",
+            ),
+            ("tracker:\n  min_activity: .nan\n", "tracker.min_activity"),
+            ("tracker:\n  min_activity: -1\n", "tracker.min_activity"),
+            ("tracker:\n  radius_px: [-10, -5]\n", "tracker.radius_px"),
+            ("tracker:\n  radius_px: [0, 0]\n", "tracker.radius_px"),
+            (
+                "tracker:\n  min_uniformity: .nan\n",
+                "tracker.min_uniformity",
+            ),
+            ("tracker:\n  kill_activity: .inf\n", "tracker.kill_activity"),
+            (
+                "tracker:\n  merge_min_age_us: -1\n",
+                "tracker.merge_min_age_us",
+            ),
+            (
+                "decision:\n  max_eigenvalue_m2: -1\n",
+                "decision.max_eigenvalue_m2",
+            ),
+            (
+                "decision:\n  max_eigenvalue_m2: .nan\n",
+                "decision.max_eigenvalue_m2",
+            ),
+            (
+                "decision:\n  safety_radius_m: 0\n",
+                "decision.safety_radius_m",
+            ),
+            ("decision:\n  consecutive: 0\n", "decision.consecutive"),
+            (
+                "filter:\n  background_window_us: -5\n",
+                "filter.background_window_us",
+            ),
+            ("ekf:\n  max_rejections: 0\n", "ekf.max_rejections"),
+            ("ekf:\n  gate_chi2: .inf\n", "ekf.gate_chi2"),
+            ("ekf:\n  accel_noise_mps2: -1\n", "ekf.accel_noise_mps2"),
+        ];
+        for (yaml, key) in cases {
+            let err = PredictorConfig::from_yaml(yaml).expect_err(yaml);
+            assert!(err.contains(key), "{yaml:?}: {err}");
+        }
+    }
+
+    #[test]
+    fn limits_admit_the_defaults_and_the_edges() {
+        PredictorConfig::default().validate().expect("defaults");
+        for yaml in [
+            "tracker:\n  seed_cell_px: 1\n",
+            "disparity:\n  search_px: 50\n  coarse_step_px: 0.1\n  fine_step_px: 0.001\n",
+            "ekf:\n  max_step_us: 10\n  init_measurements: 1000\n",
+            "decision:\n  max_eigenvalue_m2: 0.01\n",
+            "tracker:\n  radius_px: [0, 5]\n  velocity_tau_us: 0\n",
+        ] {
+            PredictorConfig::from_yaml(yaml).expect(yaml);
+        }
     }
 }
