@@ -10,6 +10,7 @@
 //! - [`stereo`]: matching trackers across cameras (section V-B).
 //! - [`sae`]: Surfaces of Active Events and the sub-pixel disparity, eqs. 5-7.
 //! - [`ekf`]: the mixed-state EKF, eqs. 9-12.
+//! - [`clock`]: a robust running clock per camera, in front of the predictor.
 //! - [`closest`]: the critical time, eqs. 13-14.
 //! - [`decision`]: propagation and the maneuver decision, eqs. 15-19.
 //! - [`predictor`]: the event pipeline tying them together; [`replay`] feeds it two event
@@ -18,6 +19,7 @@
 #![deny(missing_docs)]
 
 mod camera;
+pub mod clock;
 pub mod closest;
 pub mod config;
 pub mod decay;

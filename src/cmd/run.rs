@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use evade_rigs::recording::{self, EventReader};
 use evade_rigs::{Event, EventBatch, Rig, catalog};
+use evade_runtime::clock::{ClockGuard, ClockStats};
 use evade_runtime::config::PredictorConfig;
 use evade_runtime::geometry::RectifiedRig;
 use evade_runtime::predictor::{Output, Predictor};
@@ -183,6 +184,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         error: None,
     };
     let started = Instant::now();
+    let mut hints: Vec<String> = Vec::new();
+    let mut input_report: Option<Inputs> = None;
     if args.live {
         let live = super::live::LiveStereo::start(&args.left, &args.right, None)?;
         eprintln!(
@@ -201,7 +204,27 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         }
         live.finish()?;
     } else {
-        replay_files(args, &rig, &mut predictor, &mut sinks)?;
+        let paths = [Path::new(&args.left), Path::new(&args.right)];
+        let inputs = replay_files(args, paths, &rig, &mut predictor, &mut |o| sinks.take(o))?;
+        let measurements = predictor.stats().measurements;
+        // No measurement from two streams that overlap: try them the other way round.
+        let swapped = if measurements == 0 && !args.realtime && inputs.worth_swapping() {
+            let geom = RectifiedRig::new(&rig).context("the calibration")?;
+            let mut other = Predictor::new(geom, &config).map_err(|e| anyhow::anyhow!("{e}"))?;
+            replay_files(args, [paths[1], paths[0]], &rig, &mut other, &mut |_| {})?;
+            Some(other.stats().measurements)
+        } else {
+            None
+        };
+        let same_file = match (paths[0].canonicalize(), paths[1].canonicalize()) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => false,
+        };
+        hints = input_hints(&inputs, same_file, measurements, swapped);
+        for h in &hints {
+            eprintln!("hint: {h}");
+        }
+        input_report = Some(inputs);
     }
     if let Some(e) = sinks.error.take() {
         return Err(e);
@@ -218,6 +241,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         "ekf_resets": stats.resets,
         "dropped_backwards": stats.backwards,
         "filtered_as_noise": stats.filtered,
+        "inputs": input_report.as_ref().map(Inputs::json),
+        "input_hints": hints,
     });
     if let Some(mut w) = sinks.json.take() {
         writeln!(w, "{summary}")?;
@@ -259,14 +284,20 @@ fn load_truth(p: &Path) -> anyhow::Result<evade_rigs::sim::truth::ThrowTruth> {
     serde_yaml::from_str(&text).with_context(|| format!("{}: not a throw truth file", p.display()))
 }
 
-/// One camera's stream: its reader, the current batch and the position in it.
+/// One camera's stream: its reader, the events its clock guard passed and the position in
+/// them.
 struct Stream {
     name: &'static str,
     reader: Box<dyn EventReader>,
+    /// The reader's last batch.
+    raw: EventBatch,
+    /// The events of `raw` that the clock guard passed.
     batch: EventBatch,
     pos: usize,
     done: bool,
     last_us: Option<i64>,
+    guard: ClockGuard,
+    fingerprint: Fingerprint,
 }
 
 impl Stream {
@@ -287,18 +318,37 @@ impl Stream {
         Ok(Stream {
             name,
             reader,
+            raw: EventBatch::default(),
             batch: EventBatch::default(),
             pos: 0,
             done: false,
             last_us: None,
+            guard: ClockGuard::default(),
+            fingerprint: Fingerprint::default(),
         })
     }
 
-    /// The next event, reading a batch when needed.
+    /// The next event that the clock guard passed, reading batches when needed.
     fn peek(&mut self) -> anyhow::Result<Option<Event>> {
         while !self.done && self.pos >= self.batch.events.len() {
             self.pos = 0;
-            if !self.reader.read_batch(&mut self.batch)? {
+            self.batch.events.clear();
+            let Stream {
+                reader,
+                raw,
+                batch,
+                guard,
+                fingerprint,
+                ..
+            } = self;
+            let mut keep = |e: Event| batch.events.push(e);
+            if reader.read_batch(raw)? {
+                for e in &raw.events {
+                    fingerprint.add(e);
+                    guard.push(*e, &mut keep);
+                }
+            } else {
+                guard.finish(&mut keep);
                 self.done = true;
             }
         }
@@ -306,16 +356,172 @@ impl Stream {
     }
 }
 
+/// A hash of a stream's first [`Fingerprint::EVENTS`] events and their count, to recognise
+/// the same recording given twice.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct Fingerprint {
+    hash: u64,
+    events: u64,
+}
+
+impl Fingerprint {
+    const EVENTS: u64 = 100_000;
+
+    fn add(&mut self, e: &Event) {
+        if self.events < Self::EVENTS {
+            // FNV-1a over the event's fields.
+            for v in [
+                e.t_us as u64,
+                u64::from(e.x),
+                u64::from(e.y),
+                u64::from(e.polarity.is_on()),
+            ] {
+                self.hash = (self.hash ^ v).wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+        self.events += 1;
+    }
+}
+
+/// What the replay saw of its two inputs.
+#[derive(Clone, Copy, Debug)]
+struct Inputs {
+    clocks: [ClockStats; 2],
+    fingerprints: [Fingerprint; 2],
+}
+
+impl Inputs {
+    /// Both streams have events, are not the same and their clocks overlap: a swap could
+    /// explain a run without measurements.
+    fn worth_swapping(&self) -> bool {
+        let [l, r] = self.clocks;
+        match (l.first_us, l.last_us, r.first_us, r.last_us) {
+            (Some(a), Some(b), Some(c), Some(d)) => {
+                a <= d && c <= b && self.fingerprints[0] != self.fingerprints[1]
+            }
+            _ => false,
+        }
+    }
+
+    fn json(&self) -> serde_json::Value {
+        let one = |k: usize| {
+            let c = &self.clocks[k];
+            json!({
+                "events": self.fingerprints[k].events,
+                "first_t_us": c.first_us,
+                "last_t_us": c.last_us,
+                "clock_outliers_dropped": c.outliers,
+                "clock_jumps_forward": c.jumps_forward,
+                "clock_jumps_backward": c.jumps_backward,
+            })
+        };
+        json!({"left": one(0), "right": one(1)})
+    }
+}
+
+/// Explicit hints about inputs that explain a poor run: an empty camera, the same recording
+/// twice, clocks that do not overlap or start or stop apart, timestamps out of line, and
+/// swapped cameras (`swapped`: the measurements with the inputs exchanged, when tried).
+fn input_hints(
+    inputs: &Inputs,
+    same_file: bool,
+    measurements: u64,
+    swapped: Option<u64>,
+) -> Vec<String> {
+    const NAMES: [&str; 2] = ["left", "right"];
+    let secs = |t: i64| t as f64 * 1e-6;
+    let mut hints = Vec::new();
+    let [l, r] = inputs.clocks;
+    for (k, c) in inputs.clocks.iter().enumerate() {
+        if c.passed == 0 {
+            hints.push(format!("the {} recording has no events", NAMES[k]));
+        }
+        if c.outliers > 0 {
+            hints.push(format!(
+                "{} timestamp(s) of the {} camera far out of line with their neighbours were dropped",
+                c.outliers, NAMES[k]
+            ));
+        }
+        if c.jumps_forward + c.jumps_backward > 0 {
+            hints.push(format!(
+                "the {} camera's clock jumps: {} time(s) forward by more than 1 s, {} time(s) back",
+                NAMES[k], c.jumps_forward, c.jumps_backward
+            ));
+        }
+    }
+    let identical =
+        inputs.fingerprints[0] == inputs.fingerprints[1] && inputs.fingerprints[0].events > 0;
+    if same_file || identical {
+        hints.push(
+            "--left and --right are the same recording: a stereo pair needs both cameras".into(),
+        );
+    }
+    if let (Some(a), Some(b), Some(c), Some(d)) = (l.first_us, l.last_us, r.first_us, r.last_us)
+        && !identical
+    {
+        if b < c || d < a {
+            hints.push(format!(
+                "the cameras' clocks do not overlap (left {:.3}-{:.3} s, right {:.3}-{:.3} s): \
+                 recordings of different takes, or clocks offset by {:.3} s",
+                secs(a),
+                secs(b),
+                secs(c),
+                secs(d),
+                secs(c - a)
+            ));
+        } else {
+            const APART_US: i64 = 250_000;
+            if (c - a).abs() > APART_US {
+                let (late, early) = if c > a { (1, 0) } else { (0, 1) };
+                hints.push(format!(
+                    "the {} camera starts {:.3} s after the {} one",
+                    NAMES[late],
+                    secs((c - a).abs()),
+                    NAMES[early]
+                ));
+            }
+            if (d - b).abs() > APART_US {
+                let (stops, goes) = if d < b { (1, 0) } else { (0, 1) };
+                hints.push(format!(
+                    "the {} camera stops {:.3} s before the {} one",
+                    NAMES[stops],
+                    secs((d - b).abs()),
+                    NAMES[goes]
+                ));
+            }
+        }
+    }
+    if let Some(n) = swapped
+        && n > measurements
+    {
+        hints.push(format!(
+            "with --left and --right exchanged the predictor makes {n} measurements instead of \
+             {measurements}: the inputs look swapped"
+        ));
+    }
+    if measurements == 0 && hints.is_empty() {
+        hints.push(
+            "no stereo measurement: check that --left and --right are the calibration's left \
+             and right cameras of the same take"
+                .into(),
+        );
+    }
+    hints
+}
+
+/// Replays the recordings `paths` (left, right) through `predictor`, each behind its clock
+/// guard; returns what it saw of them.
 fn replay_files(
     args: &RunArgs,
+    paths: [&Path; 2],
     rig: &Rig,
     predictor: &mut Predictor,
-    sinks: &mut Sinks<'_>,
-) -> anyhow::Result<()> {
+    out: &mut dyn FnMut(Output),
+) -> anyhow::Result<Inputs> {
     let size = (rig.left.width, rig.left.height);
     let mut streams = [
-        Stream::open(Path::new(&args.left), "left", size)?,
-        Stream::open(Path::new(&args.right), "right", size)?,
+        Stream::open(paths[0], "left", size)?,
+        Stream::open(paths[1], "right", size)?,
     ];
     let wall0 = Instant::now();
     let mut t0: Option<i64> = None;
@@ -359,9 +565,12 @@ fn replay_files(
         let run = &s.batch.events[s.pos..s.pos + n];
         s.pos += n;
         s.last_us = Some(last_us);
-        predictor.push_all(k, run, &mut |o| sinks.take(o));
+        predictor.push_all(k, run, out);
     }
-    Ok(())
+    Ok(Inputs {
+        clocks: streams.each_ref().map(|s| *s.guard.stats()),
+        fingerprints: streams.each_ref().map(|s| s.fingerprint),
+    })
 }
 
 /// Says that `stopped`'s stream ended if the other has gone on to `going_us`, more than 50 ms
