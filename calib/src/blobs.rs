@@ -114,5 +114,60 @@ pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
             }
         }
     }
+    refine_centres(&mut blobs, events, w, h);
     blobs
+}
+
+/// Largest radius of the window around an LED, pixels.
+pub const WINDOW_MAX_PX: f64 = 5.0;
+/// The window's radius as a fraction of the distance to the nearest other LED.
+pub const WINDOW_FRACTION: f64 = 0.45;
+
+/// Re-centres every blob on the event-weighted centroid of all pixels within a round window
+/// around it (radius [`WINDOW_FRACTION`] of the distance to the nearest other blob, at most
+/// [`WINDOW_MAX_PX`]; the window's edge tapers over one pixel), iterated so the window ends up
+/// centred on the spot. Unlike the core's centroid this keeps the spot's faint halo, whose
+/// pixels a threshold would cut asymmetrically when the lens distortion or blur stretches
+/// the spot.
+fn refine_centres(blobs: &mut [Blob], events: &[u32], w: usize, h: usize) {
+    let centres: Vec<(f64, f64)> = blobs.iter().map(|b| (b.x, b.y)).collect();
+    for (k, b) in blobs.iter_mut().enumerate() {
+        let nearest = centres
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != k)
+            .map(|(_, c)| ((c.0 - b.x).powi(2) + (c.1 - b.y).powi(2)).sqrt())
+            .fold(f64::INFINITY, f64::min);
+        let radius = (WINDOW_FRACTION * nearest).min(WINDOW_MAX_PX);
+        if radius < 1.5 {
+            continue;
+        }
+        let (mut cx, mut cy) = (b.x, b.y);
+        for _ in 0..6 {
+            let (mut sx, mut sy, mut sm) = (0.0, 0.0, 0.0);
+            let reach = radius.ceil() as i64 + 1;
+            let (x0, y0) = (cx.round() as i64, cy.round() as i64);
+            for y in (y0 - reach).max(0)..=(y0 + reach).min(h as i64 - 1) {
+                for x in (x0 - reach).max(0)..=(x0 + reach).min(w as i64 - 1) {
+                    let d = ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt();
+                    let taper = (radius + 0.5 - d).clamp(0.0, 1.0);
+                    let c = taper * events[y as usize * w + x as usize] as f64;
+                    sx += c * x as f64;
+                    sy += c * y as f64;
+                    sm += c;
+                }
+            }
+            if sm <= 0.0 {
+                break;
+            }
+            let (nx, ny) = (sx / sm, sy / sm);
+            let moved = ((nx - cx).powi(2) + (ny - cy).powi(2)).sqrt();
+            (cx, cy) = (nx, ny);
+            if moved < 1e-3 {
+                break;
+            }
+        }
+        b.x = cx;
+        b.y = cy;
+    }
 }

@@ -45,8 +45,10 @@ pub struct BoardSweepConfig {
     pub wall_texture: f64,
     /// Distance of the wall behind the board, metres.
     pub wall_distance_m: f64,
-    /// Lens blur, 1σ in pixels.
+    /// Lens blur, 1σ in pixels (of [`SpotModel::Gaussian`]).
     pub psf_sigma_px: f64,
+    /// How an LED's spot is drawn.
+    pub spot: SpotModel,
     /// Keep every LED at least this far inside both images, pixels.
     pub margin_px: f64,
     /// Keep neighbouring LEDs at least this far apart in both images, pixels (closer, their
@@ -73,10 +75,110 @@ impl Default for BoardSweepConfig {
             wall_texture: 0.1,
             wall_distance_m: 2.5,
             psf_sigma_px: 0.6,
+            spot: SpotModel::Gaussian,
             margin_px: 4.0,
             min_led_spacing_px: 6.0,
             motion_step_us: 2000.0,
         }
+    }
+}
+
+/// How an LED's spot is drawn.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SpotModel {
+    /// A Gaussian in the distorted image whose variance combines the lens PSF
+    /// ([`BoardSweepConfig::psf_sigma_px`]) and the disc's image (`σ² + ρ²/4`), cut at 1 % of
+    /// its peak.
+    Gaussian,
+    /// The LED's disc convolved with a Gaussian PSF of `psf_sigma_px[camera]` (so each camera
+    /// blurs differently), drawn in the undistorted image plane so the lens distortion shapes
+    /// the spot, with a saturating radiance `s·(1 − e^{−I/s})`, `s = saturation` (in units of
+    /// a white surface), and no cut of its faint halo.
+    DiscPsf {
+        /// PSF 1σ of the left and right lens, pixels.
+        psf_sigma_px: [f64; 2],
+        /// Largest intensity an LED pixel reaches.
+        saturation: f64,
+    },
+}
+
+/// `P(ρ, d)`: the fraction of a unit-radiance disc of radius `ρ` convolved with a unit 2-D
+/// Gaussian seen at distance `d` from its centre (all in units of the Gaussian's σ),
+/// `∫₀^ρ r e^{−(r²+d²)/2} I₀(r d) dr`, tabulated on a grid and interpolated bilinearly.
+struct DiscProfile {
+    table: Vec<f32>,
+}
+
+impl DiscProfile {
+    const STEP: f64 = 0.05;
+    const RHO_N: usize = 161; // ρ/σ up to 8
+    const D_N: usize = 321; // d/σ up to 16
+
+    /// The one table, made on first use.
+    fn shared() -> &'static DiscProfile {
+        static TABLE: std::sync::OnceLock<DiscProfile> = std::sync::OnceLock::new();
+        TABLE.get_or_init(DiscProfile::new)
+    }
+
+    fn new() -> Self {
+        let mut table = Vec::with_capacity(Self::RHO_N * Self::D_N);
+        for i in 0..Self::RHO_N {
+            let rho = i as f64 * Self::STEP;
+            for j in 0..Self::D_N {
+                table.push(Self::integral(rho, j as f64 * Self::STEP) as f32);
+            }
+        }
+        DiscProfile { table }
+    }
+
+    /// The integral by the midpoint rule over 64 rings (`I₀` exponentially scaled).
+    fn integral(rho: f64, d: f64) -> f64 {
+        if rho <= 0.0 {
+            return 0.0;
+        }
+        let n = 64;
+        let h = rho / n as f64;
+        (0..n)
+            .map(|k| {
+                let r = (k as f64 + 0.5) * h;
+                r * libm::exp(-(r - d) * (r - d) / 2.0) * bessel_i0_scaled(r * d) * h
+            })
+            .sum()
+    }
+
+    fn at(&self, rho: f64, d: f64) -> f64 {
+        let fi = (rho / Self::STEP).clamp(0.0, (Self::RHO_N - 1) as f64 - 1e-9);
+        let fj = d / Self::STEP;
+        if fj >= (Self::D_N - 1) as f64 {
+            return 0.0;
+        }
+        let (i, j) = (fi as usize, fj as usize);
+        let (a, b) = (fi - i as f64, fj - j as f64);
+        let g = |i: usize, j: usize| self.table[i * Self::D_N + j] as f64;
+        (1.0 - a) * ((1.0 - b) * g(i, j) + b * g(i, j + 1))
+            + a * ((1.0 - b) * g(i + 1, j) + b * g(i + 1, j + 1))
+    }
+}
+
+/// `e^{−x} I₀(x)` for `x ≥ 0` (Abramowitz & Stegun 9.8.1-9.8.2, relative error < 2e-7).
+fn bessel_i0_scaled(x: f64) -> f64 {
+    if x < 3.75 {
+        let t = (x / 3.75).powi(2);
+        let i0 = 1.0
+            + t * (3.515_622_9
+                + t * (3.089_942_4
+                    + t * (1.206_749_2 + t * (0.265_973_2 + t * (0.036_076_8 + t * 0.004_581_3)))));
+        i0 * libm::exp(-x)
+    } else {
+        let t = 3.75 / x;
+        (0.398_942_28
+            + t * (0.013_285_92
+                + t * (0.002_253_19
+                    + t * (-0.001_575_65
+                        + t * (0.009_162_81
+                            + t * (-0.020_577_06
+                                + t * (0.026_355_37 + t * (-0.016_476_33 + t * 0.003_923_77))))))))
+            / x.sqrt()
     }
 }
 
@@ -290,6 +392,8 @@ struct View {
     lit: Vec<u32>,
     in_lit: Vec<bool>,
     acc: Vec<f32>,
+    /// 0 left, 1 right.
+    camera: usize,
     /// Left frame → this camera.
     r: Rotation3<f64>,
     t: Vector3<f64>,
@@ -307,6 +411,7 @@ fn board_contains(board: &Board, b: &Vector3<f64>) -> bool {
 impl View {
     fn new(
         sensor: Sensor,
+        camera: usize,
         r: Rotation3<f64>,
         t: Vector3<f64>,
         wall_tex: &Texture,
@@ -332,6 +437,7 @@ impl View {
             lit: Vec::new(),
             in_lit: vec![false; n],
             acc: vec![0.0; n],
+            camera,
             sensor,
             r,
             t,
@@ -428,7 +534,13 @@ impl View {
     }
 
     /// Recomputes the LED spots for `pose`.
-    fn update_spots(&mut self, board: &Board, pose: &Pose, config: &BoardSweepConfig) {
+    fn update_spots(
+        &mut self,
+        board: &Board,
+        pose: &Pose,
+        config: &BoardSweepConfig,
+        profile: &DiscProfile,
+    ) {
         let cam = self.sensor.model;
         let (r, t) = self.pose_in_cam(pose);
         self.spots.clear();
@@ -437,19 +549,25 @@ impl View {
             let mut spot = Vec::new();
             if let Some(uv) = cam.project(&pc) {
                 let rho = cam.intrinsics.fx * board.led_radius_m / pc.z;
-                let var = config.psf_sigma_px.powi(2) + rho * rho / 4.0;
-                let peak = config.led_radiance * rho * rho / (2.0 * var);
-                let reach = (3.0 * var.sqrt()).ceil() as i64 + 1;
-                let (cx, cy) = (uv.x.round() as i64, uv.y.round() as i64);
-                for y in (cy - reach).max(0)..=(cy + reach).min(cam.height as i64 - 1) {
-                    for x in (cx - reach).max(0)..=(cx + reach).min(cam.width as i64 - 1) {
-                        let d2 = (x as f64 - uv.x).powi(2) + (y as f64 - uv.y).powi(2);
-                        let w = peak * (-d2 / (2.0 * var)).exp();
-                        // Contributions below 1 % of the spot's peak change no pixel's log
-                        // intensity by more than a fraction of a threshold.
-                        if w > 1e-2 * peak {
-                            spot.push(((y * cam.width as i64 + x) as u32, w as f32));
-                        }
+                match config.spot {
+                    SpotModel::Gaussian => {
+                        gaussian_spot(&cam, uv, rho, config, &mut spot);
+                    }
+                    SpotModel::DiscPsf {
+                        psf_sigma_px,
+                        saturation,
+                    } => {
+                        let sigma = psf_sigma_px[self.camera.min(1)];
+                        let centre = (pc.x / pc.z, pc.y / pc.z);
+                        let spot_in = DiscSpot {
+                            uv,
+                            centre,
+                            rho,
+                            sigma,
+                            radiance: config.led_radiance,
+                            saturation,
+                        };
+                        spot_in.draw(&cam, &self.sensor.rays, profile, &mut spot);
                     }
                 }
             }
@@ -490,6 +608,84 @@ impl View {
     }
 }
 
+/// [`SpotModel::Gaussian`]'s spot: pixels and intensities.
+fn gaussian_spot(
+    cam: &CameraModel,
+    uv: Vector2<f64>,
+    rho: f64,
+    config: &BoardSweepConfig,
+    spot: &mut Vec<(u32, f32)>,
+) {
+    let var = config.psf_sigma_px.powi(2) + rho * rho / 4.0;
+    let peak = config.led_radiance * rho * rho / (2.0 * var);
+    let reach = (3.0 * var.sqrt()).ceil() as i64 + 1;
+    let (cx, cy) = (uv.x.round() as i64, uv.y.round() as i64);
+    for y in (cy - reach).max(0)..=(cy + reach).min(cam.height as i64 - 1) {
+        for x in (cx - reach).max(0)..=(cx + reach).min(cam.width as i64 - 1) {
+            let d2 = (x as f64 - uv.x).powi(2) + (y as f64 - uv.y).powi(2);
+            let w = peak * (-d2 / (2.0 * var)).exp();
+            // Contributions below 1 % of the spot's peak change no pixel's log
+            // intensity by more than a fraction of a threshold.
+            if w > 1e-2 * peak {
+                spot.push(((y * cam.width as i64 + x) as u32, w as f32));
+            }
+        }
+    }
+}
+
+/// One LED's [`SpotModel::DiscPsf`] spot.
+struct DiscSpot {
+    /// Its centre's (distorted) projection, pixels.
+    uv: Vector2<f64>,
+    /// Its centre in normalised undistorted coordinates.
+    centre: (f64, f64),
+    /// Disc radius, (undistorted) pixels.
+    rho: f64,
+    /// PSF 1σ, pixels.
+    sigma: f64,
+    radiance: f64,
+    saturation: f64,
+}
+
+impl DiscSpot {
+    /// Intensity contributions below this (in units of a white surface) are left out: they
+    /// change a pixel's log intensity by far less than a threshold.
+    const FLOOR: f64 = 1e-3;
+
+    /// The pixels it lights: each pixel's ray (its undistorted position) is compared with the
+    /// disc's centre, so the lens distortion warps the spot as it warps the board.
+    fn draw(
+        &self,
+        cam: &CameraModel,
+        rays: &[[f64; 3]],
+        profile: &DiscProfile,
+        spot: &mut Vec<(u32, f32)>,
+    ) {
+        let i = cam.intrinsics;
+        let s = self.sigma.max(1e-3);
+        let rho = self.rho / s;
+        // Far enough for the halo to fall below the floor, with room for the distortion's
+        // stretching (at most 2x over the sensor).
+        let reach = ((self.rho + 6.0 * s) * 2.0).ceil() as i64 + 1;
+        let (cx, cy) = (self.uv.x.round() as i64, self.uv.y.round() as i64);
+        let w = cam.width as i64;
+        for y in (cy - reach).max(0)..=(cy + reach).min(cam.height as i64 - 1) {
+            for x in (cx - reach).max(0)..=(cx + reach).min(w - 1) {
+                let idx = (y * w + x) as usize;
+                let ray = rays[idx];
+                let dx = i.fx * (ray[0] - self.centre.0);
+                let dy = i.fy * (ray[1] - self.centre.1);
+                let d = (dx * dx + dy * dy).sqrt() / s;
+                let lin = self.radiance * profile.at(rho, d);
+                let v = self.saturation * (1.0 - libm::exp(-lin / self.saturation));
+                if v > Self::FLOOR {
+                    spot.push((idx as u32, v as f32));
+                }
+            }
+        }
+    }
+}
+
 /// LED on/off state at time `t_us` for frequency `hz` and duty `duty`. At an edge the new
 /// state counts: a tiny phase bias keeps an edge time that rounds to just below the edge
 /// (`1999.9999999999998`) from reading the old state.
@@ -526,6 +722,22 @@ pub fn simulate(
 ) -> Result<BoardTruth, SimError> {
     params.validate().map_err(SimError::Config)?;
     board.validate().map_err(SimError::Config)?;
+    if let SpotModel::DiscPsf {
+        psf_sigma_px,
+        saturation,
+    } = config.spot
+    {
+        if !psf_sigma_px.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return Err(SimError::Config(format!(
+                "spot PSF sigma must be positive, got {psf_sigma_px:?}"
+            )));
+        }
+        if !(saturation.is_finite() && saturation > 0.0) {
+            return Err(SimError::Config(format!(
+                "spot saturation must be positive, got {saturation}"
+            )));
+        }
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let poses = sample_poses(rig, board, config, &mut rng)?;
     let timeline = Timeline {
@@ -537,6 +749,7 @@ pub fn simulate(
     let board_tex = Texture::new(seed ^ 0xB0A2D, 0.02, 2);
     let wall_tex = Texture::new(seed ^ 0x3A11, 0.15, 3);
     let stereo = Stereo::new(rig, params, seed, config.wall_albedo);
+    let profile = DiscProfile::shared();
     let mut views: Vec<View> = stereo
         .sensors
         .into_iter()
@@ -544,7 +757,8 @@ pub fn simulate(
             (Rotation3::identity(), Vector3::zeros()),
             (rig.extrinsics.r, rig.extrinsics.t),
         ])
-        .map(|(s, (r, t))| View::new(s, r, t, &wall_tex, config))
+        .enumerate()
+        .map(|(k, (s, (r, t)))| View::new(s, k, r, t, &wall_tex, config))
         .collect();
     // Start: wall everywhere, then the board at pose 0.
     let end = timeline.duration_us();
@@ -553,7 +767,7 @@ pub fn simulate(
     let mut out = Vec::new();
     for v in views.iter_mut() {
         v.update_base(board, &p0, &board_tex, config, &mut changed);
-        v.update_spots(board, &p0, config);
+        v.update_spots(board, &p0, config, profile);
         // The initial picture is where the sensor starts: set it without events.
         for i in 0..v.sensor.len() {
             v.sensor.reset_intensity(i, v.base[i] as f64, 0.0);
@@ -577,7 +791,7 @@ pub fn simulate(
                 v.update_base(board, &pose, &board_tex, config, &mut changed);
             }
             if moving {
-                v.update_spots(board, &pose, config);
+                v.update_spots(board, &pose, config, profile);
             }
             for (o, &hz) in on.iter_mut().zip(&freqs) {
                 *o = led_on(t, hz, board.duty);
