@@ -148,6 +148,11 @@ pub struct RunArgs {
     /// Send each warning to a flight controller: mavlink:PORT[:BAUD].
     #[arg(long)]
     pub trigger: Option<String>,
+    /// The pixel array of recordings that do not state it (text files), WIDTHxHEIGHT: it
+    /// must equal the calibration's. Without it, such a recording's events are only checked
+    /// one by one against the calibration's size.
+    #[arg(long, value_name = "WIDTHxHEIGHT")]
+    pub sensor_size: Option<String>,
 }
 
 /// `evade eval` subjects.

@@ -179,10 +179,10 @@ mod tests {
         let config = PredictorConfig::default();
         let (_, ev) = crate::eval::simulate_noisy_throw(&rig, Aim::Hit, 7, 2.0).expect("sim");
         let mut dispatched = Camera::new(&geom, 0, &config);
-        if !dispatched.avx2 {
-            eprintln!("skipped: this processor has no AVX2");
-            return;
-        }
+        assert!(
+            dispatched.avx2,
+            "this test compares the AVX2 path and needs a processor with AVX2"
+        );
         let mut generic = Camera::new(&geom, 0, &config);
         let (mut sa, mut sb) = (Stats::default(), Stats::default());
         let mut trackers_seen = 0;

@@ -123,6 +123,12 @@ pub struct DisparityConfig {
     pub window_radii: f64,
     /// Search this many pixels either side of the trackers' disparity.
     pub search_px: f64,
+    /// A refined disparity further than this from the matched trackers' own disparity is
+    /// refused, px: the refinement sharpens the trackers' match (section V-B), it does not
+    /// replace it. Where the two disagree, the correlation has locked onto something else
+    /// than the tracked object's outline (an oblique edge seen with a vertical offset between
+    /// the rows, the aperture problem), and its disparity is not the object's.
+    pub max_refinement_px: f64,
     /// Coarse step, px (the paper: 1).
     pub coarse_step_px: f64,
     /// Fine step, px (the paper: 0.1).
@@ -141,6 +147,7 @@ impl Default for DisparityConfig {
             delta_t_us: 50_000.0,
             window_radii: 2.0,
             search_px: 3.0,
+            max_refinement_px: 1.5,
             coarse_step_px: 1.0,
             fine_step_px: 0.1,
             centroid_dt_us: 10_000.0,
@@ -168,6 +175,19 @@ pub struct EkfConfig {
     pub accel_noise_z_mps2: f64,
     /// Measurements for the least-squares initialisation (the paper: 4).
     pub init_measurements: usize,
+    /// The initialisation's prior on the velocity, m/s (1σ per axis, zero mean): a thrown
+    /// object's velocity. A few measurements over a few milliseconds say almost nothing about
+    /// the velocity along the optical axis (σ of hundreds of m/s at 5 m); the prior keeps the
+    /// first state and its covariance honest instead of starting from a least-squares slope
+    /// dominated by noise.
+    pub velocity_prior_mps: f64,
+    /// The initialisation's consensus gate: a collected measurement whose disparity is this
+    /// far (χ², 1 dof) from the median of the collected ones is an outlier and is dropped
+    /// before the filter starts.
+    pub init_gate_chi2: f64,
+    /// Updates over which the disparity innovations' mean is taken for the consistency test
+    /// of the decision ([`crate::ekf::Ekf::innovation_bias`]).
+    pub bias_window: usize,
     /// The first measurements must span at least this, µs.
     pub init_span_us: i64,
     /// Validation gate on the normalised innovation (χ², 3 dof); 14.16 is the 3σ-equivalent
@@ -187,6 +207,9 @@ impl Default for EkfConfig {
             accel_noise_mps2: 0.5,
             accel_noise_z_mps2: 4.0,
             init_measurements: 4,
+            velocity_prior_mps: 15.0,
+            init_gate_chi2: 9.0,
+            bias_window: 20,
             init_span_us: 4_000,
             gate_chi2: 14.16,
             max_rejections: 6,
@@ -199,12 +222,15 @@ impl Default for EkfConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DecisionConfig {
-    /// Scale of the uncertainty ellipsoid in standard deviations (eq. 17). The paper's 3 gives
-    /// 99.73 % per axis but only 97.07 % for the 3D ellipsoid; 3.76 holds 99.73 % in 3D.
-    pub confidence_sigma: f64,
+    /// Confidence level of the decision, in (0.5, 1): the critical point's ellipse of eq. 17
+    /// is scaled to hold this probability (`k = sqrt(-2 ln(1 - c))`: 3.03 at the default 99 %,
+    /// 3.44 at the paper's 99.73 %), and the ball's arrival must be in the future with it (the
+    /// one-sided normal quantile: 2.33 at 99 %); see [`crate::decision`]. The paper's 99.73 %
+    /// costs 0.03 s of median margin on the simulated throws (0.29 s against 0.32 s).
+    pub confidence: f64,
     /// `sigma_lambda` of eqs. 18-19: predictions whose largest covariance eigenvalue exceeds
-    /// this are not trusted, m². `None`: `(r_safe / confidence_sigma)^2`, i.e. a prediction
-    /// is trusted once its `confidence_sigma` ellipsoid is no wider than the safety sphere.
+    /// this are not trusted, m². `None`: `(r_safe / k)^2`, i.e. a prediction is trusted once
+    /// its confidence ellipse is no wider than the safety sphere.
     pub max_eigenvalue_m2: Option<f64>,
     /// A warning needs this many consecutive collision decisions (1: the first one warns).
     pub consecutive: usize,
@@ -216,24 +242,26 @@ pub struct DecisionConfig {
     pub safety_radius_m: Option<f64>,
     /// Ignore predictions whose critical time is further ahead than this, s.
     pub horizon_s: f64,
-    /// Judge the uncertainty across the trajectory only: the covariance at `t_crit` is
-    /// projected onto the plane normal to the velocity there before eqs. 16-19. At the
-    /// closest approach `r` is normal to the velocity (eq. 14), so an error along the track
-    /// only shifts *when* the ball is closest, not *how close* it comes; the paper's test
-    /// (`false`) also counts that along-track spread, which is dominated by the depth noise.
-    pub cross_track_only: bool,
+    /// Plausibility: a state faster than this cannot be a thrown object and never warns, m/s.
+    pub max_speed_mps: f64,
+    /// Plausibility: a state whose disparity is below this is beyond the rig's measurable
+    /// range (`Z > f b / min_disparity_px`) and never warns, px. States nearer than the
+    /// stereo search reaches (`stereo.max_disparity_px`) never warn either, nor do states
+    /// moving away from the cameras (`Zdot >= 0`: coming from behind them).
+    pub min_disparity_px: f64,
 }
 
 impl Default for DecisionConfig {
     fn default() -> Self {
         DecisionConfig {
-            confidence_sigma: 3.0,
+            confidence: 0.99,
             max_eigenvalue_m2: None,
             consecutive: 3,
             min_track_updates: 20,
             safety_radius_m: None,
             horizon_s: 2.0,
-            cross_track_only: true,
+            max_speed_mps: 40.0,
+            min_disparity_px: 1.0,
         }
     }
 }
@@ -302,11 +330,18 @@ impl PredictorConfig {
             ("disparity.fine_step_px", self.disparity.fine_step_px),
             ("disparity.centroid_dt_us", self.disparity.centroid_dt_us),
             ("disparity.coarse_step_px", self.disparity.coarse_step_px),
+            (
+                "disparity.max_refinement_px",
+                self.disparity.max_refinement_px,
+            ),
             ("ekf.sigma_d_px", self.ekf.sigma_d_px),
             ("ekf.sigma_uv_px", self.ekf.sigma_uv_px),
             ("ekf.gate_chi2", self.ekf.gate_chi2),
             ("ekf.max_step_us", self.ekf.max_step_us),
-            ("decision.confidence_sigma", self.decision.confidence_sigma),
+            ("decision.max_speed_mps", self.decision.max_speed_mps),
+            ("decision.min_disparity_px", self.decision.min_disparity_px),
+            ("ekf.velocity_prior_mps", self.ekf.velocity_prior_mps),
+            ("ekf.init_gate_chi2", self.ekf.init_gate_chi2),
             ("decision.horizon_s", self.decision.horizon_s),
         ];
         for (k, v) in positive {
@@ -333,6 +368,13 @@ impl PredictorConfig {
                     "{k}: want [low, high] with low <= high, got [{a}, {b}]"
                 ));
             }
+        }
+        let c = self.decision.confidence;
+        if !(c > 0.5 && c < 1.0) {
+            return Err(format!("decision.confidence: must be in (0.5, 1), got {c}"));
+        }
+        if self.ekf.bias_window < 2 {
+            return Err("ekf.bias_window: at least 2".into());
         }
         if self.ekf.init_measurements < 2 {
             return Err("ekf.init_measurements: at least 2".into());
@@ -365,14 +407,19 @@ mod tests {
             (1.0, 0.1)
         );
         assert_eq!(c.ekf.init_measurements, 4);
-        assert_eq!(c.decision.confidence_sigma, 3.0);
+        assert_eq!(c.decision.confidence, 0.99);
         let y = PredictorConfig::from_yaml(
-            "ekf:\n  sigma_d_px: 0.2\ndecision:\n  confidence_sigma: 3.76\n",
+            "ekf:\n  sigma_d_px: 0.2\ndecision:\n  confidence: 0.9973\n",
         )
         .expect("parses");
         assert_eq!(y.ekf.sigma_d_px, 0.2);
         assert_eq!(y.ekf.sigma_uv_px, 1.0);
-        assert_eq!(y.decision.confidence_sigma, 3.76);
+        assert_eq!(y.decision.confidence, 0.9973);
+        assert!(
+            PredictorConfig::from_yaml("decision:\n  confidence: 1.0\n")
+                .expect_err("rejected")
+                .contains("confidence")
+        );
         assert!(
             PredictorConfig::from_yaml("ekf:\n  sigma_dd: 1\n")
                 .expect_err("rejected")

@@ -6,7 +6,19 @@
 //! `max_step_us` and their closed-form Jacobian, measurements `[d, x, y]` (eq. 12).
 //!
 //! - Initialisation: linear least squares on the first `init_measurements` measurements
-//!   (the paper: four), fitting `P(t) = P0 + V t + g t^2 / 2` to their triangulated points.
+//!   (the paper: four), fitting `P(t) = P0 + V t + g t^2 / 2` to their triangulated points,
+//!   made robust in two ways:
+//!   - consensus: before the fit, each collected disparity is compared with the median of the
+//!     collected ones (normalised by its own and the median's variance, χ² 1 dof against
+//!     `init_gate_chi2`); the worst outlier is dropped and another measurement collected
+//!     instead, so wrong SAE matches cannot start the track;
+//!   - a prior: the fitted velocity is fused (as information) with a zero-mean prior of
+//!     `velocity_prior_mps` per axis, a thrown object's velocity. Over a few milliseconds the
+//!     slope along the optical axis is known to hundreds of m/s; with the prior the first
+//!     state is near rest along it, with a covariance that still contains the truth, and the
+//!     filter learns the velocity from the measurements that follow. The position at the last
+//!     measurement is the line's value there with the fused velocity, and its covariance (with
+//!     the position-velocity cross terms) follows from the fit.
 //! - Each update is gated by the normalised innovation squared (χ², 3 dof, `gate_chi2`); a
 //!   rejected measurement leaves the prediction as it is.
 //! - Joseph-form covariance update, symmetrised, checked positive definite by Cholesky.
@@ -72,6 +84,10 @@ pub struct Ekf {
     initialised: bool,
     pending: Vec<Measurement>,
     rejections: usize,
+    /// Exponentially weighted mean of the normalised disparity innovations (see
+    /// [`Ekf::innovation_bias`]) and the number of updates in it.
+    bias_d: f64,
+    bias_n: u64,
 }
 
 type H = SMatrix<f64, 3, 6>;
@@ -99,6 +115,8 @@ impl Ekf {
             initialised: false,
             pending: Vec::with_capacity(config.init_measurements),
             rejections: 0,
+            bias_d: 0.0,
+            bias_n: 0,
         }
     }
 
@@ -115,6 +133,19 @@ impl Ekf {
     /// The covariance.
     pub fn covariance(&self) -> &Matrix6<f64> {
         &self.p
+    }
+
+    /// The exponentially weighted mean (over about `bias_window` updates) of the accepted
+    /// disparity innovations, each divided by its predicted standard deviation, and its own
+    /// standard deviation if the filter is consistent (white unit innovations:
+    /// `sqrt(a / (2 - a))`, `a = 1 / bias_window`). A model that fits gives innovations of
+    /// zero mean; a disparity that drifts in a way the ballistic model cannot follow (an
+    /// object whose apparent depth changes though it does not approach) gives a run of
+    /// innovations of one sign. `None` until the mean has seen `bias_window` updates.
+    pub fn innovation_bias(&self) -> Option<(f64, f64)> {
+        let w = self.config.bias_window;
+        let a = 1.0 / w as f64;
+        (self.initialised && self.bias_n >= w as u64).then(|| (self.bias_d, (a / (2.0 - a)).sqrt()))
     }
 
     /// Drops the track.
@@ -196,6 +227,10 @@ impl Ekf {
             if self.pending.len() < self.config.init_measurements {
                 return Update::Collecting(self.pending.len());
             }
+            if let Some(i) = self.init_outlier() {
+                self.pending.remove(i);
+                return Update::Collecting(self.pending.len());
+            }
             let span = m.t_us - self.pending[0].t_us;
             if span < self.config.init_span_us {
                 self.pending.remove(0);
@@ -231,6 +266,9 @@ impl Ekf {
             return Update::Rejected(nis);
         }
         self.rejections = 0;
+        let a = 1.0 / self.config.bias_window as f64;
+        self.bias_d += a * (nu[0] / s[(0, 0)].sqrt() - self.bias_d);
+        self.bias_n += 1;
         // K = P H^T S^-1, through the Cholesky factor.
         let pht = self.p * hm.transpose();
         let k = chol.solve(&pht.transpose()).transpose();
@@ -249,8 +287,40 @@ impl Ekf {
         Update::Accepted(nis)
     }
 
+    /// The collected measurement whose disparity lies furthest outside the consensus gate
+    /// around the median of the collected disparities, if any (needs three measurements).
+    /// Over the few milliseconds of an initialisation a ball's disparity changes by a fraction
+    /// of `sigma_d_px` (0.3 px in 2 ms at 1 m and 10 m/s on the paper's rig), so the median
+    /// is the consensus and a measurement further from it than the gate (χ², 1 dof, of one
+    /// measurement's noise plus the median's, `pi / (2 n)` of it) is an outlier.
+    fn init_outlier(&self) -> Option<usize> {
+        let n = self.pending.len();
+        if n < 3 {
+            return None;
+        }
+        // The median without allocating: the element with as many others below as above.
+        let d_at = |i: usize| self.pending[i].d;
+        let median = (0..n)
+            .map(d_at)
+            .find(|&d| {
+                let below = self.pending.iter().filter(|m| m.d < d).count();
+                let above = self.pending.iter().filter(|m| m.d > d).count();
+                below <= n / 2 && above <= n / 2
+            })
+            .unwrap_or(self.pending[0].d);
+        let var = self.config.sigma_d_px.powi(2) * (1.0 + std::f64::consts::PI / (2.0 * n as f64));
+        let mut worst: Option<(usize, f64)> = None;
+        for i in 0..n {
+            let chi2 = (d_at(i) - median).powi(2) / var;
+            if chi2 > self.config.init_gate_chi2 && worst.is_none_or(|(_, w)| chi2 > w) {
+                worst = Some((i, chi2));
+            }
+        }
+        worst.map(|(i, _)| i)
+    }
+
     /// Least squares on the pending measurements: their triangulated points (eq. 10) fitted by
-    /// `P(t) = P0 + V (t - t_last) + g (t - t_last)^2 / 2`.
+    /// `P(t) = P0 + V (t - t_last) + g (t - t_last)^2 / 2`, the velocity fused with the prior.
     fn initialise(&mut self) -> Result<(), &'static str> {
         let (f, b) = (self.f_px, self.b_m);
         let last = *self.pending.last().ok_or("no measurements")?;
@@ -273,37 +343,57 @@ impl Ekf {
             .map(p_of)
             .fold(Vector3::zeros(), |a, p| a + p)
             / n;
-        let mut v = Vector3::zeros();
-        for m in &self.pending {
-            v += (p_of(m) - p_mean) * (t_of(m) - tm) / stt;
+        if p_mean.z <= 0.0 {
+            return Err("the fitted position is behind the camera");
         }
-        // At t = 0 (the last measurement).
+        let mut v_ls = Vector3::zeros();
+        for m in &self.pending {
+            v_ls += (p_of(m) - p_mean) * (t_of(m) - tm) / stt;
+        }
+        // One measurement's 3D noise (eq. 10, first order) at the mean depth.
+        let (sd, suv) = (self.config.sigma_d_px, self.config.sigma_uv_px);
+        let zm = p_mean.z;
+        let var_z = (zm * zm / (f * b) * sd).powi(2);
+        let var_xy =
+            (zm / f * suv).powi(2) + (p_mean.x.abs().max(p_mean.y.abs()) / zm).powi(2) * var_z;
+        let var_meas = Vector3::new(var_xy, var_xy, var_z);
+        // The slope's variance, fused with the prior as information.
+        let var_prior = self.config.velocity_prior_mps.powi(2);
+        let var_v = var_meas.map(|v| 1.0 / (stt / v + 1.0 / var_prior));
+        let v = Vector3::from_fn(|i, _| var_v[i] * stt / var_meas[i] * v_ls[i]);
+        // At t = 0 (the last measurement): the line through the mean with the fused slope.
         let p0 = p_mean - v * tm;
         if p0.z <= 0.0 {
             return Err("the fitted position is behind the camera");
         }
-        let d = f * b / p0.z;
-        let x = f * p0.x / p0.z;
-        let y = f * p0.y / p0.z;
-        self.x = Vector6::new(d, v.z, x, v.x, y, v.y);
-        // Covariance: image terms from the measurement noise (averaged by the fit), velocities
-        // from the 3D noise of one measurement over the fit's time spread.
-        let (sd, suv) = (self.config.sigma_d_px, self.config.sigma_uv_px);
+        let var_p0 = Vector3::from_fn(|i, _| var_meas[i] / n + tm * tm * var_v[i]);
+        let cov_pv = var_v * (-tm);
         let z = p0.z;
-        let var_z = (z * z / (f * b) * sd).powi(2);
-        let var_xy = (z / f * suv).powi(2) + (p0.x.abs().max(p0.y.abs()) / z).powi(2) * var_z;
+        let d = f * b / z;
+        let x = f * p0.x / z;
+        let y = f * p0.y / z;
+        self.x = Vector6::new(d, v.z, x, v.x, y, v.y);
+        // Eq. 10 to first order: d = f b / Z, x = f X / Z, y = f Y / Z.
         let mut p = Matrix6::zeros();
-        p[(D, D)] = sd * sd;
-        p[(X, X)] = suv * suv;
-        p[(Y, Y)] = suv * suv;
-        p[(VZ, VZ)] = var_z / stt;
-        p[(VX, VX)] = var_xy / stt;
-        p[(VY, VY)] = var_xy / stt;
+        p[(D, D)] = (d / z).powi(2) * var_p0.z;
+        p[(D, VZ)] = -(d / z) * cov_pv.z;
+        p[(X, X)] = (f / z).powi(2) * var_p0.x + (x / z).powi(2) * var_p0.z;
+        p[(X, VX)] = (f / z) * cov_pv.x;
+        p[(Y, Y)] = (f / z).powi(2) * var_p0.y + (y / z).powi(2) * var_p0.z;
+        p[(Y, VY)] = (f / z) * cov_pv.y;
+        p[(VZ, VZ)] = var_v.z;
+        p[(VX, VX)] = var_v.x;
+        p[(VY, VY)] = var_v.y;
+        for (i, j) in [(VZ, D), (VX, X), (VY, Y)] {
+            p[(i, j)] = p[(j, i)];
+        }
         self.p = p;
         self.t_us = last.t_us;
         self.initialised = true;
         self.pending.clear();
         self.rejections = 0;
+        self.bias_d = 0.0;
+        self.bias_n = 0;
         Ok(())
     }
 }
@@ -350,8 +440,10 @@ mod tests {
             Vector3::new(0.3, -0.4, 6.0),
             Vector3::new(-0.5, -1.0, -10.0),
         );
+        // The dynamics alone: no prior pulling the fitted velocity.
         let c = EkfConfig {
             max_step_us: 100.0,
+            velocity_prior_mps: 1e9,
             ..EkfConfig::default()
         };
         let mut ekf = Ekf::new(&c, F, B, g);
@@ -446,6 +538,84 @@ mod tests {
             }
         }
         assert!(reset && !ekf.is_initialised());
+    }
+
+    #[test]
+    fn outlier_disparities_do_not_start_the_track() {
+        // The case: an object at a constant depth (d = 2 px) moving sideways, two
+        // wrong SAE matches (5.4 and 12.5 px) among the first measurements.
+        let g = Vector3::new(0.0, 9.81, 0.0);
+        let c = EkfConfig::default();
+        let mut ekf = Ekf::new(&c, F, B, g);
+        let ds = [2.0, 5.4, 2.1, 12.5, 1.9, 2.0, 2.05, 1.95];
+        let mut dropped = 0;
+        for (k, &d) in ds.iter().enumerate() {
+            let m = Measurement {
+                t_us: 2_000 * k as i64,
+                d,
+                x: 10.0 + 0.2 * k as f64,
+                y: -5.0,
+            };
+            match ekf.update(m) {
+                Update::Collecting(n) if k >= c.init_measurements - 1 && n < k + 1 => dropped += 1,
+                _ => {}
+            }
+            if ekf.is_initialised() {
+                break;
+            }
+        }
+        assert!(ekf.is_initialised() && dropped >= 2, "dropped {dropped}");
+        let (x, _) = ekf.state();
+        let p = ekf.covariance();
+        // Started from the consistent measurements: d near 2, at rest along the axis within
+        // its (honest) uncertainty, and nothing near the -406 m/s of a start on the outliers.
+        assert!((x[D] - 2.0).abs() < 0.3, "{x:?}");
+        assert!(
+            x[VZ].abs() <= 3.0 * p[(VZ, VZ)].sqrt() && x[VZ].abs() < 10.0,
+            "{x:?}"
+        );
+    }
+
+    #[test]
+    fn the_first_state_contains_the_truth_within_its_covariance() {
+        // A throw at 10 m/s from 6 m: after the four-measurement start, the truth lies within
+        // the covariance (NEES of 6 dof below its 99.9 % bound of 22.46) for every seed.
+        let g = Vector3::new(0.0, 9.81, 0.0);
+        let c = EkfConfig::default();
+        let (p0, v) = (
+            Vector3::new(0.3, -0.2, 6.0),
+            Vector3::new(-0.4, -1.0, -10.0),
+        );
+        let mut worst: f64 = 0.0;
+        for seed in 1..50u64 {
+            let mut s = seed;
+            let mut ekf = Ekf::new(&c, F, B, g);
+            let mut k = 0;
+            while !ekf.is_initialised() {
+                let noise = [
+                    0.2 * gauss(&mut s),
+                    0.4 * gauss(&mut s),
+                    0.4 * gauss(&mut s),
+                ];
+                ekf.update(measure(p0, v, g, k as f64 * 0.002, noise));
+                k += 1;
+            }
+            let (x, t_us) = ekf.state();
+            let t = t_us as f64 * 1e-6;
+            let truth = measure(p0, v, g, t, [0.0; 3]);
+            let vt = v + g * t;
+            let e = Vector6::new(
+                x[D] - truth.d,
+                x[VZ] - vt.z,
+                x[X] - truth.x,
+                x[VX] - vt.x,
+                x[Y] - truth.y,
+                x[VY] - vt.y,
+            );
+            let nees = e.dot(&ekf.covariance().cholesky().expect("pd").solve(&e));
+            worst = worst.max(nees);
+        }
+        assert!(worst < 22.46, "worst NEES {worst}");
     }
 
     #[test]

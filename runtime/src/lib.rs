@@ -12,6 +12,8 @@
 //! - [`ekf`]: the mixed-state EKF, eqs. 9-12.
 //! - [`closest`]: the critical time, eqs. 13-14.
 //! - [`decision`]: propagation and the maneuver decision, eqs. 15-19.
+//! - [`idle`]: real recordings paired with a shifted copy (nothing approaches), for the
+//!   false-warning figure.
 //! - [`predictor`]: the event pipeline tying them together; [`replay`] feeds it two event
 //!   lists; [`eval`] runs it on simulated throws.
 
@@ -25,6 +27,7 @@ pub mod decision;
 pub mod ekf;
 pub mod eval;
 pub mod geometry;
+pub mod idle;
 mod lanes;
 pub mod noise;
 pub mod predictor;

@@ -74,6 +74,8 @@ pub struct Stats {
     pub filtered: u64,
     /// Stereo measurements.
     pub measurements: u64,
+    /// Refined disparities refused for straying from the trackers' disparity.
+    pub refused: u64,
     /// Accepted EKF updates.
     pub accepted: u64,
     /// Measurements outside the gate.
@@ -82,6 +84,9 @@ pub struct Stats {
     pub resets: u64,
     /// Warnings.
     pub warnings: u64,
+    /// Judged states that could not be a thrown object (too fast, outside the measurable
+    /// depth range, or moving away from the cameras), which never warn.
+    pub implausible: u64,
     /// Measurement steps timed, and their total and largest duration, ns (from the event that
     /// completes a measurement to its decision).
     pub ticks: u64,
@@ -319,6 +324,10 @@ impl Predictor {
         else {
             return;
         };
+        if (r.d - m.disparity).abs() > self.config.disparity.max_refinement_px {
+            self.stats.refused += 1;
+            return;
+        }
         self.stats.measurements += 1;
         out(Output::Measurement {
             t_us,
@@ -354,6 +363,25 @@ impl Predictor {
         self.judge(t_us, out);
     }
 
+    /// Whether the EKF state `x` (eq. 9) can be a thrown object: no faster than
+    /// `max_speed_mps`, its disparity within the rig's measurable range
+    /// (`[min_disparity_px, stereo.max_disparity_px]`), and approaching the cameras
+    /// (`Zdot < 0`; a ball moving away came from behind them).
+    fn plausible(&self, x: &nalgebra::Vector6<f64>) -> bool {
+        let c = &self.config.decision;
+        let speed = Vector3::new(x[crate::ekf::VX], x[crate::ekf::VY], x[crate::ekf::VZ]).norm();
+        let k = crate::decision::Confidence::new(c.confidence).k_time;
+        let consistent = self
+            .ekf
+            .innovation_bias()
+            .is_none_or(|(mean, sd)| mean.abs() <= k * sd);
+        consistent
+            && speed <= c.max_speed_mps
+            && x[D] >= c.min_disparity_px
+            && x[D] <= self.config.stereo.max_disparity_px
+            && x[crate::ekf::VZ] < 0.0
+    }
+
     fn judge(&mut self, t_us: i64, out: &mut dyn FnMut(Output)) {
         let (x, _) = self.ekf.state();
         let k_rect = kinematics_from_state(
@@ -370,7 +398,15 @@ impl Predictor {
             p_m: [k.p.x, k.p.y, k.p.z],
             v_mps: [k.v.x, k.v.y, k.v.z],
         });
-        let decision = decide(&k, &self.g_body, self.r_safe, &self.config.decision);
+        let plausible = self.plausible(x);
+        if !plausible {
+            self.stats.implausible += 1;
+        }
+        let decision =
+            decide(&k, &self.g_body, self.r_safe, &self.config.decision).map(|d| Decision {
+                collision: d.collision && plausible,
+                ..d
+            });
         self.last_decision = decision;
         self.streak = if decision.is_some_and(|d| d.collision) {
             self.streak + 1

@@ -452,8 +452,10 @@ impl Refiner {
     }
 
     /// Eqs. 6-7: refines the disparity around `at`; `None` when the window holds no recent
-    /// events, the best shift is not positive, or the searched shifts do not fit the buffers
-    /// (a search wider than the configuration's).
+    /// events, the best shift is not positive, the searched shifts do not fit the buffers
+    /// (a search wider than the configuration's), or the correlation has no peak inside the
+    /// search range (its best whole-pixel shift is at an end of the range: the optimum may lie
+    /// beyond it, so the best shift found measures the search range, not the disparity).
     ///
     /// On x86-64 processors with AVX2 the same code runs compiled for AVX2 (chosen at run
     /// time; bit-identical results).
@@ -520,6 +522,9 @@ impl Refiner {
                 best = (s, d);
                 best_k = k;
             }
+        }
+        if steps > 0 && best_k.abs() == steps {
+            return None;
         }
         // The better whole-pixel neighbour brackets the optimum with the best shift: 0.1 px
         // steps from the best towards it (and one step the other way, in case the optimum
@@ -706,10 +711,10 @@ mod tests {
     fn the_avx2_refinement_equals_the_generic_one() {
         let c = DisparityConfig::default();
         let mut dispatched = Refiner::new(&c);
-        if !dispatched.avx2 {
-            eprintln!("skipped: this processor has no AVX2");
-            return;
-        }
+        assert!(
+            dispatched.avx2,
+            "this test compares the AVX2 path and needs a processor with AVX2"
+        );
         let mut generic = Refiner::new(&c);
         let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
         moving(&mut l, 60.0, 50.0, 0.2, 0.1, 3.0);
@@ -722,7 +727,9 @@ mod tests {
                 disparity: d,
             };
             let a = dispatched.refine(&l, &r, &at, 40_000);
-            assert!(a.is_some());
+            // The true 4.3 px is inside the searched 0-10 px except from 7 (4-10): its best
+            // whole shift is the range's end, so there is no measurement.
+            assert_eq!(a.is_some(), d < 7.0, "from {d}: {a:?}");
             assert_eq!(a, generic.refine_any(&l, &r, &at, 40_000));
         }
     }

@@ -4,7 +4,7 @@
 //!
 //! Asserted on the paper's rig (the runtime issue's acceptance): at least 95 % of the hits
 //! predicted before they enter the safety sphere, a median margin of at least 0.30 s, and at
-//! most 5 % of the misses warned (measured: 100 %, 0.33 s, 1.9 %). Other conditions are
+//! most 5 % of the misses warned (measured: 100 %, 0.32 s, 0 %). Other conditions are
 //! asserted looser (90 % of hits, 20 % of misses): the 4 mm lens (f = 100 px) images the ball
 //! smaller, so it is tracked later (median margin 0.18 s).
 
@@ -61,7 +61,7 @@ fn hundred_throws_at_the_papers_rig() {
     assert!(s.hits_predicted as f64 >= 0.95 * s.hits as f64, "{s:?}");
     assert!(s.median_margin_s.expect("margins") >= 0.30, "{s:?}");
     assert!(
-        (s.misses - s.misses_rejected) as f64 <= 0.10 * s.misses as f64,
+        (s.misses - s.misses_rejected) as f64 <= 0.05 * s.misses as f64,
         "{s:?}"
     );
 }

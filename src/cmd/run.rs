@@ -259,9 +259,28 @@ fn load_truth(p: &Path) -> anyhow::Result<evade_rigs::sim::truth::ThrowTruth> {
     serde_yaml::from_str(&text).with_context(|| format!("{}: not a throw truth file", p.display()))
 }
 
+/// Parses `--sensor-size WIDTHxHEIGHT`.
+fn parse_size(spec: &str) -> anyhow::Result<(u16, u16)> {
+    let bad = || anyhow::anyhow!("--sensor-size {spec}: want WIDTHxHEIGHT, e.g. 128x128");
+    let (w, h) = spec.split_once(['x', 'X']).ok_or_else(bad)?;
+    let (w, h) = (
+        w.trim().parse::<u16>().map_err(|_| bad())?,
+        h.trim().parse::<u16>().map_err(|_| bad())?,
+    );
+    if w == 0 || h == 0 {
+        return Err(bad());
+    }
+    Ok((w, h))
+}
+
 /// One camera's stream: its reader, the current batch and the position in it.
 struct Stream {
     name: &'static str,
+    path: std::path::PathBuf,
+    /// The calibration's array: every event must lie on it.
+    size: (u16, u16),
+    /// Events read so far (for naming a bad one).
+    read: u64,
     reader: Box<dyn EventReader>,
     batch: EventBatch,
     pos: usize,
@@ -270,22 +289,35 @@ struct Stream {
 }
 
 impl Stream {
-    fn open(path: &Path, name: &'static str, size: (u16, u16)) -> anyhow::Result<Self> {
+    /// Opens `path`; `declared` is `--sensor-size`, for recordings that do not state theirs.
+    fn open(
+        path: &Path,
+        name: &'static str,
+        size: (u16, u16),
+        declared: Option<(u16, u16)>,
+    ) -> anyhow::Result<Self> {
         let reader = recording::open(path)?;
-        if let Some(g) = reader.info().geometry
-            && (g.width, g.height) != size
+        let stated = reader.info().geometry.map(|g| (g.width, g.height));
+        if let Some((w, h)) = stated.or(declared)
+            && (w, h) != size
         {
             bail!(
-                "{}: the recording is {}x{} but the calibration is {}x{}",
+                "{}: the recording is {w}x{h}{} but the calibration is {}x{}",
                 path.display(),
-                g.width,
-                g.height,
+                if stated.is_some() {
+                    ""
+                } else {
+                    " (--sensor-size)"
+                },
                 size.0,
                 size.1
             );
         }
         Ok(Stream {
             name,
+            path: path.to_path_buf(),
+            size,
+            read: 0,
             reader,
             batch: EventBatch::default(),
             pos: 0,
@@ -301,6 +333,27 @@ impl Stream {
             if !self.reader.read_batch(&mut self.batch)? {
                 self.done = true;
             }
+            let (w, h) = self.size;
+            if let Some((i, e)) = self
+                .batch
+                .events
+                .iter()
+                .enumerate()
+                .find(|(_, e)| e.x >= w || e.y >= h)
+            {
+                bail!(
+                    "{}: event {} (t = {} µs, pixel x = {}, y = {}) is outside the calibration's \
+                     {w}x{h} array: the recording is from another sensor or the calibration is \
+                     for another camera (for text files, --sensor-size declares the recording's \
+                     size)",
+                    self.path.display(),
+                    self.read + i as u64,
+                    e.t_us,
+                    e.x,
+                    e.y
+                );
+            }
+            self.read += self.batch.events.len() as u64;
         }
         Ok(self.batch.events.get(self.pos).copied())
     }
@@ -313,9 +366,10 @@ fn replay_files(
     sinks: &mut Sinks<'_>,
 ) -> anyhow::Result<()> {
     let size = (rig.left.width, rig.left.height);
+    let declared = args.sensor_size.as_deref().map(parse_size).transpose()?;
     let mut streams = [
-        Stream::open(Path::new(&args.left), "left", size)?,
-        Stream::open(Path::new(&args.right), "right", size)?,
+        Stream::open(Path::new(&args.left), "left", size, declared)?,
+        Stream::open(Path::new(&args.right), "right", size, declared)?,
     ];
     let wall0 = Instant::now();
     let mut t0: Option<i64> = None;
@@ -403,6 +457,15 @@ fn merge_run(events: &[Event], k: usize, other_us: Option<i64>) -> usize {
 mod tests {
     use super::*;
     use evade_rigs::Polarity;
+
+    #[test]
+    fn sensor_sizes_parse_or_are_refused() {
+        assert_eq!(parse_size("320x240").expect("ok"), (320, 240));
+        assert_eq!(parse_size("128X128").expect("ok"), (128, 128));
+        for bad in ["320", "0x240", "320x", "axb", "70000x1"] {
+            assert!(parse_size(bad).is_err(), "{bad}");
+        }
+    }
 
     #[test]
     fn merge_runs_stop_where_the_other_stream_comes_first() {

@@ -1,0 +1,214 @@
+//! Real scenes where nothing approaches: every shared real recording of a DVS-sized
+//! (128 x 128) array, paired with its own copy shifted by 1-8 px (integer and fractional
+//! shifts, the fractional ones rounded at random per event), with vertical offsets of 0 and
+//! ±1 px and replays 2x and 4x faster, run with the catalog rigs. Every object then sits at a
+//! constant depth and moves only sideways: the predictor must never warn.
+//!
+//! Reports the replayed time as "idle minutes" and the false warnings per idle minute. Needs
+//! `../shared/realdata` (relative to the repository root) and fails loudly without it.
+
+use std::path::{Path, PathBuf};
+
+use evade_rigs::recording::{self, Geometry};
+use evade_rigs::{Event, EventBatch, Rig, catalog};
+use evade_runtime::config::PredictorConfig;
+use evade_runtime::idle::{IdleRun, Shift, run_pair, shifted_pair};
+
+fn realdata() -> PathBuf {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/realdata");
+    assert!(
+        p.is_dir(),
+        "{} is missing: this test needs the shared real recordings",
+        p.display()
+    );
+    p
+}
+
+/// Every event of a recording, time-ordered (a reader's backwards steps dropped).
+fn read_all(path: &Path) -> (Vec<Event>, Option<Geometry>) {
+    let mut r = recording::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let geometry = r.info().geometry;
+    let mut batch = EventBatch::default();
+    let mut out: Vec<Event> = Vec::new();
+    while r
+        .read_batch(&mut batch)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+    {
+        for e in &batch.events {
+            if out.last().is_none_or(|l| e.t_us >= l.t_us) {
+                out.push(*e);
+            }
+        }
+    }
+    (out, geometry)
+}
+
+/// The DVS-sized recordings: the top-level AEDAT files whose array is 128 x 128, and each
+/// camera of the stereo eDVS pendulum alone (text, 128 x 128 by its SOURCES.md).
+fn recordings() -> Vec<(String, Vec<Event>)> {
+    let dir = realdata();
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("realdata")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| {
+            p.extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| e.starts_with("aedat"))
+        })
+        .collect();
+    files.sort();
+    let mut out = Vec::new();
+    for f in files {
+        let (ev, g) = read_all(&f);
+        let fits = match g {
+            Some(g) => (g.width, g.height) == (128, 128),
+            None => ev.iter().all(|e| e.x < 128 && e.y < 128),
+        };
+        if fits {
+            out.push((file_name(&f), ev));
+        }
+    }
+    for cam in ["left.txt", "right.txt"] {
+        let f = dir.join("stereo-edvs-pendulum").join(cam);
+        let (ev, _) = read_all(&f);
+        assert!(ev.iter().all(|e| e.x < 128 && e.y < 128), "{}", f.display());
+        out.push((format!("stereo-edvs-pendulum/{cam}"), ev));
+    }
+    assert!(
+        out.len() >= 6,
+        "expected 4 DVS128 files and 2 pendulum cameras"
+    );
+    out
+}
+
+fn file_name(p: &Path) -> String {
+    p.file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("?")
+        .to_string()
+}
+
+/// The shifts of the sweep: every integer 1-8 and eight fractional ones; with `cycle`, each
+/// with a vertical offset of 0, +1 or -1 px and a speed-up of 1, 2 or 4 (cycled so that every
+/// combination occurs), else every shift at every speed with the rows aligned.
+fn shifts(first_seed: u64, cycle: bool) -> Vec<Shift> {
+    let px = [
+        1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 1.5, 2.3, 2.7, 3.4, 4.6, 5.5, 6.8, 7.3,
+    ];
+    let mut out = Vec::new();
+    for (i, &shift_px) in px.iter().enumerate() {
+        let seed = first_seed + i as u64;
+        if cycle {
+            out.push(Shift {
+                shift_px,
+                dy_px: [0, 1, -1][i % 3],
+                speed: [1, 2, 4][(i / 3) % 3],
+                seed,
+            });
+        } else {
+            for speed in [1, 2, 4] {
+                out.push(Shift {
+                    shift_px,
+                    dy_px: 0,
+                    speed,
+                    seed,
+                });
+            }
+        }
+    }
+    out
+}
+
+struct Case {
+    what: String,
+    run: IdleRun,
+}
+
+fn sweep(rigs: &[(&str, Rig)], recs: &[(String, Vec<Event>)], cycle: bool) -> Vec<Case> {
+    let config = PredictorConfig::default();
+    let mut jobs = Vec::new();
+    for (ri, (rig_name, rig)) in rigs.iter().enumerate() {
+        for (name, ev) in recs {
+            for s in shifts(100 * ri as u64 + 1, cycle) {
+                jobs.push((*rig_name, rig, name.as_str(), ev.as_slice(), s));
+            }
+        }
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..2 {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    let Some((rig_name, rig, name, ev, s)) = jobs.get(i) else {
+                        return;
+                    };
+                    let [l, r] = shifted_pair(ev, 128, 128, s);
+                    let run = run_pair(rig, &config, &l, &r).expect("runs");
+                    let what = format!(
+                        "{rig_name} {name} shift {} px dy {} x{}",
+                        s.shift_px, s.dy_px, s.speed
+                    );
+                    results.lock().expect("lock").push(Case { what, run });
+                }
+            });
+        }
+    });
+    results.into_inner().expect("lock")
+}
+
+/// Runs the sweep, reports it and checks that it exercised the predictor; returns the
+/// false warnings and the descriptions of the pairs that warned.
+fn run_and_report(what: &str, rigs: &[(&str, Rig)], cycle: bool) -> (u64, Vec<String>) {
+    let recs = recordings();
+    let cases = sweep(rigs, &recs, cycle);
+    let minutes: f64 = cases.iter().map(|c| c.run.duration_us as f64 / 60e6).sum();
+    let warnings: u64 = cases.iter().map(|c| c.run.warnings).sum();
+    let measured = cases.iter().filter(|c| c.run.measurements > 0).count();
+    let warned: Vec<String> = cases
+        .iter()
+        .filter(|c| c.run.warnings > 0)
+        .map(|c| format!("{}: {} warnings", c.what, c.run.warnings))
+        .collect();
+    eprintln!(
+        "{what}: {} pairs, {minutes:.2} idle minutes, {warnings} false warnings ({:.3} per idle \
+         minute); {measured} pairs gave stereo measurements",
+        cases.len(),
+        warnings as f64 / minutes
+    );
+    for w in &warned {
+        eprintln!("  {w}");
+    }
+    // The sweep must exercise the predictor: most pairs are measured and tracked.
+    assert!(
+        measured * 2 >= cases.len(),
+        "only {measured} of {} pairs gave measurements",
+        cases.len()
+    );
+    assert!(minutes > 10.0, "{minutes} idle minutes");
+    (warnings, warned)
+}
+
+/// The paper's rig, rows aligned (as rectification promises), every shift at every speed.
+#[test]
+fn shifted_real_recordings_never_warn_on_the_papers_rig() {
+    let rigs = [("paper", catalog::load_rig("paper").expect("rig"))];
+    let (warnings, warned) = run_and_report("paper rig, rows aligned", &rigs, false);
+    assert_eq!(warnings, 0, "false warnings:\n{}", warned.join("\n"));
+}
+
+/// Both catalog rigs, with vertical offsets of ±1 px. Known to fail (see the report): with a
+/// vertical offset an oblique edge's correlation is ambiguous along the row (the aperture
+/// problem), and on the distorted 4 mm rig a raw-pixel shift is not a constant rectified
+/// disparity; run with `--ignored` for the figure.
+#[test]
+#[ignore = "known false warnings with vertical offsets and on the distorted rig"]
+fn shifted_real_recordings_never_warn_on_any_catalog_rig() {
+    let rigs = [
+        ("paper", catalog::load_rig("paper").expect("rig")),
+        ("dvs128-4mm", catalog::load_rig("dvs128-4mm").expect("rig")),
+    ];
+    let (warnings, warned) = run_and_report("catalog rigs, offsets and speeds", &rigs, true);
+    assert_eq!(warnings, 0, "false warnings:\n{}", warned.join("\n"));
+}
