@@ -1,5 +1,8 @@
 //! Stereo measurements against the simulator's truth: the image position and disparity of
-//! the ball, over eight throws (hits and misses), median absolute errors and bias.
+//! the ball, over eight throws (hits and misses), median absolute errors and bias, asserted
+//! against the noise model the EKF assumes (`sigma_uv_px`, `sigma_d_px`): a bias within half
+//! a standard deviation, and a median absolute deviation within a Gaussian's (0.6745 σ).
+//! Measured: u 0.02 / 0.21 px, v 0.05 / 0.47 px, d -0.155 / 0.11 px (bias / median |dev|).
 
 use evade_rigs::catalog;
 use evade_rigs::sim::PixelParams;
@@ -46,6 +49,10 @@ fn measurements_sit_on_the_true_ball() {
             }
         });
     }
+    assert!(all.len() > 500, "only {} measurements", all.len());
+    // (bias, median absolute deviation) bounds per axis u, v, d, from the EKF's noise model.
+    let ekf = PredictorConfig::default().ekf;
+    let bounds = [ekf.sigma_uv_px, ekf.sigma_uv_px, ekf.sigma_d_px].map(|s| (0.5 * s, 0.6745 * s));
     for k in 0..3 {
         let n = all.len() as f64;
         let m = all.iter().map(|a| a[k]).sum::<f64>() / n;
@@ -57,6 +64,13 @@ fn measurements_sit_on_the_true_ball() {
             all.len(),
             v[v.len() / 2],
             v[v.len() * 95 / 100]
+        );
+        let (bias, mad) = bounds[k];
+        assert!(m.abs() <= bias, "axis {k}: bias {m}");
+        assert!(
+            v[v.len() / 2] <= mad,
+            "axis {k}: median |dev| {}",
+            v[v.len() / 2]
         );
     }
 }

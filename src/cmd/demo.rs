@@ -104,6 +104,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         writeln!(out, "   wrote {}", f.display())?;
     }
     throws_step(&mut out, &rig, &recovered, args)?;
+    idle_step(&mut out, &rig, &recovered, args)?;
     writeln!(out, "All outputs are in {}:", args.out.display())?;
     writeln!(
         out,
@@ -167,6 +168,100 @@ fn throws_step(
         .map_err(anyhow::Error::msg)?;
     evade_runtime::replay::replay(&mut p, &ev[0], &ev[1], &mut |o| history.push(&o));
     super::run_plot::write_plots(&args.out.join("throw-plots"), &history, Some(&truth))?;
+    Ok(())
+}
+
+/// The real recordings' false-warning figure: each DVS-sized shared recording paired with its
+/// copy shifted sideways (nothing approaches), predicted with the paper's rig and with the
+/// recovered calibration; every warning is false.
+fn idle_step(
+    out: &mut impl Write,
+    rig: &Rig,
+    recovered: &Rig,
+    args: &DemoArgs,
+) -> anyhow::Result<()> {
+    use evade_runtime::idle::{Shift, run_pair, shifted_pair};
+    writeln!(
+        out,
+        "5. Real recordings with nothing approaching (each paired with its copy shifted 1-8 px)"
+    )?;
+    let dir = PathBuf::from("../shared/realdata");
+    let mut files: Vec<PathBuf> = match std::fs::read_dir(&dir) {
+        Ok(d) => d
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| e.starts_with("aedat"))
+            })
+            .collect(),
+        Err(_) => {
+            writeln!(
+                out,
+                "   no shared real recording found under {}",
+                dir.display()
+            )?;
+            return Ok(());
+        }
+    };
+    files.sort();
+    files.push(dir.join("stereo-edvs-pendulum/left.txt"));
+    let shifts: &[f64] = if args.quick {
+        &[2.0, 3.4, 6.0]
+    } else {
+        &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 1.5, 2.3, 3.4, 5.5]
+    };
+    let started = std::time::Instant::now();
+    let config = evade_runtime::config::PredictorConfig::default();
+    let (mut minutes, mut warnings, mut pairs) = (0.0, 0u64, 0usize);
+    for f in &files {
+        let mut reader = match evade_rigs::recording::open(f) {
+            Ok(r) => r,
+            Err(_) => continue,
+        };
+        let stated = reader.info().geometry;
+        let mut batch = evade_rigs::EventBatch::default();
+        let mut ev: Vec<evade_rigs::Event> = Vec::new();
+        while reader.read_batch(&mut batch)? {
+            for e in &batch.events {
+                if ev.last().is_none_or(|l| e.t_us >= l.t_us) {
+                    ev.push(*e);
+                }
+            }
+        }
+        let fits = match stated {
+            Some(g) => (g.width, g.height) == (128, 128),
+            None => ev.iter().all(|e| e.x < 128 && e.y < 128),
+        };
+        if !fits {
+            continue;
+        }
+        for (i, &shift_px) in shifts.iter().enumerate() {
+            let s = Shift {
+                shift_px,
+                dy_px: 0,
+                speed: if i % 2 == 0 { 1 } else { 2 },
+                seed: i as u64 + 1,
+            };
+            let [l, r] = shifted_pair(&ev, 128, 128, &s);
+            for cal in [rig, recovered] {
+                let run = run_pair(cal, &config, &l, &r).map_err(anyhow::Error::msg)?;
+                minutes += run.duration_us as f64 / 60e6;
+                warnings += run.warnings;
+                pairs += 1;
+            }
+        }
+    }
+    writeln!(
+        out,
+        "   {pairs} pairs (paper rig and recovered calibration): {minutes:.1} idle minutes, {warnings} false warnings ({:.2} per idle minute) ({:.1} s)",
+        if minutes > 0.0 {
+            warnings as f64 / minutes
+        } else {
+            0.0
+        },
+        started.elapsed().as_secs_f64()
+    )?;
     Ok(())
 }
 
