@@ -13,6 +13,8 @@
 //! - [`clock`]: a robust running clock per camera, in front of the predictor.
 //! - [`closest`]: the critical time, eqs. 13-14.
 //! - [`decision`]: propagation and the maneuver decision, eqs. 15-19.
+//! - [`idle`]: real recordings paired with a shifted copy (nothing approaches), for the
+//!   false-warning figure.
 //! - [`predictor`]: the event pipeline tying them together; [`replay`] feeds it two event
 //!   lists; [`eval`] runs it on simulated throws.
 
@@ -27,6 +29,7 @@ pub mod decision;
 pub mod ekf;
 pub mod eval;
 pub mod geometry;
+pub mod idle;
 mod lanes;
 pub mod noise;
 pub mod predictor;
