@@ -192,7 +192,8 @@ pub struct EvalThrowsArgs {
 /// `evade info`.
 #[derive(Args, Debug)]
 pub struct InfoArgs {
-    /// The recording (AEDAT 2.0, AEDAT 4.0 or text; recognised by content).
+    /// The recording (AEDAT 2.0/4.0, text, Prophesee .raw/.dat, ROS bag; recognised by
+    /// content; `-` reads standard input; `rec.bag#/topic` names a bag topic).
     pub file: PathBuf,
     /// Print one JSON object instead of text.
     #[arg(long)]
@@ -200,21 +201,29 @@ pub struct InfoArgs {
     /// AEDAT 4: the event stream's id (default: the first EVTS stream).
     #[arg(long)]
     pub stream: Option<i32>,
+    /// ROS bag: the event topic (default: from `FILE#/topic`, or the bag's only event topic).
+    #[arg(long)]
+    pub topic: Option<String>,
 }
 
 /// `evade convert`.
 #[derive(Args, Debug)]
 pub struct ConvertArgs {
-    /// Input recording (any readable format).
+    /// Input recording (any readable format; `-` for standard input; `rec.bag#/topic`).
     pub input: PathBuf,
-    /// Output file; replaced atomically when the conversion succeeds.
+    /// Output file; replaced atomically when the conversion succeeds (`out.bag#/topic` sets
+    /// a bag's topic, default /dvs/events).
     pub output: PathBuf,
-    /// Output format: aedat2, aedat4 or txt (default: from OUT's extension).
+    /// Output format: aedat2, aedat4, txt, evt2, evt3, dat or bag (default: from OUT's
+    /// extension; .raw is EVT 3.0).
     #[arg(long = "to", value_name = "FORMAT")]
     pub to: Option<String>,
     /// AEDAT 4 input: the event stream's id.
     #[arg(long)]
     pub stream: Option<i32>,
+    /// ROS bag input: the event topic.
+    #[arg(long)]
+    pub topic: Option<String>,
     /// Shift all timestamps so that the first event is at 0 (for DV's Unix-time timestamps,
     /// which do not fit AEDAT 2.0's int32).
     #[arg(long)]

@@ -44,6 +44,10 @@ fn encoded(format: Format, compression: Compression) -> Vec<u8> {
             Box::new(aedat4::Writer::new(sink, &path, &opts, compression).expect("w"))
         }
         Format::Text => Box::new(text::Writer::new(sink, &path)),
+        f => {
+            drop(sink);
+            evade_rigs::recording::create(&path, f, &opts).expect("w")
+        }
     };
     let all = events();
     for chunk in all.events.chunks(EventBatch::DEFAULT_CAPACITY) {

@@ -60,6 +60,7 @@ fn read_bytes(format: Format, bytes: &[u8]) -> Result<usize, String> {
         Format::Text => {
             Box::new(recording::text::Reader::new(bytes, path).map_err(|e| e.to_string())?)
         }
+        other => return Err(format!("{other} is fuzzed in corrupt_formats.rs")),
     };
     let mut b = EventBatch::default();
     let mut n = 0;
@@ -225,6 +226,7 @@ proptest! {
                 Format::Aedat2 => b"#!AER-DAT2.0\r\n".as_slice(),
                 Format::Aedat4 => b"#!AER-DAT4.0\r\n".as_slice(),
                 Format::Text => b"0.1 2 3 1\n".as_slice(),
+                _ => b"".as_slice(),
             });
         }
         b.extend_from_slice(&bytes);

@@ -11,25 +11,28 @@ use crate::cli::ConvertArgs;
 /// Runs `evade convert`.
 pub fn run(args: &ConvertArgs) -> anyhow::Result<ExitCode> {
     let format = match &args.to {
-        Some(name) => Format::from_name(name).with_context(|| {
-            format!("unknown output format '{name}' (use aedat2, aedat4 or txt)")
-        })?,
-        None => match Format::from_extension(&args.output) {
-            Some(f) => f,
-            None => bail!(
-                "cannot tell the output format from '{}': give --to aedat2|aedat4|txt",
-                args.output.display()
-            ),
-        },
+        Some(name) => Format::from_name(name)
+            .with_context(|| format!("unknown output format '{name}' (use {})", format_names()))?,
+        None => {
+            let out = args.output.to_string_lossy();
+            let file = out.rsplit_once("#/").map_or(out.as_ref(), |(f, _)| f);
+            match Format::from_extension(std::path::Path::new(file)) {
+                Some(f) => f,
+                None => bail!(
+                    "cannot tell the output format from '{}': give --to {}",
+                    args.output.display(),
+                    format_names().replace(", ", "|")
+                ),
+            }
+        }
     };
-    let len = std::fs::metadata(&args.input)
-        .with_context(|| format!("cannot read {}", args.input.display()))?
-        .len();
+    let len = crate::cmd::info::input_len(&args.input);
     let mut reader = recording::open_with(
         &args.input,
         &OpenOptions {
             format: None,
             stream: args.stream,
+            topic: args.topic.clone(),
         },
     )?;
     let info = reader.info().clone();
@@ -69,6 +72,15 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<ExitCode> {
         format
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The format names the CLI accepts.
+fn format_names() -> String {
+    Format::ALL
+        .iter()
+        .map(|f| f.name())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// The earliest timestamp of a batch's first pixel and first special event.

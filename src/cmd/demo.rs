@@ -35,7 +35,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     for c in candidates {
         let path = PathBuf::from(c);
         if path.exists() {
-            let s = super::info::summarise(&path, None)?;
+            let s = super::info::summarise(&path, None, None)?;
             writeln!(
                 out,
                 "   {}: {} {}x{}, {} events ({} on, {} off) over {:.2} s, peak {} events/ms, {}",

@@ -3,8 +3,7 @@
 use std::io::Write;
 use std::process::ExitCode;
 
-use anyhow::Context;
-use evade_rigs::recording::{self, OpenOptions};
+use evade_rigs::recording::{self, Format, OpenOptions, bag};
 use evade_rigs::{EventBatch, StreamStats};
 use serde_json::json;
 
@@ -24,18 +23,32 @@ pub struct Summary {
     pub size_inferred: bool,
     /// The statistics.
     pub stats: StreamStats,
+    /// For a ROS bag: every topic in its index.
+    pub topics: Vec<bag::Topic>,
+}
+
+/// The size of the file behind a recording path (0 for `-` and pipes), for progress bars.
+pub fn input_len(path: &std::path::Path) -> u64 {
+    let (file, _) = recording::split_topic(path);
+    std::fs::metadata(file)
+        .ok()
+        .filter(|m| m.is_file())
+        .map_or(0, |m| m.len())
 }
 
 /// Reads the whole recording at `path`.
-pub fn summarise(path: &std::path::Path, stream: Option<i32>) -> anyhow::Result<Summary> {
-    let len = std::fs::metadata(path)
-        .with_context(|| format!("cannot read {}", path.display()))?
-        .len();
+pub fn summarise(
+    path: &std::path::Path,
+    stream: Option<i32>,
+    topic: Option<String>,
+) -> anyhow::Result<Summary> {
+    let len = input_len(path);
     let mut reader = recording::open_with(
         path,
         &OpenOptions {
             format: None,
             stream,
+            topic,
         },
     )?;
     let bar = crate::progress::bytes(len, "reading");
@@ -51,7 +64,13 @@ pub fn summarise(path: &std::path::Path, stream: Option<i32>) -> anyhow::Result<
         Some(g) => (g.width, g.height, false),
         None => (stats.max_x_plus_one, stats.max_y_plus_one, true),
     };
+    let topics = if info.format == Format::Bag {
+        bag::topics(&recording::split_topic(path).0)?
+    } else {
+        Vec::new()
+    };
     Ok(Summary {
+        topics,
         format: info.format.name(),
         source: info.source.clone(),
         width,
@@ -63,7 +82,7 @@ pub fn summarise(path: &std::path::Path, stream: Option<i32>) -> anyhow::Result<
 
 /// Runs `evade info`.
 pub fn run(args: &InfoArgs) -> anyhow::Result<ExitCode> {
-    let s = summarise(&args.file, args.stream)?;
+    let s = summarise(&args.file, args.stream, args.topic.clone())?;
     let mut out = std::io::stdout().lock();
     let st = &s.stats;
     let peak_rate_hz = st.peak_events_per_ms as f64 * 1000.0;
@@ -87,6 +106,14 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<ExitCode> {
             "monotonic": st.monotonic(),
             "backward_jumps": st.backward_jumps,
             "first_backward_jumps": st.first_backward_jumps,
+            "topics": s.topics.iter().map(|t| json!({
+                "topic": t.name,
+                "type": t.msg_type,
+                "messages": t.messages,
+                "start_ns": t.start_ns,
+                "end_ns": t.end_ns,
+                "duration_s": t.end_ns.saturating_sub(t.start_ns) as f64 * 1e-9,
+            })).collect::<Vec<_>>(),
         });
         writeln!(out, "{v}")?;
         return Ok(ExitCode::SUCCESS);
@@ -95,6 +122,21 @@ pub fn run(args: &InfoArgs) -> anyhow::Result<ExitCode> {
     writeln!(out, "file       {}", args.file.display())?;
     writeln!(out, "format     {}", s.format)?;
     writeln!(out, "source     {}", s.source.as_deref().unwrap_or("-"))?;
+    if !s.topics.is_empty() {
+        writeln!(out, "topics     {}", s.topics.len())?;
+        for t in &s.topics {
+            writeln!(
+                out,
+                "           {}  {}  {} messages  {:.6} s ({} .. {} ns)",
+                t.name,
+                t.msg_type,
+                t.messages,
+                t.end_ns.saturating_sub(t.start_ns) as f64 * 1e-9,
+                t.start_ns,
+                t.end_ns
+            )?;
+        }
+    }
     writeln!(
         out,
         "size       {} x {}{}",

@@ -62,14 +62,11 @@ impl StereoOut {
         source: &str,
         geometry: [Geometry; 2],
     ) -> anyhow::Result<Self> {
-        let format = Format::from_name(format)
-            .with_context(|| format!("unknown --format '{format}' (use aedat2, aedat4 or txt)"))?;
+        let format = Format::from_name(format).with_context(|| {
+            format!("unknown --format '{format}' (use aedat2, aedat4, txt, evt2, evt3, dat or bag)")
+        })?;
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let ext = match format {
-            Format::Aedat2 => "aedat",
-            Format::Aedat4 => "aedat4",
-            Format::Text => "txt",
-        };
+        let ext = format.extension();
         let mut writers = Vec::new();
         for (side, g) in ["left", "right"].iter().zip(geometry) {
             let path = dir.join(format!("{side}.{ext}"));

@@ -1,17 +1,27 @@
-//! Recording readers and writers: AEDAT 2.0 (jAER), AEDAT 4.0 (DV) and the Event Camera
-//! Dataset's text format.
+//! Recording readers and writers: AEDAT 2.0 (jAER), AEDAT 4.0 (DV), the Event Camera
+//! Dataset's text format, Prophesee `.raw` (EVT 2.0, EVT 3.0) and `.dat` (DAT v2), and ROS 1
+//! bags (`dvs_msgs/EventArray`, `event_camera_msgs/EventPacket`).
 //!
 //! Readers stream: they hold one chunk of the file at a time, so memory stays constant on
 //! arbitrarily long recordings, and they fill a caller's [`EventBatch`] in place. [`open`]
 //! recognises a file by its magic bytes (the extension is only a fallback) and returns a boxed
-//! [`EventReader`]; [`create`] makes a writer that replaces its output atomically when
+//! [`EventReader`]. It reads its input once, peeking at the first bytes in its own buffer, so
+//! pipes, FIFOs and `-` (standard input) work for every format but bags (which are indexed). A
+//! path `rec.bag#/dvs/left/events` names one topic of a bag. [`create`] makes a writer that replaces its output atomically when
 //! [`EventWriter::finish`] is called.
 
 pub mod aedat2;
 pub mod aedat4;
 mod aedat4_fb;
 mod atomic;
+pub mod bag;
 mod chunked;
+pub mod dat;
+pub mod evt2;
+pub mod evt3;
+pub mod prophesee;
+pub mod raw;
+pub mod rosmsg;
 pub mod text;
 
 pub use atomic::AtomicFile;
@@ -19,7 +29,7 @@ pub use atomic::AtomicFile;
 use std::fmt;
 use std::fs::File;
 use std::io::{self, Read, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
@@ -33,6 +43,14 @@ pub enum Format {
     Aedat4,
     /// The Event Camera Dataset text format: `t x y p` per line, t in seconds.
     Text,
+    /// Prophesee `.raw` with EVT 2.0 words.
+    Evt2,
+    /// Prophesee `.raw` with EVT 3.0 words.
+    Evt3,
+    /// Prophesee DAT v2 `.dat`.
+    Dat,
+    /// A ROS 1 bag with `dvs_msgs/EventArray` or `event_camera_msgs/EventPacket` messages.
+    Bag,
 }
 
 impl Format {
@@ -42,26 +60,62 @@ impl Format {
             Format::Aedat2 => "aedat2",
             Format::Aedat4 => "aedat4",
             Format::Text => "txt",
+            Format::Evt2 => "evt2",
+            Format::Evt3 => "evt3",
+            Format::Dat => "dat",
+            Format::Bag => "bag",
         }
     }
 
-    /// Parses a CLI name (`aedat2`, `aedat`, `aedat4`, `txt`, `text`).
+    /// The extension a file of this format gets.
+    pub const fn extension(self) -> &'static str {
+        match self {
+            Format::Aedat2 => "aedat",
+            Format::Aedat4 => "aedat4",
+            Format::Text => "txt",
+            Format::Evt2 | Format::Evt3 => "raw",
+            Format::Dat => "dat",
+            Format::Bag => "bag",
+        }
+    }
+
+    /// Every format, in the order the CLI lists them.
+    pub const ALL: [Format; 7] = [
+        Format::Aedat2,
+        Format::Aedat4,
+        Format::Text,
+        Format::Evt2,
+        Format::Evt3,
+        Format::Dat,
+        Format::Bag,
+    ];
+
+    /// Parses a CLI name (`aedat2`, `aedat`, `aedat4`, `txt`, `text`, `evt2`, `evt3`, `raw`
+    /// (EVT 3.0), `dat`, `bag`).
     pub fn from_name(name: &str) -> Option<Self> {
         match name.to_ascii_lowercase().as_str() {
             "aedat2" | "aedat" | "aedat2.0" => Some(Format::Aedat2),
             "aedat4" | "aedat4.0" => Some(Format::Aedat4),
             "txt" | "text" => Some(Format::Text),
+            "evt2" | "evt2.0" => Some(Format::Evt2),
+            "evt3" | "evt3.0" | "raw" => Some(Format::Evt3),
+            "dat" => Some(Format::Dat),
+            "bag" | "rosbag" => Some(Format::Bag),
             _ => None,
         }
     }
 
-    /// The format an extension suggests (`.aedat`, `.aedat2`, `.aedat4`, `.txt`).
+    /// The format an extension suggests (`.aedat`, `.aedat2`, `.aedat4`, `.txt`, `.raw`
+    /// (EVT 3.0, for writing), `.dat`, `.bag`).
     pub fn from_extension(path: &Path) -> Option<Self> {
         let ext = path.extension()?.to_str()?.to_ascii_lowercase();
         match ext.as_str() {
             "aedat" | "aedat2" => Some(Format::Aedat2),
             "aedat4" => Some(Format::Aedat4),
             "txt" => Some(Format::Text),
+            "raw" => Some(Format::Evt3),
+            "dat" => Some(Format::Dat),
+            "bag" => Some(Format::Bag),
             _ => None,
         }
     }
@@ -128,6 +182,9 @@ pub trait EventWriter {
     fn finish(self: Box<Self>) -> Result<()>;
 }
 
+/// How many bytes format detection peeks at.
+const PEEK: usize = 4096;
+
 /// Recognises a recording's format from its first bytes, or `None`.
 pub fn detect_bytes(head: &[u8]) -> Option<Format> {
     if head.starts_with(b"#!AER-DAT4") {
@@ -139,45 +196,132 @@ pub fn detect_bytes(head: &[u8]) -> Option<Format> {
     if head.starts_with(b"#!AER-DAT") {
         return None;
     }
+    if head.starts_with(b"#ROSBAG V2.0\n") {
+        return Some(Format::Bag);
+    }
+    match prophesee::sniff(head) {
+        Some(Some(prophesee::Encoding::Evt2)) => return Some(Format::Evt2),
+        Some(Some(prophesee::Encoding::Evt3)) => return Some(Format::Evt3),
+        Some(Some(prophesee::Encoding::Evt21)) => return None,
+        Some(None) => return Some(Format::Dat),
+        None => {}
+    }
     text::looks_like_text(head).then_some(Format::Text)
 }
 
-/// Recognises the format of the file at `path`: magic bytes first, then the extension.
-pub fn detect(path: &Path) -> Result<Format> {
-    let mut head = [0u8; 512];
-    let mut file = File::open(path).map_err(|e| Error::io(path, e))?;
-    let n = read_up_to(&mut file, &mut head).map_err(|e| Error::io(path, e))?;
-    let head = &head[..n];
+/// The format of a stream whose first bytes are `head`: magic bytes first, then the
+/// extension of `path`.
+fn detect_head(head: &[u8], path: &Path) -> Result<Format> {
     if let Some(f) = detect_bytes(head) {
+        // A `%` header without an encoding is DAT, unless the file is called `.raw`.
+        if f == Format::Dat && Format::from_extension(path) == Some(Format::Evt3) {
+            return Err(Error::UnknownFormat {
+                path: path.into(),
+                reason: "a .raw file whose '%' header has no '% evt' or '% format' line: \
+                         give the encoding (--format evt2 or evt3)"
+                    .into(),
+            });
+        }
         return Ok(f);
     }
-    if head.starts_with(b"#!AER-DAT") {
-        let line: String = head
-            .iter()
+    let first_line = || -> String {
+        head.iter()
             .take_while(|&&b| b != b'\r' && b != b'\n')
+            .take(80)
             .map(|&b| b as char)
-            .collect();
+            .collect()
+    };
+    if head.starts_with(b"#!AER-DAT") {
         return Err(Error::Unsupported {
             path: path.into(),
-            what: format!("the format '{}'", line.trim_start_matches("#!")),
+            what: format!("the format '{}'", first_line().trim_start_matches("#!")),
         });
     }
-    if let Some(f) = Format::from_extension(path) {
-        return Ok(f);
+    if head.starts_with(b"#ROSBAG") {
+        return Err(Error::Unsupported {
+            path: path.into(),
+            what: format!("the bag version '{}' (only V2.0 is read)", first_line()),
+        });
     }
-    Err(Error::UnknownFormat {
-        path: path.into(),
-        reason: if n == 0 {
-            "the file is empty".into()
-        } else {
-            "no AEDAT magic, not 't x y p' text, and no known extension".into()
-        },
-    })
+    if prophesee::sniff(head) == Some(Some(prophesee::Encoding::Evt21)) {
+        return Err(Error::Unsupported {
+            path: path.into(),
+            what: "the EVT 2.1 encoding".into(),
+        });
+    }
+    match Format::from_extension(path) {
+        // `.raw` and `.dat` files start with a `%` header; without one they are not read.
+        Some(Format::Evt3) | Some(Format::Dat) | None => Err(Error::UnknownFormat {
+            path: path.into(),
+            reason: if head.is_empty() {
+                "the file is empty".into()
+            } else {
+                "no AEDAT, ROS bag or Prophesee '%' header, not 't x y p' text, and no known \
+                 extension"
+                    .into()
+            },
+        }),
+        Some(f) => Ok(f),
+    }
 }
 
-/// Opens the recording at `path`, recognising its format with [`detect`].
+/// Recognises the format of the file at `path` (a bag topic suffix `#/topic` is ignored).
+pub fn detect(path: &Path) -> Result<Format> {
+    let (file, _) = split_topic(path);
+    let mut input = Input::open(&file)?;
+    let mut head = vec![0u8; PEEK];
+    let n = read_up_to(&mut input, &mut head).map_err(|e| Error::io(&file, e))?;
+    detect_head(&head[..n], &file)
+}
+
+/// Splits `rec.bag#/topic` into the file and the topic. A path that exists as it is is not
+/// split, so a file name may hold a `#`.
+pub fn split_topic(path: &Path) -> (PathBuf, Option<String>) {
+    if path.exists() {
+        return (path.into(), None);
+    }
+    let s = path.to_string_lossy();
+    match s.rsplit_once('#') {
+        Some((file, topic)) if !file.is_empty() && !topic.is_empty() => {
+            (PathBuf::from(file), Some(topic.to_string()))
+        }
+        _ => (path.into(), None),
+    }
+}
+
+/// A recording's byte source: a file, or standard input for `-`.
+enum Input {
+    File(File),
+    Stdin(io::Stdin),
+}
+
+impl Input {
+    fn open(path: &Path) -> Result<Self> {
+        if path.as_os_str() == "-" {
+            return Ok(Input::Stdin(io::stdin()));
+        }
+        File::open(path)
+            .map(Input::File)
+            .map_err(|e| Error::io(path, e))
+    }
+}
+
+impl Read for Input {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        match self {
+            Input::File(f) => f.read(buf),
+            Input::Stdin(s) => s.read(buf),
+        }
+    }
+}
+
+/// The first bytes of a stream, read for detection, followed by the rest of it: the stream
+/// is read once, so it may be a pipe.
+type Peeked = io::Chain<io::Cursor<Vec<u8>>, Input>;
+
+/// Opens the recording at `path`, recognising its format from its first bytes.
 pub fn open(path: &Path) -> Result<Box<dyn EventReader>> {
-    open_as(path, detect(path)?)
+    open_with(path, &OpenOptions::default())
 }
 
 /// Opens the recording at `path` as `format`.
@@ -198,13 +342,24 @@ pub struct OpenOptions {
     pub format: Option<Format>,
     /// For AEDAT 4: the event stream's id; `None` takes the first `EVTS` stream.
     pub stream: Option<i32>,
+    /// For a ROS bag: the topic; `None` takes the one in the path (`rec.bag#/topic`) or the
+    /// bag's only event topic.
+    pub topic: Option<String>,
 }
 
-/// Opens the recording at `path` with `options`.
+/// Opens the recording at `path` (a file, `-` for standard input, or `rec.bag#/topic`) with
+/// `options`.
 pub fn open_with(path: &Path, options: &OpenOptions) -> Result<Box<dyn EventReader>> {
+    let (file, path_topic) = split_topic(path);
+    let path = file.as_path();
+    let topic = options.topic.clone().or(path_topic);
+    let mut input = Input::open(path)?;
+    let mut head = vec![0u8; PEEK];
+    let n = read_up_to(&mut input, &mut head).map_err(|e| Error::io(path, e))?;
+    head.truncate(n);
     let format = match options.format {
         Some(f) => f,
-        None => detect(path)?,
+        None => detect_head(&head, path)?,
     };
     if options.stream.is_some() && format != Format::Aedat4 {
         return Err(Error::Unsupported {
@@ -212,26 +367,64 @@ pub fn open_with(path: &Path, options: &OpenOptions) -> Result<Box<dyn EventRead
             what: format!("choosing a stream in a {format} file (only AEDAT 4 has streams)"),
         });
     }
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
+    if topic.is_some() && format != Format::Bag {
+        return Err(Error::Unsupported {
+            path: path.into(),
+            what: format!("choosing a topic in a {format} file (only ROS bags have topics)"),
+        });
+    }
+    if format == Format::Bag && matches!(input, Input::File(_)) {
+        drop(input);
+        return Ok(Box::new(bag::Reader::open(path, topic.as_deref())?));
+    }
+    let src: Peeked = io::Cursor::new(head).chain(input);
     Ok(match format {
-        Format::Aedat2 => Box::new(aedat2::Reader::new(file, path)?),
-        Format::Aedat4 => Box::new(aedat4::Reader::new(file, path, options.stream)?),
-        Format::Text => Box::new(text::Reader::new(file, path)?),
+        Format::Aedat2 => Box::new(aedat2::Reader::new(src, path)?),
+        Format::Aedat4 => Box::new(aedat4::Reader::new(src, path, options.stream)?),
+        Format::Text => Box::new(text::Reader::new(src, path)?),
+        Format::Evt2 => Box::new(raw::Reader::new(
+            src,
+            path,
+            Some(prophesee::Encoding::Evt2),
+        )?),
+        Format::Evt3 => Box::new(raw::Reader::new(
+            src,
+            path,
+            Some(prophesee::Encoding::Evt3),
+        )?),
+        Format::Dat => Box::new(dat::Reader::new(src, path)?),
+        Format::Bag => {
+            return Err(Error::Unsupported {
+                path: path.into(),
+                what: "reading a ROS bag from standard input (a bag is indexed; give a file)"
+                    .into(),
+            });
+        }
     })
 }
 
 /// Options for [`create`].
 #[derive(Clone, Debug, Default)]
 pub struct WriteOptions {
-    /// Source name written into the file's header (AEDAT).
+    /// Source name written into the file's header (AEDAT, EVT).
     pub source: Option<String>,
-    /// Array size written into the file's header (AEDAT 4).
+    /// Array size written into the file's header (AEDAT 4, EVT, DAT, bag messages).
     pub geometry: Option<Geometry>,
 }
 
 /// Creates a writer for `format` that replaces `path` atomically on
-/// [`EventWriter::finish`]; dropped unfinished, it leaves `path` untouched.
+/// [`EventWriter::finish`]; dropped unfinished, it leaves `path` untouched. A bag's topic is
+/// given as `out.bag#/dvs/left/events` (default `/dvs/events`).
 pub fn create(path: &Path, format: Format, options: &WriteOptions) -> Result<Box<dyn EventWriter>> {
+    if format == Format::Bag {
+        let s = path.to_string_lossy();
+        let (file, topic) = match s.rsplit_once("#/") {
+            Some((file, topic)) if !file.is_empty() => (PathBuf::from(file), format!("/{topic}")),
+            _ => (path.to_path_buf(), "/dvs/events".to_string()),
+        };
+        let out = AtomicFile::create(&file)?;
+        return Ok(Box::new(bag::Writer::new(out, &file, &topic, options)?));
+    }
     let file = AtomicFile::create(path)?;
     Ok(match format {
         Format::Aedat2 => Box::new(aedat2::Writer::new(file, path, options)?),
@@ -242,6 +435,10 @@ pub fn create(path: &Path, format: Format, options: &WriteOptions) -> Result<Box
             aedat4::Compression::Lz4,
         )?),
         Format::Text => Box::new(text::Writer::new(file, path)),
+        Format::Evt2 => Box::new(evt2::Writer::new(file, path, options)?),
+        Format::Evt3 => Box::new(evt3::Writer::new(file, path, options)?),
+        Format::Dat => Box::new(dat::Writer::new(file, path, options)?),
+        Format::Bag => Box::new(bag::Writer::new(file, path, "/dvs/events", options)?),
     })
 }
 

@@ -1,0 +1,684 @@
+//! ROS 1 bags (`#ROSBAG V2.0`), read with the `rosbag` crate: events from one topic of type
+//! `dvs_msgs/EventArray` or `event_camera_msgs/EventPacket` (see [`super::rosmsg`]); written
+//! as `dvs_msgs/EventArray` so that evade's recordings play back in ROS.
+//!
+//! A bag is indexed, so it must be a regular file (not a pipe). The topic is chosen with
+//! [`super::OpenOptions::topic`] or the path syntax `rec.bag#/dvs/left/events`; without one, the
+//! bag's only event topic is read, and a bag with several is an error naming them.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
+
+use super::rosmsg::{self, EventMsgType, MessageDecoder};
+use super::{EventReader, EventWriter, Format, Geometry, Sink, StreamInfo, WriteOptions};
+use crate::error::{Error, Result};
+use crate::event::{Event, EventBatch};
+
+/// One topic of a bag, from its index.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Topic {
+    /// The topic name.
+    pub name: String,
+    /// The message type (`dvs_msgs/EventArray`, ...).
+    pub msg_type: String,
+    /// Messages on the topic.
+    pub messages: u64,
+    /// Receive time of the first chunk holding the topic, ns since the epoch.
+    pub start_ns: u64,
+    /// Receive time of the last chunk holding the topic, ns.
+    pub end_ns: u64,
+}
+
+impl Topic {
+    /// Whether evade reads events from this topic's type.
+    pub fn is_events(&self) -> bool {
+        EventMsgType::from_ros_type(&self.msg_type).is_some()
+    }
+}
+
+struct Index {
+    topics: Vec<Topic>,
+    /// Connection id -> topic index.
+    conns: HashMap<u32, usize>,
+    /// (chunk position, connection ids in the chunk), in file order.
+    chunks: Vec<(u64, Vec<u32>)>,
+}
+
+fn bad(path: &Path, what: impl std::fmt::Display) -> Error {
+    Error::Config {
+        path: path.into(),
+        reason: format!("not a readable ROS bag: {what}"),
+    }
+}
+
+/// Checks what the `rosbag` crate takes on trust (it slices the file with the header's
+/// `index_pos` without a bounds check): the bag-header record and its `index_pos`.
+fn check_header(path: &Path, len: u64) -> Result<()> {
+    let mut head = Vec::new();
+    File::open(path)
+        .and_then(|f| f.take(8192).read_to_end(&mut head))
+        .map_err(|e| Error::io(path, e))?;
+    if !head.starts_with(b"#ROSBAG V2.0\n") {
+        let what = if head.starts_with(b"#ROSBAG V") {
+            let line: String = head.iter().take(12).map(|&b| b as char).collect();
+            return Err(Error::Unsupported {
+                path: path.into(),
+                what: format!("the bag version '{line}' (only V2.0 is read)"),
+            });
+        } else {
+            "no '#ROSBAG V2.0' magic"
+        };
+        return Err(Error::corrupt(path, 0, what));
+    }
+    let rd = |at: usize| -> Option<u32> {
+        head.get(at..at + 4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    };
+    let hlen = rd(13).ok_or_else(|| Error::corrupt(path, 13, "truncated bag header"))? as usize;
+    let fields = head
+        .get(17..17 + hlen)
+        .ok_or_else(|| Error::corrupt(path, 13, "truncated bag header"))?;
+    let mut at = 0;
+    let mut index_pos = None;
+    while at + 4 <= fields.len() {
+        let n = u32::from_le_bytes([fields[at], fields[at + 1], fields[at + 2], fields[at + 3]])
+            as usize;
+        let Some(f) = fields.get(at + 4..at + 4 + n) else {
+            break;
+        };
+        if let Some(v) = f.strip_prefix(b"index_pos=")
+            && v.len() == 8
+        {
+            index_pos = Some(u64::from_le_bytes([
+                v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7],
+            ]));
+        }
+        at += 4 + n;
+    }
+    let data_len = rd(17 + hlen).ok_or_else(|| Error::corrupt(path, 13, "truncated bag header"))?;
+    let start = 17 + hlen as u64 + 4 + data_len as u64;
+    match index_pos {
+        None => Err(Error::corrupt(path, 17, "bag header without index_pos")),
+        Some(0) => Err(Error::Unsupported {
+            path: path.into(),
+            what: "an unindexed bag (was the recording cut off? run `rosbag reindex`)".into(),
+        }),
+        Some(p) if p < start || p > len => Err(Error::corrupt(
+            path,
+            17,
+            format!("index_pos {p} is outside the file's records ({start}..{len})"),
+        )),
+        Some(_) => Ok(()),
+    }
+}
+
+fn open_bag(path: &Path) -> Result<RosBag> {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if !meta.is_file() {
+        return Err(Error::Unsupported {
+            path: path.into(),
+            what: "reading a ROS bag from a pipe (a bag is indexed; give a regular file)".into(),
+        });
+    }
+    check_header(path, meta.len())?;
+    RosBag::new(path).map_err(|e| bad(path, e))
+}
+
+fn read_index(bag: &RosBag, path: &Path) -> Result<Index> {
+    let mut topics: Vec<Topic> = Vec::new();
+    let mut by_name: HashMap<String, usize> = HashMap::new();
+    let mut conns = HashMap::new();
+    let mut chunks = Vec::new();
+    let mut counts: Vec<(u32, u64, u64, u64)> = Vec::new();
+    for (i, rec) in bag.index_records().enumerate() {
+        match rec.map_err(|e| bad(path, format!("index record {i}: {e}")))? {
+            IndexRecord::Connection(c) => {
+                let t = *by_name.entry(c.topic.to_string()).or_insert_with(|| {
+                    topics.push(Topic {
+                        name: c.topic.into(),
+                        msg_type: c.tp.into(),
+                        messages: 0,
+                        start_ns: u64::MAX,
+                        end_ns: 0,
+                    });
+                    topics.len() - 1
+                });
+                conns.insert(c.id, t);
+            }
+            IndexRecord::ChunkInfo(ci) => {
+                let mut ids = Vec::new();
+                for e in ci.entries() {
+                    ids.push(e.conn_id);
+                    counts.push((e.conn_id, e.count as u64, ci.start_time, ci.end_time));
+                }
+                chunks.push((ci.chunk_pos, ids));
+            }
+            IndexRecord::IndexData(_) => {}
+        }
+    }
+    for (conn, n, start, end) in counts {
+        let t = conns.get(&conn).copied().ok_or_else(|| {
+            bad(
+                path,
+                format!("the index names connection {conn}, never defined"),
+            )
+        })?;
+        let t = &mut topics[t];
+        t.messages += n;
+        t.start_ns = t.start_ns.min(start);
+        t.end_ns = t.end_ns.max(end);
+    }
+    for t in &mut topics {
+        if t.messages == 0 {
+            t.start_ns = 0;
+        }
+    }
+    chunks.sort_by_key(|c| c.0);
+    Ok(Index {
+        topics,
+        conns,
+        chunks,
+    })
+}
+
+/// The topics of the bag at `path`, from its index.
+pub fn topics(path: &Path) -> Result<Vec<Topic>> {
+    let bag = open_bag(path)?;
+    Ok(read_index(&bag, path)?.topics)
+}
+
+fn topic_list(topics: &[Topic]) -> String {
+    topics
+        .iter()
+        .map(|t| format!("{} ({}, {} messages)", t.name, t.msg_type, t.messages))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Streaming reader of one event topic of a bag.
+pub struct Reader {
+    bag: RosBag,
+    path: PathBuf,
+    info: StreamInfo,
+    topic: Topic,
+    /// Connection ids of the topic.
+    ids: Vec<u32>,
+    /// Chunks holding the topic, in file order.
+    chunks: Vec<u64>,
+    next_chunk: usize,
+    decoder: MessageDecoder,
+    pending: EventBatch,
+    pending_at: usize,
+    specials_at: usize,
+    message: u64,
+    position: u64,
+}
+
+impl Reader {
+    /// Opens `topic` of the bag at `path` (or its only event topic).
+    pub fn open(path: &Path, topic: Option<&str>) -> Result<Self> {
+        let bag = open_bag(path)?;
+        let index = read_index(&bag, path)?;
+        let events: Vec<&Topic> = index.topics.iter().filter(|t| t.is_events()).collect();
+        let chosen = match topic {
+            Some(name) => {
+                let t = index
+                    .topics
+                    .iter()
+                    .find(|t| t.name == name)
+                    .ok_or_else(|| Error::Config {
+                        path: path.into(),
+                        reason: format!(
+                            "no topic '{name}' in the bag; its topics: {}",
+                            topic_list(&index.topics)
+                        ),
+                    })?;
+                if !t.is_events() {
+                    return Err(Error::Unsupported {
+                        path: path.into(),
+                        what: format!(
+                            "reading events from topic '{name}' of type {} (dvs_msgs/EventArray \
+                             and event_camera_msgs/EventPacket are read)",
+                            t.msg_type
+                        ),
+                    });
+                }
+                t.clone()
+            }
+            None => match events.as_slice() {
+                [one] => (*one).clone(),
+                [] => {
+                    return Err(Error::Config {
+                        path: path.into(),
+                        reason: format!(
+                            "the bag has no event topic (dvs_msgs/EventArray or \
+                             event_camera_msgs/EventPacket); its topics: {}",
+                            topic_list(&index.topics)
+                        ),
+                    });
+                }
+                many => {
+                    return Err(Error::Config {
+                        path: path.into(),
+                        reason: format!(
+                            "the bag has {} event topics; choose one with --topic or \
+                             '{}#TOPIC': {}",
+                            many.len(),
+                            path.display(),
+                            many.iter()
+                                .map(|t| t.name.as_str())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    });
+                }
+            },
+        };
+        let kind =
+            EventMsgType::from_ros_type(&chosen.msg_type).ok_or_else(|| Error::Unsupported {
+                path: path.into(),
+                what: format!("the message type {}", chosen.msg_type),
+            })?;
+        let t = index
+            .topics
+            .iter()
+            .position(|t| t.name == chosen.name)
+            .unwrap_or_default();
+        let ids: Vec<u32> = index
+            .conns
+            .iter()
+            .filter(|&(_, &ti)| ti == t)
+            .map(|(&id, _)| id)
+            .collect();
+        let chunks = index
+            .chunks
+            .iter()
+            .filter(|(_, c)| c.iter().any(|id| ids.contains(id)))
+            .map(|(pos, _)| *pos)
+            .collect();
+        let mut r = Reader {
+            bag,
+            path: path.into(),
+            info: StreamInfo {
+                format: Format::Bag,
+                source: Some(format!("{} ({})", chosen.name, chosen.msg_type)),
+                geometry: None,
+            },
+            topic: chosen,
+            ids,
+            chunks,
+            next_chunk: 0,
+            decoder: MessageDecoder::new(kind),
+            pending: EventBatch::default(),
+            pending_at: 0,
+            specials_at: 0,
+            message: 0,
+            position: 0,
+        };
+        // The first chunk gives the sensor size (from the first message).
+        r.refill()?;
+        r.info.geometry = r.decoder.geometry;
+        Ok(r)
+    }
+
+    /// The topic being read.
+    pub fn topic(&self) -> &Topic {
+        &self.topic
+    }
+
+    /// Decodes the next chunk holding the topic into `pending`; false when none is left.
+    fn refill(&mut self) -> Result<bool> {
+        self.pending.clear();
+        self.pending_at = 0;
+        self.specials_at = 0;
+        let Some(&pos) = self.chunks.get(self.next_chunk) else {
+            return Ok(false);
+        };
+        self.next_chunk += 1;
+        let path = &self.path;
+        let mut it = self.bag.chunk_records();
+        it.seek(pos)
+            .map_err(|e| Error::corrupt(path, pos, format!("chunk: {e}")))?;
+        let rec = it
+            .next()
+            .ok_or_else(|| Error::corrupt(path, pos, "no chunk where the index says"))?
+            .map_err(|e| Error::corrupt(path, pos, format!("chunk: {e}")))?;
+        let ChunkRecord::Chunk(chunk) = rec else {
+            return Err(Error::corrupt(
+                path,
+                pos,
+                "the index points at a non-chunk record",
+            ));
+        };
+        for m in chunk.messages() {
+            let m = m.map_err(|e| Error::corrupt(path, pos, format!("chunk message: {e}")))?;
+            let MessageRecord::MessageData(d) = m else {
+                continue;
+            };
+            if !self.ids.contains(&d.conn_id) {
+                continue;
+            }
+            let index = self.message;
+            self.message += 1;
+            self.decoder
+                .decode(d.data, &mut self.pending)
+                .map_err(|reason| Error::Corrupt {
+                    path: path.clone(),
+                    offset: pos,
+                    reason: format!(
+                        "message {index} of {} (in the chunk at this byte): {reason}",
+                        self.topic.name
+                    ),
+                })?;
+        }
+        self.position = pos;
+        Ok(true)
+    }
+}
+
+impl EventReader for Reader {
+    fn info(&self) -> &StreamInfo {
+        &self.info
+    }
+
+    fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
+        batch.clear();
+        let max = EventBatch::DEFAULT_CAPACITY;
+        while batch.events.len() < max {
+            if self.pending_at >= self.pending.events.len()
+                && self.specials_at >= self.pending.specials.len()
+                && !self.refill()?
+            {
+                break;
+            }
+            let take = (max - batch.events.len()).min(self.pending.events.len() - self.pending_at);
+            let end = self.pending_at + take;
+            batch
+                .events
+                .extend_from_slice(&self.pending.events[self.pending_at..end]);
+            self.pending_at = end;
+            // Specials up to the last pixel event handed out (all of them once the chunk's
+            // events are gone).
+            let until = if self.pending_at >= self.pending.events.len() {
+                i64::MAX
+            } else {
+                self.pending.events[self.pending_at - 1].t_us
+            };
+            while let Some(s) = self.pending.specials.get(self.specials_at)
+                && s.t_us <= until
+            {
+                batch.specials.push(*s);
+                self.specials_at += 1;
+            }
+        }
+        Ok(!batch.is_empty())
+    }
+
+    fn position(&self) -> u64 {
+        self.position
+    }
+}
+
+const MESSAGE_DEFINITION: &str = "# A DVS event array (rpg_dvs_ros dvs_msgs)\n\
+Header header\n\
+uint32 height\n\
+uint32 width\n\
+Event[] events\n\
+\n\
+================================================================================\n\
+MSG: std_msgs/Header\n\
+uint32 seq\n\
+time stamp\n\
+string frame_id\n\
+\n\
+================================================================================\n\
+MSG: dvs_msgs/Event\n\
+uint16 x\n\
+uint16 y\n\
+time ts\n\
+bool polarity\n";
+
+/// The md5 ROS computes for `dvs_msgs/EventArray`.
+const MD5: &str = "5e8beee5a6c107e504c2e78903c224b8";
+/// Messages close after this many events...
+const MSG_EVENTS: usize = 10_000;
+/// ...or once they span this long.
+const MSG_SPAN_US: i64 = 10_000;
+/// Chunks close beyond this many bytes (rosbag's default is 768 KiB).
+const CHUNK_BYTES: usize = 768 * 1024;
+/// The bag header record is padded to this size, as rosbag writes it.
+const HEADER_RECORD: usize = 4096;
+
+fn field(out: &mut Vec<u8>, name: &str, value: &[u8]) {
+    out.extend_from_slice(&((name.len() + 1 + value.len()) as u32).to_le_bytes());
+    out.extend_from_slice(name.as_bytes());
+    out.push(b'=');
+    out.extend_from_slice(value);
+}
+
+fn record(out: &mut Vec<u8>, header: &[u8], data: &[u8]) {
+    out.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    out.extend_from_slice(header);
+    out.extend_from_slice(&(data.len() as u32).to_le_bytes());
+    out.extend_from_slice(data);
+}
+
+fn time_bytes(ns: u64) -> [u8; 8] {
+    let mut b = [0u8; 8];
+    b[..4].copy_from_slice(&((ns / 1_000_000_000) as u32).to_le_bytes());
+    b[4..].copy_from_slice(&((ns % 1_000_000_000) as u32).to_le_bytes());
+    b
+}
+
+/// Writes `dvs_msgs/EventArray` messages on one topic (default `/dvs/events`) into an
+/// uncompressed bag. Messages hold at most 10,000 events or 10 ms; each event keeps its own
+/// time as `ts`, and the message's stamp (and bag time) is its last event's. Special events
+/// have no EventArray form and are counted, not written.
+pub struct Writer<W: Sink + Seek> {
+    out: W,
+    path: PathBuf,
+    topic: String,
+    geometry: Option<Geometry>,
+    msg: Vec<Event>,
+    seq: u32,
+    chunk: Vec<u8>,
+    /// (time ns, offset in chunk) of the chunk's messages.
+    chunk_index: Vec<(u64, u32)>,
+    chunks: Vec<(u64, u64, u64, u32)>,
+    pos: u64,
+    conn_written: bool,
+    scratch: Vec<u8>,
+    written: u64,
+    dropped: u64,
+}
+
+impl<W: Sink + Seek> Writer<W> {
+    /// A writer of `topic` into `out`; `path` names the file in errors.
+    pub fn new(mut out: W, path: &Path, topic: &str, options: &WriteOptions) -> Result<Self> {
+        let mut head = b"#ROSBAG V2.0\n".to_vec();
+        head.extend_from_slice(&header_record(0, 0, 0));
+        out.write_all(&head).map_err(|e| Error::io(path, e))?;
+        Ok(Writer {
+            out,
+            path: path.into(),
+            topic: topic.into(),
+            geometry: options.geometry,
+            msg: Vec::new(),
+            seq: 0,
+            chunk: Vec::new(),
+            chunk_index: Vec::new(),
+            chunks: Vec::new(),
+            pos: head.len() as u64,
+            conn_written: false,
+            scratch: Vec::new(),
+            written: 0,
+            dropped: 0,
+        })
+    }
+
+    fn connection(&self, out: &mut Vec<u8>) {
+        let mut h = Vec::new();
+        field(&mut h, "op", &[0x07]);
+        field(&mut h, "conn", &0u32.to_le_bytes());
+        field(&mut h, "topic", self.topic.as_bytes());
+        let mut d = Vec::new();
+        field(&mut d, "topic", self.topic.as_bytes());
+        field(&mut d, "type", b"dvs_msgs/EventArray");
+        field(&mut d, "md5sum", MD5.as_bytes());
+        field(&mut d, "message_definition", MESSAGE_DEFINITION.as_bytes());
+        field(&mut d, "callerid", b"/evade");
+        field(&mut d, "latching", b"0");
+        record(out, &h, &d);
+    }
+
+    fn close_message(&mut self) -> Result<()> {
+        if self.msg.is_empty() {
+            return Ok(());
+        }
+        if !self.conn_written || self.chunk.is_empty() {
+            let mut c = Vec::new();
+            self.connection(&mut c);
+            self.chunk.extend_from_slice(&c);
+            self.conn_written = true;
+        }
+        self.scratch.clear();
+        let first = self.written - self.msg.len() as u64;
+        rosmsg::encode_event_array(self.seq, self.geometry, &self.msg, &mut self.scratch).map_err(
+            |(i, reason)| Error::Unwritable {
+                path: self.path.clone(),
+                index: first + i as u64,
+                reason,
+            },
+        )?;
+        let t = rosmsg::stamp_ns(&self.msg);
+        let mut h = Vec::new();
+        field(&mut h, "op", &[0x02]);
+        field(&mut h, "conn", &0u32.to_le_bytes());
+        field(&mut h, "time", &time_bytes(t));
+        self.chunk_index.push((t, self.chunk.len() as u32));
+        record(&mut self.chunk, &h, &self.scratch);
+        self.seq = self.seq.wrapping_add(1);
+        self.msg.clear();
+        if self.chunk.len() >= CHUNK_BYTES {
+            self.close_chunk()?;
+        }
+        Ok(())
+    }
+
+    fn close_chunk(&mut self) -> Result<()> {
+        if self.chunk_index.is_empty() {
+            return Ok(());
+        }
+        let mut h = Vec::new();
+        field(&mut h, "op", &[0x05]);
+        field(&mut h, "compression", b"none");
+        field(&mut h, "size", &(self.chunk.len() as u32).to_le_bytes());
+        let mut rec = Vec::with_capacity(self.chunk.len() + 256);
+        record(&mut rec, &h, &self.chunk);
+        let mut ih = Vec::new();
+        field(&mut ih, "op", &[0x04]);
+        field(&mut ih, "ver", &1u32.to_le_bytes());
+        field(&mut ih, "conn", &0u32.to_le_bytes());
+        field(
+            &mut ih,
+            "count",
+            &(self.chunk_index.len() as u32).to_le_bytes(),
+        );
+        let mut id = Vec::with_capacity(self.chunk_index.len() * 12);
+        for &(t, off) in &self.chunk_index {
+            id.extend_from_slice(&time_bytes(t));
+            id.extend_from_slice(&off.to_le_bytes());
+        }
+        record(&mut rec, &ih, &id);
+        self.out
+            .write_all(&rec)
+            .map_err(|e| Error::io(&self.path, e))?;
+        let start = self.chunk_index.iter().map(|c| c.0).min().unwrap_or(0);
+        let end = self.chunk_index.iter().map(|c| c.0).max().unwrap_or(0);
+        self.chunks
+            .push((self.pos, start, end, self.chunk_index.len() as u32));
+        self.pos += rec.len() as u64;
+        self.chunk.clear();
+        self.chunk_index.clear();
+        Ok(())
+    }
+}
+
+fn header_record(index_pos: u64, conn_count: u32, chunk_count: u32) -> Vec<u8> {
+    let mut h = Vec::new();
+    field(&mut h, "index_pos", &index_pos.to_le_bytes());
+    field(&mut h, "conn_count", &conn_count.to_le_bytes());
+    field(&mut h, "chunk_count", &chunk_count.to_le_bytes());
+    field(&mut h, "op", &[0x03]);
+    let pad = HEADER_RECORD - 8 - h.len();
+    let mut out = Vec::with_capacity(HEADER_RECORD);
+    record(&mut out, &h, &vec![b' '; pad]);
+    out
+}
+
+impl<W: Sink + Seek> EventWriter for Writer<W> {
+    fn write_batch(&mut self, batch: &EventBatch) -> Result<()> {
+        for e in &batch.events {
+            if let Some(first) = self.msg.first()
+                && (self.msg.len() >= MSG_EVENTS || e.t_us - first.t_us >= MSG_SPAN_US)
+            {
+                self.close_message()?;
+            }
+            self.msg.push(*e);
+            self.written += 1;
+        }
+        self.dropped += batch.specials.len() as u64;
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        self.out.flush().map_err(|e| Error::io(&self.path, e))
+    }
+
+    fn finish(mut self: Box<Self>) -> Result<()> {
+        self.close_message()?;
+        self.close_chunk()?;
+        let index_pos = self.pos;
+        let mut idx = Vec::new();
+        if self.conn_written {
+            self.connection(&mut idx);
+        }
+        for &(pos, start, end, count) in &self.chunks {
+            let mut h = Vec::new();
+            field(&mut h, "op", &[0x06]);
+            field(&mut h, "ver", &1u32.to_le_bytes());
+            field(&mut h, "chunk_pos", &pos.to_le_bytes());
+            field(&mut h, "start_time", &time_bytes(start));
+            field(&mut h, "end_time", &time_bytes(end));
+            field(&mut h, "count", &1u32.to_le_bytes());
+            let mut d = Vec::new();
+            d.extend_from_slice(&0u32.to_le_bytes());
+            d.extend_from_slice(&count.to_le_bytes());
+            record(&mut idx, &h, &d);
+        }
+        let path = self.path.clone();
+        let header = header_record(
+            index_pos,
+            self.conn_written as u32,
+            self.chunks.len() as u32,
+        );
+        let mut out = self.out;
+        out.write_all(&idx)
+            .and_then(|()| out.seek(SeekFrom::Start(13)))
+            .and_then(|_| out.write_all(&header))
+            .and_then(|()| out.seek(SeekFrom::End(0)).map(|_| ()))
+            .map_err(|e| Error::io(&path, e))?;
+        if self.dropped > 0 {
+            tracing::warn!(
+                "{}: {} special events have no dvs_msgs/EventArray form and were left out",
+                path.display(),
+                self.dropped
+            );
+        }
+        out.commit().map_err(|e| Error::io(&path, e))
+    }
+}

@@ -1,0 +1,217 @@
+//! Prophesee DAT v2 (`.dat`): a `%` header (see [`super::prophesee`]), then one byte of event
+//! type (0 = Event2d, 0x0C = EventCD) and one of event size (8), then 8-byte little-endian
+//! records: a u32 timestamp in µs and a u32 with x in bits 13..0, y in bits 27..14 and the
+//! polarity (0 OFF, 1 ON) in bits 31..28.
+//!
+//! The 32-bit timestamp wraps every 71.6 min: one more than half the range below its
+//! predecessor starts the next epoch.
+
+use std::io::{BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+use super::chunked::Chunked;
+use super::evt3::finish_writer;
+use super::prophesee::{self, Header};
+use super::{EventReader, EventWriter, Format, Sink, StreamInfo, WriteOptions};
+use crate::error::{Error, Result};
+use crate::event::{Event, EventBatch, Polarity};
+
+const CHUNK: usize = 1 << 20;
+const RECORD: usize = 8;
+
+/// Streaming DAT reader.
+pub struct Reader<R> {
+    src: Chunked<R>,
+    path: PathBuf,
+    info: StreamInfo,
+    header: Header,
+    last_ts: Option<u32>,
+    epoch_us: i64,
+}
+
+impl<R: Read + Send> Reader<R> {
+    /// Parses the header and the type and size bytes of `inner`; `path` names the file in
+    /// errors.
+    pub fn new(inner: R, path: &Path) -> Result<Self> {
+        let mut src = Chunked::new(inner, CHUNK);
+        let header = prophesee::read_header(&mut src, path)?;
+        if !src.fill_to(2).map_err(|e| Error::io(path, e))? {
+            return Err(Error::corrupt(
+                path,
+                src.offset(),
+                "the header is not followed by the event type and size bytes",
+            ));
+        }
+        let (kind, size) = (src.window()[0], src.window()[1]);
+        if kind != 0 && kind != 0x0C {
+            return Err(Error::Unsupported {
+                path: path.into(),
+                what: format!(
+                    "DAT event type {kind} at byte {} (only 0 Event2d and 12 EventCD are read)",
+                    src.offset()
+                ),
+            });
+        }
+        if size as usize != RECORD {
+            return Err(Error::corrupt(
+                path,
+                src.offset() + 1,
+                format!("DAT event size {size}, expected 8"),
+            ));
+        }
+        src.consume(2);
+        Ok(Reader {
+            src,
+            path: path.into(),
+            info: StreamInfo {
+                format: Format::Dat,
+                source: header.get("Data").map(|_| "Prophesee DAT".to_string()),
+                geometry: header.geometry(),
+            },
+            header,
+            last_ts: None,
+            epoch_us: 0,
+        })
+    }
+
+    /// The parsed header.
+    pub fn header(&self) -> &Header {
+        &self.header
+    }
+}
+
+impl<R: Read + Send> EventReader for Reader<R> {
+    fn info(&self) -> &StreamInfo {
+        &self.info
+    }
+
+    fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
+        batch.clear();
+        let max = EventBatch::DEFAULT_CAPACITY;
+        while batch.events.len() < max {
+            if self.src.window().len() < RECORD {
+                if self.src.fill().map_err(|e| Error::io(&self.path, e))? == 0 {
+                    let left = self.src.window().len();
+                    if left > 0 {
+                        return Err(Error::corrupt(
+                            &self.path,
+                            self.src.offset(),
+                            format!("truncated record: {left} trailing bytes, a record is 8"),
+                        ));
+                    }
+                    break;
+                }
+                continue;
+            }
+            let window = self.src.window();
+            let n = (window.len() / RECORD).min(max - batch.events.len());
+            batch.events.reserve(n);
+            for (i, r) in window[..n * RECORD].chunks_exact(RECORD).enumerate() {
+                let ts = u32::from_le_bytes([r[0], r[1], r[2], r[3]]);
+                let a = u32::from_le_bytes([r[4], r[5], r[6], r[7]]);
+                let p = a >> 28;
+                if p > 1 {
+                    let at = self.src.offset() + (i * RECORD) as u64 + 4;
+                    return Err(Error::corrupt(
+                        &self.path,
+                        at,
+                        format!("polarity {p} in a CD record (0 or 1 expected)"),
+                    ));
+                }
+                if let Some(prev) = self.last_ts
+                    && ts < prev
+                    && prev - ts > 1 << 31
+                {
+                    self.epoch_us += 1 << 32;
+                }
+                self.last_ts = Some(ts);
+                batch.events.push(Event::new(
+                    self.epoch_us + ts as i64,
+                    (a & 0x3FFF) as u16,
+                    ((a >> 14) & 0x3FFF) as u16,
+                    Polarity::from_on(p == 1),
+                ));
+            }
+            self.src.consume(n * RECORD);
+        }
+        Ok(!batch.is_empty())
+    }
+
+    fn position(&self) -> u64 {
+        self.src.offset()
+    }
+}
+
+/// DAT v2 writer (EventCD records). Timestamps must lie in `0..2^32` µs (71 min; shift them
+/// with `--rebase`); special events have no DAT form and are counted, not written.
+pub struct Writer<W: Write> {
+    out: BufWriter<W>,
+    path: PathBuf,
+    scratch: Vec<u8>,
+    written: u64,
+    dropped: u64,
+}
+
+impl<W: Sink> Writer<W> {
+    /// A writer into `out`; `path` names the file in errors.
+    pub fn new(out: W, path: &Path, options: &WriteOptions) -> Result<Self> {
+        let mut h = String::from("% Data file containing CD events.\n% Version 2\n");
+        if let Some(g) = options.geometry {
+            h.push_str(&format!("% Width {}\n% Height {}\n", g.width, g.height));
+        }
+        h.push_str("% end\n");
+        let mut out = BufWriter::with_capacity(1 << 16, out);
+        out.write_all(h.as_bytes())
+            .and_then(|()| out.write_all(&[0x0C, RECORD as u8]))
+            .map_err(|e| Error::io(path, e))?;
+        Ok(Writer {
+            out,
+            path: path.into(),
+            scratch: Vec::new(),
+            written: 0,
+            dropped: 0,
+        })
+    }
+}
+
+impl<W: Sink> EventWriter for Writer<W> {
+    fn write_batch(&mut self, batch: &EventBatch) -> Result<()> {
+        let mut s = std::mem::take(&mut self.scratch);
+        s.clear();
+        for (i, e) in batch.events.iter().enumerate() {
+            let bad = |reason: String| Error::Unwritable {
+                path: self.path.clone(),
+                index: self.written + i as u64,
+                reason,
+            };
+            let ts = u32::try_from(e.t_us).map_err(|_| {
+                bad(format!(
+                    "timestamp {} us is outside DAT's 0..2^32 us (use --rebase)",
+                    e.t_us
+                ))
+            })?;
+            if e.x > 0x3FFF || e.y > 0x3FFF {
+                return Err(bad(format!(
+                    "pixel ({}, {}) does not fit DAT's 14 bits",
+                    e.x, e.y
+                )));
+            }
+            let a = e.x as u32 | (e.y as u32) << 14 | (e.polarity as u32) << 28;
+            s.extend_from_slice(&ts.to_le_bytes());
+            s.extend_from_slice(&a.to_le_bytes());
+        }
+        self.written += batch.events.len() as u64;
+        self.dropped += batch.specials.len() as u64;
+        let r = self.out.write_all(&s).map_err(|e| Error::io(&self.path, e));
+        self.scratch = s;
+        r
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        self.out.flush().map_err(|e| Error::io(&self.path, e))
+    }
+
+    fn finish(self: Box<Self>) -> Result<()> {
+        finish_writer(self.out, &self.path, self.dropped, "DAT")
+    }
+}
