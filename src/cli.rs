@@ -110,7 +110,8 @@ pub enum TangentialArg {
 #[derive(Args, Debug)]
 pub struct RunArgs {
     /// Stereo calibration: evade's calibration.yaml, an OpenCV stereo YAML or a Kalibr
-    /// camchain.yaml (recognised by content), or a rig file / catalog name.
+    /// camchain.yaml (recognised by content), a ROS camera_info pair `left.yaml,right.yaml`,
+    /// or a rig file / catalog name.
     #[arg(long)]
     pub calibration: String,
     /// Left recording (any readable format), or with --live the left DVS128's serial.

@@ -20,12 +20,13 @@ use serde_json::json;
 use super::run_plot::{History, write_plots};
 use crate::cli::RunArgs;
 
-/// Loads a calibration (evade, OpenCV or Kalibr file, by content) or a rig file or catalog name.
+/// Loads a calibration (evade, OpenCV or Kalibr file, by content; `left.yaml,right.yaml`
+/// ROS camera_info pair) or a rig file or catalog name.
 pub fn load_calibration(spec: &str) -> anyhow::Result<Rig> {
     let path = Path::new(spec);
-    if path.exists() {
-        let (rig, format) = evade_rigs::calibration::load(path)?;
-        tracing::info!("{}: {format:?} calibration", path.display());
+    if path.exists() || spec.contains(',') {
+        let (rig, format) = evade_rigs::calibration::load_spec(spec)?;
+        tracing::info!("{spec}: {format:?} calibration");
         return Ok(rig);
     }
     catalog::load_rig(spec).with_context(|| format!("no calibration file or catalog rig {spec}"))

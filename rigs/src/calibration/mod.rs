@@ -1,6 +1,7 @@
 //! Stereo calibration files: evade's own `calibration.yaml`, OpenCV FileStorage stereo YAML,
 //! Kalibr `camchain.yaml` and ROS `camera_info` YAML. `evade calib` writes all four; the
-//! runtime reads the first three through [`load`], which recognises them by content.
+//! runtime reads the first three through [`load`], which recognises them by content, and a
+//! `left.yaml,right.yaml` pair of camera_info files through [`load_spec`].
 
 pub mod evade;
 pub mod kalibr;
@@ -62,6 +63,21 @@ pub enum CalibrationFormat {
     OpenCv,
     /// Kalibr `camchain.yaml`.
     Kalibr,
+    /// A pair of ROS `camera_info` YAML files.
+    RosCameraInfo,
+}
+
+/// Loads a stereo calibration named the way the CLI's `--calibration` takes it: one file
+/// ([`load`]) or `left.yaml,right.yaml`, a pair of ROS `camera_info` files
+/// ([`ros::read_pair`]).
+pub fn load_spec(spec: &str) -> Result<(Rig, CalibrationFormat)> {
+    if !Path::new(spec).exists()
+        && let Some((l, r)) = spec.split_once(',')
+    {
+        let rig = ros::read_pair(Path::new(l.trim()), Path::new(r.trim()))?;
+        return Ok((rig, CalibrationFormat::RosCameraInfo));
+    }
+    load(Path::new(spec))
 }
 
 /// Loads a stereo calibration from evade's `calibration.yaml` or a rig file, an OpenCV
@@ -84,6 +100,14 @@ pub fn from_text(text: &str, path: &Path) -> Result<(Rig, CalibrationFormat)> {
     }
     if has_key(text, "rig") {
         return Ok((Rig::from_yaml(text, path)?, CalibrationFormat::Evade));
+    }
+    if has_key(text, "camera_matrix") && has_key(text, "projection_matrix") {
+        return Err(Error::Config {
+            path: path.into(),
+            reason: "one ROS camera_info file is one camera: give the stereo pair as \
+                     --calibration left.yaml,right.yaml"
+                .into(),
+        });
     }
     Err(Error::Config {
         path: path.into(),

@@ -2,15 +2,21 @@
 //! `image_height`, `camera_name`, `camera_matrix`, `distortion_model: plumb_bob`,
 //! `distortion_coefficients`, `rectification_matrix` and `projection_matrix`, each matrix as
 //! `rows`, `cols` and a flow-sequence `data` (no `dt`, no tag).
+//!
+//! A pair of them (as rpg_dvs_ros `dvs_calibration` and stereo datasets such as ESVO's and
+//! MVSEC's ship them) is a stereo calibration: [`read_pair`]. The distortion model must be
+//! `plumb_bob` (or `radtan`); `equidistant` (fisheye) and the others are refused by name,
+//! never read as radtan.
 
 use std::fmt::Write as _;
 use std::path::Path;
 
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, Rotation3, Vector3};
 
-use super::{py_float, yaml_floats};
-use crate::camera::{CameraModel, Distortion, Intrinsics};
+use super::{py_float, rig_from_parts, yaml_floats};
+use crate::camera::{CameraModel, Distortion, Intrinsics, StereoExtrinsics};
 use crate::error::{Error, Result};
+use crate::rig::Rig;
 
 /// One camera's `camera_info`: the camera, its rectification rotation and its 3x4 projection.
 #[derive(Clone, Debug, PartialEq)]
@@ -118,6 +124,27 @@ pub fn read(text: &str, path: &Path) -> Result<CameraInfo> {
             reason: "distortion_coefficients.data: missing".into(),
         })?;
     let d = yaml_floats(dnode, "distortion_coefficients.data", None, path)?;
+    match doc.get("distortion_model").and_then(|v| v.as_str()) {
+        None | Some("plumb_bob") | Some("radtan") => {}
+        Some(other) => {
+            return Err(Error::Config {
+                path: path.into(),
+                reason: format!(
+                    "distortion_model: '{other}' is not supported (only plumb_bob, the \
+                     radial-tangential model, is); it is refused rather than read as plumb_bob"
+                ),
+            });
+        }
+    }
+    if d.len() > 5 && d[5..].iter().any(|&v| v != 0.0) {
+        return Err(Error::Config {
+            path: path.into(),
+            reason: format!(
+                "distortion_coefficients: {} coefficients; plumb_bob has at most 5",
+                d.len()
+            ),
+        });
+    }
     let r = data("rectification_matrix", 9)?;
     let p = data("projection_matrix", 12)?;
     Ok(CameraInfo {
@@ -144,4 +171,121 @@ pub fn read(text: &str, path: &Path) -> Result<CameraInfo> {
             [p[8], p[9], p[10], p[11]],
         ],
     })
+}
+
+/// The nearest rotation to `m`, which must be one to within `tol` (files print 6 digits).
+fn near_rotation(m: Matrix3<f64>, tol: f64, what: &str, path: &Path) -> Result<Rotation3<f64>> {
+    let err = (m.transpose() * m - Matrix3::identity()).abs().max();
+    if !m.iter().all(|v| v.is_finite()) || err > tol || m.determinant() <= 0.0 {
+        return Err(Error::Config {
+            path: path.into(),
+            reason: format!("{what}: not a rotation matrix (|RᵀR - I| = {err:.2e})"),
+        });
+    }
+    Ok(Rotation3::from_matrix_eps(
+        &m,
+        1e-12,
+        100,
+        Rotation3::identity(),
+    ))
+}
+
+/// The `T_right_left` 3x4 (or 4x4) transform some camera_info files carry (ESVO, MVSEC): the
+/// right camera frame from the left's, `x_right = R x_left + t`.
+pub fn read_t_right_left(text: &str, path: &Path) -> Result<Option<StereoExtrinsics>> {
+    let doc: serde_yaml::Value = serde_yaml::from_str(text).map_err(|e| Error::Config {
+        path: path.into(),
+        reason: format!("not YAML: {e}"),
+    })?;
+    let Some(node) = doc.get("T_right_left") else {
+        return Ok(None);
+    };
+    let data = node.get("data").ok_or_else(|| Error::Config {
+        path: path.into(),
+        reason: "T_right_left.data: missing".into(),
+    })?;
+    let v = yaml_floats(data, "T_right_left.data", None, path)?;
+    if v.len() != 12 && v.len() != 16 {
+        return Err(Error::Config {
+            path: path.into(),
+            reason: format!(
+                "T_right_left.data: {} numbers, expected 12 (3x4) or 16",
+                v.len()
+            ),
+        });
+    }
+    let m = Matrix3::new(v[0], v[1], v[2], v[4], v[5], v[6], v[8], v[9], v[10]);
+    let r = near_rotation(m, 1e-4, "T_right_left", path)?;
+    Ok(Some(StereoExtrinsics {
+        r,
+        t: Vector3::new(v[3], v[7], v[11]),
+    }))
+}
+
+/// The extrinsics a rectified pair's `R` and `P` imply: with `x_rect = R_i x_i` in both
+/// cameras and the right projection's `P[0][3] = -f B` (and `P[1][3]` for a vertical rig), the
+/// right rectified camera sits at `t_rect = (P[0][3] / P[0][0], P[1][3] / P[1][1], 0)`
+/// from the left's, so `x_right = R_rᵀ (R_l x_left + t_rect)`.
+pub fn extrinsics_from_rectification(
+    left: &CameraInfo,
+    right: &CameraInfo,
+    path: &Path,
+) -> Result<StereoExtrinsics> {
+    let r1 = near_rotation(left.rectification, 1e-4, "left rectification_matrix", path)?;
+    let r2 = near_rotation(
+        right.rectification,
+        1e-4,
+        "right rectification_matrix",
+        path,
+    )?;
+    let p = &right.projection;
+    let pl = &left.projection;
+    if p[0][0] <= 0.0 || p[1][1] <= 0.0 {
+        return Err(Error::Config {
+            path: path.into(),
+            reason: "right projection_matrix: non-positive focal length".into(),
+        });
+    }
+    let t_rect = Vector3::new(
+        (p[0][3] - pl[0][3]) / p[0][0],
+        (p[1][3] - pl[1][3]) / p[1][1],
+        0.0,
+    );
+    Ok(StereoExtrinsics {
+        r: r2.inverse() * r1,
+        t: r2.inverse() * t_rect,
+    })
+}
+
+/// A stereo calibration from a left and a right `camera_info` file. The extrinsics are the
+/// files' `T_right_left` when present (both files must agree), otherwise those the
+/// rectification and projection matrices imply ([`extrinsics_from_rectification`]).
+pub fn read_pair(left: &Path, right: &Path) -> Result<Rig> {
+    let text = |p: &Path| std::fs::read_to_string(p).map_err(|e| Error::io(p, e));
+    let (lt, rt) = (text(left)?, text(right)?);
+    let (li, ri) = (read(&lt, left)?, read(&rt, right)?);
+    let (lx, rx) = (
+        read_t_right_left(&lt, left)?,
+        read_t_right_left(&rt, right)?,
+    );
+    let extrinsics = match (lx, rx) {
+        (Some(a), Some(b)) => {
+            let dr = (a.r.inverse() * b.r).angle();
+            if dr > 1e-6 || (a.t - b.t).norm() > 1e-9 {
+                return Err(Error::Config {
+                    path: right.into(),
+                    reason: format!(
+                        "T_right_left differs from the one in {} ({:.3e} rad, {:.3e} m)",
+                        left.display(),
+                        dr,
+                        (a.t - b.t).norm()
+                    ),
+                });
+            }
+            a
+        }
+        (Some(a), None) | (None, Some(a)) => a,
+        (None, None) => extrinsics_from_rectification(&li, &ri, right)?,
+    };
+    rig_from_parts("camera_info", li.camera, ri.camera, extrinsics, right)
 }
