@@ -292,3 +292,60 @@ fn real_bag_converts_losslessly() {
         }
     }
 }
+
+/// A stereo bag as the paper's stack records it: two event topics in one bag. A bare path is
+/// an error naming both; `#topic` reads each camera's own events.
+#[test]
+fn stereo_bag_topics() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("stereo.bag");
+    let topics = ["/dvs/left/events", "/dvs/right/events"];
+    let mut w = bag::Writer::new(
+        recording::AtomicFile::create(&path).expect("create"),
+        &path,
+        &topics,
+        &WriteOptions {
+            source: None,
+            geometry: Some(Geometry::DVS128),
+        },
+    )
+    .expect("writer");
+    let mut sides = [EventBatch::default(), EventBatch::default()];
+    for step in 0..50i64 {
+        for (k, side) in sides.iter_mut().enumerate() {
+            let mut b = EventBatch::default();
+            for i in 0..2_000i64 {
+                let t = 5_000_000 + (step * 2_000 + i) * 4 + k as i64;
+                b.events.push(Event::new(
+                    t,
+                    (i % 128) as u16,
+                    ((i + k as i64 * 9) % 128) as u16,
+                    Polarity::from_on(i % 2 == 0),
+                ));
+            }
+            w.write_topic(k, &b).expect("write");
+            side.events.extend_from_slice(&b.events);
+        }
+    }
+    w.finish_bag().expect("finish");
+    let msg = recording::open(&path)
+        .err()
+        .expect("two topics")
+        .to_string();
+    assert!(
+        msg.contains(topics[0]) && msg.contains(topics[1]) && msg.contains("--topic"),
+        "{msg}"
+    );
+    for (k, t) in topics.iter().enumerate() {
+        let p = PathBuf::from(format!("{}#{t}", path.display()));
+        let back = read_all(recording::open(&p).expect("opens").as_mut()).expect("reads");
+        assert!(back.events == sides[k].events, "{t}");
+    }
+    let listed = bag::topics(&path).expect("index");
+    assert_eq!(listed.len(), 2);
+    assert!(
+        listed
+            .iter()
+            .all(|t| t.msg_type == "dvs_msgs/EventArray" && t.messages > 0)
+    );
+}

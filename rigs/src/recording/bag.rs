@@ -474,59 +474,102 @@ fn time_bytes(ns: u64) -> [u8; 8] {
     b
 }
 
-/// Writes `dvs_msgs/EventArray` messages on one topic (default `/dvs/events`) into an
-/// uncompressed bag. Messages hold at most 10,000 events or 10 ms; each event keeps its own
-/// time as `ts`, and the message's stamp (and bag time) is its last event's. Special events
-/// have no EventArray form and are counted, not written.
-pub struct Writer<W: Sink + Seek> {
-    out: W,
-    path: PathBuf,
-    topic: String,
-    geometry: Option<Geometry>,
+/// One topic being written.
+struct TopicOut {
+    name: String,
     msg: Vec<Event>,
     seq: u32,
-    chunk: Vec<u8>,
-    /// (time ns, offset in chunk) of the chunk's messages.
+    /// (time ns, offset in chunk) of the topic's messages in the open chunk.
     chunk_index: Vec<(u64, u32)>,
-    chunks: Vec<(u64, u64, u64, u32)>,
-    pos: u64,
-    conn_written: bool,
-    scratch: Vec<u8>,
+    /// Whether the open chunk holds the topic's connection record.
+    conn_in_chunk: bool,
     written: u64,
     dropped: u64,
 }
 
+/// Writes `dvs_msgs/EventArray` messages on one or more topics (default `/dvs/events`; a
+/// stereo rig's `/dvs/left/events` and `/dvs/right/events`) into an uncompressed bag.
+/// Messages hold at most 10,000 events or 10 ms; each event keeps its own time as `ts`, and a
+/// message's stamp (and bag time) is its last event's. Special events have no EventArray form
+/// and are counted, not written. As [`EventWriter`] it writes the first topic.
+pub struct Writer<W: Sink + Seek> {
+    out: W,
+    path: PathBuf,
+    geometry: Option<Geometry>,
+    topics: Vec<TopicOut>,
+    chunk: Vec<u8>,
+    /// (position, start ns, end ns, per-topic message counts) of the chunks written.
+    chunks: Vec<(u64, u64, u64, Vec<(u32, u32)>)>,
+    pos: u64,
+    scratch: Vec<u8>,
+}
+
 impl<W: Sink + Seek> Writer<W> {
-    /// A writer of `topic` into `out`; `path` names the file in errors.
-    pub fn new(mut out: W, path: &Path, topic: &str, options: &WriteOptions) -> Result<Self> {
+    /// A writer of `topics` (at least one) into `out`; `path` names the file in errors.
+    pub fn new(mut out: W, path: &Path, topics: &[&str], options: &WriteOptions) -> Result<Self> {
+        if topics.is_empty() || topics.iter().any(|t| t.is_empty()) {
+            return Err(Error::Config {
+                path: path.into(),
+                reason: "a bag needs at least one non-empty topic name".into(),
+            });
+        }
         let mut head = b"#ROSBAG V2.0\n".to_vec();
         head.extend_from_slice(&header_record(0, 0, 0));
         out.write_all(&head).map_err(|e| Error::io(path, e))?;
         Ok(Writer {
             out,
             path: path.into(),
-            topic: topic.into(),
             geometry: options.geometry,
-            msg: Vec::new(),
-            seq: 0,
+            topics: topics
+                .iter()
+                .map(|&name| TopicOut {
+                    name: name.into(),
+                    msg: Vec::new(),
+                    seq: 0,
+                    chunk_index: Vec::new(),
+                    conn_in_chunk: false,
+                    written: 0,
+                    dropped: 0,
+                })
+                .collect(),
             chunk: Vec::new(),
-            chunk_index: Vec::new(),
             chunks: Vec::new(),
             pos: head.len() as u64,
-            conn_written: false,
             scratch: Vec::new(),
-            written: 0,
-            dropped: 0,
         })
     }
 
-    fn connection(&self, out: &mut Vec<u8>) {
+    /// Appends `batch` to topic `k` (its index in the list given to [`Writer::new`]).
+    pub fn write_topic(&mut self, k: usize, batch: &EventBatch) -> Result<()> {
+        if k >= self.topics.len() {
+            return Err(Error::Config {
+                path: self.path.clone(),
+                reason: format!("topic index {k}: the bag has {} topics", self.topics.len()),
+            });
+        }
+        for e in &batch.events {
+            let t = &self.topics[k];
+            if let Some(first) = t.msg.first()
+                && (t.msg.len() >= MSG_EVENTS || e.t_us - first.t_us >= MSG_SPAN_US)
+            {
+                self.close_message(k)?;
+            }
+            let t = &mut self.topics[k];
+            t.msg.push(*e);
+            t.written += 1;
+        }
+        self.topics[k].dropped += batch.specials.len() as u64;
+        Ok(())
+    }
+
+    fn connection(&self, k: usize, out: &mut Vec<u8>) {
+        let name = self.topics[k].name.as_bytes();
         let mut h = Vec::new();
         field(&mut h, "op", &[0x07]);
-        field(&mut h, "conn", &0u32.to_le_bytes());
-        field(&mut h, "topic", self.topic.as_bytes());
+        field(&mut h, "conn", &(k as u32).to_le_bytes());
+        field(&mut h, "topic", name);
         let mut d = Vec::new();
-        field(&mut d, "topic", self.topic.as_bytes());
+        field(&mut d, "topic", name);
         field(&mut d, "type", b"dvs_msgs/EventArray");
         field(&mut d, "md5sum", MD5.as_bytes());
         field(&mut d, "message_definition", MESSAGE_DEFINITION.as_bytes());
@@ -535,34 +578,35 @@ impl<W: Sink + Seek> Writer<W> {
         record(out, &h, &d);
     }
 
-    fn close_message(&mut self) -> Result<()> {
-        if self.msg.is_empty() {
+    fn close_message(&mut self, k: usize) -> Result<()> {
+        if self.topics[k].msg.is_empty() {
             return Ok(());
         }
-        if !self.conn_written || self.chunk.is_empty() {
+        if !self.topics[k].conn_in_chunk {
             let mut c = Vec::new();
-            self.connection(&mut c);
+            self.connection(k, &mut c);
             self.chunk.extend_from_slice(&c);
-            self.conn_written = true;
+            self.topics[k].conn_in_chunk = true;
         }
         self.scratch.clear();
-        let first = self.written - self.msg.len() as u64;
-        rosmsg::encode_event_array(self.seq, self.geometry, &self.msg, &mut self.scratch).map_err(
+        let t = &mut self.topics[k];
+        let first = t.written - t.msg.len() as u64;
+        rosmsg::encode_event_array(t.seq, self.geometry, &t.msg, &mut self.scratch).map_err(
             |(i, reason)| Error::Unwritable {
                 path: self.path.clone(),
                 index: first + i as u64,
-                reason,
+                reason: format!("{}: {reason}", t.name),
             },
         )?;
-        let t = rosmsg::stamp_ns(&self.msg);
+        let stamp = rosmsg::stamp_ns(&t.msg);
         let mut h = Vec::new();
         field(&mut h, "op", &[0x02]);
-        field(&mut h, "conn", &0u32.to_le_bytes());
-        field(&mut h, "time", &time_bytes(t));
-        self.chunk_index.push((t, self.chunk.len() as u32));
+        field(&mut h, "conn", &(k as u32).to_le_bytes());
+        field(&mut h, "time", &time_bytes(stamp));
+        t.chunk_index.push((stamp, self.chunk.len() as u32));
+        t.seq = t.seq.wrapping_add(1);
+        t.msg.clear();
         record(&mut self.chunk, &h, &self.scratch);
-        self.seq = self.seq.wrapping_add(1);
-        self.msg.clear();
         if self.chunk.len() >= CHUNK_BYTES {
             self.close_chunk()?;
         }
@@ -570,7 +614,7 @@ impl<W: Sink + Seek> Writer<W> {
     }
 
     fn close_chunk(&mut self) -> Result<()> {
-        if self.chunk_index.is_empty() {
+        if self.topics.iter().all(|t| t.chunk_index.is_empty()) {
             return Ok(());
         }
         let mut h = Vec::new();
@@ -579,32 +623,91 @@ impl<W: Sink + Seek> Writer<W> {
         field(&mut h, "size", &(self.chunk.len() as u32).to_le_bytes());
         let mut rec = Vec::with_capacity(self.chunk.len() + 256);
         record(&mut rec, &h, &self.chunk);
-        let mut ih = Vec::new();
-        field(&mut ih, "op", &[0x04]);
-        field(&mut ih, "ver", &1u32.to_le_bytes());
-        field(&mut ih, "conn", &0u32.to_le_bytes());
-        field(
-            &mut ih,
-            "count",
-            &(self.chunk_index.len() as u32).to_le_bytes(),
-        );
-        let mut id = Vec::with_capacity(self.chunk_index.len() * 12);
-        for &(t, off) in &self.chunk_index {
-            id.extend_from_slice(&time_bytes(t));
-            id.extend_from_slice(&off.to_le_bytes());
+        let (mut start, mut end) = (u64::MAX, 0);
+        let mut counts = Vec::new();
+        for (k, t) in self.topics.iter_mut().enumerate() {
+            t.conn_in_chunk = false;
+            if t.chunk_index.is_empty() {
+                continue;
+            }
+            let mut ih = Vec::new();
+            field(&mut ih, "op", &[0x04]);
+            field(&mut ih, "ver", &1u32.to_le_bytes());
+            field(&mut ih, "conn", &(k as u32).to_le_bytes());
+            field(
+                &mut ih,
+                "count",
+                &(t.chunk_index.len() as u32).to_le_bytes(),
+            );
+            let mut id = Vec::with_capacity(t.chunk_index.len() * 12);
+            for &(ns, off) in &t.chunk_index {
+                id.extend_from_slice(&time_bytes(ns));
+                id.extend_from_slice(&off.to_le_bytes());
+                start = start.min(ns);
+                end = end.max(ns);
+            }
+            record(&mut rec, &ih, &id);
+            counts.push((k as u32, t.chunk_index.len() as u32));
+            t.chunk_index.clear();
         }
-        record(&mut rec, &ih, &id);
         self.out
             .write_all(&rec)
             .map_err(|e| Error::io(&self.path, e))?;
-        let start = self.chunk_index.iter().map(|c| c.0).min().unwrap_or(0);
-        let end = self.chunk_index.iter().map(|c| c.0).max().unwrap_or(0);
-        self.chunks
-            .push((self.pos, start, end, self.chunk_index.len() as u32));
+        self.chunks.push((self.pos, start, end, counts));
         self.pos += rec.len() as u64;
         self.chunk.clear();
-        self.chunk_index.clear();
         Ok(())
+    }
+
+    /// Closes the last messages and chunk, writes the index and commits the file.
+    pub fn finish_bag(mut self) -> Result<()> {
+        for k in 0..self.topics.len() {
+            self.close_message(k)?;
+        }
+        self.close_chunk()?;
+        let index_pos = self.pos;
+        let mut idx = Vec::new();
+        for k in 0..self.topics.len() {
+            self.connection(k, &mut idx);
+        }
+        for (pos, start, end, counts) in &self.chunks {
+            let mut h = Vec::new();
+            field(&mut h, "op", &[0x06]);
+            field(&mut h, "ver", &1u32.to_le_bytes());
+            field(&mut h, "chunk_pos", &pos.to_le_bytes());
+            field(&mut h, "start_time", &time_bytes(*start));
+            field(&mut h, "end_time", &time_bytes(*end));
+            field(&mut h, "count", &(counts.len() as u32).to_le_bytes());
+            let mut d = Vec::new();
+            for (conn, n) in counts {
+                d.extend_from_slice(&conn.to_le_bytes());
+                d.extend_from_slice(&n.to_le_bytes());
+            }
+            record(&mut idx, &h, &d);
+        }
+        let path = self.path.clone();
+        let header = header_record(
+            index_pos,
+            self.topics.len() as u32,
+            self.chunks.len() as u32,
+        );
+        for t in &self.topics {
+            if t.dropped > 0 {
+                tracing::warn!(
+                    "{} {}: {} special events have no dvs_msgs/EventArray form and were left out",
+                    path.display(),
+                    t.name,
+                    t.dropped
+                );
+            }
+        }
+        let mut out = self.out;
+        out.write_all(&idx)
+            .and_then(|()| out.seek(SeekFrom::Start(13)))
+            .and_then(|_| out.write_all(&header))
+            .and_then(|()| out.seek(SeekFrom::End(0)).map(|_| ()))
+            .map_err(|e| Error::io(&path, e))?;
+        out.commit().map_err(|e| Error::io(&path, e))
     }
 }
 
@@ -622,63 +725,14 @@ fn header_record(index_pos: u64, conn_count: u32, chunk_count: u32) -> Vec<u8> {
 
 impl<W: Sink + Seek> EventWriter for Writer<W> {
     fn write_batch(&mut self, batch: &EventBatch) -> Result<()> {
-        for e in &batch.events {
-            if let Some(first) = self.msg.first()
-                && (self.msg.len() >= MSG_EVENTS || e.t_us - first.t_us >= MSG_SPAN_US)
-            {
-                self.close_message()?;
-            }
-            self.msg.push(*e);
-            self.written += 1;
-        }
-        self.dropped += batch.specials.len() as u64;
-        Ok(())
+        self.write_topic(0, batch)
     }
 
     fn flush(&mut self) -> Result<()> {
         self.out.flush().map_err(|e| Error::io(&self.path, e))
     }
 
-    fn finish(mut self: Box<Self>) -> Result<()> {
-        self.close_message()?;
-        self.close_chunk()?;
-        let index_pos = self.pos;
-        let mut idx = Vec::new();
-        if self.conn_written {
-            self.connection(&mut idx);
-        }
-        for &(pos, start, end, count) in &self.chunks {
-            let mut h = Vec::new();
-            field(&mut h, "op", &[0x06]);
-            field(&mut h, "ver", &1u32.to_le_bytes());
-            field(&mut h, "chunk_pos", &pos.to_le_bytes());
-            field(&mut h, "start_time", &time_bytes(start));
-            field(&mut h, "end_time", &time_bytes(end));
-            field(&mut h, "count", &1u32.to_le_bytes());
-            let mut d = Vec::new();
-            d.extend_from_slice(&0u32.to_le_bytes());
-            d.extend_from_slice(&count.to_le_bytes());
-            record(&mut idx, &h, &d);
-        }
-        let path = self.path.clone();
-        let header = header_record(
-            index_pos,
-            self.conn_written as u32,
-            self.chunks.len() as u32,
-        );
-        let mut out = self.out;
-        out.write_all(&idx)
-            .and_then(|()| out.seek(SeekFrom::Start(13)))
-            .and_then(|_| out.write_all(&header))
-            .and_then(|()| out.seek(SeekFrom::End(0)).map(|_| ()))
-            .map_err(|e| Error::io(&path, e))?;
-        if self.dropped > 0 {
-            tracing::warn!(
-                "{}: {} special events have no dvs_msgs/EventArray form and were left out",
-                path.display(),
-                self.dropped
-            );
-        }
-        out.commit().map_err(|e| Error::io(&path, e))
+    fn finish(self: Box<Self>) -> Result<()> {
+        (*self).finish_bag()
     }
 }

@@ -423,7 +423,12 @@ pub fn create(path: &Path, format: Format, options: &WriteOptions) -> Result<Box
             _ => (path.to_path_buf(), "/dvs/events".to_string()),
         };
         let out = AtomicFile::create(&file)?;
-        return Ok(Box::new(bag::Writer::new(out, &file, &topic, options)?));
+        return Ok(Box::new(bag::Writer::new(
+            out,
+            &file,
+            &[topic.as_str()],
+            options,
+        )?));
     }
     let file = AtomicFile::create(path)?;
     Ok(match format {
@@ -438,7 +443,7 @@ pub fn create(path: &Path, format: Format, options: &WriteOptions) -> Result<Box
         Format::Evt2 => Box::new(evt2::Writer::new(file, path, options)?),
         Format::Evt3 => Box::new(evt3::Writer::new(file, path, options)?),
         Format::Dat => Box::new(dat::Writer::new(file, path, options)?),
-        Format::Bag => Box::new(bag::Writer::new(file, path, "/dvs/events", options)?),
+        Format::Bag => Box::new(bag::Writer::new(file, path, &["/dvs/events"], options)?),
     })
 }
 

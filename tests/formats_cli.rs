@@ -1,0 +1,301 @@
+//! End-to-end: the formats users already have, through the binary. Detection reads a stream
+//! once, so `-` (standard input), pipes and FIFOs work; bags are named by `file.bag#/topic`;
+//! `calib` and `run` work on sensors larger than the DVS128 (a simulated DAVIS346 and a
+//! 640x480 Prophesee-sized rig).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_evade"))
+}
+
+fn evade(args: &[&str]) -> Output {
+    bin().args(args).output().expect("evade runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn formats(name: &str) -> PathBuf {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/realdata/formats")
+        .join(name);
+    assert!(p.exists(), "{} is missing (needs ../shared)", p.display());
+    p
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf8")
+}
+
+fn info_json(args: &[&str]) -> serde_json::Value {
+    let mut all = vec!["info", "--json"];
+    all.extend_from_slice(args);
+    let o = evade(&all);
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_slice(&o.stdout).expect("json")
+}
+
+/// `info` of `file` given as standard input (`-`, from a pipe).
+fn info_through_pipe(file: &Path) -> serde_json::Value {
+    let mut child = bin()
+        .args(["info", "--json", "-"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let bytes = std::fs::read(file).expect("read");
+    let mut stdin = child.stdin.take().expect("stdin");
+    let writer = std::thread::spawn(move || {
+        // Small writes, so the reader sees a slow pipe, not one full buffer.
+        for c in bytes.chunks(4093) {
+            if stdin.write_all(c).is_err() {
+                break;
+            }
+        }
+    });
+    let o = child.wait_with_output().expect("wait");
+    writer.join().expect("writer");
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_slice(&o.stdout).expect("json")
+}
+
+fn same_counts(a: &serde_json::Value, b: &serde_json::Value) {
+    for k in [
+        "format",
+        "events",
+        "on",
+        "off",
+        "special",
+        "t_first_us",
+        "t_last_us",
+    ] {
+        assert_eq!(a[k], b[k], "{k}: {a} vs {b}");
+    }
+}
+
+#[test]
+fn every_stream_format_reads_from_a_pipe_and_a_fifo() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let real = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata");
+    let files = [
+        formats("prophesee_evt2.raw"),
+        formats("prophesee_evt3.raw"),
+        formats("ncars_atis.dat"),
+        real.join("eber_pendulo2.aedat"),
+        real.join("tonic_sample.aedat4"),
+        real.join("stereo-edvs-pendulum/left.txt"),
+    ];
+    for (i, f) in files.iter().enumerate() {
+        assert!(f.exists(), "{} missing", f.display());
+        let direct = info_json(&[s(f)]);
+        same_counts(&direct, &info_through_pipe(f));
+        // A named pipe: its writer blocks until evade opens it.
+        let fifo = dir.path().join(format!("fifo{i}"));
+        let st = Command::new("mkfifo").arg(&fifo).status().expect("mkfifo");
+        assert!(st.success());
+        let (src, dst) = (f.clone(), fifo.clone());
+        let writer = std::thread::spawn(move || {
+            let bytes = std::fs::read(src).expect("read");
+            std::fs::write(dst, bytes).expect("write fifo");
+        });
+        same_counts(&direct, &info_json(&[s(&fifo)]));
+        writer.join().expect("writer");
+    }
+    assert_eq!(info_json(&[s(&files[1])])["events"], 219_596);
+}
+
+#[test]
+fn convert_from_stdin_and_bags_from_a_pipe_are_refused_cleanly() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("out.aedat4");
+    let mut child = bin()
+        .args(["convert", "-", s(&out)])
+        .stdin(std::fs::File::open(formats("prophesee_evt3.raw")).expect("open"))
+        .output()
+        .expect("convert");
+    assert!(child.status.success(), "{}", stderr(&child));
+    assert_eq!(info_json(&[s(&out)])["events"], 219_596);
+    child = bin()
+        .args(["info", "-"])
+        .stdin(std::fs::File::open(formats("event_camera_msgs_evt3.bag")).expect("open"))
+        .output()
+        .expect("info");
+    let err = stderr(&child);
+    assert!(
+        !child.status.success() && !err.contains("panicked"),
+        "{err}"
+    );
+    assert!(
+        err.contains("bag") && err.contains("standard input"),
+        "{err}"
+    );
+}
+
+#[test]
+fn bag_info_convert_and_topics() {
+    let bag = formats("event_camera_msgs_evt3.bag");
+    let v = info_json(&[s(&bag)]);
+    assert_eq!(v["format"], "bag");
+    assert_eq!(
+        (v["width"].as_u64(), v["height"].as_u64()),
+        (Some(640), Some(480))
+    );
+    assert_eq!(
+        (v["on"].as_u64(), v["off"].as_u64()),
+        (Some(125_183), Some(218_291))
+    );
+    let t = &v["topics"][0];
+    assert_eq!(t["topic"], "/event_camera/events");
+    assert_eq!(t["type"], "event_camera_msgs/EventPacket");
+    assert_eq!(t["messages"], 517);
+    let with_topic = info_json(&[s(&bag), "--topic", "/event_camera/events"]);
+    same_counts(&v, &with_topic);
+    let o = evade(&["info", s(&bag), "--topic", "/dvs/events"]);
+    assert!(!o.status.success() && stderr(&o).contains("/event_camera/events"));
+    // To a dvs_msgs bag on a chosen topic, and back: the same events.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("dvs.bag");
+    let o = evade(&["convert", s(&bag), &format!("{}#/dvs/left/events", s(&out))]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let back = info_json(&[&format!("{}#/dvs/left/events", s(&out))]);
+    assert_eq!(back["topics"][0]["topic"], "/dvs/left/events");
+    assert_eq!(back["topics"][0]["type"], "dvs_msgs/EventArray");
+    assert_eq!(back["events"], v["events"]);
+    assert_eq!(back["t_first_us"], v["t_first_us"]);
+    for (to, ext) in [("evt2", "raw"), ("evt3", "raw"), ("dat", "dat")] {
+        let p = dir.path().join(format!("c_{to}.{ext}"));
+        let o = evade(&["convert", s(&bag), s(&p), "--to", to]);
+        assert!(o.status.success(), "{to}: {}", stderr(&o));
+        same_counts(&with_topic_free(&info_json(&[s(&p)])), &with_topic_free(&v));
+    }
+}
+
+/// The statistics without the format name (which differs after a conversion).
+fn with_topic_free(v: &serde_json::Value) -> serde_json::Value {
+    let mut v = v.clone();
+    v["format"] = serde_json::Value::Null;
+    v["special"] = serde_json::Value::Null;
+    v
+}
+
+/// A rig file like the paper's with another sensor size and focal length.
+fn rig_file(dir: &Path, width: u16, height: u16, f_px: f64, model: &str) -> PathBuf {
+    let mut rig = evade_rigs::Rig::paper();
+    rig.name = format!("sim-{width}x{height}");
+    for cam in [&mut rig.left, &mut rig.right] {
+        *cam = evade_rigs::CameraModel::ideal(width, height, f_px);
+    }
+    rig.models = [model.into(), model.into()];
+    let p = dir.join(format!("rig{width}.yaml"));
+    std::fs::write(&p, rig.to_yaml()).expect("write rig");
+    p
+}
+
+#[test]
+fn calib_on_a_simulated_davis346_rig() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rig = rig_file(dir.path(), 346, 260, 280.0, "DAVIS346");
+    let sim = dir.path().join("board");
+    let o = evade(&[
+        "sim",
+        "board",
+        "--rig",
+        s(&rig),
+        "--poses",
+        "14",
+        "--hold",
+        "0.3",
+        "--move",
+        "0.2",
+        "--seed",
+        "5",
+        "--format",
+        "aedat4",
+        "--out",
+        s(&sim),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = info_json(&[s(&sim.join("left.aedat4"))]);
+    assert_eq!(
+        (v["width"].as_u64(), v["height"].as_u64()),
+        (Some(346), Some(260))
+    );
+    let out = dir.path().join("cal");
+    let o = evade(&[
+        "calib",
+        "--board",
+        "led-board-5x5-marker",
+        "--left",
+        s(&sim.join("left.aedat4")),
+        "--right",
+        s(&sim.join("right.aedat4")),
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The camera_info pair calib wrote is itself a stereo calibration.
+    let pair = format!(
+        "{},{}",
+        s(&out.join("left.yaml")),
+        s(&out.join("right.yaml"))
+    );
+    for spec in [s(&out.join("calibration.yaml")).to_string(), pair] {
+        let (got, _) = evade_rigs::calibration::load_spec(&spec).expect("loads");
+        for cam in [got.left, got.right] {
+            assert_eq!((cam.width, cam.height), (346, 260), "{spec}");
+            assert!(
+                (cam.intrinsics.fx / 280.0 - 1.0).abs() < 0.01,
+                "{spec}: {cam:?}"
+            );
+            assert!((cam.intrinsics.cx - 172.5).abs() < 2.5, "{spec}: {cam:?}");
+            assert!((cam.intrinsics.cy - 129.5).abs() < 2.5, "{spec}: {cam:?}");
+        }
+        let b = got.extrinsics.baseline_m() / 0.12;
+        assert!((b - 1.0).abs() < 0.02, "{spec}: baseline ratio {b}");
+    }
+}
+
+#[test]
+fn run_on_a_simulated_640x480_rig_from_bags() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rig = rig_file(dir.path(), 640, 480, 500.0, "Prophesee");
+    for (aim, seed, want) in [("--hit", "3", true), ("--miss", "4", false)] {
+        let out = dir.path().join(format!("throw{seed}"));
+        let o = evade(&[
+            "sim",
+            "throw",
+            aim,
+            "--rig",
+            s(&rig),
+            "--seed",
+            seed,
+            "--format",
+            "bag",
+            "--out",
+            s(&out),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let o = evade(&[
+            "run",
+            "--json",
+            "--calibration",
+            s(&rig),
+            "--left",
+            &format!("{}#/dvs/events", s(&out.join("left.bag"))),
+            "--right",
+            s(&out.join("right.bag")),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let text = String::from_utf8_lossy(&o.stdout).into_owned();
+        let last: serde_json::Value =
+            serde_json::from_str(text.lines().last().expect("summary")).expect("json");
+        assert_eq!(last["type"], "summary", "{last}");
+        assert_eq!(last["warning"], want, "{aim}: {last}");
+        assert!(last["measurements"].as_u64().expect("n") > 10, "{last}");
+    }
+}
