@@ -1,14 +1,25 @@
 #!/usr/bin/env bash
 # The onboard crates must not link OpenCV: rigs and runtime stay small enough for an ARM
-# flight computer. Fails if `cargo tree` of either mentions opencv.
+# flight computer, and so does the onboard build of the binary (`--no-default-features`:
+# run, record, info, convert, devices, latency fit/bench with a DVS128, sim, eval).
+# Fails if `cargo tree` of any of them mentions opencv, or if the onboard binary does not build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-for crate in evade-rigs evade-runtime; do
-  if cargo tree -p "$crate" --locked --edges normal,build,dev 2>/dev/null | grep -i opencv; then
-    echo "layering: $crate depends on opencv" >&2
+check() {
+  local what="$1" edges="$2"
+  shift 2
+  if cargo tree "$@" --locked --edges "$edges" 2>/dev/null | grep -i opencv; then
+    echo "layering: $what depends on opencv" >&2
     exit 1
   fi
   # A failing cargo tree must not pass silently.
-  cargo tree -p "$crate" --locked >/dev/null
-  echo "layering: $crate has no opencv"
+  cargo tree "$@" --locked >/dev/null
+  echo "layering: $what has no opencv"
+}
+for crate in evade-rigs evade-runtime; do
+  check "$crate" normal,build,dev -p "$crate"
 done
+check "the onboard evade (--no-default-features)" normal,build -p evade --no-default-features
+check "evade-latency without its opencv feature" normal,build -p evade-latency --no-default-features
+cargo build --locked --no-default-features --bin evade
+echo "layering: the onboard evade builds"

@@ -28,11 +28,13 @@ pub enum Command {
     /// Record one DVS128 or a synchronised stereo pair to AEDAT 2.0.
     Record(RecordArgs),
     /// Run the end-to-end demonstration.
+    #[cfg(feature = "opencv")]
     Demo(DemoArgs),
     /// Simulate a stereo DVS rig: an LED-board sweep or a ball throw.
     #[command(subcommand)]
     Sim(SimCommand),
     /// Calibrate a stereo DVS rig (or one camera) from a blinking LED board.
+    #[cfg(feature = "opencv")]
     Calib(CalibArgs),
     /// Sensor round-trip latency: the bench, its simulation, reports and fits.
     #[command(subcommand)]
@@ -45,6 +47,7 @@ pub enum Command {
 }
 
 /// `evade calib`.
+#[cfg(feature = "opencv")]
 #[derive(Args, Debug)]
 pub struct CalibArgs {
     /// The LED board: a catalog name (led-board-5x5-marker, led-board-5x5,
@@ -145,9 +148,61 @@ pub struct RunArgs {
     /// else 0,9.81,0).
     #[arg(long, value_delimiter = ',', num_args = 3)]
     pub gravity_mps2: Option<Vec<f64>>,
-    /// Send each warning to a flight controller: mavlink:PORT[:BAUD].
+    /// Send each warning to a flight controller: mavlink:PORT[:BAUD] (as a MAVLink
+    /// COLLISION; see --warning-message).
     #[arg(long)]
     pub trigger: Option<String>,
+    /// Our MAVLink identity and the autopilot to talk to (with --trigger).
+    #[command(flatten)]
+    pub mavlink: MavlinkArgs,
+    /// Warnings sent a second at most (the first goes at once), with --trigger.
+    #[arg(long, default_value_t = 20.0)]
+    pub warning_rate_hz: f64,
+    /// The message of each warning: collision (standard), debug-vect (logging) or both.
+    #[arg(long, value_enum, default_value_t = WarningMessage::Collision)]
+    pub warning_message: WarningMessage,
+    /// What the vehicle does with a warning: none (report it), or offboard (evade flies an
+    /// escape through PX4's offboard mode; off by default, never arms; see README).
+    #[arg(long, value_enum, default_value_t = Maneuver::None)]
+    pub maneuver: Maneuver,
+    /// The escape's largest acceleration, m/s² (with --maneuver offboard).
+    #[arg(long, default_value_t = 5.0)]
+    pub max_accel_mps2: f64,
+    /// The longest the escape holds before handing back, s (with --maneuver offboard).
+    #[arg(long, default_value_t = 1.0)]
+    pub max_hold_s: f64,
+    /// The calibration's body axes: camera (x right, y down, z forward) or frd (PX4's).
+    #[arg(long, value_enum, default_value_t = BodyAxesArg::Camera)]
+    pub body_axes: BodyAxesArg,
+}
+
+/// `--warning-message`.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WarningMessage {
+    /// MAVLink COLLISION (247).
+    Collision,
+    /// DEBUG_VECT "EVADE" (logged by PX4).
+    DebugVect,
+    /// Both.
+    Both,
+}
+
+/// `--maneuver`.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Maneuver {
+    /// Report only.
+    None,
+    /// Fly the escape in PX4's offboard mode.
+    Offboard,
+}
+
+/// `--body-axes`.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BodyAxesArg {
+    /// x right, y down, z forward (the left camera's axes).
+    Camera,
+    /// x forward, y right, z down (PX4's body frame).
+    Frd,
 }
 
 /// `evade eval` subjects.
@@ -253,6 +308,7 @@ pub struct RecordArgs {
 }
 
 /// `evade demo`.
+#[cfg(feature = "opencv")]
 #[derive(Args, Debug)]
 pub struct DemoArgs {
     /// A smaller, faster run (for CI).
@@ -405,9 +461,13 @@ pub struct LatencyBenchArgs {
     /// With mavlink: digicam (camera-trigger GPIO pulse) or actuator (DO_SET_ACTUATOR).
     #[arg(long, default_value = "digicam")]
     pub mode: String,
-    /// With mavlink digicam: the board's TRIG_ACT_TIME, ms.
-    #[arg(long, default_value_t = 500.0)]
-    pub pulse_ms: f64,
+    /// With mavlink digicam: the pulse length, ms (default: the board's TRIG_ACT_TIME; giving
+    /// it overrides the board with a warning).
+    #[arg(long)]
+    pub pulse_ms: Option<f64>,
+    /// Our MAVLink identity and the autopilot to talk to.
+    #[command(flatten)]
+    pub mavlink: MavlinkArgs,
     /// Trials (on and off alternate).
     #[arg(long, default_value_t = 2000)]
     pub trials: usize,
@@ -423,6 +483,21 @@ pub struct LatencyBenchArgs {
     /// Continue an interrupted run in OUT.
     #[arg(long)]
     pub resume: bool,
+}
+
+/// How evade appears on a MAVLink network: a companion computer of the vehicle.
+#[derive(Args, Debug, Clone)]
+pub struct MavlinkArgs {
+    /// Our MAVLink system id: the vehicle's (PX4's MAV_SYS_ID, 1 by default).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=255))]
+    pub system_id: u8,
+    /// Our MAVLink component id (191: MAV_COMP_ID_ONBOARD_COMPUTER; 192-194 for more).
+    #[arg(long, default_value_t = 191, value_parser = clap::value_parser!(u8).range(1..=255))]
+    pub component_id: u8,
+    /// The autopilot's system id (default: the first autopilot HEARTBEAT; ground stations
+    /// and other companions are skipped).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=255))]
+    pub target_system: Option<u8>,
 }
 
 /// `evade latency report`.

@@ -54,9 +54,11 @@ fn run(args: cli::Cli) -> anyhow::Result<ExitCode> {
         Command::Convert(a) => cmd::convert::run(&a),
         Command::Devices(a) => cmd::devices::run(&a),
         Command::Record(a) => cmd::record::run(&a),
+        #[cfg(feature = "opencv")]
         Command::Demo(a) => cmd::demo::run(&a),
         Command::Sim(a) => cmd::sim::run(&a),
         Command::Latency(a) => cmd::latency::run(&a),
+        #[cfg(feature = "opencv")]
         Command::Calib(a) => cmd::calib::run(&a),
         Command::Run(a) => cmd::run::run(&a),
         Command::Eval(a) => cmd::eval::run(&a),

@@ -25,6 +25,7 @@ pub fn bytes(len: u64, what: &str) -> ProgressBar {
 }
 
 /// A spinner for a step of unknown length (hidden when stderr is not a terminal).
+#[cfg(feature = "opencv")]
 pub fn spinner(what: &str) -> ProgressBar {
     if !std::io::stderr().is_terminal() {
         return ProgressBar::hidden();

@@ -10,9 +10,9 @@ use std::path::{Path, PathBuf};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::clock::Clock;
 use crate::sensor::ChangeSensor;
 use crate::trigger::Trigger;
+use evade_rigs::clock::Clock;
 
 /// Why the bench stopped.
 #[derive(Debug, thiserror::Error)]

@@ -7,22 +7,22 @@
 //! - [`paper`]: Tables I and II, the true parameters of the simulated sensors.
 //! - [`samples`]: sample CSV files; [`summary`]: one fitted direction as the CLI prints it.
 //! - [`bench`]: the trial loop, writing `samples.csv` as it goes; [`trigger`]: a PX4 over
-//!   MAVLink ([`mav`]) or an RTS/DTR line; [`sensor`], [`detect`] and [`hw`]: simulated sensors,
-//!   the DVS burst and frame-threshold detectors, the DVS128 and OpenCV frame-camera sensors.
-//! - [`emulator`] and [`simbench`]: a PX4 emulator behind a pseudo-terminal, and the whole bench
-//!   against it on a virtual [`clock`].
+//!   MAVLink (`evade_rigs::mavlink`) or an RTS/DTR line; [`sensor`], [`detect`] and [`hw`]:
+//!   simulated sensors, the DVS burst and frame-threshold detectors, the DVS128 and (with the
+//!   `opencv` feature) OpenCV frame-camera sensors.
+//! - [`simbench`]: the whole bench against rigs' PX4 emulator behind a pseudo-terminal, on a
+//!   virtual clock.
 //! - [`report`]: `report.md`/`report.json` and the Fig. 5-style histograms.
 //!
 
 #![deny(missing_docs)]
 
 pub mod bench;
-pub mod clock;
 pub mod detect;
-pub mod emulator;
 pub mod fit;
+#[cfg(feature = "opencv")]
+mod framecam;
 pub mod hw;
-pub mod mav;
 pub mod model;
 pub mod paper;
 pub mod report;

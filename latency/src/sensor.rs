@@ -10,9 +10,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::bench::BenchError;
-use crate::clock::Clock;
-use crate::emulator::LedLine;
 use crate::paper::Row;
+use evade_rigs::clock::Clock;
+use evade_rigs::mavlink::emulator::LedLine;
 
 /// Something that detects the LED's changes.
 pub trait ChangeSensor {

@@ -6,15 +6,16 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use serialport::{SerialPort, TTYPort};
+use serialport::SerialPort;
 
 use crate::bench::{self, BenchConfig, BenchError, BenchSummary, Trial};
-use crate::clock::Clock;
-use crate::emulator::{self, LedLine, Px4Config};
-use crate::mav::Link;
 use crate::paper::Row;
 use crate::sensor::SimSensor;
-use crate::trigger::{MavMode, MavlinkTrigger, Trigger};
+use crate::trigger::{ConnectOptions, MavMode, MavlinkTrigger, Trigger};
+use evade_rigs::clock::Clock;
+use evade_rigs::mavlink::emulator::{BoardLog, EmulatedBoard, Px4Config};
+use evade_rigs::mavlink::link::COMPANION_COMPONENT_ID;
+use evade_rigs::mavlink::{Link, LinkConfig};
 
 /// Options of a simulated bench run.
 #[derive(Clone, Debug)]
@@ -27,6 +28,8 @@ pub struct SimBench {
     pub bench: BenchConfig,
     /// How the board moves the LED.
     pub mode: MavMode,
+    /// How the bench finds the board.
+    pub connect: ConnectOptions,
     /// Probability that the sensor misses an edge.
     pub blind_probability: f64,
     /// Seed of the board and the sensor.
@@ -35,7 +38,7 @@ pub struct SimBench {
 
 impl SimBench {
     /// The paper's bench for `row`: the default emulated board in camera-trigger mode (500 ms
-    /// pulses) and `trials` trials, no misses.
+    /// pulses from its TRIG_ACT_TIME) and `trials` trials, no misses.
     pub fn new(row: Row, trials: usize, seed: u64) -> Self {
         SimBench {
             row,
@@ -45,7 +48,8 @@ impl SimBench {
                 seed,
                 ..BenchConfig::default()
             },
-            mode: MavMode::DigiCam { pulse_ms: 500.0 },
+            mode: MavMode::DigiCam { pulse_ms: None },
+            connect: ConnectOptions::default(),
             blind_probability: 0.0,
             seed,
         }
@@ -67,25 +71,27 @@ pub fn run(
     resume: bool,
     on_trial: &mut dyn FnMut(&Trial),
 ) -> Result<(String, BenchSummary), BenchError> {
+    run_logged(
+        sim,
+        samples,
+        resume,
+        on_trial,
+        &Arc::new(Mutex::new(BoardLog::default())),
+    )
+}
+
+/// [`run`], with what the emulated board saw in `log`.
+pub fn run_logged(
+    sim: &SimBench,
+    samples: &Path,
+    resume: bool,
+    on_trial: &mut dyn FnMut(&Trial),
+    log: &Arc<Mutex<BoardLog>>,
+) -> Result<(String, BenchSummary), BenchError> {
     let clock = Clock::virtual_clock();
-    let (mut master, slave) = TTYPort::pair()
-        .map_err(|e| BenchError::Board(format!("cannot create a pseudo-terminal pair: {e}")))?;
-    master
-        .set_timeout(Duration::from_millis(50))
-        .map_err(|e| BenchError::Board(e.to_string()))?;
-    let path = slave
-        .name()
-        .ok_or_else(|| BenchError::Board("the pseudo-terminal has no name".into()))?;
-    let led = Arc::new(Mutex::new(LedLine::default()));
-    let reader = master
-        .try_clone_native()
-        .map_err(|e| BenchError::Board(e.to_string()))?;
-    {
-        let (clock, led, board, seed) = (clock.clone(), Arc::clone(&led), sim.board, sim.seed);
-        std::thread::spawn(move || {
-            emulator::run(Box::new(reader), Box::new(master), clock, board, led, seed)
-        });
-    }
+    let board = EmulatedBoard::spawn(clock.clone(), sim.board, sim.seed, Arc::clone(log))
+        .map_err(|e| BenchError::Board(format!("cannot start the emulated board: {e}")))?;
+    let (path, led) = (board.path.clone(), Arc::clone(&board.led));
     let port = open(&path)?;
     let port_reader = port
         .try_clone()
@@ -94,10 +100,9 @@ pub fn run(
         Box::new(port_reader),
         Box::new(port),
         clock.clone(),
-        255,
-        190,
+        LinkConfig::companion(sim.board.system_id, COMPANION_COMPONENT_ID),
     );
-    let mut trigger = MavlinkTrigger::connect(link, sim.mode, &path)?;
+    let mut trigger = MavlinkTrigger::connect(link, sim.mode, &path, sim.connect)?;
     let mut sensor = SimSensor::new(sim.row, led, clock.clone(), sim.seed ^ 0x5E75);
     sensor.blind_probability = sim.blind_probability;
     let describe = trigger.describe();
@@ -110,6 +115,7 @@ pub fn run(
         resume,
         on_trial,
     )?;
-    drop(slave);
+    drop(trigger);
+    drop(board);
     Ok((describe, summary))
 }

@@ -1,12 +1,12 @@
 //! The whole bench through a pseudo-terminal and the MAVLink PX4 emulator.
 
 use evade_latency::bench::BenchError;
-use evade_latency::emulator::Faults;
 use evade_latency::fit::{Period, bootstrap, mle};
 use evade_latency::paper::{TABLES, lookup};
 use evade_latency::samples::{Direction, Samples};
 use evade_latency::simbench::{self, SimBench};
 use evade_latency::trigger::MavMode;
+use evade_rigs::mavlink::emulator::Faults;
 
 fn sim(sensor: &str, platform: &str, trials: usize) -> SimBench {
     SimBench {

@@ -13,6 +13,8 @@
 //!   that recognises them.
 //! - [`camera`]: pinhole + radtan projection, undistortion and stereo rectification.
 //! - [`sim`]: the event-camera simulator (LED board sweeps, ball throws, LED toggles).
+//! - [`mavlink`]: the flight-controller link (MAVLink 2): TIMESYNC, commands, parameters,
+//!   warnings, the offboard escape and a PX4 emulator; [`clock`]: real or virtual time.
 //!
 //! Image coordinates have their origin top left, x right, y down; timestamps are `i64` µs.
 //!
@@ -34,9 +36,11 @@ pub mod board;
 pub mod calibration;
 pub mod camera;
 pub mod catalog;
+pub mod clock;
 pub mod dvs128;
 mod error;
 mod event;
+pub mod mavlink;
 #[cfg(feature = "plot")]
 pub mod plot;
 pub mod recording;

@@ -5,16 +5,16 @@ use std::process::ExitCode;
 
 use anyhow::{Context, bail};
 use evade_latency::bench::{BenchConfig, Trial};
-use evade_latency::clock::Clock;
 use evade_latency::fit::Period;
-use evade_latency::hw::{Dvs128Sensor, FrameCameraSensor};
-use evade_latency::mav::Link;
+use evade_latency::hw::Dvs128Sensor;
 use evade_latency::report::{self, RunReport};
 use evade_latency::samples::{Direction, Samples};
 use evade_latency::sensor::ChangeSensor;
 use evade_latency::simbench::{self, SimBench};
 use evade_latency::summary::{FitSummary, summarise};
-use evade_latency::trigger::{MavMode, MavlinkTrigger, ModemLineTrigger, Trigger};
+use evade_latency::trigger::{ConnectOptions, MavMode, MavlinkTrigger, ModemLineTrigger, Trigger};
+use evade_rigs::clock::Clock;
+use evade_rigs::mavlink::{Link, LinkConfig};
 
 use crate::cli::{
     LatencyBenchArgs, LatencyCommand, LatencyFitArgs, LatencyReportArgs, LatencySimArgs,
@@ -116,7 +116,12 @@ fn row_for(sensor: &str, platform: &str) -> anyhow::Result<evade_latency::paper:
     })
 }
 
-fn mode(name: &str, pulse_ms: f64) -> anyhow::Result<MavMode> {
+fn mode(name: &str, pulse_ms: Option<f64>) -> anyhow::Result<MavMode> {
+    if let Some(p) = pulse_ms
+        && !(p.is_finite() && p > 0.0 && p <= 10_000.0)
+    {
+        bail!("--pulse-ms must be a number of milliseconds in (0, 10000], got {p}");
+    }
     match name {
         "digicam" => Ok(MavMode::DigiCam { pulse_ms }),
         "actuator" => Ok(MavMode::Actuator),
@@ -178,7 +183,7 @@ fn sim(a: &LatencySimArgs) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("cannot create {}", a.out.display()))?;
     let samples = a.out.join("samples.csv");
     let config = SimBench {
-        mode: mode(&a.mode, 500.0)?,
+        mode: mode(&a.mode, None)?,
         ..SimBench::new(row, a.trials, a.seed)
     };
     let bar = progress(a.trials);
@@ -229,26 +234,29 @@ fn open_trigger(
     })?;
     Ok(match kind {
         "mavlink" => {
-            let (port, baud) = match rest.rsplit_once(':') {
-                Some((p, b)) if b.chars().all(|c| c.is_ascii_digit()) && !b.is_empty() => (
-                    p.to_string(),
-                    b.parse::<u32>()
-                        .with_context(|| format!("bad baud rate '{b}'"))?,
-                ),
-                _ => (rest.to_string(), 921_600),
+            let (port, baud) =
+                evade_rigs::mavlink::parse_port(rest, 921_600).with_context(|| {
+                    format!(
+                        "--trigger '{spec}': want mavlink:PORT[:BAUD] with a positive baud rate"
+                    )
+                })?;
+            let (reader, writer) = evade_rigs::mavlink::open_serial(&port, baud)?;
+            let m = &a.mavlink;
+            let link = Link::new(
+                reader,
+                writer,
+                clock.clone(),
+                LinkConfig::companion(m.system_id, m.component_id),
+            );
+            let options = ConnectOptions {
+                target_system: m.target_system,
+                ..ConnectOptions::default()
             };
-            let serial = serialport::new(&port, baud)
-                .timeout(std::time::Duration::from_millis(50))
-                .open()
-                .with_context(|| format!("cannot open {port}"))?;
-            let reader = serial
-                .try_clone()
-                .with_context(|| format!("cannot clone {port}"))?;
-            let link = Link::new(Box::new(reader), Box::new(serial), clock.clone(), 255, 190);
             Box::new(MavlinkTrigger::connect(
                 link,
                 mode(&a.mode, a.pulse_ms)?,
                 &port,
+                options,
             )?)
         }
         "rts" => Box::new(ModemLineTrigger::open(rest, true, clock.clone())?),
@@ -262,6 +270,7 @@ fn open_sensor(spec: &str, clock: &Clock) -> anyhow::Result<Box<dyn ChangeSensor
     let kind = parts.next().unwrap_or("");
     Ok(match kind {
         "dvs128" => Box::new(Dvs128Sensor::open(parts.next(), clock.clone())?),
+        #[cfg(feature = "opencv")]
         "camera" => {
             let index: i32 = parts
                 .next()
@@ -284,8 +293,16 @@ fn open_sensor(spec: &str, clock: &Clock) -> anyhow::Result<Box<dyn ChangeSensor
                 }
                 None => None,
             };
-            Box::new(FrameCameraSensor::open(index, roi, clock.clone())?)
+            Box::new(evade_latency::hw::FrameCameraSensor::open(
+                index,
+                roi,
+                clock.clone(),
+            )?)
         }
+        #[cfg(not(feature = "opencv"))]
+        "camera" => bail!(
+            "--sensor {spec}: this evade was built without OpenCV (the onboard build): frame cameras need the default build"
+        ),
         "sim" => bail!(
             "simulated sensors need the emulated board: use `evade latency sim --sensor {spec}`"
         ),

@@ -1,7 +1,9 @@
 //! One module per subcommand.
 
+#[cfg(feature = "opencv")]
 pub mod calib;
 pub mod convert;
+#[cfg(feature = "opencv")]
 pub mod demo;
 pub mod devices;
 pub mod eval;

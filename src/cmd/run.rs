@@ -1,5 +1,6 @@
 //! `evade run`: the collision predictor on a stereo recording (as fast as it goes, or paced
-//! by its timestamps) or live on two DVS128; JSON lines out, a MAVLink trigger, plots.
+//! by its timestamps) or live on two DVS128; JSON lines out, the flight-controller link
+//! (rigs::mavlink::companion), plots.
 
 use std::io::{BufWriter, Write};
 use std::path::Path;
@@ -9,6 +10,8 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use evade_rigs::mavlink::companion::Companion;
+use evade_rigs::mavlink::warning::Warning;
 use evade_rigs::recording::{self, EventReader};
 use evade_rigs::{Event, EventBatch, Rig, catalog};
 use evade_runtime::config::PredictorConfig;
@@ -41,60 +44,96 @@ pub fn load_config(path: Option<&Path>) -> anyhow::Result<PredictorConfig> {
     PredictorConfig::from_yaml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))
 }
 
-/// The warning sink of `--trigger mavlink:PORT[:BAUD]`: each warning goes out as a MAVLink
-/// DEBUG_VECT named "EVADE" with `time_usec` the predicted critical time (recording clock, µs)
-/// and `x, y, z` the predicted closest point (body frame, m).
-struct MavTrigger {
-    link: evade_latency::mav::Link,
-}
-
-impl MavTrigger {
-    fn open(spec: &str) -> anyhow::Result<Self> {
-        let rest = spec
-            .strip_prefix("mavlink:")
-            .with_context(|| format!("--trigger {spec}: want mavlink:PORT[:BAUD]"))?;
-        let (port, baud) = match rest.rsplit_once(':') {
-            Some((p, b)) if b.chars().all(|c| c.is_ascii_digit()) && !b.is_empty() => {
-                (p, b.parse::<u32>().context("baud rate")?)
-            }
-            _ => (rest, 921_600),
-        };
-        let serial = serialport::new(port, baud)
-            .timeout(Duration::from_millis(50))
-            .open()
-            .with_context(|| format!("cannot open {port}"))?;
-        let reader = serial
-            .try_clone()
-            .with_context(|| format!("cannot share {port}"))?;
-        let link = evade_latency::mav::Link::new(
-            Box::new(reader),
-            Box::new(serial),
-            evade_latency::clock::Clock::real(),
-            255,
-            191,
+/// The flight-controller link of `--trigger mavlink:PORT[:BAUD]`, from the options.
+fn open_companion(args: &RunArgs, spec: &str, rig: &Rig) -> anyhow::Result<Companion> {
+    use crate::cli::{BodyAxesArg, Maneuver, WarningMessage};
+    use evade_rigs::mavlink::escape::EscapeLimits;
+    use evade_rigs::mavlink::frames::BodyAxes;
+    use evade_rigs::mavlink::offboard::ManeuverOptions;
+    use evade_rigs::mavlink::warning::{FlightOptions, WarningMessages};
+    use mavlink::dialects::common::MavCollisionAction;
+    let rest = spec
+        .strip_prefix("mavlink:")
+        .with_context(|| format!("--trigger {spec}: want mavlink:PORT[:BAUD]"))?;
+    let (port, baud) = evade_rigs::mavlink::parse_port(rest, 921_600).with_context(|| {
+        format!("--trigger {spec}: want mavlink:PORT[:BAUD] with a positive baud rate")
+    })?;
+    if !(args.warning_rate_hz.is_finite() && args.warning_rate_hz > 0.0) {
+        bail!(
+            "--warning-rate-hz must be positive, got {}",
+            args.warning_rate_hz
         );
-        Ok(MavTrigger { link })
     }
-
-    fn send(&mut self, t_crit_us: i64, miss: [f64; 3]) -> anyhow::Result<()> {
-        use mavlink::dialects::common::{DEBUG_VECT_DATA, MavMessage};
-        let mut name = [0u8; 10];
-        name[..5].copy_from_slice(b"EVADE");
-        let msg = MavMessage::DEBUG_VECT(DEBUG_VECT_DATA {
-            time_usec: t_crit_us.max(0) as u64,
-            x: miss[0] as f32,
-            y: miss[1] as f32,
-            z: miss[2] as f32,
-            name: name.into(),
-        });
-        self.link.send(&msg)?;
-        Ok(())
-    }
+    let maneuver = match args.maneuver {
+        Maneuver::None => None,
+        Maneuver::Offboard => {
+            if !(args.max_accel_mps2.is_finite()
+                && args.max_accel_mps2 > 0.0
+                && args.max_accel_mps2 <= 30.0)
+            {
+                bail!(
+                    "--max-accel-mps2 must be in (0, 30], got {}",
+                    args.max_accel_mps2
+                );
+            }
+            if !(args.max_hold_s.is_finite() && args.max_hold_s > 0.0 && args.max_hold_s <= 5.0) {
+                bail!("--max-hold-s must be in (0, 5], got {}", args.max_hold_s);
+            }
+            Some(ManeuverOptions {
+                limits: EscapeLimits {
+                    max_accel_mps2: args.max_accel_mps2,
+                    max_hold_s: args.max_hold_s,
+                    ..EscapeLimits::default()
+                },
+                body_axes: match args.body_axes {
+                    BodyAxesArg::Camera => BodyAxes::Camera,
+                    BodyAxesArg::Frd => BodyAxes::Frd,
+                },
+                ..ManeuverOptions::default()
+            })
+        }
+    };
+    let options = FlightOptions {
+        target_system: args.mavlink.target_system,
+        warning_rate_hz: args.warning_rate_hz,
+        messages: WarningMessages {
+            collision: args.warning_message != WarningMessage::DebugVect,
+            debug_vect: args.warning_message != WarningMessage::Collision,
+        },
+        action: if maneuver.is_some() {
+            MavCollisionAction::MAV_COLLISION_ACTION_MOVE_PERPENDICULAR
+        } else {
+            MavCollisionAction::MAV_COLLISION_ACTION_REPORT
+        },
+        ..FlightOptions::default()
+    };
+    let down_body = rig.body_in_left.0.inverse() * rig.gravity_left_mps2;
+    let c = Companion::open(
+        &port,
+        baud,
+        (args.mavlink.system_id, args.mavlink.component_id),
+        options,
+        maneuver,
+        down_body,
+    )
+    .with_context(|| format!("--trigger {spec}"))?;
+    eprintln!(
+        "flight controller {}/{} on {port}: warnings as {:?}{}",
+        c.target().0,
+        c.target().1,
+        args.warning_message,
+        if maneuver.is_some() {
+            ", escape in offboard mode armed"
+        } else {
+            ""
+        }
+    );
+    Ok(c)
 }
 
 struct Sinks<'a> {
     json: Option<BufWriter<std::io::StdoutLock<'a>>>,
-    trigger: Option<MavTrigger>,
+    trigger: Option<Companion>,
     history: Option<History>,
     first_warning_us: Option<i64>,
     error: Option<anyhow::Error>,
@@ -115,6 +154,9 @@ impl Sinks<'_> {
                 json!({"type": "measurement", "t_us": t_us, "u_px": u_px, "v_px": v_px, "d_px": d_px})
             }
             Output::State { t_us, p_m, v_mps } => {
+                if let Some(c) = &mut self.trigger {
+                    c.state(v_mps);
+                }
                 json!({"type": "state", "t_us": t_us, "p_m": p_m, "v_mps": v_mps})
             }
             Output::Warning {
@@ -135,11 +177,20 @@ impl Sinks<'_> {
                         );
                     }
                 }
-                if let Some(t) = &mut self.trigger
-                    && let Err(e) = t.send(t_crit_us, miss_vector_m)
+                let w = Warning {
+                    t_us,
+                    t_crit_us,
+                    miss_vector_m,
+                    miss_distance_m,
+                };
+                if let Some(c) = &mut self.trigger
+                    && let Err(e) = c.warn(&w)
                     && self.error.is_none()
                 {
-                    self.error = Some(e.context("sending the warning to the flight controller"));
+                    self.error = Some(
+                        anyhow::Error::new(e)
+                            .context("sending the warning to the flight controller"),
+                    );
                 }
                 json!({"type": "warning", "t_us": t_us, "t_crit_us": t_crit_us,
                        "miss_distance_m": miss_distance_m, "miss_vector_m": miss_vector_m,
@@ -177,7 +228,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let stdout = std::io::stdout();
     let mut sinks = Sinks {
         json: args.json.then(|| BufWriter::new(stdout.lock())),
-        trigger: args.trigger.as_deref().map(MavTrigger::open).transpose()?,
+        trigger: args
+            .trigger
+            .as_deref()
+            .map(|t| open_companion(args, t, &rig))
+            .transpose()?,
         history,
         first_warning_us: None,
         error: None,
@@ -205,6 +260,22 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(e) = sinks.error.take() {
         return Err(e);
+    }
+    if let Some(c) = sinks.trigger.take() {
+        let r = c.finish();
+        eprintln!(
+            "flight controller: {} warnings sent, {} held back by the rate limit; {} reboots, {} HEARTBEAT losses, {} messages dropped{}",
+            r.sent,
+            r.held_back,
+            r.reboots,
+            r.losses,
+            r.dropped,
+            match (r.escapes.last(), r.refusals.last()) {
+                (Some(o), _) => format!("; escape: {o:?}"),
+                (None, Some(why)) => format!("; escape refused: {why}"),
+                (None, None) => String::new(),
+            }
+        );
     }
     let stats = *predictor.stats();
     let summary = json!({

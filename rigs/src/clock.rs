@@ -1,5 +1,6 @@
-//! The bench's clock: real (monotonic host time) or virtual (advanced only by sleeps), so that
-//! a simulated bench of thousands of trials runs in seconds through the real serial path.
+//! Real or virtual time for the hardware loops: monotonic host time, or a clock advanced only by
+//! sleeps, so that a simulated bench of thousands of trials runs in seconds through the real
+//! serial path.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
