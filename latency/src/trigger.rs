@@ -70,6 +70,10 @@ impl Default for ConnectOptions {
 /// jitter, so no shot falls inside a pulse (PX4 would re-arm it: one long pulse).
 const PULSE_GUARD_US: f64 = 15_000.0;
 
+/// HEARTBEAT silence (real time) after which an unanswered command means the board is gone,
+/// not that an ACK was lost (MAVLink heartbeats come at 1 Hz).
+const HEARTBEAT_LOSS: Duration = Duration::from_millis(1200);
+
 /// A PX4 over MAVLink v2.
 pub struct MavlinkTrigger {
     link: Link,
@@ -243,6 +247,13 @@ impl MavlinkTrigger {
         self.encoding
     }
 
+    /// Real time since the board's last HEARTBEAT.
+    fn heartbeat_silence(&self) -> Duration {
+        self.link
+            .peer(self.target.0, self.target.1)
+            .map_or(Duration::MAX, |p| p.seen.elapsed())
+    }
+
     fn heartbeats(&self) -> u64 {
         self.link
             .peer(self.target.0, self.target.1)
@@ -273,7 +284,6 @@ impl MavlinkTrigger {
         params: [f32; 7],
         mut evidence: impl FnMut(&Received) -> bool,
     ) -> Result<(f64, Answer), BenchError> {
-        let before = self.heartbeats();
         let first = command_long(
             &self.link,
             self.target,
@@ -284,7 +294,7 @@ impl MavlinkTrigger {
             &mut evidence,
         );
         match first {
-            Err(CommandError::NoAck { .. }) if self.heartbeats() == before => {
+            Err(CommandError::NoAck { .. }) if self.heartbeat_silence() > HEARTBEAT_LOSS => {
                 // Not a lost ACK: the board is gone. Wait for it (a reboot), then go on.
                 tracing::warn!(
                     "{}: lost the board's HEARTBEAT; waiting up to {:?} for it to come back",

@@ -6,7 +6,13 @@ use evade_latency::paper::{TABLES, lookup};
 use evade_latency::samples::{Direction, Samples};
 use evade_latency::simbench::{self, SimBench};
 use evade_latency::trigger::MavMode;
-use evade_rigs::mavlink::emulator::Faults;
+use std::sync::{Arc, Mutex};
+
+use evade_latency::trigger::{ConnectOptions, MavlinkTrigger, Trigger};
+use evade_rigs::clock::Clock;
+use evade_rigs::mavlink::emulator::{BoardLog, EmulatedBoard, Faults, Px4Config};
+use evade_rigs::mavlink::{Link, LinkConfig, open_serial};
+use mavlink::dialects::common::MavType;
 
 fn sim(sensor: &str, platform: &str, trials: usize) -> SimBench {
     SimBench {
@@ -118,4 +124,134 @@ fn a_blind_sensor_is_reported_per_trial_and_stops_the_run() {
     assert_eq!(seen, vec![false; 5]);
     let text = std::fs::read_to_string(&path).expect("file");
     assert_eq!(text.matches(",miss,").count(), 5);
+}
+
+/// Runs `s` and returns the samples, the description and what the board saw.
+fn run_faulty(s: &SimBench) -> (Samples, String, evade_rigs::mavlink::emulator::BoardLog) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("s.csv");
+    let log = Arc::new(Mutex::new(BoardLog::default()));
+    let (describe, summary) =
+        simbench::run_logged(s, &path, false, &mut |_| {}, &log).expect("bench");
+    assert_eq!((summary.trials, summary.misses), (s.bench.trials, 0));
+    let samples = Samples::load(&path).expect("samples");
+    let log = std::mem::take(&mut *log.lock().expect("log"));
+    (samples, describe, log)
+}
+
+/// Every latency is the DVS's own (2.8 ms ± 0.2 on the laptop, Table I), not a board delay
+/// or a mismatched trigger (which was off by hundreds of ms).
+fn assert_sane(samples: &Samples) {
+    for &y in &samples.latency_ms {
+        assert!(y > 1.0 && y < 6.0, "latency {y} ms");
+    }
+}
+
+#[test]
+fn a_ground_station_on_the_link_is_not_the_target() {
+    let mut s = sim("dvs", "laptop", 40);
+    s.board.faults.ground_station = true;
+    let (samples, describe, log) = run_faulty(&s);
+    assert!(describe.contains("PX4 1/1"), "{describe}");
+    assert_sane(&samples);
+    // The bench introduced itself as a companion of vehicle 1.
+    assert!(
+        log.heartbeats
+            .iter()
+            .any(|h| (h.0, h.1) == (1, 191) && h.2.mavtype == MavType::MAV_TYPE_ONBOARD_CONTROLLER),
+        "{:?}",
+        log.heartbeats
+    );
+}
+
+#[test]
+fn lost_and_duplicated_acks_corrupt_no_sample() {
+    let mut s = sim("dvs", "laptop", 100);
+    s.board.faults.lose_ack_every = Some(3);
+    s.board.faults.duplicate_acks = true;
+    let (samples, _, log) = run_faulty(&s);
+    assert_eq!(samples.latency_ms.len(), 100);
+    assert_sane(&samples);
+    // A lost ACK's CAMERA_TRIGGER proves the shot: no retry, so no second shot.
+    assert_eq!(log.shots.len(), 50);
+}
+
+#[test]
+fn a_reboot_mid_run_is_noticed_and_survived() {
+    let mut s = sim("dvs", "laptop", 30);
+    s.board.faults.reboot_at_command = Some(6);
+    s.board.faults.reboot_silence_ms = 2000.0;
+    let (samples, _, log) = run_faulty(&s);
+    assert_eq!(log.reboots, 1);
+    assert_eq!(samples.latency_ms.len(), 30);
+    // Clocks re-synchronised after the reboot: the board's new boot time maps right.
+    assert_sane(&samples);
+}
+
+#[test]
+fn px4_defaults_are_refused_with_the_values_to_set() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut s = sim("dvs", "laptop", 10);
+    s.board = Px4Config::px4_defaults();
+    let e = simbench::run(&s, &dir.path().join("s.csv"), false, &mut |_| {}).expect_err("refused");
+    let text = e.to_string();
+    for want in [
+        "set TRIG_MODE to 1",
+        "set TRIG_INTERFACE to 1",
+        "set TRIG_POLARITY to 1",
+    ] {
+        assert!(text.contains(want), "{text}");
+    }
+    s.board = Px4Config::default();
+    s.board.params.capture_feedback = Some(1);
+    let e = simbench::run(&s, &dir.path().join("s.csv"), false, &mut |_| {}).expect_err("refused");
+    assert!(e.to_string().contains("set CAM_CAP_FBACK to 0"), "{e}");
+}
+
+#[test]
+fn the_pulse_comes_from_trig_act_time_unless_overridden() {
+    let mut s = sim("dvs", "laptop", 20);
+    s.board.params.act_time_ms = Some(40.0);
+    let (samples, describe, _) = run_faulty(&s);
+    assert!(describe.contains("40 ms pulse"), "{describe}");
+    // Off edges 40 ms after each shot: the off latencies are the sensor's.
+    assert_sane(&samples);
+    s.mode = MavMode::DigiCam {
+        pulse_ms: Some(60.0),
+    };
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (describe, _) =
+        simbench::run(&s, &dir.path().join("s.csv"), false, &mut |_| {}).expect("bench");
+    assert!(describe.contains("60 ms pulse"), "{describe}");
+}
+
+#[test]
+fn no_shot_falls_inside_a_pulse() {
+    // Shots asked for back to back (as a DVS calibration's 150 ms windows did with 500 ms
+    // pulses) wait for the pulse to end: the pin gets two pulses, not one re-armed one.
+    let clock = Clock::virtual_clock();
+    let log = Arc::new(Mutex::new(BoardLog::default()));
+    let board = EmulatedBoard::spawn(clock.clone(), Px4Config::default(), 3, log).expect("pty");
+    let (r, w) = open_serial(&board.path, 921_600).expect("open");
+    let link = Link::new(r, w, clock.clone(), LinkConfig::companion(1, 191));
+    let mut t = MavlinkTrigger::connect(
+        link,
+        MavMode::DigiCam { pulse_ms: None },
+        &board.path,
+        ConnectOptions::default(),
+    )
+    .expect("connect");
+    for _ in 0..3 {
+        t.switch(true).expect("on");
+        t.switch(false).expect("off");
+        clock.sleep_us(150_000.0);
+    }
+    let shots = board.log.lock().expect("log").shots.clone();
+    assert_eq!(shots.len(), 3);
+    for w in shots.windows(2) {
+        assert!(w[1] - w[0] > 500_000.0, "{shots:?}");
+    }
+    let edges = board.led.lock().expect("led").edges.clone();
+    assert_eq!(edges.iter().filter(|e| e.1).count(), 3);
+    assert_eq!(edges.iter().filter(|e| !e.1).count(), 3);
 }

@@ -65,6 +65,8 @@ pub struct Peer {
     pub first_us: f64,
     /// HEARTBEATs received from it: loss shows as a count that stops, whatever the clock.
     pub count: u64,
+    /// When the last one arrived in real time (a virtual clock may stand still).
+    pub seen: Instant,
 }
 
 impl Peer {
@@ -240,6 +242,7 @@ impl Shared {
                         last_us: at_us,
                         first_us,
                         count: count + 1,
+                        seen: Instant::now(),
                     },
                 );
                 drop(peers);

@@ -327,6 +327,7 @@ mod tests {
             last_us,
             first_us: 0.0,
             count: 3,
+            seen: std::time::Instant::now(),
         }
     }
 
