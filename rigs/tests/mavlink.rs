@@ -426,3 +426,42 @@ fn interlocks_refuse_a_disarmed_vehicle_and_a_missing_attitude() {
     );
     assert_eq!(r, Err(evade_rigs::mavlink::offboard::Refusal::NoAttitude));
 }
+
+#[test]
+fn the_companion_notices_heartbeat_loss_and_a_reboot_and_recovers() {
+    use evade_rigs::mavlink::warning::{FlightLink, FlightOptions, Warning};
+    let (b, link) = board(Px4Config {
+        faults: Faults {
+            reboot_at_us: Some(500_000.0),
+            reboot_silence_ms: 3800.0,
+            ..Faults::default()
+        },
+        ..Px4Config::default()
+    });
+    let mut f = FlightLink::connect(link, FlightOptions::default(), Vector3::new(0.0, 9.81, 0.0))
+        .expect("connect");
+    let before = f.clock_map().expect("map");
+    std::thread::sleep(Duration::from_millis(4000));
+    // Silent for 3.8 s: the loss (after 3 s) is noticed.
+    assert!(f.is_lost());
+    std::thread::sleep(Duration::from_millis(2500));
+    assert_eq!(lock(&b.log).reboots, 1);
+    assert!(!f.is_lost());
+    assert_eq!(f.incidents(), (1, 1));
+    // The new boot time is the one in use.
+    let after = f.clock_map().expect("map");
+    assert!(
+        before.offset_us - after.offset_us > 0.9e9,
+        "{before:?} {after:?}"
+    );
+    // Warnings go on.
+    let w = Warning {
+        t_us: 0,
+        t_crit_us: 300_000,
+        miss_vector_m: [0.1, 0.0, 0.0],
+        miss_distance_m: 0.1,
+    };
+    assert!(f.warn(&w).expect("send"));
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(lock(&b.log).collisions.len(), 1);
+}

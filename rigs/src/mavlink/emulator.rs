@@ -108,6 +108,8 @@ pub struct Faults {
     pub reboot_at_command: Option<usize>,
     /// How long a reboot is silent, real ms.
     pub reboot_silence_ms: f64,
+    /// Reboot once at this time (µs on the emulator's clock), whatever the commands.
+    pub reboot_at_us: Option<f64>,
     /// A ground station (255/190) on the same link: its HEARTBEAT comes first, and the board
     /// answers its (emulated) commands with ACKs addressed to it.
     pub ground_station: bool,
@@ -216,6 +218,7 @@ struct Board {
     next_attitude_us: f64,
     next_timesync_us: f64,
     next_gcs_us: f64,
+    rebooted_on_time: bool,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -270,6 +273,7 @@ pub fn run(
         next_attitude_us: 0.0,
         next_timesync_us: 0.0,
         next_gcs_us: 0.0,
+        rebooted_on_time: false,
     };
     if config.params.polarity == Some(0) && config.params.interface == Some(1) {
         // Active low: the pin idles high.
@@ -322,6 +326,11 @@ impl Board {
     /// offboard failsafe.
     fn periodic(&mut self) {
         let now = self.clock.now_us();
+        if !self.rebooted_on_time && self.config.faults.reboot_at_us.is_some_and(|t| now >= t) {
+            self.rebooted_on_time = true;
+            self.reboot();
+            return;
+        }
         lock(&self.log).heartbeats = self
             .link
             .peers()
