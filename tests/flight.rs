@@ -236,3 +236,28 @@ fn no_autopilot_no_run() {
     );
     assert!(stderr(&o).contains("--max-accel-mps2 must be in"));
 }
+
+#[test]
+fn the_escape_survives_lost_and_duplicated_acks() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (left, right) = hit_throw(dir.path());
+    let b = board(Px4Config {
+        armed: true,
+        faults: Faults {
+            lose_ack_every: Some(2),
+            duplicate_acks: true,
+            ..Faults::default()
+        },
+        ..Px4Config::default()
+    });
+    let o = run(&b, &left, &right, &["--maneuver", "offboard"]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("HandedBack"), "{err}");
+    let log = lock(&b.log);
+    let modes: Vec<Px4Mode> = log.modes.iter().map(|m| m.1).collect();
+    assert_eq!(modes.first(), Some(&Px4Mode::OFFBOARD), "{err}");
+    assert_eq!(modes.last(), Some(&Px4Mode::POSITION), "{err}");
+    // The lost ACK of the hand-back was retried (confirmation 1).
+    assert!(log.commands.iter().any(|c| c.1 == 1), "{:?}", log.commands);
+}
