@@ -192,6 +192,16 @@ pub struct EvalThrowsArgs {
     /// Predictor parameters (YAML).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Draw every throw's rig at random (focal length 110-160 px, k1 in [-0.35, 0.05], k2
+    /// in [-0.05, 0.15], p1, p2 within ±0.002, principal point at the centre ± 6 px, relative
+    /// rotation up to 2°, baseline 0.10-0.14 m), from --rig's sensors; the predictor uses
+    /// each throw's true rig.
+    #[arg(long, conflicts_with = "calibration")]
+    pub random_rigs: bool,
+    /// Vary every throw: ball diameter 3-12 cm, speed 6-15 m/s, the vehicle hovering half the
+    /// time.
+    #[arg(long)]
+    pub vary_throws: bool,
 }
 
 /// `evade info`.

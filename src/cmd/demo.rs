@@ -140,6 +140,8 @@ fn throws_step(
         drag: 0.0,
         jobs: None,
         config: None,
+        random_rigs: false,
+        vary_throws: false,
     };
     let results = super::eval::evaluate_with(
         &eval_args,

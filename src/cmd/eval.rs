@@ -1,5 +1,7 @@
 //! `evade eval throws`: simulated throws (half aimed at the vehicle, half past it) through the
 //! predictor, in parallel; a table, a CSV of every throw and the margin histogram (Fig. 11).
+//! `--random-rigs` draws each throw's rig at random, `--vary-throws` its ball size, speed and
+//! whether the vehicle hovers.
 
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -13,7 +15,7 @@ use evade_rigs::catalog;
 use evade_rigs::plot::{Figure, write_svg_png};
 use evade_rigs::recording::AtomicFile;
 use evade_rigs::sim::PixelParams;
-use evade_rigs::sim::throw::{Aim, ThrowConfig};
+use evade_rigs::sim::throw::{Aim, RigRanges, ThrowConfig, ThrowVariation, random_rig};
 use evade_runtime::eval::{Summary, ThrowResult, run_throw, summarise};
 use indicatif::ProgressBar;
 use plotters::prelude::*;
@@ -78,15 +80,20 @@ pub fn evaluate_with(
                         return;
                     }
                     let aim = if i % 2 == 0 { Aim::Hit } else { Aim::Miss };
-                    let r = run_throw(
-                        true_rig,
-                        calibration,
-                        aim,
-                        a.seed + i,
-                        &throw_config,
-                        &pixel,
-                        &config,
-                    );
+                    let seed = a.seed + i;
+                    let drawn = a
+                        .random_rigs
+                        .then(|| random_rig(true_rig, &RigRanges::default(), seed));
+                    let (truth_rig, cal) = match &drawn {
+                        Some(r) => (r, r),
+                        None => (true_rig, calibration),
+                    };
+                    let tc = if a.vary_throws {
+                        ThrowVariation::default().apply(&throw_config, seed)
+                    } else {
+                        throw_config.clone()
+                    };
+                    let r = run_throw(truth_rig, cal, aim, seed, &tc, &pixel, &config);
                     match r {
                         Ok(r) => results.lock().map(|mut v| v.push(r)).unwrap_or(()),
                         Err(e) => {

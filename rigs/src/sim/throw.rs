@@ -644,3 +644,160 @@ pub fn simulate(
         trajectory,
     })
 }
+
+/// The ranges rigs are drawn from for evaluation on rigs evade was not tuned on: two
+/// DVS-sized cameras with their own lenses, a roughly parallel pair.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RigRanges {
+    /// Focal length, px (both axes, each camera drawn separately).
+    pub focal_px: (f64, f64),
+    /// Radial distortion `k1`.
+    pub k1: (f64, f64),
+    /// Radial distortion `k2`.
+    pub k2: (f64, f64),
+    /// Tangential distortion `p1`, `p2`: within ± this.
+    pub tangential: f64,
+    /// Principal point: the array's centre ± this, px.
+    pub principal_px: f64,
+    /// Relative rotation of the right camera: up to this angle about a random axis, degrees.
+    pub rotation_deg: f64,
+    /// Baseline, m.
+    pub baseline_m: (f64, f64),
+}
+
+impl Default for RigRanges {
+    /// The ranges of the collision-predictor issue's independent simulator.
+    fn default() -> Self {
+        RigRanges {
+            focal_px: (110.0, 160.0),
+            k1: (-0.35, 0.05),
+            k2: (-0.05, 0.15),
+            tangential: 0.002,
+            principal_px: 6.0,
+            rotation_deg: 2.0,
+            baseline_m: (0.10, 0.14),
+        }
+    }
+}
+
+/// A rig drawn from `ranges` (seeded): `base`'s sensors, body frame, gravity and safety
+/// radius with new lenses and extrinsics.
+pub fn random_rig(base: &Rig, ranges: &RigRanges, seed: u64) -> Rig {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5249_4753);
+    let mut rig = base.clone();
+    rig.name = format!("random-{seed}");
+    for cam in [&mut rig.left, &mut rig.right] {
+        let f = rng.random_range(ranges.focal_px.0..=ranges.focal_px.1);
+        // The two axes of one lens differ by a fraction of a percent.
+        let fy = f * (1.0 + rng.random_range(-0.005..=0.005));
+        let c = |n: u16| (f64::from(n) - 1.0) / 2.0;
+        let pp = ranges.principal_px;
+        cam.intrinsics.fx = f;
+        cam.intrinsics.fy = fy;
+        cam.intrinsics.cx = c(cam.width) + rng.random_range(-pp..=pp);
+        cam.intrinsics.cy = c(cam.height) + rng.random_range(-pp..=pp);
+        cam.distortion.k1 = rng.random_range(ranges.k1.0..=ranges.k1.1);
+        cam.distortion.k2 = rng.random_range(ranges.k2.0..=ranges.k2.1);
+        cam.distortion.p1 = rng.random_range(-ranges.tangential..=ranges.tangential);
+        cam.distortion.p2 = rng.random_range(-ranges.tangential..=ranges.tangential);
+        cam.distortion.k3 = 0.0;
+    }
+    let axis = loop {
+        let a = Vector3::new(
+            rng.random_range(-1.0..=1.0),
+            rng.random_range(-1.0..=1.0),
+            rng.random_range(-1.0..=1.0),
+        );
+        if a.norm() > 0.1 && a.norm() <= 1.0 {
+            break a.normalize();
+        }
+    };
+    let angle = rng.random_range(0.0..=ranges.rotation_deg).to_radians();
+    let r = Rotation3::from_scaled_axis(axis * angle);
+    let b = rng.random_range(ranges.baseline_m.0..=ranges.baseline_m.1);
+    // X_right = R X_left + T with the right camera's centre at +b along the left's x axis.
+    rig.extrinsics.r = r;
+    rig.extrinsics.t = -(r * Vector3::new(b, 0.0, 0.0));
+    rig
+}
+
+/// How throws vary beyond their aim: ball size, launch speed and whether the vehicle hovers.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ThrowVariation {
+    /// Ball diameter, m.
+    pub diameter_m: (f64, f64),
+    /// Launch speed, m/s.
+    pub speed_mps: (f64, f64),
+    /// Probability that the vehicle hovers (jitters) rather than stands still.
+    pub hover_probability: f64,
+}
+
+impl Default for ThrowVariation {
+    /// Balls of 3-12 cm at 6-15 m/s, the vehicle hovering half the time.
+    fn default() -> Self {
+        ThrowVariation {
+            diameter_m: (0.03, 0.12),
+            speed_mps: (6.0, 15.0),
+            hover_probability: 0.5,
+        }
+    }
+}
+
+impl ThrowVariation {
+    /// `base` with this throw's ball size, speed and hover (seeded).
+    pub fn apply(&self, base: &ThrowConfig, seed: u64) -> ThrowConfig {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5448_524F);
+        let d = rng.random_range(self.diameter_m.0..=self.diameter_m.1);
+        let s = rng.random_range(self.speed_mps.0..=self.speed_mps.1);
+        let hover = rng.random_bool(self.hover_probability.clamp(0.0, 1.0));
+        ThrowConfig {
+            ball_radius_m: d / 2.0,
+            speed_mps: (s, s),
+            hover_jitter: hover.then(HoverJitter::default).or(base.hover_jitter),
+            ..base.clone()
+        }
+    }
+}
+
+#[cfg(test)]
+mod variation_tests {
+    use super::*;
+
+    #[test]
+    fn random_rigs_stay_in_their_ranges_and_rectify_as_a_left_right_pair() {
+        let ranges = RigRanges::default();
+        for seed in 0..200 {
+            let rig = random_rig(&Rig::paper(), &ranges, seed);
+            for cam in [&rig.left, &rig.right] {
+                let i = cam.intrinsics;
+                assert!((109.0..=161.0).contains(&i.fx) && (57.5..=69.5).contains(&i.cx));
+                let d = cam.distortion;
+                assert!((-0.35..=0.05).contains(&d.k1) && (-0.05..=0.15).contains(&d.k2));
+                assert!(d.p1.abs() <= 0.002 && d.p2.abs() <= 0.002);
+            }
+            let b = rig.extrinsics.baseline_m();
+            assert!((0.0999..=0.1401).contains(&b), "{b}");
+            assert!(rig.extrinsics.r.angle().to_degrees() <= 2.0 + 1e-9);
+            // The right camera's centre is at +b along the left camera's x axis.
+            let centre = -(rig.extrinsics.r.inverse() * rig.extrinsics.t);
+            assert!((centre - Vector3::new(b, 0.0, 0.0)).norm() < 1e-9);
+        }
+        assert_ne!(
+            random_rig(&Rig::paper(), &ranges, 1),
+            random_rig(&Rig::paper(), &ranges, 2)
+        );
+    }
+
+    #[test]
+    fn varied_throws_stay_in_their_ranges() {
+        let v = ThrowVariation::default();
+        let mut hovering = 0;
+        for seed in 0..200 {
+            let c = v.apply(&ThrowConfig::default(), seed);
+            assert!((0.015..=0.06).contains(&c.ball_radius_m));
+            assert!((6.0..=15.0).contains(&c.speed_mps.0) && c.speed_mps.0 == c.speed_mps.1);
+            hovering += usize::from(c.hover_jitter.is_some());
+        }
+        assert!((60..=140).contains(&hovering), "{hovering}");
+    }
+}

@@ -1,0 +1,174 @@
+//! Filter consistency on simulated throws: the EKF's normalised estimation error squared
+//! (NEES, 6 dof, against the simulator's truth) and its normalised innovations squared (NIS,
+//! 3 dof), averaged over many throws at each update counted from the initialisation, against
+//! their two-sided 95 % χ² bands (`χ²(n N) / N` for N throws).
+//!
+//! The measurements are the predictor's own (replayed throws); a standalone [`Ekf`] with the
+//! predictor's configuration runs on them in the same order, which is what the predictor's
+//! filter sees, and exposes the covariance.
+//!
+//! Known to fail (run with `--ignored`): on the paper's rig the mean NEES is 17 at the first
+//! state after the initialisation and grows to about 110 after 25 updates, while the mean NIS
+//! stays near 0.2 (against 3). The innovations are small for the measurement noise the
+//! filter assumes (`sigma_d_px` 0.5, `sigma_uv_px` 1.0, inflated to cover errors correlated
+//! over tens of milliseconds), but those correlated errors and the refined disparity's bias
+//! (-0.155 px, see `measurements.rs`) are not white: the covariance shrinks as if each
+//! measurement were independent, faster than the error does.
+
+use evade_rigs::sim::PixelParams;
+use evade_rigs::sim::throw::{Aim, ThrowConfig};
+use evade_rigs::{Rig, catalog};
+use evade_runtime::config::PredictorConfig;
+use evade_runtime::ekf::{Ekf, Measurement, Update};
+use evade_runtime::eval::simulate_throw;
+use evade_runtime::geometry::RectifiedRig;
+use evade_runtime::predictor::{Output, Predictor};
+use nalgebra::{Vector3, Vector6};
+
+/// The χ² quantile of `dof` degrees of freedom at the standard normal quantile `z`
+/// (Wilson-Hilferty; relative error well below 1 % for the hundreds of degrees of freedom of
+/// an average over throws).
+fn chi2_quantile(dof: f64, z: f64) -> f64 {
+    let a = 2.0 / (9.0 * dof);
+    dof * (1.0 - a + z * a.sqrt()).powi(3)
+}
+
+/// Per throw: NEES and NIS at each update after the initialisation (index 0 is the state the
+/// initialisation made; NIS from index 1 on).
+fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<f64>, Vec<f64>) {
+    let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
+    let (truth, ev) = simulate_throw(
+        rig,
+        aim,
+        seed,
+        &ThrowConfig::default(),
+        &PixelParams::default(),
+    )
+    .expect("sim");
+    let geom = RectifiedRig::new(rig).expect("geometry");
+    let mut p = Predictor::new(geom.clone(), config).expect("predictor");
+    let mut ms = Vec::new();
+    p.push_streams(&ev[0], &ev[1], &mut |o| {
+        if let Output::Measurement {
+            t_us,
+            u_px,
+            v_px,
+            d_px,
+        } = o
+        {
+            ms.push((t_us, u_px, v_px, d_px));
+        }
+    });
+    let c = geom.centre();
+    let (f, b) = (geom.f_px(), geom.baseline_m());
+    let r = geom.rect_to_body_rotation();
+    let t0 = geom.rect_to_body(&Vector3::zeros());
+    let mut ekf = Ekf::new(&config.ekf, f, b, geom.gravity_rect_mps2());
+    let (mut nees, mut nis) = (Vec::new(), Vec::new());
+    for (t_us, u, v, d) in ms {
+        let up = ekf.update(Measurement {
+            t_us,
+            d,
+            x: u - c.x,
+            y: v - c.y,
+        });
+        match up {
+            Update::Initialised => {
+                nees.clear();
+                nis.clear();
+            }
+            Update::Accepted(e) => nis.push(e),
+            Update::Reset(_) => {
+                nees.clear();
+                nis.clear();
+                continue;
+            }
+            _ => continue,
+        }
+        // The truth at the update's time, in the filter's state (eq. 9).
+        let Some(s) = truth.trajectory.iter().find(|s| s.t_us >= t_us) else {
+            break;
+        };
+        let dt = (s.t_us - t_us) as f64 * 1e-6;
+        let (pb, vb) = (Vector3::from(s.p_m), Vector3::from(s.v_mps));
+        let pb = pb - vb * dt;
+        let pr = r.transpose() * (pb - t0);
+        let vr = r.transpose() * vb;
+        let truth_x = Vector6::new(
+            f * b / pr.z,
+            vr.z,
+            f * pr.x / pr.z,
+            vr.x,
+            f * pr.y / pr.z,
+            vr.y,
+        );
+        let (x, _) = ekf.state();
+        let e = x - truth_x;
+        let Some(chol) = ekf.covariance().cholesky() else {
+            break;
+        };
+        nees.push(e.dot(&chol.solve(&e)));
+    }
+    (nees, nis)
+}
+
+#[test]
+#[ignore = "known inconsistent: correlated measurement errors (see the module documentation)"]
+fn nees_and_nis_stay_in_their_95_percent_bands_from_the_first_update() {
+    let config = PredictorConfig::default();
+    let n_throws = 40u64;
+    let upto = 40;
+    for rig_name in ["paper", "dvs128-4mm"] {
+        let rig = catalog::load_rig(rig_name).expect("rig");
+        let runs: Vec<(Vec<f64>, Vec<f64>)> = std::thread::scope(|s| {
+            let workers: Vec<_> = (0..2u64)
+                .map(|w| {
+                    let (rig, config) = (&rig, &config);
+                    s.spawn(move || {
+                        (1..=n_throws)
+                            .filter(|i| i % 2 == w)
+                            .map(|i| run(rig, 900 + i, config))
+                            .collect::<Vec<_>>()
+                    })
+                })
+                .collect();
+            workers
+                .into_iter()
+                .flat_map(|w| w.join().expect("worker"))
+                .collect()
+        });
+        let mut outside = Vec::new();
+        for (what, dof, pick) in [
+            ("NEES", 6.0, 0usize), // index 0: the initialised state
+            ("NIS", 3.0, 1),
+        ] {
+            let mut line = format!("{rig_name} {what}:");
+            for k in 0..upto {
+                let vals: Vec<f64> = runs
+                    .iter()
+                    .filter_map(|r| if pick == 0 { &r.0 } else { &r.1 }.get(k).copied())
+                    .collect();
+                if vals.len() < 10 {
+                    break;
+                }
+                let n = vals.len() as f64;
+                let mean = vals.iter().sum::<f64>() / n;
+                let (lo, hi) = (
+                    chi2_quantile(dof * n, -1.959_964) / n,
+                    chi2_quantile(dof * n, 1.959_964) / n,
+                );
+                line.push_str(&format!(" {mean:.1}"));
+                if !(lo..=hi).contains(&mean) {
+                    outside.push(format!(
+                        "{rig_name} {what} at update {k}: {mean:.2} outside [{lo:.2}, {hi:.2}] ({n} throws)"
+                    ));
+                }
+            }
+            eprintln!("{line}");
+        }
+        for o in &outside {
+            eprintln!("  {o}");
+        }
+        assert!(outside.is_empty(), "{}", outside.join("\n"));
+    }
+}
