@@ -7,9 +7,14 @@
 //! predictor's configuration runs on them in the same order, which is what the predictor's
 //! filter sees, and exposes the covariance.
 //!
-//! Known to fail (run with `--ignored`): on the paper's rig the mean NEES is 17 at the first
-//! state after the initialisation and grows to about 110 after 25 updates, while the mean NIS
-//! stays near 0.2 (against 3). The innovations are small for the measurement noise the
+//! Tracks that did not start on the ball (their first state outside the 99.9 % bound of the
+//! truth: 1 of 41 on the paper's rig) are data-association failures, counted apart.
+//!
+//! Known to fail (run with `--ignored`): on the paper's rig the mean NEES of the tracks on the
+//! ball is 1.7 at the first state after the initialisation (the start is conservative, as it
+//! should be), passes 6 after 10 updates and grows to about 11 after 25 and 13 after 40, while
+//! the mean NIS stays near 0.2 (against 3). A random walk on the disparity (tried at 1-2 px/√s,
+//! with smaller measurement noise) slows the growth but does not stop it. The innovations are small for the measurement noise the
 //! filter assumes (`sigma_d_px` 0.5, `sigma_uv_px` 1.0, inflated to cover errors correlated
 //! over tens of milliseconds), but those correlated errors and the refined disparity's bias
 //! (-0.155 px, see `measurements.rs`) are not white: the covariance shrinks as if each
@@ -33,9 +38,15 @@ fn chi2_quantile(dof: f64, z: f64) -> f64 {
     dof * (1.0 - a + z * a.sqrt()).powi(3)
 }
 
-/// Per throw: NEES and NIS at each update after the initialisation (index 0 is the state the
-/// initialisation made; NIS from index 1 on).
-fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<f64>, Vec<f64>) {
+/// The 99.9 % χ² bound of 6 dof: a track whose first state is further than this from the
+/// ball's truth did not start on the ball (a data-association failure, counted apart), so its
+/// NEES says nothing about the filter's consistency.
+const ON_THE_BALL: f64 = 22.46;
+
+/// Per track that started on the ball: NEES and NIS at each update after the initialisation
+/// (index 0 is the state the initialisation made; NIS from index 1 on); and the number of
+/// tracks that started elsewhere.
+fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<(Vec<f64>, Vec<f64>)>, usize) {
     let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
     let (truth, ev) = simulate_throw(
         rig,
@@ -64,7 +75,20 @@ fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<f64>, Vec<f64>) {
     let r = geom.rect_to_body_rotation();
     let t0 = geom.rect_to_body(&Vector3::zeros());
     let mut ekf = Ekf::new(&config.ekf, f, b, geom.gravity_rect_mps2());
-    let (mut nees, mut nis) = (Vec::new(), Vec::new());
+    let (mut nees, mut nis): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
+    let mut tracks = Vec::new();
+    let mut elsewhere = 0;
+    let mut close = |nees: &mut Vec<f64>, nis: &mut Vec<f64>, tracks: &mut Vec<_>| {
+        match nees.first() {
+            Some(&first) if first <= ON_THE_BALL => {
+                tracks.push((std::mem::take(nees), std::mem::take(nis)))
+            }
+            Some(_) => elsewhere += 1,
+            None => {}
+        }
+        nees.clear();
+        nis.clear();
+    };
     for (t_us, u, v, d) in ms {
         let up = ekf.update(Measurement {
             t_us,
@@ -73,14 +97,10 @@ fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<f64>, Vec<f64>) {
             y: v - c.y,
         });
         match up {
-            Update::Initialised => {
-                nees.clear();
-                nis.clear();
-            }
+            Update::Initialised => close(&mut nees, &mut nis, &mut tracks),
             Update::Accepted(e) => nis.push(e),
             Update::Reset(_) => {
-                nees.clear();
-                nis.clear();
+                close(&mut nees, &mut nis, &mut tracks);
                 continue;
             }
             _ => continue,
@@ -109,7 +129,8 @@ fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<f64>, Vec<f64>) {
         };
         nees.push(e.dot(&chol.solve(&e)));
     }
-    (nees, nis)
+    close(&mut nees, &mut nis, &mut tracks);
+    (tracks, elsewhere)
 }
 
 #[test]
@@ -120,7 +141,7 @@ fn nees_and_nis_stay_in_their_95_percent_bands_from_the_first_update() {
     let upto = 40;
     for rig_name in ["paper", "dvs128-4mm"] {
         let rig = catalog::load_rig(rig_name).expect("rig");
-        let runs: Vec<(Vec<f64>, Vec<f64>)> = std::thread::scope(|s| {
+        let per_throw: Vec<(Vec<(Vec<f64>, Vec<f64>)>, usize)> = std::thread::scope(|s| {
             let workers: Vec<_> = (0..2u64)
                 .map(|w| {
                     let (rig, config) = (&rig, &config);
@@ -137,6 +158,13 @@ fn nees_and_nis_stay_in_their_95_percent_bands_from_the_first_update() {
                 .flat_map(|w| w.join().expect("worker"))
                 .collect()
         });
+        let elsewhere: usize = per_throw.iter().map(|t| t.1).sum();
+        let runs: Vec<(Vec<f64>, Vec<f64>)> = per_throw.into_iter().flat_map(|t| t.0).collect();
+        eprintln!(
+            "{rig_name}: {} tracks started on the ball, {elsewhere} elsewhere",
+            runs.len()
+        );
+        assert!(runs.len() as u64 >= n_throws / 2, "{} tracks", runs.len());
         let mut outside = Vec::new();
         for (what, dof, pick) in [
             ("NEES", 6.0, 0usize), // index 0: the initialised state
