@@ -43,10 +43,13 @@ fn chi2_quantile(dof: f64, z: f64) -> f64 {
 /// NEES says nothing about the filter's consistency.
 const ON_THE_BALL: f64 = 22.46;
 
+/// One track's NEES and NIS per update.
+type Track = (Vec<f64>, Vec<f64>);
+
 /// Per track that started on the ball: NEES and NIS at each update after the initialisation
 /// (index 0 is the state the initialisation made; NIS from index 1 on); and the number of
 /// tracks that started elsewhere.
-fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<(Vec<f64>, Vec<f64>)>, usize) {
+fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<Track>, usize) {
     let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
     let (truth, ev) = simulate_throw(
         rig,
@@ -141,7 +144,7 @@ fn nees_and_nis_stay_in_their_95_percent_bands_from_the_first_update() {
     let upto = 40;
     for rig_name in ["paper", "dvs128-4mm"] {
         let rig = catalog::load_rig(rig_name).expect("rig");
-        let per_throw: Vec<(Vec<(Vec<f64>, Vec<f64>)>, usize)> = std::thread::scope(|s| {
+        let per_throw: Vec<(Vec<Track>, usize)> = std::thread::scope(|s| {
             let workers: Vec<_> = (0..2u64)
                 .map(|w| {
                     let (rig, config) = (&rig, &config);
@@ -159,7 +162,7 @@ fn nees_and_nis_stay_in_their_95_percent_bands_from_the_first_update() {
                 .collect()
         });
         let elsewhere: usize = per_throw.iter().map(|t| t.1).sum();
-        let runs: Vec<(Vec<f64>, Vec<f64>)> = per_throw.into_iter().flat_map(|t| t.0).collect();
+        let runs: Vec<Track> = per_throw.into_iter().flat_map(|t| t.0).collect();
         eprintln!(
             "{rig_name}: {} tracks started on the ball, {elsewhere} elsewhere",
             runs.len()
