@@ -129,6 +129,11 @@ pub struct DisparityConfig {
     /// than the tracked object's outline (an oblique edge seen with a vertical offset between
     /// the rows, the aperture problem), and its disparity is not the object's.
     pub max_refinement_px: f64,
+    /// Refuse a refinement whose surfaces match best at a vertical offset beyond this, px
+    /// (estimated from the scores one row up, on the row and one row down; 0: no check): the
+    /// rows are not aligned there, and an oblique edge's shift along the row then measures
+    /// the misalignment, not the disparity.
+    pub max_row_offset_px: f64,
     /// Coarse step, px (the paper: 1).
     pub coarse_step_px: f64,
     /// Fine step, px (the paper: 0.1).
@@ -148,6 +153,7 @@ impl Default for DisparityConfig {
             window_radii: 2.0,
             search_px: 3.0,
             max_refinement_px: 1.5,
+            max_row_offset_px: 0.75,
             coarse_step_px: 1.0,
             fine_step_px: 0.1,
             centroid_dt_us: 10_000.0,

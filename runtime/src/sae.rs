@@ -71,7 +71,6 @@ impl Sae {
 
     /// The last event time of polarity `p` at integer pixel `(x, y)`; `i64::MIN` for never and
     /// outside the image.
-    #[cfg(test)]
     fn at(&self, p: usize, x: i64, y: i64) -> i64 {
         if x < 0 || y < 0 || x as usize >= self.width || y as usize >= self.height {
             return i64::MIN;
@@ -147,6 +146,31 @@ fn correlation(
                 let l = left.shifted(p, x, y, now, dt);
                 let r = right.shifted_at(p, x as f64 - d, y, now, dt);
                 s -= (l - r) * (l - r);
+            }
+        }
+    }
+    s
+}
+
+/// The squared difference of the shifted surfaces (eq. 7) over `win` with the right surface
+/// read `d` columns left and `dy` rows down (whole pixels): the score of a row-offset match.
+fn row_offset_ssd(
+    left: &Sae,
+    right: &Sae,
+    win: (i64, i64, i64, i64),
+    d: i64,
+    dy: i64,
+    now: i64,
+    dt: f64,
+) -> f64 {
+    let (x0, x1, y0, y1) = win;
+    let mut s = 0.0;
+    for p in 0..2 {
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let l = ramp(left.at(p, x, y), now, dt);
+                let r = ramp(right.at(p, x - d, y + dy), now, dt);
+                s += (l - r) * (l - r);
             }
         }
     }
@@ -453,7 +477,8 @@ impl Refiner {
 
     /// Eqs. 6-7: refines the disparity around `at`; `None` when the window holds no recent
     /// events, the best shift is not positive, the searched shifts do not fit the buffers
-    /// (a search wider than the configuration's), or the correlation has no peak inside the
+    /// (a search wider than the configuration's), the rows' offset where the surfaces match
+    /// best is beyond `max_row_offset_px`, or the correlation has no peak inside the
     /// search range (its best whole-pixel shift is at an end of the range: the optimum may lie
     /// beyond it, so the best shift found measures the search range, not the disparity).
     ///
@@ -525,6 +550,30 @@ impl Refiner {
         }
         if steps > 0 && best_k.abs() == steps {
             return None;
+        }
+        if c.max_row_offset_px > 0.0 && c.coarse_step_px == 1.0 {
+            // Rectified rows must match best near no vertical offset: the best scores one row
+            // up, on the row and one row down, through a parabola, put the rows' offset at its
+            // vertex. Where it is further than `max_row_offset_px` (or the scores have no
+            // minimum near the row), an oblique edge's shift along the row measures the rows'
+            // misalignment (the aperture problem), not the object's disparity.
+            let m0 = -best.0;
+            let [m_up, m_down] = [-1, 1].map(|dy| {
+                (best_k - 1..=best_k + 1)
+                    .map(|k| {
+                        let d = (centre0 + k as f64) as i64;
+                        row_offset_ssd(left, right, win, d, dy, now, c.delta_t_us)
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            });
+            let curvature = m_up - 2.0 * m0 + m_down;
+            if curvature.is_nan() || curvature <= 0.0 {
+                return None;
+            }
+            let vertex = (m_up - m_down) / (2.0 * curvature);
+            if vertex.abs() > c.max_row_offset_px {
+                return None;
+            }
         }
         // The better whole-pixel neighbour brackets the optimum with the best shift: 0.1 px
         // steps from the best towards it (and one step the other way, in case the optimum
@@ -705,6 +754,29 @@ mod tests {
         // 60 ms later, everything is older than Delta T = 50 ms (and than the centroid window).
         assert_eq!(refine(&l, &r, &AT, 60_000, &c), None);
         assert!(refine(&l, &r, &AT, 5_000, &c).is_some());
+    }
+
+    #[test]
+    fn rows_out_of_line_are_refused() {
+        // The same moving ball in both cameras, 4.3 px apart: measured on aligned rows, refused
+        // when the right camera's rows are one or two pixels off.
+        let c = DisparityConfig::default();
+        for (dy, measured) in [(0.0, true), (1.0, false), (-2.0, false)] {
+            let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
+            moving(&mut l, 60.0, 50.0, 0.2, 0.1, 3.0);
+            moving(&mut r, 55.7, 50.0 + dy, 0.2, 0.1, 3.0);
+            let at = Around {
+                u: 68.0,
+                v: 54.0,
+                radius: 3.0,
+                disparity: 4.0,
+            };
+            let got = refine(&l, &r, &at, 40_000, &c);
+            assert_eq!(got.is_some(), measured, "dy {dy}: {got:?}");
+            if let Some(m) = got {
+                assert!((m.d - 4.3).abs() < 0.15, "{m:?}");
+            }
+        }
     }
 
     #[test]

@@ -198,12 +198,11 @@ fn shifted_real_recordings_never_warn_on_the_papers_rig() {
     assert_eq!(warnings, 0, "false warnings:\n{}", warned.join("\n"));
 }
 
-/// Both catalog rigs, with vertical offsets of ±1 px. Known to fail (see the report): with a
-/// vertical offset an oblique edge's correlation is ambiguous along the row (the aperture
-/// problem), and on the distorted 4 mm rig a raw-pixel shift is not a constant rectified
-/// disparity; run with `--ignored` for the figure.
+/// Both catalog rigs, with vertical offsets of ±1 px and replays 2x and 4x faster (with a
+/// vertical offset an oblique edge's correlation is ambiguous along the row, the aperture
+/// problem, which the refinement's row check refuses; on the distorted 4 mm rig a raw-pixel
+/// shift is not even a constant rectified disparity).
 #[test]
-#[ignore = "known false warnings with vertical offsets and on the distorted rig"]
 fn shifted_real_recordings_never_warn_on_any_catalog_rig() {
     let rigs = [
         ("paper", catalog::load_rig("paper").expect("rig")),

@@ -1,0 +1,193 @@
+//! The collision predictor's acceptance (at least 95 % of the hits warned before they enter
+//! the safety sphere, a median margin of at least 0.30 s, at most 5 % of the misses warned) in
+//! the settings of the collision-predictor issue: with a calibration that `evade calib`
+//! recovered from a simulated LED-board sweep instead of the true rig; on each catalog rig;
+//! on rigs drawn at random; with throws varied in ball size, speed and hover.
+//!
+//! The calibrated paper rig runs by default; the table over every setting is known not to
+//! hold yet (see the README's figures) and runs with `--ignored`.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use evade_rigs::sim::PixelParams;
+use evade_rigs::sim::throw::{Aim, RigRanges, ThrowConfig, ThrowVariation, random_rig};
+use evade_rigs::{Rig, catalog};
+use evade_runtime::config::PredictorConfig;
+use evade_runtime::eval::{Summary, ThrowResult, run_throw, summarise};
+
+fn evade(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_evade"))
+        .args(args)
+        .output()
+        .expect("evade runs")
+}
+
+/// `evade sim board` of `rig`, then `evade calib`: the recovered calibration.
+fn calibrate(rig: &str, dir: &Path) -> Rig {
+    let sim = dir.join(format!("sweep-{rig}"));
+    let out = dir.join(format!("cal-{rig}"));
+    let s = |p: &Path| p.to_str().expect("utf8").to_string();
+    let o = evade(&[
+        "sim",
+        "board",
+        "--rig",
+        rig,
+        "--poses",
+        "20",
+        "--hold",
+        "0.3",
+        "--move",
+        "0.2",
+        "--noise-hz",
+        "1",
+        "--seed",
+        "5",
+        "--out",
+        &s(&sim),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = evade(&[
+        "calib",
+        "--board",
+        "led-board-5x5-marker",
+        "--rig",
+        rig,
+        "--left",
+        &s(&sim.join("left.aedat")),
+        "--right",
+        &s(&sim.join("right.aedat")),
+        "--out",
+        &s(&out),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    evade_rigs::calibration::load(&out.join("calibration.yaml"))
+        .expect("calibration")
+        .0
+}
+
+/// How the rigs and throws of a setting are made.
+#[derive(Clone, Copy)]
+enum Rigs<'a> {
+    /// The true rig, and the calibration the predictor uses.
+    Fixed(&'a Rig, &'a Rig),
+    /// Each throw's rig drawn at random from `base`'s sensors; the predictor uses the truth.
+    Random(&'a Rig),
+}
+
+fn throws(rigs: Rigs<'_>, n: u64, seed: u64, vary: bool) -> Vec<ThrowResult> {
+    let config = PredictorConfig::default();
+    std::thread::scope(|s| {
+        let workers: Vec<_> = (0..2u64)
+            .map(|w| {
+                let config = &config;
+                s.spawn(move || {
+                    (0..n)
+                        .filter(|i| i % 2 == w)
+                        .map(|i| {
+                            let aim = if i % 2 == 0 { Aim::Hit } else { Aim::Miss };
+                            let seed = seed + i;
+                            let drawn;
+                            let (truth, cal) = match rigs {
+                                Rigs::Fixed(t, c) => (t, c),
+                                Rigs::Random(base) => {
+                                    drawn = random_rig(base, &RigRanges::default(), seed);
+                                    (&drawn, &drawn)
+                                }
+                            };
+                            let tc = if vary {
+                                ThrowVariation::default().apply(&ThrowConfig::default(), seed)
+                            } else {
+                                ThrowConfig::default()
+                            };
+                            let px = PixelParams::default();
+                            run_throw(truth, cal, aim, seed, &tc, &px, config).expect("throw")
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().expect("worker"))
+            .collect()
+    })
+}
+
+/// The acceptance's three figures hold.
+fn accepted(s: &Summary) -> bool {
+    s.hits > 0
+        && s.misses > 0
+        && s.hits_predicted as f64 >= 0.95 * s.hits as f64
+        && s.median_margin_s.is_some_and(|m| m >= 0.30)
+        && (s.misses - s.misses_rejected) as f64 <= 0.05 * s.misses as f64
+}
+
+fn row(what: &str, s: &Summary) -> String {
+    let pct = |a: usize, b: usize| 100.0 * a as f64 / b.max(1) as f64;
+    format!(
+        "| {what} | {}/{} ({:.0} %) | {}/{} ({:.0} %) | {} |",
+        s.hits_predicted,
+        s.hits,
+        pct(s.hits_predicted, s.hits),
+        s.misses - s.misses_rejected,
+        s.misses,
+        pct(s.misses - s.misses_rejected, s.misses),
+        s.median_margin_s
+            .map_or("-".into(), |m| format!("{:.0} ms", m * 1e3))
+    )
+}
+
+#[test]
+fn the_papers_rig_calibrated_by_evade_calib_meets_the_acceptance() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let truth = catalog::load_rig("paper").expect("rig");
+    let cal = calibrate("paper", dir.path());
+    let s = summarise(&throws(Rigs::Fixed(&truth, &cal), 60, 1, false));
+    eprintln!("{}", row("paper, calibrated", &s));
+    assert!(accepted(&s), "{s:?}");
+}
+
+#[test]
+#[ignore = "known not to hold on every rig yet; prints the table of every setting"]
+fn every_setting_meets_the_acceptance() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut rows = vec![
+        "| setting | hits warned | misses warned | median margin |".to_string(),
+        "|---|---|---|---|".to_string(),
+    ];
+    let mut failed = Vec::new();
+    let mut add = |what: String, s: Summary| {
+        rows.push(row(&what, &s));
+        if !accepted(&s) {
+            failed.push(what);
+        }
+    };
+    for name in ["paper", "dvs128-4mm"] {
+        let truth = catalog::load_rig(name).expect("rig");
+        add(
+            format!("{name}, true rig"),
+            summarise(&throws(Rigs::Fixed(&truth, &truth), 100, 1, false)),
+        );
+        let cal = calibrate(name, dir.path());
+        add(
+            format!("{name}, calibrated by evade calib"),
+            summarise(&throws(Rigs::Fixed(&truth, &cal), 100, 1, false)),
+        );
+        add(
+            format!("{name}, varied throws"),
+            summarise(&throws(Rigs::Fixed(&truth, &truth), 100, 1, true)),
+        );
+    }
+    let base = catalog::load_rig("paper").expect("rig");
+    add(
+        "random rigs".into(),
+        summarise(&throws(Rigs::Random(&base), 100, 1, false)),
+    );
+    add(
+        "random rigs, varied throws".into(),
+        summarise(&throws(Rigs::Random(&base), 100, 1, true)),
+    );
+    eprintln!("{}", rows.join("\n"));
+    assert!(failed.is_empty(), "not accepted: {failed:?}");
+}
