@@ -71,6 +71,7 @@ impl Sae {
 
     /// The last event time of polarity `p` at integer pixel `(x, y)`; `i64::MIN` for never and
     /// outside the image.
+    #[cfg(test)]
     fn at(&self, p: usize, x: i64, y: i64) -> i64 {
         if x < 0 || y < 0 || x as usize >= self.width || y as usize >= self.height {
             return i64::MIN;
@@ -154,6 +155,8 @@ fn correlation(
 
 /// The squared difference of the shifted surfaces (eq. 7) over `win` with the right surface
 /// read `d` columns left and `dy` rows down (whole pixels): the score of a row-offset match.
+/// A plain reference for [`Patch::row_offset_ssd`].
+#[cfg(test)]
 fn row_offset_ssd(
     left: &Sae,
     right: &Sae,
@@ -301,6 +304,36 @@ impl Patch {
         }
         self.centroid = (sw, su, sv);
         true
+    }
+
+    /// The squared difference of the window (as filled) and the `right` surface read `d`
+    /// columns left and `dy` rows down (whole pixels): one row read per window row, the left
+    /// values from the buffers.
+    #[inline(always)]
+    fn row_offset_ssd(
+        &mut self,
+        right: &Sae,
+        win: (i64, i64, i64, i64),
+        d: i64,
+        dy: i64,
+        now: i64,
+        dt: f64,
+    ) -> f64 {
+        let (x0, _, y0, _) = win;
+        let (w, h) = self.side;
+        let raw = &mut self.raw[..w];
+        let mut s = 0.0;
+        for pol in 0..2 {
+            for yi in 0..h {
+                right.read_row(pol, y0 + yi as i64 + dy, x0 - d, raw);
+                let l = &self.left[pol][yi * w..(yi + 1) * w];
+                for (&lv, &t) in l.iter().zip(raw.iter()) {
+                    let e = lv - ramp(t, now, dt);
+                    s += e * e;
+                }
+            }
+        }
+        s
     }
 
     /// The matching score of shift `d` (see [`correlation`]). The shift's whole-pixel offset
@@ -562,7 +595,8 @@ impl Refiner {
                 (best_k - 1..=best_k + 1)
                     .map(|k| {
                         let d = (centre0 + k as f64) as i64;
-                        row_offset_ssd(left, right, win, d, dy, now, c.delta_t_us)
+                        self.patch
+                            .row_offset_ssd(right, win, d, dy, now, c.delta_t_us)
                     })
                     .fold(f64::INFINITY, f64::min)
             });
@@ -754,6 +788,36 @@ mod tests {
         // 60 ms later, everything is older than Delta T = 50 ms (and than the centroid window).
         assert_eq!(refine(&l, &r, &AT, 60_000, &c), None);
         assert!(refine(&l, &r, &AT, 5_000, &c).is_some());
+    }
+
+    #[test]
+    fn the_row_offset_score_equals_its_plain_reference() {
+        let c = DisparityConfig::default();
+        let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
+        moving(&mut l, 60.0, 50.0, 0.2, 0.1, 3.0);
+        moving(&mut r, 55.7, 51.0, 0.2, 0.1, 3.0);
+        let mut refiner = Refiner::new(&c);
+        let win = (58, 78, 44, 64);
+        assert!(
+            refiner
+                .patch
+                .fill(&l, &r, win, (0.0, 10.0), 40_000, 50_000.0, 10_000.0)
+        );
+        let mut nonzero = 0;
+        for d in 2..7 {
+            for dy in [-1, 1] {
+                let fast = refiner
+                    .patch
+                    .row_offset_ssd(&r, win, d, dy, 40_000, 50_000.0);
+                let plain = row_offset_ssd(&l, &r, win, d, dy, 40_000, 50_000.0);
+                assert!(
+                    (fast - plain).abs() <= 1e-9 * plain.max(1.0),
+                    "{fast} vs {plain}"
+                );
+                nonzero += usize::from(plain > 0.0);
+            }
+        }
+        assert!(nonzero > 5);
     }
 
     #[test]
