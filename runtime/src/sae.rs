@@ -153,6 +153,33 @@ fn correlation(
     s
 }
 
+/// The squared difference of the shifted surfaces (eq. 7) over `win` with the right surface
+/// read `d` columns left and `dy` rows down (whole pixels): the score of a row-offset match.
+/// A plain reference for [`Patch::row_offset_ssd`].
+#[cfg(test)]
+fn row_offset_ssd(
+    left: &Sae,
+    right: &Sae,
+    win: (i64, i64, i64, i64),
+    d: i64,
+    dy: i64,
+    now: i64,
+    dt: f64,
+) -> f64 {
+    let (x0, x1, y0, y1) = win;
+    let mut s = 0.0;
+    for p in 0..2 {
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let l = ramp(left.at(p, x, y), now, dt);
+                let r = ramp(right.at(p, x - d, y + dy), now, dt);
+                s += (l - r) * (l - r);
+            }
+        }
+    }
+    s
+}
+
 /// The largest window side: [`refine`] caps the window's reach at 12 px.
 const MAX_SIDE: usize = 25;
 const MAX_REACH: i64 = 12;
@@ -277,6 +304,36 @@ impl Patch {
         }
         self.centroid = (sw, su, sv);
         true
+    }
+
+    /// The squared difference of the window (as filled) and the `right` surface read `d`
+    /// columns left and `dy` rows down (whole pixels): one row read per window row, the left
+    /// values from the buffers.
+    #[inline(always)]
+    fn row_offset_ssd(
+        &mut self,
+        right: &Sae,
+        win: (i64, i64, i64, i64),
+        d: i64,
+        dy: i64,
+        now: i64,
+        dt: f64,
+    ) -> f64 {
+        let (x0, _, y0, _) = win;
+        let (w, h) = self.side;
+        let raw = &mut self.raw[..w];
+        let mut s = 0.0;
+        for pol in 0..2 {
+            for yi in 0..h {
+                right.read_row(pol, y0 + yi as i64 + dy, x0 - d, raw);
+                let l = &self.left[pol][yi * w..(yi + 1) * w];
+                for (&lv, &t) in l.iter().zip(raw.iter()) {
+                    let e = lv - ramp(t, now, dt);
+                    s += e * e;
+                }
+            }
+        }
+        s
     }
 
     /// The matching score of shift `d` (see [`correlation`]). The shift's whole-pixel offset
@@ -453,7 +510,8 @@ impl Refiner {
 
     /// Eqs. 6-7: refines the disparity around `at`; `None` when the window holds no recent
     /// events, the best shift is not positive, the searched shifts do not fit the buffers
-    /// (a search wider than the configuration's), or the correlation has no peak inside the
+    /// (a search wider than the configuration's), the rows' offset where the surfaces match
+    /// best is beyond `max_row_offset_px`, or the correlation has no peak inside the
     /// search range (its best whole-pixel shift is at an end of the range: the optimum may lie
     /// beyond it, so the best shift found measures the search range, not the disparity).
     ///
@@ -525,6 +583,31 @@ impl Refiner {
         }
         if steps > 0 && best_k.abs() == steps {
             return None;
+        }
+        if c.max_row_offset_px > 0.0 && c.coarse_step_px == 1.0 {
+            // Rectified rows must match best near no vertical offset: the best scores one row
+            // up, on the row and one row down, through a parabola, put the rows' offset at its
+            // vertex. Where it is further than `max_row_offset_px` (or the scores have no
+            // minimum near the row), an oblique edge's shift along the row measures the rows'
+            // misalignment (the aperture problem), not the object's disparity.
+            let m0 = -best.0;
+            let [m_up, m_down] = [-1, 1].map(|dy| {
+                (best_k - 1..=best_k + 1)
+                    .map(|k| {
+                        let d = (centre0 + k as f64) as i64;
+                        self.patch
+                            .row_offset_ssd(right, win, d, dy, now, c.delta_t_us)
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            });
+            let curvature = m_up - 2.0 * m0 + m_down;
+            if curvature.is_nan() || curvature <= 0.0 {
+                return None;
+            }
+            let vertex = (m_up - m_down) / (2.0 * curvature);
+            if vertex.abs() > c.max_row_offset_px {
+                return None;
+            }
         }
         // The better whole-pixel neighbour brackets the optimum with the best shift: 0.1 px
         // steps from the best towards it (and one step the other way, in case the optimum
@@ -705,6 +788,59 @@ mod tests {
         // 60 ms later, everything is older than Delta T = 50 ms (and than the centroid window).
         assert_eq!(refine(&l, &r, &AT, 60_000, &c), None);
         assert!(refine(&l, &r, &AT, 5_000, &c).is_some());
+    }
+
+    #[test]
+    fn the_row_offset_score_equals_its_plain_reference() {
+        let c = DisparityConfig::default();
+        let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
+        moving(&mut l, 60.0, 50.0, 0.2, 0.1, 3.0);
+        moving(&mut r, 55.7, 51.0, 0.2, 0.1, 3.0);
+        let mut refiner = Refiner::new(&c);
+        let win = (58, 78, 44, 64);
+        assert!(
+            refiner
+                .patch
+                .fill(&l, &r, win, (0.0, 10.0), 40_000, 50_000.0, 10_000.0)
+        );
+        let mut nonzero = 0;
+        for d in 2..7 {
+            for dy in [-1, 1] {
+                let fast = refiner
+                    .patch
+                    .row_offset_ssd(&r, win, d, dy, 40_000, 50_000.0);
+                let plain = row_offset_ssd(&l, &r, win, d, dy, 40_000, 50_000.0);
+                assert!(
+                    (fast - plain).abs() <= 1e-9 * plain.max(1.0),
+                    "{fast} vs {plain}"
+                );
+                nonzero += usize::from(plain > 0.0);
+            }
+        }
+        assert!(nonzero > 5);
+    }
+
+    #[test]
+    fn rows_out_of_line_are_refused() {
+        // The same moving ball in both cameras, 4.3 px apart: measured on aligned rows, refused
+        // when the right camera's rows are one or two pixels off.
+        let c = DisparityConfig::default();
+        for (dy, measured) in [(0.0, true), (1.0, false), (-2.0, false)] {
+            let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
+            moving(&mut l, 60.0, 50.0, 0.2, 0.1, 3.0);
+            moving(&mut r, 55.7, 50.0 + dy, 0.2, 0.1, 3.0);
+            let at = Around {
+                u: 68.0,
+                v: 54.0,
+                radius: 3.0,
+                disparity: 4.0,
+            };
+            let got = refine(&l, &r, &at, 40_000, &c);
+            assert_eq!(got.is_some(), measured, "dy {dy}: {got:?}");
+            if let Some(m) = got {
+                assert!((m.d - 4.3).abs() < 0.15, "{m:?}");
+            }
+        }
     }
 
     #[test]
