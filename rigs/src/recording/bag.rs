@@ -474,6 +474,14 @@ fn time_bytes(ns: u64) -> [u8; 8] {
     b
 }
 
+/// A chunk written: its position, time span (ns) and (connection, messages) counts.
+struct ChunkOut {
+    pos: u64,
+    start_ns: u64,
+    end_ns: u64,
+    counts: Vec<(u32, u32)>,
+}
+
 /// One topic being written.
 struct TopicOut {
     name: String,
@@ -498,8 +506,8 @@ pub struct Writer<W: Sink + Seek> {
     geometry: Option<Geometry>,
     topics: Vec<TopicOut>,
     chunk: Vec<u8>,
-    /// (position, start ns, end ns, per-topic message counts) of the chunks written.
-    chunks: Vec<(u64, u64, u64, Vec<(u32, u32)>)>,
+    /// The chunks written.
+    chunks: Vec<ChunkOut>,
     pos: u64,
     scratch: Vec<u8>,
 }
@@ -653,7 +661,12 @@ impl<W: Sink + Seek> Writer<W> {
         self.out
             .write_all(&rec)
             .map_err(|e| Error::io(&self.path, e))?;
-        self.chunks.push((self.pos, start, end, counts));
+        self.chunks.push(ChunkOut {
+            pos: self.pos,
+            start_ns: start,
+            end_ns: end,
+            counts,
+        });
         self.pos += rec.len() as u64;
         self.chunk.clear();
         Ok(())
@@ -670,7 +683,8 @@ impl<W: Sink + Seek> Writer<W> {
         for k in 0..self.topics.len() {
             self.connection(k, &mut idx);
         }
-        for (pos, start, end, counts) in &self.chunks {
+        for c in &self.chunks {
+            let (pos, start, end, counts) = (&c.pos, &c.start_ns, &c.end_ns, &c.counts);
             let mut h = Vec::new();
             field(&mut h, "op", &[0x06]);
             field(&mut h, "ver", &1u32.to_le_bytes());
