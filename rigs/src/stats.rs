@@ -1,6 +1,12 @@
 //! Summary statistics of an event stream, accumulated batch by batch (what `evade info`
 //! prints).
+//!
+//! The busiest-millisecond figure is a sliding window. [`StreamStats::add`] finds it with two
+//! indices over the batch's timestamps (plus the previous batch's last millisecond), so a
+//! pass costs a few instructions an event; `PeakWindow` (in the tests) is the plain queue
+//! version it is tested against.
 
+#[cfg(test)]
 use std::collections::VecDeque;
 
 use serde::Serialize;
@@ -44,8 +50,10 @@ pub struct StreamStats {
     pub max_x_plus_one: u16,
     /// Largest y seen plus one.
     pub max_y_plus_one: u16,
+    /// Timestamps of the last millisecond before the current batch (those still in the
+    /// window), oldest first, followed by the current batch's while it is scanned.
     #[serde(skip)]
-    window: VecDeque<i64>,
+    window: Vec<i64>,
 }
 
 /// How many backward jumps [`StreamStats`] keeps the details of.
@@ -55,42 +63,53 @@ impl StreamStats {
     /// Adds a batch.
     pub fn add(&mut self, batch: &EventBatch) {
         self.special += batch.specials.len() as u64;
-        let mut last = self.t_last_us;
-        for e in &batch.events {
-            if let Some(prev) = last
-                && e.t_us < prev
-            {
+        let Some(first) = batch.events.first() else {
+            return;
+        };
+        if self.t_first_us.is_none() {
+            self.t_first_us = Some(first.t_us);
+        }
+        let mut prev = self.t_last_us.unwrap_or(first.t_us);
+        let (mut on, mut max_x, mut max_y) = (0u64, 0u16, 0u16);
+        // Timestamps of the window carried over, then of this batch; `lo` is the oldest one
+        // still within 1 ms of the event at `i`.
+        let carried = self.window.len();
+        self.window.reserve(batch.events.len());
+        let mut lo = 0usize;
+        let mut peak = self.peak_events_per_ms;
+        for (k, e) in batch.events.iter().enumerate() {
+            let t = e.t_us;
+            if t < prev {
                 self.backward_jumps += 1;
                 if self.first_backward_jumps.len() < KEPT_JUMPS {
                     self.first_backward_jumps.push(BackwardJump {
-                        index: self.events,
+                        index: self.events + k as u64,
                         from_us: prev,
-                        to_us: e.t_us,
+                        to_us: t,
                     });
                 }
-            }
-            last = Some(e.t_us);
-            if self.t_first_us.is_none() {
-                self.t_first_us = Some(e.t_us);
-            }
-            self.events += 1;
-            if e.polarity.is_on() {
-                self.on += 1;
-            }
-            self.max_x_plus_one = self.max_x_plus_one.max(e.x.saturating_add(1));
-            self.max_y_plus_one = self.max_y_plus_one.max(e.y.saturating_add(1));
-            if self.window.back().is_some_and(|&b| e.t_us < b) {
                 // Time went backwards: start a fresh window.
-                self.window.clear();
+                lo = carried + k;
             }
-            self.window.push_back(e.t_us);
-            while self.window.front().is_some_and(|&f| f <= e.t_us - 1000) {
-                self.window.pop_front();
+            prev = t;
+            on += e.polarity as u64;
+            max_x = max_x.max(e.x);
+            max_y = max_y.max(e.y);
+            self.window.push(t);
+            let i = carried + k;
+            while self.window[lo] <= t.saturating_sub(1000) {
+                lo += 1;
             }
-            self.peak_events_per_ms = self.peak_events_per_ms.max(self.window.len() as u64);
+            peak = peak.max((i + 1 - lo) as u64);
         }
+        self.peak_events_per_ms = peak;
+        self.events += batch.events.len() as u64;
+        self.on += on;
         self.off = self.events - self.on;
-        self.t_last_us = last;
+        self.max_x_plus_one = self.max_x_plus_one.max(max_x.saturating_add(1));
+        self.max_y_plus_one = self.max_y_plus_one.max(max_y.saturating_add(1));
+        self.t_last_us = Some(prev);
+        self.window.drain(..lo);
     }
 
     /// Whether no timestamp ever decreased.
@@ -113,10 +132,81 @@ impl StreamStats {
     }
 }
 
+/// The paper-literal sliding 1 ms window: a queue of the timestamps in `(t - 1000, t]`,
+/// cleared when time goes backwards. The reference [`StreamStats::add`] is tested against.
+#[cfg(test)]
+#[derive(Clone, Debug, Default)]
+pub struct PeakWindow {
+    window: VecDeque<i64>,
+    /// The largest number of events seen within 1 ms.
+    pub peak: u64,
+}
+
+#[cfg(test)]
+impl PeakWindow {
+    /// Adds one timestamp.
+    pub fn push(&mut self, t_us: i64) {
+        if self.window.back().is_some_and(|&b| t_us < b) {
+            self.window.clear();
+        }
+        self.window.push_back(t_us);
+        while self.window.front().is_some_and(|&f| f <= t_us - 1000) {
+            self.window.pop_front();
+        }
+        self.peak = self.peak.max(self.window.len() as u64);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::event::{Event, Polarity};
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn agrees_with_the_plain_window(
+            steps in proptest::collection::vec((-1500i64..800, 0u16..400, any::<bool>()), 0..600),
+            cuts in proptest::collection::vec(0usize..600, 0..6),
+        ) {
+            let mut t = 0i64;
+            let events: Vec<Event> = steps
+                .iter()
+                .map(|&(dt, x, on)| {
+                    // Mostly forward, sometimes backwards.
+                    t += if dt < -1000 { dt } else { dt.abs() / 4 };
+                    Event::new(t, x, x / 3, Polarity::from_on(on))
+                })
+                .collect();
+            let mut cuts: Vec<usize> = cuts.into_iter().map(|c| c.min(events.len())).collect();
+            cuts.push(0);
+            cuts.push(events.len());
+            cuts.sort_unstable();
+            let mut s = StreamStats::default();
+            for w in cuts.windows(2) {
+                let mut b = EventBatch::default();
+                b.events.extend_from_slice(&events[w[0]..w[1]]);
+                s.add(&b);
+            }
+            let mut reference = PeakWindow::default();
+            let mut jumps = 0;
+            for (i, e) in events.iter().enumerate() {
+                reference.push(e.t_us);
+                if i > 0 && e.t_us < events[i - 1].t_us {
+                    jumps += 1;
+                }
+            }
+            prop_assert_eq!(s.peak_events_per_ms, reference.peak);
+            prop_assert_eq!(s.backward_jumps, jumps);
+            prop_assert_eq!(s.events, events.len() as u64);
+            prop_assert_eq!(s.on, events.iter().filter(|e| e.polarity.is_on()).count() as u64);
+            prop_assert_eq!(s.t_last_us, events.last().map(|e| e.t_us));
+            prop_assert_eq!(
+                s.max_x_plus_one,
+                events.iter().map(|e| e.x + 1).max().unwrap_or(0)
+            );
+        }
+    }
 
     #[test]
     fn counts_rates_and_jumps() {

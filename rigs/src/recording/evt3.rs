@@ -45,6 +45,8 @@ pub struct Decoder {
     have_high: bool,
     have_time: bool,
     limit: Option<Geometry>,
+    /// Events are kept when `x < bound.0 && y < bound.1`.
+    bound: (u16, u16),
     dropped: u64,
 }
 
@@ -69,11 +71,8 @@ impl Decoder {
 
     #[inline(always)]
     fn push(&mut self, x: u16, batch: &mut EventBatch) {
-        let inside = match self.limit {
-            Some(g) => x < g.width && self.y < g.height,
-            None => true,
-        };
-        if self.have_time && inside {
+        // One compare for both bounds and the time: `bound` is (0, 0) until the time is known.
+        if x < self.bound.0 && self.y < self.bound.1 {
             batch.events.push(Event::new(
                 self.t_us(),
                 x,
@@ -85,15 +84,42 @@ impl Decoder {
         }
     }
 
-    /// Decodes the whole words of `bytes` into `batch`, stopping after the word that brings
-    /// the batch to `max` pixel events. Returns the bytes consumed, or the byte index of a
-    /// word of unknown type.
+    fn update_bound(&mut self) {
+        self.bound = match (self.have_time, self.limit) {
+            (false, _) => (0, 0),
+            (true, Some(g)) => (g.width, g.height),
+            (true, None) => (u16::MAX, u16::MAX),
+        };
+    }
+
+    /// Decodes the whole words of `bytes` into `batch`, stopping once the batch holds `max`
+    /// pixel events (or up to 11 more: a vector word is decoded whole). Returns the bytes
+    /// consumed, or the byte index of a word of unknown type.
     pub fn decode(
         &mut self,
         bytes: &[u8],
         batch: &mut EventBatch,
         max: usize,
     ) -> Result<usize, (usize, String)> {
+        let words = bytes.len() / 2;
+        let mut done = 0;
+        while done < words && batch.events.len() < max {
+            // A word adds at most 12 events: this many words cannot overshoot `max` by more
+            // than one word's worth, so the loop below needs no per-word check.
+            let n = ((max - batch.events.len()) / 12).clamp(1, words - done);
+            batch.events.reserve(n.min(1 << 16));
+            self.decode_words(&bytes[done * 2..(done + n) * 2], batch)
+                .map_err(|(i, r)| ((done + i) * 2, r))?;
+            done += n;
+        }
+        Ok(done * 2)
+    }
+
+    fn decode_words(
+        &mut self,
+        bytes: &[u8],
+        batch: &mut EventBatch,
+    ) -> Result<(), (usize, String)> {
         for (i, w) in bytes.chunks_exact(2).enumerate() {
             let w = u16::from_le_bytes([w[0], w[1]]);
             match w >> 12 {
@@ -121,7 +147,10 @@ impl Decoder {
                 }
                 0x6 => {
                     self.low = (w & 0xFFF) as u32;
-                    self.have_time = self.have_high;
+                    if !self.have_time && self.have_high {
+                        self.have_time = true;
+                        self.update_bound();
+                    }
                 }
                 0x8 => {
                     let high = (w & 0xFFF) as u32;
@@ -143,18 +172,10 @@ impl Decoder {
                     }
                 }
                 0x7 | 0xE | 0xF => {}
-                t => {
-                    return Err((
-                        i * 2,
-                        format!("EVT 3.0 word 0x{w:04x} has unknown type {t}"),
-                    ));
-                }
-            }
-            if batch.events.len() >= max {
-                return Ok((i + 1) * 2);
+                t => return Err((i, format!("EVT 3.0 word 0x{w:04x} has unknown type {t}"))),
             }
         }
-        Ok(bytes.len() / 2 * 2)
+        Ok(())
     }
 }
 

@@ -1,0 +1,140 @@
+//! Decoding speed of evade's readers, for `scripts/bench-peers.sh`.
+//!
+//! `read_speed gen DIR N` writes the same N synthetic DVS128 events (a moving edge plus
+//! noise) as `events.aedat`, `.aedat4`, `.txt`, `_evt2.raw`, `_evt3.raw`, `.dat` and `.bag`.
+//! `read_speed read FILE [REPEATS]` decodes FILE into memory (a `Vec` of events) on one
+//! thread, REPEATS times (default 5), and prints one JSON line with the event count and the
+//! best CPU and wall times; `--stats` also runs `evade info`'s statistics pass over the batches.
+
+use std::path::Path;
+use std::time::Instant;
+
+use evade_rigs::recording::{self, Format, Geometry, WriteOptions};
+use evade_rigs::{Event, EventBatch, Polarity, StreamStats};
+
+fn generate(dir: &Path, n: usize) -> evade_rigs::Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| evade_rigs::Error::io(dir, e))?;
+    let mut s = 0x9e37_79b9_7f4a_7c15u64;
+    let mut rnd = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        s
+    };
+    let mut batch = EventBatch::default();
+    let mut t = 1_000_000i64;
+    for i in 0..n {
+        t += (rnd() % 3) as i64;
+        let r = rnd();
+        let (x, y) = if r % 4 == 0 {
+            ((r >> 8) % 128, (r >> 20) % 128)
+        } else {
+            (
+                ((i / 2000) + (r >> 8) as usize % 3) as u64 % 128,
+                (r >> 20) % 128,
+            )
+        };
+        batch.events.push(Event::new(
+            t,
+            x as u16,
+            y as u16,
+            Polarity::from_on(r >> 40 & 1 == 1),
+        ));
+    }
+    let opts = WriteOptions {
+        source: Some("DVS128".into()),
+        geometry: Some(Geometry::DVS128),
+    };
+    for (name, format) in [
+        ("events.aedat", Format::Aedat2),
+        ("events.aedat4", Format::Aedat4),
+        ("events.txt", Format::Text),
+        ("events_evt2.raw", Format::Evt2),
+        ("events_evt3.raw", Format::Evt3),
+        ("events.dat", Format::Dat),
+        ("events.bag", Format::Bag),
+    ] {
+        let mut w = recording::create(&dir.join(name), format, &opts)?;
+        for c in batch.events.chunks(EventBatch::DEFAULT_CAPACITY) {
+            let mut b = EventBatch::default();
+            b.events.extend_from_slice(c);
+            w.write_batch(&b)?;
+        }
+        w.finish()?;
+    }
+    Ok(())
+}
+
+/// CPU time this thread has run, s (Linux `schedstat`), so that a busy machine inflates the
+/// figure less than wall time; wall time elsewhere.
+fn cpu_s(wall0: Instant) -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+        .map_or_else(|| wall0.elapsed().as_secs_f64(), |ns| ns * 1e-9)
+}
+
+fn read(path: &Path, repeats: usize, stats: bool) -> evade_rigs::Result<()> {
+    let mut best = f64::INFINITY;
+    let mut best_wall = f64::INFINITY;
+    let mut n = 0;
+    let wall0 = Instant::now();
+    for _ in 0..repeats {
+        let start = Instant::now();
+        let cpu0 = cpu_s(wall0);
+        let mut r = recording::open(path)?;
+        let mut all: Vec<Event> = Vec::new();
+        let mut b = EventBatch::default();
+        let mut st = StreamStats::default();
+        while r.read_batch(&mut b)? {
+            all.extend_from_slice(&b.events);
+            if stats {
+                st.add(&b);
+            }
+        }
+        best_wall = best_wall.min(start.elapsed().as_secs_f64());
+        best = best.min(cpu_s(wall0) - cpu0);
+        n = all.len();
+        std::hint::black_box((&all, &st));
+    }
+    println!(
+        "{{\"file\": \"{}\", \"events\": {n}, \"best_cpu_s\": {best:.6}, \"best_wall_s\": \
+         {best_wall:.6}, \"ns_per_event\": {:.2}}}",
+        path.display(),
+        best * 1e9 / n.max(1) as f64
+    );
+    Ok(())
+}
+
+fn main() -> std::process::ExitCode {
+    let args: Vec<String> = std::env::args().collect();
+    let r = match args.get(1).map(String::as_str) {
+        Some("gen") if args.len() == 4 => match args[3].parse() {
+            Ok(n) => generate(Path::new(&args[2]), n),
+            Err(_) => {
+                eprintln!("read_speed gen DIR N: N must be a count");
+                return std::process::ExitCode::from(2);
+            }
+        },
+        Some("read") if args.len() >= 3 => {
+            let stats = args.iter().any(|a| a == "--stats");
+            let repeats = args
+                .get(3)
+                .and_then(|a| a.parse().ok())
+                .unwrap_or(5usize)
+                .max(1);
+            read(Path::new(&args[2]), repeats, stats)
+        }
+        _ => {
+            eprintln!("usage: read_speed gen DIR N | read FILE [REPEATS] [--stats]");
+            return std::process::ExitCode::from(2);
+        }
+    };
+    match r {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

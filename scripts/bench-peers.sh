@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Side-by-side decoding speed: evade's readers against the widely used Python readers of each
+# format (numpy for AEDAT 2.0, dv-processing's EventStore and faery for AEDAT 4.0, faery for text,
+# expelliarmus and faery for EVT 2.0 / 3.0 and DAT, rosbags for bags), one core, into memory.
+#
+#   scripts/bench-peers.sh [N_EVENTS] [REPEATS]     (default 5000000 events, best of 3)
+#
+# Installs the peers from PyPI into a virtual environment (target/bench-peers/venv), writes the
+# same N synthetic DVS128 events in every format with evade (`read_speed gen`), and prints a
+# markdown table of CPU seconds (user + sys, best of REPEATS; CPU time rather than wall time so
+# that other work on the machine inflates it less). Run it on an idle machine for final figures.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+n="${1:-5000000}"
+repeats="${2:-3}"
+target="${CARGO_TARGET_DIR:-target}"
+work="$target/bench-peers"
+mkdir -p "$work"
+if [ ! -x "$work/venv/bin/python" ]; then
+  python3 -m venv "$work/venv"
+fi
+"$work/venv/bin/pip" install -q numpy dv-processing faery expelliarmus rosbags
+cargo build --release -q -p evade-rigs --example read_speed
+cargo build --release -q --bin evade
+example="$target/release/examples/read_speed"
+if [ ! -f "$work/data/events.bag" ] || [ "$(cat "$work/data/n" 2>/dev/null)" != "$n" ]; then
+  "$example" gen "$work/data" "$n"
+  echo "$n" > "$work/data/n"
+fi
+taskset -c 0 "$work/venv/bin/python" scripts/bench_peers.py table "$work/data" "$example" \
+  "$target/release/evade" "$repeats"

@@ -1,0 +1,173 @@
+"""Decode the same files with the widely used Python readers (one core, into memory) and print
+one JSON line per reader: best wall time of REPEATS runs. Used by scripts/bench-peers.sh."""
+
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def best(fn, repeats):
+    """Best CPU time (all threads of the process) and best wall time of `repeats` runs."""
+    t, w, n = float("inf"), float("inf"), 0
+    for _ in range(repeats):
+        s, c = time.perf_counter(), time.process_time()
+        n = fn()
+        t = min(t, time.process_time() - c)
+        w = min(w, time.perf_counter() - s)
+    return t, w, n
+
+
+def numpy_aedat2(path):
+    import numpy as np
+
+    data = Path(path).read_bytes()
+    # The header is the '#' lines; a DVS128 record's first byte is 0.
+    pos = 0
+    while data[pos : pos + 1] == b"#":
+        pos = data.index(b"\n", pos) + 1
+    rec = np.frombuffer(data, dtype=">u4", offset=pos).reshape(-1, 2)
+    addr, t = rec[:, 0], rec[:, 1].astype(np.int32)
+    x = 127 - ((addr >> 1) & 0x7F)
+    y = 127 - ((addr >> 8) & 0x7F)
+    p = (addr & 1) == 0
+    return len(np.stack([x, y, p.astype(np.uint32)])[0])
+
+
+def dv_aedat4(path):
+    import dv_processing as dv
+
+    rec = dv.io.MonoCameraRecording(str(path))
+    store = dv.EventStore()
+    while rec.isRunning():
+        b = rec.getNextEventBatch()
+        if b is not None:
+            store.add(b)
+    return len(store.numpy())
+
+
+def faery_text(path):
+    import faery
+
+    props = faery.file_decoder.CsvProperties(
+        has_header=False, separator=b" ", t_index=0, x_index=1, y_index=2, on_index=3,
+        t_scale=1e6, on_value=b"1", off_value=b"0", skip_errors=False,
+    )
+    n = 0
+    for chunk in faery.events_stream_from_file(
+        path, file_type="csv", csv_properties=props, dimensions_fallback=(128, 128),
+    ):
+        n += len(chunk)
+    return n
+
+
+def faery_file(path):
+    import faery
+
+    n = 0
+    for chunk in faery.events_stream_from_file(path, dimensions_fallback=(128, 128)):
+        n += len(chunk)
+    return n
+
+
+def expelliarmus(path, encoding):
+    from expelliarmus import Wizard
+
+    return len(Wizard(encoding=encoding).read(str(path)))
+
+
+def rosbags_dvs(path):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    import numpy as np
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    store.register(get_types_from_msg("uint16 x\nuint16 y\ntime ts\nbool polarity", "dvs_msgs/msg/Event"))
+    store.register(get_types_from_msg(
+        "std_msgs/Header header\nuint32 height\nuint32 width\ndvs_msgs/Event[] events",
+        "dvs_msgs/msg/EventArray"))
+    n = 0
+    parts = []
+    with AnyReader([Path(path)], default_typestore=store) as r:
+        for conn, _, raw in r.messages():
+            m = r.deserialize(raw, conn.msgtype)
+            parts.append(np.array([(e.x, e.y, e.ts.sec * 1_000_000 + e.ts.nanosec // 1000, e.polarity) for e in m.events]))
+            n += len(m.events)
+    return n
+
+
+READERS = {
+    "aedat2": [("numpy", numpy_aedat2)],
+    "aedat4": [("dv-processing EventStore", dv_aedat4), ("faery", faery_file)],
+    "txt": [("faery", faery_text)],
+    "evt2": [("expelliarmus", lambda p: expelliarmus(p, "evt2")), ("faery", faery_file)],
+    "evt3": [("expelliarmus", lambda p: expelliarmus(p, "evt3")), ("faery", faery_file)],
+    "dat": [("expelliarmus", lambda p: expelliarmus(p, "dat")), ("faery", faery_file)],
+    "bag": [("rosbags", rosbags_dvs)],
+}
+
+
+FILES = {
+    "aedat2": "events.aedat", "aedat4": "events.aedat4", "txt": "events.txt",
+    "evt2": "events_evt2.raw", "evt3": "events_evt3.raw", "dat": "events.dat", "bag": "events.bag",
+}
+
+
+def child_cpu(cmd):
+    """CPU time (user + sys) and wall time of a child command; its stdout."""
+    import resource
+    import subprocess
+
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    s = time.perf_counter()
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    w = time.perf_counter() - s
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), w, out
+
+
+def table(bench_dir, example, evade_bin, repeats):
+    """The side-by-side markdown table: evade's reader, `evade info`, and every peer."""
+    rows = []
+    for fmt, name in FILES.items():
+        path = str(Path(bench_dir) / name)
+        out = json.loads(child_cpu([example, "read", path, str(repeats)])[2])
+        ours = out["best_cpu_s"]
+        info = min(child_cpu([evade_bin, "info", path])[0] for _ in range(repeats)) if evade_bin else None
+        peers = []
+        for peer, fn in READERS[fmt]:
+            try:
+                t, _, n = best(lambda: fn(path), repeats)
+                peers.append((peer, t, n))
+            except Exception as e:  # noqa: BLE001 - reported in the table
+                peers.append((peer, None, f"{type(e).__name__}"))
+        timed = [p for p in peers if p[1] is not None]
+        fastest = min(timed, key=lambda p: p[1]) if timed else None
+        rows.append((fmt, out["events"], ours, info, peers, fastest))
+    print("| format | events | evade reader, CPU s | evade info, CPU s | peers, CPU s | fastest peer / evade reader | fastest peer / evade info |")
+    print("|---|---|---|---|---|---|---|")
+    for fmt, n, ours, info, peers, fastest in rows:
+        ptxt = "; ".join(f"{p}: {t:.3f}" if t is not None else f"{p}: failed ({c})" for p, t, c in peers)
+        r1 = f"{fastest[1] / ours:.1f}x ({fastest[0]})" if fastest else "-"
+        r2 = f"{fastest[1] / info:.2f}x" if fastest and info else "-"
+        itxt = f"{info:.3f}" if info else "-"
+        print(f"| {fmt} | {n:,} | {ours:.3f} | {itxt} | {ptxt} | {r1} | {r2} |")
+
+
+def main():
+    if sys.argv[1] == "table":
+        evade_bin = sys.argv[4] if len(sys.argv) > 4 and sys.argv[4] != "-" else None
+        table(sys.argv[2], sys.argv[3], evade_bin, int(sys.argv[5]) if len(sys.argv) > 5 else 3)
+        return
+    fmt, path, repeats = sys.argv[1], sys.argv[2], int(sys.argv[3])
+    for name, fn in READERS[fmt]:
+        try:
+            t, w, n = best(lambda: fn(path), repeats)
+            print(json.dumps({"format": fmt, "reader": name, "events": n, "best_cpu_s": t, "best_wall_s": w}))
+        except Exception as e:  # a peer that cannot read the file is reported, not fatal
+            print(json.dumps({"format": fmt, "reader": name, "error": f"{type(e).__name__}: {e}"[:200]}))
+        sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()
