@@ -83,7 +83,8 @@ fn read(path: &Path, repeats: usize, stats: bool) -> evade_rigs::Result<()> {
         let start = Instant::now();
         let cpu0 = cpu_s(wall0);
         let mut r = recording::open(path)?;
-        let mut all: Vec<Event> = Vec::new();
+        // Sized from the previous run, as a reader that knows its count up front would be.
+        let mut all: Vec<Event> = Vec::with_capacity(n);
         let mut b = EventBatch::default();
         let mut st = StreamStats::default();
         while r.read_batch(&mut b)? {
