@@ -497,7 +497,16 @@ impl DisparityConfig {
             ));
         }
         positive("disparity.centroid_dt_us", self.centroid_dt_us, MAX_TIME_US)?;
-        positive("disparity.max_refinement_px", self.max_refinement_px, MAX_PX)?;
+        positive(
+            "disparity.max_refinement_px",
+            self.max_refinement_px,
+            MAX_PX,
+        )?;
+        positive(
+            "disparity.max_row_offset_px",
+            self.max_row_offset_px,
+            MAX_PX,
+        )?;
         count(
             "disparity.interval_us",
             self.interval_us,
@@ -665,6 +674,23 @@ mod tests {
             ("ekf:\n  max_rejections: 0\n", "ekf.max_rejections"),
             ("ekf:\n  gate_chi2: .inf\n", "ekf.gate_chi2"),
             ("ekf:\n  accel_noise_mps2: -1\n", "ekf.accel_noise_mps2"),
+            ("decision:\n  confidence: .nan\n", "decision.confidence"),
+            ("decision:\n  max_speed_mps: 0\n", "decision.max_speed_mps"),
+            (
+                "decision:\n  min_disparity_px: .nan\n",
+                "decision.min_disparity_px",
+            ),
+            ("ekf:\n  velocity_prior_mps: -1\n", "ekf.velocity_prior_mps"),
+            ("ekf:\n  init_gate_chi2: .inf\n", "ekf.init_gate_chi2"),
+            ("ekf:\n  bias_window: 1\n", "ekf.bias_window"),
+            (
+                "disparity:\n  max_refinement_px: .nan\n",
+                "disparity.max_refinement_px",
+            ),
+            (
+                "disparity:\n  max_row_offset_px: -1\n",
+                "disparity.max_row_offset_px",
+            ),
         ];
         for (yaml, key) in cases {
             let err = PredictorConfig::from_yaml(yaml).expect_err(yaml);
