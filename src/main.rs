@@ -4,6 +4,7 @@
 mod cli;
 mod cmd;
 mod progress;
+mod signals;
 
 use std::process::ExitCode;
 
@@ -12,6 +13,10 @@ use clap::Parser;
 fn main() -> ExitCode {
     let args = cli::Cli::parse();
     init_logging(args.verbose);
+    if let Err(e) = signals::install() {
+        eprintln!("error: {e:#}");
+        return ExitCode::from(1);
+    }
     match run(args) {
         Ok(code) => code,
         // A closed pipe (`evade info f | head`) is not an error.

@@ -160,3 +160,131 @@ fn run_survives_timing_faults_and_hints_at_wrong_inputs() {
     );
     assert!(s["inputs"]["right"]["first_t_us"].as_i64().expect("t") > 400_000);
 }
+
+/// The files of folder `d`, by name, with their bytes.
+fn snapshot(d: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    std::fs::read_dir(d)
+        .expect("ls")
+        .map(|e| {
+            let e = e.expect("entry");
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).expect("read"),
+            )
+        })
+        .collect()
+}
+
+/// Names in `d` other than `keep`: leftovers such as temporaries.
+fn leftovers(d: &Path, keep: &[&str]) -> Vec<String> {
+    std::fs::read_dir(d)
+        .expect("ls")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .filter(|n| !keep.contains(&n.as_str()))
+        .collect()
+}
+
+fn spawn(args: &[&str]) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_evade"))
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn")
+}
+
+fn kill(child: &mut std::process::Child, signal: &str) {
+    let _ = Command::new("kill")
+        .args([signal, &child.id().to_string()])
+        .status();
+    let _ = child.wait();
+}
+
+/// Items 5 and 6: `sim` killed at moments spread over its run, while it overwrites a previous
+/// output, leaves either the old set or the complete new one and no temporary; SIGKILL's
+/// leftovers are cleaned by the next run; `convert` interrupted leaves no temporary.
+#[test]
+fn interrupted_outputs_are_whole_and_leave_no_temporaries() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = |n: &str| dir.path().join(n);
+    let s = |n: &str| p(n).to_str().expect("utf8").to_string();
+    for (seed, out) in [("7", "ref7"), ("8", "ref8")] {
+        let o = evade(&["sim", "throw", "--hit", "--seed", seed, "--out", &s(out)]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let (old, new) = (snapshot(&p("ref7")), snapshot(&p("ref8")));
+    assert_ne!(old, new);
+    let work = p("work");
+    std::fs::create_dir(&work).expect("mkdir");
+    let reset = || {
+        let _ = std::fs::remove_dir_all(work.join("out"));
+        std::fs::create_dir(work.join("out")).expect("mkdir");
+        for (name, bytes) in &old {
+            std::fs::write(work.join("out").join(name), bytes).expect("write");
+        }
+    };
+    let out = work.join("out");
+    let out_s = out.to_str().expect("utf8").to_string();
+    let (mut saw_old, mut saw_new) = (0, 0);
+    // Moments spread over the run (it takes about 0.1-0.5 s), by a fixed LCG.
+    let mut x: u64 = 12345;
+    for i in 0..16 {
+        reset();
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let delay_ms = (x >> 33) % 400;
+        let signal = if i % 2 == 0 { "-TERM" } else { "-INT" };
+        let mut child = spawn(&["sim", "throw", "--hit", "--seed", "8", "--out", &out_s]);
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        kill(&mut child, signal);
+        let now = snapshot(&out);
+        if now == old {
+            saw_old += 1;
+        } else if now == new {
+            saw_new += 1;
+        } else {
+            panic!(
+                "{signal} after {delay_ms} ms left a mixed folder: {:?}",
+                now.keys()
+            );
+        }
+        assert_eq!(
+            leftovers(&work, &["out"]),
+            Vec::<String>::new(),
+            "{signal} after {delay_ms} ms"
+        );
+    }
+    assert!(saw_old + saw_new == 16, "{saw_old} {saw_new}");
+    // SIGKILL cannot be caught: its temporaries stay until the next run for the same output,
+    // which removes them (the process is gone) and writes the whole set.
+    let mut killed_with_leftovers = 0;
+    for delay_ms in [30, 60, 90, 120, 150] {
+        reset();
+        let mut child = spawn(&["sim", "throw", "--hit", "--seed", "8", "--out", &out_s]);
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        kill(&mut child, "-KILL");
+        let now = snapshot(&out);
+        assert!(now == old || now == new, "SIGKILL left a mixed folder");
+        if !leftovers(&work, &["out"]).is_empty() {
+            killed_with_leftovers += 1;
+        }
+        let o = evade(&["sim", "throw", "--hit", "--seed", "8", "--out", &out_s]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_eq!(snapshot(&out), new);
+        assert_eq!(leftovers(&work, &["out"]), Vec::<String>::new());
+    }
+    eprintln!(
+        "SIGTERM/INT: {saw_old} old, {saw_new} new; SIGKILL left temporaries {killed_with_leftovers} of 5 times"
+    );
+    // convert: interrupted, no temporary beside the output.
+    let big = s("ref8/right.aedat");
+    for delay_ms in [0, 5, 10, 20, 40] {
+        let target = work.join("conv.txt");
+        let mut child = spawn(&["convert", &big, target.to_str().expect("utf8")]);
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        kill(&mut child, "-TERM");
+        let left = leftovers(&work, &["out", "conv.txt"]);
+        assert!(left.is_empty(), "after {delay_ms} ms: {left:?}");
+    }
+}

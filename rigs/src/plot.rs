@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
+use crate::recording::TempPath;
+
 /// Something that can draw itself on any plotters backend.
 pub trait Figure {
     /// Draws on `root`, already filled white (the caller presents it); `text` is false when no
@@ -51,24 +53,26 @@ pub fn write_svg_png(
     figure: &impl Figure,
 ) -> Result<[PathBuf; 2], String> {
     let text = register_font();
+    // Each file is rendered to a registered temporary that is deleted on any error (or
+    // signal) and renamed into place only when complete.
     let svg = dir.join(format!("{stem}.svg"));
-    let tmp_svg = dir.join(format!(".{stem}.svg.tmp"));
+    let tmp_svg = TempPath::beside(&svg, ".svg").map_err(|e| e.to_string())?;
     render(
-        SVGBackend::new(&tmp_svg, size).into_drawing_area(),
+        SVGBackend::new(tmp_svg.path(), size).into_drawing_area(),
         figure,
         text,
     )
     .map_err(|e| format!("{}: {e}", svg.display()))?;
-    std::fs::rename(&tmp_svg, &svg).map_err(|e| format!("{}: {e}", svg.display()))?;
+    tmp_svg.persist().map_err(|e| e.to_string())?;
     let png = dir.join(format!("{stem}.png"));
-    let tmp_png = dir.join(format!(".{stem}.tmp.png"));
+    let tmp_png = TempPath::beside(&png, ".png").map_err(|e| e.to_string())?;
     render(
-        BitMapBackend::new(&tmp_png, size).into_drawing_area(),
+        BitMapBackend::new(tmp_png.path(), size).into_drawing_area(),
         figure,
         text,
     )
     .map_err(|e| format!("{}: {e}", png.display()))?;
-    std::fs::rename(&tmp_png, &png).map_err(|e| format!("{}: {e}", png.display()))?;
+    tmp_png.persist().map_err(|e| e.to_string())?;
     Ok([svg, png])
 }
 
@@ -84,4 +88,40 @@ where
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     figure.draw(root.clone(), text)?;
     root.present().map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Blank;
+
+    impl Figure for Blank {
+        fn draw<DB: DrawingBackend>(
+            &self,
+            _root: DrawingArea<DB, plotters::coord::Shift>,
+            _text: bool,
+        ) -> Result<(), String>
+        where
+            DB::ErrorType: 'static,
+        {
+            Ok(())
+        }
+    }
+
+    /// Issue 18 item 6: a failed rename (here onto a folder) leaves no temporary file.
+    #[test]
+    fn a_failed_write_leaves_no_temporary() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        write_svg_png(dir.path(), "ok", (40, 30), &Blank).expect("writes");
+        std::fs::create_dir(dir.path().join("bad.png")).expect("mkdir");
+        let err = write_svg_png(dir.path(), "bad", (40, 30), &Blank).expect_err("png fails");
+        assert!(err.contains("bad.png"), "{err}");
+        let mut names: Vec<String> = std::fs::read_dir(dir.path())
+            .expect("ls")
+            .map(|e| e.expect("e").file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["bad.png", "bad.svg", "ok.png", "ok.svg"]);
+    }
 }

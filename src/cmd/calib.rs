@@ -111,7 +111,9 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
         b.finish_and_clear();
         let outcome = calibrate_mono_views(views, &board, &options)
             .with_context(|| format!("calibrating {}", events.display()))?;
-        let files = write_mono(&args.out, &outcome, &board, &name)?;
+        let files = super::outdir::write_set(&args.out, |dir| {
+            Ok(write_mono(dir, &outcome, &board, &name)?)
+        })?;
         let c = &outcome.calibration;
         let i = c.camera.intrinsics;
         println!(
@@ -150,7 +152,9 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
         [l, r]
     };
     let outcome = calibrate_views(l, r, &board, &options).context("stereo calibration")?;
-    let files = write_stereo(&args.out, &outcome, &rig, &board, &name)?;
+    let files = super::outdir::write_set(&args.out, |dir| {
+        Ok(write_stereo(dir, &outcome, &rig, &board, &name)?)
+    })?;
     summary(&outcome, started.elapsed().as_secs_f64());
     print_files(&files);
     Ok(ExitCode::SUCCESS)

@@ -4,7 +4,7 @@
 //! calibration, beside the paper's 80 % / 75 % / 250 ms.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
@@ -23,8 +23,14 @@ use crate::cli::DemoArgs;
 /// Runs `evade demo`.
 pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     let mut out = std::io::stdout().lock();
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    // Everything is written into a temporary sibling of --out that replaces it at the end, so
+    // the outputs appear together (an interrupted demo leaves the previous ones intact).
+    let set = evade_rigs::recording::AtomicDir::create(&args.out)?;
+    let root = set.path().to_path_buf();
+    let shown_as = |p: &Path| {
+        p.strip_prefix(&root)
+            .map_or(p.to_path_buf(), |r| args.out.join(r))
+    };
 
     writeln!(out, "1. Real recordings")?;
     let candidates = [
@@ -65,7 +71,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     }
 
     let rig = catalog::load_rig("paper")?;
-    let recovered = calibration_step(&mut out, &rig, args)?;
+    let recovered = calibration_step(&mut out, &rig, args, &root)?;
 
     writeln!(
         out,
@@ -76,7 +82,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
     let bar = crate::progress::items(3, "latency bench");
     for sensor in ["xtion", "bluefox", "dvs"] {
         let row = paper::lookup(sensor, "laptop").context("paper row")?;
-        let dir = args.out.join(format!("latency-{sensor}"));
+        let dir = root.join(format!("latency-{sensor}"));
         std::fs::create_dir_all(&dir)
             .with_context(|| format!("cannot create {}", dir.display()))?;
         let sim = SimBench::new(row, trials, 1);
@@ -99,11 +105,12 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let files = report::write(&args.out.join("latency"), &runs)?;
+    let files = report::write(&root.join("latency"), &runs)?;
     for f in files {
-        writeln!(out, "   wrote {}", f.display())?;
+        writeln!(out, "   wrote {}", shown_as(&f).display())?;
     }
-    throws_step(&mut out, &rig, &recovered, args)?;
+    throws_step(&mut out, &rig, &recovered, args, &root)?;
+    set.commit()?;
     writeln!(out, "All outputs are in {}:", args.out.display())?;
     writeln!(
         out,
@@ -122,6 +129,7 @@ fn throws_step(
     rig: &Rig,
     recovered: &Rig,
     args: &DemoArgs,
+    root: &Path,
 ) -> anyhow::Result<()> {
     let n = if args.quick { 10 } else { 60 };
     writeln!(
@@ -134,7 +142,7 @@ fn throws_step(
         calibration: None,
         n,
         seed: 1,
-        out: args.out.join("throws"),
+        out: root.join("throws"),
         noise_hz: 0.1,
         drag: 0.0,
         jobs: None,
@@ -166,13 +174,18 @@ fn throws_step(
     let mut p = evade_runtime::predictor::Predictor::new(geom, &Default::default())
         .map_err(anyhow::Error::msg)?;
     evade_runtime::replay::replay(&mut p, &ev[0], &ev[1], &mut |o| history.push(&o));
-    super::run_plot::write_plots(&args.out.join("throw-plots"), &history, Some(&truth))?;
+    super::run_plot::write_plots(&root.join("throw-plots"), &history, Some(&truth))?;
     Ok(())
 }
 
 /// Simulates a stereo LED-board sweep on `rig`, calibrates it, compares with the truth and
 /// returns the recovered rig.
-fn calibration_step(out: &mut impl Write, rig: &Rig, args: &DemoArgs) -> anyhow::Result<Rig> {
+fn calibration_step(
+    out: &mut impl Write,
+    rig: &Rig,
+    args: &DemoArgs,
+    root: &Path,
+) -> anyhow::Result<Rig> {
     let poses = if args.quick { 12 } else { 30 };
     writeln!(
         out,
@@ -209,7 +222,7 @@ fn calibration_step(out: &mut impl Write, rig: &Rig, args: &DemoArgs) -> anyhow:
     drop(events);
     let outcome = calibrate_views(l, r, &board, &options).context("calibrating the sweep")?;
     spin.finish_and_clear();
-    let dir = args.out.join("calibration");
+    let dir = root.join("calibration");
     write_stereo(&dir, &outcome, rig, &board, board_name)?;
     let c = &outcome.calibration;
     let mut f_err: f64 = 0.0;
@@ -234,6 +247,6 @@ fn calibration_step(out: &mut impl Write, rig: &Rig, args: &DemoArgs) -> anyhow:
         c.rms_px,
         started.elapsed().as_secs_f64()
     )?;
-    writeln!(out, "   wrote {}", dir.display())?;
+    writeln!(out, "   wrote calibration/")?;
     Ok(evade_calib::output::calibrated_rig(rig, &outcome))
 }

@@ -8,7 +8,6 @@ use std::process::ExitCode;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use anyhow::Context;
 use evade_rigs::catalog;
 use evade_rigs::plot::{Figure, write_svg_png};
 use evade_rigs::recording::AtomicFile;
@@ -216,12 +215,19 @@ fn throws(a: &EvalThrowsArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Writes throws.csv, summary.md, summary.json and margins.svg/png into `dir`.
+/// Writes throws.csv, summary.md, summary.json and margins.svg/png into `dir`, which they
+/// replace together or not at all.
 pub fn write_report(
     dir: &std::path::Path,
     results: &[ThrowResult],
 ) -> anyhow::Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    super::outdir::write_set(dir, |tmp| write_report_into(tmp, results))
+}
+
+fn write_report_into(
+    dir: &std::path::Path,
+    results: &[ThrowResult],
+) -> anyhow::Result<Vec<PathBuf>> {
     let s = summarise(results);
     let mut csv = String::from(
         "seed,aimed_hit,hit,closest_m,launch_us,entry_us,first_warning_us,margin_s,events_left,events_right,measurements,resets\n",

@@ -103,12 +103,7 @@ impl LiveStereo {
             });
         }
         drop(tx);
-        let stop = Arc::new(AtomicBool::new(false));
-        {
-            let stop = Arc::clone(&stop);
-            ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst))
-                .context("cannot install the Ctrl-C handler")?;
-        }
+        let stop = crate::signals::stop_flag();
         let rec_stop = Arc::clone(&stop);
         let recorder = std::thread::spawn(move || {
             record(

@@ -8,6 +8,7 @@ pub mod eval;
 pub mod info;
 pub mod latency;
 pub mod live;
+pub mod outdir;
 pub mod record;
 pub mod run;
 pub mod run_plot;

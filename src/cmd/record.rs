@@ -3,8 +3,6 @@
 use std::fs::File;
 use std::path::Path;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context, bail};
@@ -52,12 +50,7 @@ pub fn run(args: &RecordArgs) -> anyhow::Result<ExitCode> {
             writer: writer(&path, serial)?,
         });
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = Arc::clone(&stop);
-        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst))
-            .context("cannot install the Ctrl-C handler")?;
-    }
+    let stop = crate::signals::stop_flag();
     eprintln!(
         "recording {} to {} ({}); Ctrl-C stops",
         cameras

@@ -5,7 +5,9 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
-use evade_rigs::recording::{self, AtomicFile, EventWriter, Format, Geometry, WriteOptions};
+use evade_rigs::recording::{
+    self, AtomicDir, AtomicFile, EventWriter, Format, Geometry, WriteOptions,
+};
 use evade_rigs::sim::board_sweep::{self, BoardSweepConfig};
 use evade_rigs::sim::throw::{self, Aim, HoverJitter, ThrowConfig};
 use evade_rigs::sim::{PixelParams, SimError};
@@ -137,7 +139,9 @@ fn board(a: &SimBoardArgs) -> anyhow::Result<ExitCode> {
         ..BoardSweepConfig::default()
     };
     let start = Instant::now();
-    let mut out = StereoOut::create(&a.common.out, &a.common.format, "evade-sim", geometry(&rig))?;
+    // The recordings and truth.yaml appear together, replacing a previous run's as a set.
+    let dir = AtomicDir::create(&a.common.out)?;
+    let mut out = StereoOut::create(dir.path(), &a.common.format, "evade-sim", geometry(&rig))?;
     let truth = board_sweep::simulate(
         &rig,
         &board,
@@ -149,7 +153,8 @@ fn board(a: &SimBoardArgs) -> anyhow::Result<ExitCode> {
     let counts = out.counts;
     out.finish()?;
     let text = serde_yaml::to_string(&truth).context("serialising the truth")?;
-    AtomicFile::write_all_to(&a.common.out.join("truth.yaml"), text.as_bytes())?;
+    AtomicFile::write_all_to(&dir.path().join("truth.yaml"), text.as_bytes())?;
+    dir.commit()?;
     let sim_s = truth.holds.last().map_or(0.0, |h| h.end_us as f64 * 1e-6);
     summary(&a.common.out, counts, sim_s, start.elapsed().as_secs_f64());
     Ok(ExitCode::SUCCESS)
@@ -172,14 +177,17 @@ fn throw_cmd(a: &SimThrowArgs) -> anyhow::Result<ExitCode> {
         ..ThrowConfig::default()
     };
     let start = Instant::now();
-    let mut out = StereoOut::create(&a.common.out, &a.common.format, "evade-sim", geometry(&rig))?;
+    // The recordings and truth.yaml appear together, replacing a previous run's as a set.
+    let dir = AtomicDir::create(&a.common.out)?;
+    let mut out = StereoOut::create(dir.path(), &a.common.format, "evade-sim", geometry(&rig))?;
     let truth = throw::simulate(&rig, &config, &params, a.common.seed, &mut |k, ev| {
         out.write(k, ev)
     })?;
     let counts = out.counts;
     out.finish()?;
     let text = serde_yaml::to_string(&truth).context("serialising the truth")?;
-    AtomicFile::write_all_to(&a.common.out.join("truth.yaml"), text.as_bytes())?;
+    AtomicFile::write_all_to(&dir.path().join("truth.yaml"), text.as_bytes())?;
+    dir.commit()?;
     let sim_s = truth
         .trajectory
         .last()

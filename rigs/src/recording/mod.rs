@@ -14,7 +14,7 @@ mod atomic;
 mod chunked;
 pub mod text;
 
-pub use atomic::AtomicFile;
+pub use atomic::{AtomicDir, AtomicFile, TempPath, remove_temporaries};
 
 use std::fmt;
 use std::fs::File;
