@@ -288,3 +288,44 @@ fn interrupted_outputs_are_whole_and_leave_no_temporaries() {
         assert!(left.is_empty(), "after {delay_ms} ms: {left:?}");
     }
 }
+
+/// Fails unless the command failed cleanly: non-zero exit, the message, no panic.
+fn assert_clean_failure(o: &Output, expect: &str) {
+    let err = stderr(o);
+    assert!(!o.status.success(), "succeeded: {err}");
+    assert!(!err.contains("panicked"), "panic: {err}");
+    assert!(err.contains(expect), "message lacks '{expect}': {err}");
+}
+
+/// Items 8 and 9: nonsense or unbounded simulator options fail at once, naming the option,
+/// and write nothing.
+#[test]
+fn sim_refuses_nonsense_and_unbounded_options() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("out");
+    let out_s = out.to_str().expect("utf8");
+    let cases: &[(&[&str], &str)] = &[
+        (&["board", "--hold=-1"], "hold (s) must be positive"),
+        (&["board", "--hold", "nan"], "hold (s) must be positive"),
+        (&["board", "--hold", "inf"], "hold (s) must be positive"),
+        (&["board", "--move=-1"], "move (s)"),
+        (&["board", "--move", "nan"], "move (s)"),
+        (&["board", "--poses", "4294967296"], "poses must be 1-10000"),
+        (&["board", "--noise-hz", "1e9"], "noise_hz must be at most"),
+        (&["throw", "--hit", "--drag", "nan"], "drag (1/m)"),
+        (&["throw", "--hit", "--drag=-1"], "drag (1/m)"),
+        (
+            &["throw", "--hit", "--noise-hz", "1e9"],
+            "noise_hz must be at most",
+        ),
+    ];
+    for (args, expect) in cases {
+        let mut all = vec!["sim"];
+        all.extend_from_slice(args);
+        all.extend_from_slice(&["--out", out_s]);
+        let started = std::time::Instant::now();
+        assert_clean_failure(&evade(&all), expect);
+        assert!(started.elapsed().as_secs() < 10, "{args:?} took long");
+        assert!(!out.exists(), "{args:?} wrote {out_s}");
+    }
+}

@@ -67,6 +67,11 @@ struct BoardFile {
     board: Board,
 }
 
+/// The most LEDs along a board side (a DVS128 cannot resolve more than a few dozen).
+pub const MAX_LEDS_PER_SIDE: u32 = 256;
+/// The fastest blink accepted, Hz (a DVS resolves a few kHz; the simulator steps every period).
+pub const MAX_BLINK_HZ: f64 = 10_000.0;
+
 impl Board {
     /// Checks every value; the message names the key.
     pub fn validate(&self) -> std::result::Result<(), String> {
@@ -82,9 +87,15 @@ impl Board {
                 self.spacing_m
             ));
         }
-        if !(self.blink_hz.is_finite() && self.blink_hz > 0.0) {
+        if self.rows > MAX_LEDS_PER_SIDE || self.cols > MAX_LEDS_PER_SIDE {
             return Err(format!(
-                "board.blink_hz: must be positive, got {}",
+                "board.rows and board.cols: at most {MAX_LEDS_PER_SIDE} x {MAX_LEDS_PER_SIDE} LEDs, got {} x {}",
+                self.rows, self.cols
+            ));
+        }
+        if !(self.blink_hz.is_finite() && self.blink_hz > 0.0 && self.blink_hz <= MAX_BLINK_HZ) {
+            return Err(format!(
+                "board.blink_hz: must be positive and at most {MAX_BLINK_HZ} Hz, got {}",
                 self.blink_hz
             ));
         }
@@ -110,9 +121,9 @@ impl Board {
                     m.row, m.col, self.rows, self.cols
                 ));
             }
-            if !(m.blink_hz.is_finite() && m.blink_hz > 0.0) {
+            if !(m.blink_hz.is_finite() && m.blink_hz > 0.0 && m.blink_hz <= MAX_BLINK_HZ) {
                 return Err(format!(
-                    "board.marker.blink_hz: must be positive, got {}",
+                    "board.marker.blink_hz: must be positive and at most {MAX_BLINK_HZ} Hz, got {}",
                     m.blink_hz
                 ));
             }

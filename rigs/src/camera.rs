@@ -113,6 +113,13 @@ pub struct CameraModel {
 /// How close [`CameraModel::undistort`] gets, in pixels.
 pub const UNDISTORT_TOLERANCE_PX: f64 = 1e-9;
 
+/// The longest image side a camera model may have, px.
+pub const MAX_IMAGE_SIDE_PX: u16 = 4096;
+/// The most pixels a camera model may have (per-pixel tables stay below ~100 MB).
+pub const MAX_IMAGE_PIXELS: u64 = 2_000_000;
+/// The largest distortion coefficient magnitude accepted.
+pub const MAX_DISTORTION_COEFFICIENT: f64 = 100.0;
+
 impl CameraModel {
     /// A distortion-free camera with square pixels of focal length `f_px` and the principal
     /// point at the image centre.
@@ -147,6 +154,47 @@ impl CameraModel {
         }
         if self.width == 0 || self.height == 0 {
             return Err("image size must be positive".into());
+        }
+        let (w, h) = (f64::from(self.width), f64::from(self.height));
+        if self.width > MAX_IMAGE_SIDE_PX
+            || self.height > MAX_IMAGE_SIDE_PX
+            || u64::from(self.width) * u64::from(self.height) > MAX_IMAGE_PIXELS
+        {
+            return Err(format!(
+                "resolution {}x{} exceeds the limit ({MAX_IMAGE_SIDE_PX} px a side, \
+                 {MAX_IMAGE_PIXELS} pixels; event cameras have at most about 1 megapixel)",
+                self.width, self.height
+            ));
+        }
+        // Physically meaningful ranges: a field of view between about 0.6 and 170 degrees,
+        // the principal point near the image, distortion coefficients of a real lens.
+        let side = w.max(h);
+        for (name, f) in [("fx", i.fx), ("fy", i.fy)] {
+            if !(f >= 0.05 * side && f <= 100.0 * side) {
+                return Err(format!(
+                    "{name} {f} px is implausible for a {}x{} image (want {}-{} px)",
+                    self.width,
+                    self.height,
+                    0.05 * side,
+                    100.0 * side
+                ));
+            }
+        }
+        if !(i.cx >= -0.5 * w && i.cx <= 1.5 * w && i.cy >= -0.5 * h && i.cy <= 1.5 * h) {
+            return Err(format!(
+                "principal point ({}, {}) lies far outside the {}x{} image",
+                i.cx, i.cy, self.width, self.height
+            ));
+        }
+        if let Some(k) = self
+            .distortion
+            .to_array()
+            .into_iter()
+            .find(|k| k.abs() > MAX_DISTORTION_COEFFICIENT)
+        {
+            return Err(format!(
+                "distortion coefficient {k} is implausible (|k| <= {MAX_DISTORTION_COEFFICIENT})"
+            ));
         }
         Ok(())
     }

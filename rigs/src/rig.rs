@@ -26,6 +26,10 @@ use serde::{Deserialize, Serialize};
 use crate::camera::{CameraModel, Distortion, Intrinsics, StereoExtrinsics};
 use crate::error::{Error, Result};
 
+/// The longest stereo baseline accepted, m.
+pub const MAX_BASELINE_M: f64 = 100.0;
+/// The largest gravity magnitude accepted, m/s² (ten times Earth's).
+pub const MAX_GRAVITY_MPS2: f64 = 100.0;
 /// Standard gravity, m/s².
 pub const STANDARD_GRAVITY_MPS2: f64 = 9.81;
 /// The paper's safety radius, metres.
@@ -250,6 +254,12 @@ impl Rig {
         if t.norm() < 1e-6 {
             return Err(config("rig.extrinsics.T: the baseline is zero".into()));
         }
+        if t.norm().is_nan() || t.norm() > MAX_BASELINE_M {
+            return Err(config(format!(
+                "rig.extrinsics.T: a baseline of {} m is implausible (at most {MAX_BASELINE_M} m)",
+                t.norm()
+            )));
+        }
         let body_r = s
             .body_in_left
             .rotation()
@@ -258,9 +268,22 @@ impl Rig {
         if !g.iter().all(|v| v.is_finite()) {
             return Err(config("rig.gravity_mps2: must be finite".into()));
         }
-        if !(s.safety_radius_m.is_finite() && s.safety_radius_m > 0.0) {
+        if g.norm() > MAX_GRAVITY_MPS2 {
             return Err(config(format!(
-                "rig.safety_radius_m: must be positive, got {}",
+                "rig.gravity_mps2: |g| = {} m/s² is implausible (at most {MAX_GRAVITY_MPS2})",
+                g.norm()
+            )));
+        }
+        if let Some(c) = &file.calibration {
+            c.validate(&left)
+                .map_err(|e| config(format!("calibration.{e}")))?;
+        }
+        if !(s.safety_radius_m.is_finite()
+            && s.safety_radius_m > 0.0
+            && s.safety_radius_m <= 1000.0)
+        {
+            return Err(config(format!(
+                "rig.safety_radius_m: must be positive and at most 1000 m, got {}",
                 s.safety_radius_m
             )));
         }

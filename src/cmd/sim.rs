@@ -138,6 +138,9 @@ fn board(a: &SimBoardArgs) -> anyhow::Result<ExitCode> {
         move_s: a.move_s,
         ..BoardSweepConfig::default()
     };
+    config
+        .validate()
+        .map_err(|e| anyhow::anyhow!("sim board: {e}"))?;
     let start = Instant::now();
     // The recordings and truth.yaml appear together, replacing a previous run's as a set.
     let dir = AtomicDir::create(&a.common.out)?;
@@ -176,6 +179,9 @@ fn throw_cmd(a: &SimThrowArgs) -> anyhow::Result<ExitCode> {
         hover_jitter: a.hover_jitter.then(HoverJitter::default),
         ..ThrowConfig::default()
     };
+    config
+        .validate()
+        .map_err(|e| anyhow::anyhow!("sim throw: {e}"))?;
     let start = Instant::now();
     // The recordings and truth.yaml appear together, replacing a previous run's as a set.
     let dir = AtomicDir::create(&a.common.out)?;

@@ -51,6 +51,38 @@ pub struct CalibrationSection {
     pub rectification: RectificationSection,
 }
 
+impl CalibrationSection {
+    /// Checks the stored values: all finite, `R1` and `R2` rotations, the image size the
+    /// left camera's; the message starts with the key.
+    pub fn validate(&self, left: &crate::camera::CameraModel) -> Result<(), String> {
+        let r = &self.rectification;
+        let finite = |name: &str, rows: &[&[f64]]| {
+            if rows.iter().all(|row| row.iter().all(|v| v.is_finite())) {
+                Ok(())
+            } else {
+                Err(format!("{name}: every value must be a finite number"))
+            }
+        };
+        finite("E", &self.e.each_ref().map(|x| x.as_slice()))?;
+        finite("F", &self.f.each_ref().map(|x| x.as_slice()))?;
+        finite("rectification.P1", &r.p1.each_ref().map(|x| x.as_slice()))?;
+        finite("rectification.P2", &r.p2.each_ref().map(|x| x.as_slice()))?;
+        finite("rectification.Q", &r.q.each_ref().map(|x| x.as_slice()))?;
+        for (name, m) in [("rectification.R1", r.r1), ("rectification.R2", r.r2)] {
+            crate::rig::TransformFile { r: m, t: [0.0; 3] }
+                .rotation()
+                .map_err(|e| format!("{name}: {e}"))?;
+        }
+        if self.image_size != [left.width, left.height] {
+            return Err(format!(
+                "image_size: {}x{} but the cameras are {}x{}",
+                self.image_size[0], self.image_size[1], left.width, left.height
+            ));
+        }
+        Ok(())
+    }
+}
+
 fn rows3(m: &nalgebra::Matrix3<f64>) -> [[f64; 3]; 3] {
     [0, 1, 2].map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]])
 }

@@ -147,6 +147,17 @@ pub fn read(text: &str, path: &Path) -> Result<Rig> {
         let r = yaml_floats(row, &format!("cam1.T_cn_cnm1[{i}]"), Some(4), path)?;
         m[i].copy_from_slice(&r);
     }
+    let bottom = m[3];
+    if bottom
+        .iter()
+        .zip([0.0, 0.0, 0.0, 1.0])
+        .any(|(a, b)| (a - b).abs() > 1e-9)
+    {
+        return Err(Error::Config {
+            path: path.into(),
+            reason: format!("cam1.T_cn_cnm1: the bottom row must be [0, 0, 0, 1], got {bottom:?}"),
+        });
+    }
     let tf = TransformFile {
         r: [
             [m[0][0], m[0][1], m[0][2]],

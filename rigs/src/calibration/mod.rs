@@ -124,6 +124,16 @@ pub(crate) fn rig_from_parts(
             reason: "T: the baseline must be finite and non-zero".into(),
         });
     }
+    if extrinsics.t.norm() > crate::rig::MAX_BASELINE_M {
+        return Err(Error::Config {
+            path: path.into(),
+            reason: format!(
+                "T: a baseline of {} m is implausible (at most {} m)",
+                extrinsics.t.norm(),
+                crate::rig::MAX_BASELINE_M
+            ),
+        });
+    }
     rig.left = left;
     rig.right = right;
     rig.extrinsics = extrinsics;

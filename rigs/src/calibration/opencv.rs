@@ -172,7 +172,7 @@ pub fn read(text: &str, path: &Path) -> Result<Rig> {
         reason: format!("R: {reason}"),
     })?;
     debug_assert!((rot.matrix() - rm).abs().max() < 1e-12);
-    rig_from_parts(
+    let rig = rig_from_parts(
         "opencv",
         left,
         right,
@@ -181,5 +181,39 @@ pub fn read(text: &str, path: &Path) -> Result<Rig> {
             t: Vector3::new(t[0], t[1], t[2]),
         },
         path,
-    )
+    )?;
+    // The optional stereoRectify outputs are not used, but a file that holds broken ones is
+    // not trusted: all finite, R1 and R2 rotations.
+    for (key, n) in [
+        ("E", 9),
+        ("F", 9),
+        ("R1", 9),
+        ("R2", 9),
+        ("P1", 12),
+        ("P2", 12),
+        ("Q", 16),
+    ] {
+        if doc.get(key).is_none() {
+            continue;
+        }
+        let (_, _, v) = mat(&doc, &[key], path)?;
+        if v.len() != n {
+            return Err(Error::Config {
+                path: path.into(),
+                reason: format!("{key}: expected {n} values, got {}", v.len()),
+            });
+        }
+        if key.starts_with('R') {
+            crate::rig::TransformFile {
+                r: [[v[0], v[1], v[2]], [v[3], v[4], v[5]], [v[6], v[7], v[8]]],
+                t: [0.0; 3],
+            }
+            .rotation()
+            .map_err(|reason| Error::Config {
+                path: path.into(),
+                reason: format!("{key}: {reason}"),
+            })?;
+        }
+    }
+    Ok(rig)
 }

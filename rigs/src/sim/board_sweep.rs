@@ -56,6 +56,73 @@ pub struct BoardSweepConfig {
     pub motion_step_us: f64,
 }
 
+/// The most poses of a sweep.
+pub const MAX_POSES: usize = 10_000;
+/// The longest simulated sweep, s.
+pub const MAX_SWEEP_S: f64 = 36_000.0;
+
+impl BoardSweepConfig {
+    /// Checks every value for range and finiteness (the message names the option), so a
+    /// sweep cannot succeed on nonsense (negative or NaN holds) or run without bound.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.poses == 0 || self.poses > MAX_POSES {
+            return Err(format!("poses must be 1-{MAX_POSES}, got {}", self.poses));
+        }
+        check_positive("hold (s)", self.hold_s, 3600.0)?;
+        check_range("move (s)", self.move_s, 0.0, 3600.0)?;
+        check_range("lead-in (s)", self.lead_in_s, 0.0, 3600.0)?;
+        let total = self.lead_in_s + self.poses as f64 * (self.hold_s + self.move_s);
+        if total > MAX_SWEEP_S {
+            return Err(format!(
+                "the sweep would last {total:.0} s, more than {MAX_SWEEP_S} s (fewer poses or shorter holds)"
+            ));
+        }
+        if let Some((a, b)) = self.distance_m
+            && !(a.is_finite() && b.is_finite() && a > 0.0 && a <= b && b <= 1000.0)
+        {
+            return Err(format!(
+                "distance_m: want 0 < near <= far <= 1000 m, got [{a}, {b}]"
+            ));
+        }
+        check_range("max_tilt_deg", self.max_tilt_deg, 0.0, 89.0)?;
+        check_range("max_roll_deg", self.max_roll_deg, 0.0, 180.0)?;
+        for (n, v) in [
+            ("led_radiance", self.led_radiance),
+            ("board_albedo", self.board_albedo),
+            ("board_texture", self.board_texture),
+            ("wall_albedo", self.wall_albedo),
+            ("wall_texture", self.wall_texture),
+        ] {
+            check_range(n, v, 0.0, 1000.0)?;
+        }
+        check_positive("wall_distance_m", self.wall_distance_m, 1000.0)?;
+        check_range("psf_sigma_px", self.psf_sigma_px, 0.0, 100.0)?;
+        check_range("margin_px", self.margin_px, 0.0, 10_000.0)?;
+        check_range("min_led_spacing_px", self.min_led_spacing_px, 0.0, 10_000.0)?;
+        check_range("motion_step_us", self.motion_step_us, 1.0, 1e6)
+    }
+}
+
+/// `v` (named `n`) must be finite and in `[lo, hi]`.
+fn check_range(n: &str, v: f64, lo: f64, hi: f64) -> Result<(), String> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(format!(
+            "{n} must be a finite number in [{lo}, {hi}], got {v}"
+        ))
+    }
+}
+
+/// `v` (named `n`) must be finite, above 0 and at most `hi`.
+fn check_positive(n: &str, v: f64, hi: f64) -> Result<(), String> {
+    if v.is_finite() && v > 0.0 && v <= hi {
+        Ok(())
+    } else {
+        Err(format!("{n} must be positive and at most {hi}, got {v}"))
+    }
+}
+
 impl Default for BoardSweepConfig {
     fn default() -> Self {
         BoardSweepConfig {
@@ -526,6 +593,7 @@ pub fn simulate(
 ) -> Result<BoardTruth, SimError> {
     params.validate().map_err(SimError::Config)?;
     board.validate().map_err(SimError::Config)?;
+    config.validate().map_err(SimError::Config)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let poses = sample_poses(rig, board, config, &mut rng)?;
     let timeline = Timeline {

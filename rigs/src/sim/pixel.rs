@@ -80,11 +80,27 @@ impl PixelParams {
         pos(self.dark_offset, "dark_offset")?;
         nonneg(self.noise_hz, "noise_hz")?;
         nonneg(self.jitter_us, "jitter_us")?;
+        // Upper bounds keep the event count and the run time bounded: a real DVS's background
+        // rate is about 0.1 Hz per pixel.
+        for (v, n, max) in [
+            (self.noise_hz, "noise_hz", 1_000.0),
+            (self.jitter_us, "jitter_us", 1e6),
+            (self.refractory_us, "refractory_us", 1e7),
+            (self.cutoff_hz_max, "cutoff_hz_max", 1e7),
+            (self.cutoff_hz_at_unit, "cutoff_hz_at_unit", 1e7),
+        ] {
+            if v > max {
+                return Err(format!("{n} must be at most {max}, got {v}"));
+            }
+        }
         if !(0.0..=1.0).contains(&self.noise_on_fraction) {
             return Err("noise_on_fraction must lie in [0, 1]".into());
         }
         if let Some(b) = self.bus_limit_hz {
             pos(b, "bus_limit_hz")?;
+            if b > 1e9 {
+                return Err(format!("bus_limit_hz must be at most 1e9, got {b}"));
+            }
         }
         Ok(())
     }

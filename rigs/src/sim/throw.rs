@@ -85,6 +85,69 @@ pub struct ThrowConfig {
     pub background_step_us: f64,
 }
 
+impl ThrowConfig {
+    /// Checks every value for range and finiteness (the message names the option), so a
+    /// throw cannot succeed on nonsense (a NaN drag gives a NaN closest approach).
+    pub fn validate(&self) -> Result<(), String> {
+        check_positive("ball radius (m)", self.ball_radius_m, 10.0)?;
+        check_range("drag (1/m)", self.drag_per_m, 0.0, 10.0)?;
+        let (a, b) = self.speed_mps;
+        if !(a.is_finite() && b.is_finite() && a > 0.0 && a <= b && b <= 1000.0) {
+            return Err(format!(
+                "speed_mps: want 0 < low <= high <= 1000 m/s, got [{a}, {b}]"
+            ));
+        }
+        let (a, b) = self.launch_distance_m;
+        if !(a.is_finite() && b.is_finite() && a > 0.0 && a <= b && b <= 1000.0) {
+            return Err(format!(
+                "launch_distance_m: want 0 < near <= far <= 1000 m, got [{a}, {b}]"
+            ));
+        }
+        if let Aim::MissDistance(d) = self.aim {
+            check_range("miss distance (m)", d, 0.0, 1000.0)?;
+        }
+        for (n, v) in [
+            ("ball_albedo", self.ball_albedo),
+            ("wall_albedo", self.wall_albedo),
+            ("wall_texture", self.wall_texture),
+        ] {
+            check_range(n, v, 0.0, 1000.0)?;
+        }
+        check_positive("wall_distance_m", self.wall_distance_m, 1000.0)?;
+        check_range("lead_in_s", self.lead_in_s, 0.0, 3600.0)?;
+        check_range("after_s", self.after_s, 0.0, 3600.0)?;
+        check_range("after_entry_s", self.after_entry_s, 0.0, 3600.0)?;
+        check_range("psf_sigma_px", self.psf_sigma_px, 0.0, 100.0)?;
+        let (a, b) = self.step_us;
+        if !(a.is_finite() && b.is_finite() && a >= 1.0 && a <= b && b <= 1e6) {
+            return Err(format!(
+                "step_us: want 1 <= low <= high <= 1e6 µs, got [{a}, {b}]"
+            ));
+        }
+        check_range("background_step_us", self.background_step_us, 1.0, 1e6)
+    }
+}
+
+/// `v` (named `n`) must be finite and in `[lo, hi]`.
+fn check_range(n: &str, v: f64, lo: f64, hi: f64) -> Result<(), String> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(format!(
+            "{n} must be a finite number in [{lo}, {hi}], got {v}"
+        ))
+    }
+}
+
+/// `v` (named `n`) must be finite, above 0 and at most `hi`.
+fn check_positive(n: &str, v: f64, hi: f64) -> Result<(), String> {
+    if v.is_finite() && v > 0.0 && v <= hi {
+        Ok(())
+    } else {
+        Err(format!("{n} must be positive and at most {hi}, got {v}"))
+    }
+}
+
 impl Default for ThrowConfig {
     fn default() -> Self {
         ThrowConfig {
@@ -353,16 +416,7 @@ pub fn simulate(
     sink: &mut super::EventSink<'_>,
 ) -> Result<ThrowTruth, SimError> {
     params.validate().map_err(SimError::Config)?;
-    if config.ball_radius_m.is_nan()
-        || config.ball_radius_m <= 0.0
-        || config.speed_mps.0.is_nan()
-        || config.speed_mps.0 <= 0.0
-        || config.speed_mps.1 < config.speed_mps.0
-    {
-        return Err(SimError::Config(
-            "ball radius and speeds must be positive, speed range ordered".into(),
-        ));
-    }
+    config.validate().map_err(SimError::Config)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let r_safe = rig.safety_radius_m;
     let miss = match config.aim {
