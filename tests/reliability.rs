@@ -329,3 +329,32 @@ fn sim_refuses_nonsense_and_unbounded_options() {
         assert!(!out.exists(), "{args:?} wrote {out_s}");
     }
 }
+
+/// Item 11: a configuration or calibration from /dev/zero, or nested 100 000 deep, is refused
+/// quickly in bounded memory, naming the file.
+#[test]
+fn endless_or_deep_yaml_is_refused_quickly() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let zero = dir.path().join("zero.yaml");
+    std::os::unix::fs::symlink("/dev/zero", &zero).expect("symlink");
+    let deep = dir.path().join("deep.yaml");
+    std::fs::write(&deep, "[".repeat(100_000)).expect("write");
+    for (flag, file, expect) in [
+        ("--calibration", &zero, "larger than"),
+        ("--calibration", &deep, "nested more than"),
+        ("--config", &zero, "larger than"),
+        ("--config", &deep, "nested more than"),
+    ] {
+        let f = file.to_str().expect("utf8");
+        let mut args = vec!["run", "--left", "a.txt", "--right", "b.txt"];
+        if flag == "--config" {
+            args.extend_from_slice(&["--calibration", "paper"]);
+        }
+        args.extend_from_slice(&[flag, f]);
+        let started = std::time::Instant::now();
+        let o = evade(&args);
+        assert_clean_failure(&o, expect);
+        assert!(stderr(&o).contains(f), "{}", stderr(&o));
+        assert!(started.elapsed().as_secs() < 5, "{flag} {f}");
+    }
+}

@@ -150,7 +150,7 @@ impl Board {
 
     /// Loads a board file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::yaml::read_text(path)?;
         Self::from_yaml(&text, path)
     }
 

@@ -43,6 +43,7 @@ pub mod recording;
 pub mod rig;
 pub mod sim;
 mod stats;
+pub mod yaml;
 
 pub use board::Board;
 pub use camera::CameraModel;

@@ -37,8 +37,7 @@ pub fn load_config(path: Option<&Path>) -> anyhow::Result<PredictorConfig> {
     let Some(p) = path else {
         return Ok(PredictorConfig::default());
     };
-    let text =
-        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+    let text = evade_rigs::yaml::read_text(p)?;
     PredictorConfig::from_yaml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))
 }
 
@@ -279,8 +278,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn load_truth(p: &Path) -> anyhow::Result<evade_rigs::sim::truth::ThrowTruth> {
-    let text =
-        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+    let text = evade_rigs::yaml::read_text(p)?;
     serde_yaml::from_str(&text).with_context(|| format!("{}: not a throw truth file", p.display()))
 }
 

@@ -69,12 +69,16 @@ pub enum CalibrationFormat {
 /// `camchain.yaml`, recognised by content. Formats without a body frame, gravity or safety
 /// radius get the rig defaults (body = left camera, gravity +y 9.81 m/s², 0.5 m).
 pub fn load(path: &Path) -> Result<(Rig, CalibrationFormat)> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::yaml::read_text(path)?;
     from_text(&text, path)
 }
 
 /// [`load`] on text already read; `path` names it in errors.
 pub fn from_text(text: &str, path: &Path) -> Result<(Rig, CalibrationFormat)> {
+    crate::yaml::check(text).map_err(|reason| Error::Config {
+        path: path.into(),
+        reason,
+    })?;
     let head = text.trim_start();
     if head.starts_with("%YAML") || text.contains("!!opencv-matrix") || has_key(text, "K1") {
         return Ok((opencv::read(text, path)?, CalibrationFormat::OpenCv));

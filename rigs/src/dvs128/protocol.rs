@@ -230,7 +230,7 @@ impl Biases {
 
     /// Loads a bias set from a YAML file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::yaml::read_text(path)?;
         Self::from_yaml(&text, path)
     }
 }
