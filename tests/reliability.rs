@@ -358,3 +358,70 @@ fn endless_or_deep_yaml_is_refused_quickly() {
         assert!(started.elapsed().as_secs() < 5, "{flag} {f}");
     }
 }
+
+/// Items 14 and 15: `latency sim --resume` refuses a samples file it did not write (new rows
+/// never go under a foreign header); `latency fit` refuses samples without spread and
+/// unbounded replicate or trial counts.
+#[test]
+fn latency_resume_and_fit_refuse_what_they_cannot_do() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("l");
+    let out_s = out.to_str().expect("utf8");
+    let sim = |trials: &str, resume: bool| {
+        let mut a = vec![
+            "latency", "sim", "--sensor", "dvs", "--trials", trials, "--out", out_s,
+        ];
+        if resume {
+            a.push("--resume");
+        }
+        evade(&a)
+    };
+    let o = sim("10", false);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let samples = out.join("samples.csv");
+    let good = std::fs::read_to_string(&samples).expect("samples");
+    assert_eq!(good.lines().count(), 11);
+    let o = sim("14", true);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let resumed = std::fs::read_to_string(&samples).expect("samples");
+    assert_eq!(resumed.lines().count(), 15);
+    assert!(resumed.starts_with(&good));
+    // A 4-column header, a garbled row, a partial last row.
+    let header = good.lines().next().expect("header").to_string();
+    for (name, text, expect) in [
+        (
+            "header",
+            resumed.replacen(&header, "trial,direction,status,latency_ms", 1),
+            "line 1: header",
+        ),
+        ("garbled", resumed.replacen("\n3,", "\n3;", 1), "line 5"),
+        (
+            "partial",
+            resumed[..resumed.len() - 7].to_string(),
+            "partial write",
+        ),
+    ] {
+        std::fs::write(&samples, &text).expect("write");
+        let o = sim("20", true);
+        assert_clean_failure(&o, expect);
+        assert!(stderr(&o).contains("cannot resume"), "{name}");
+        assert_eq!(
+            std::fs::read_to_string(&samples).expect("read"),
+            text,
+            "{name}: the file is untouched"
+        );
+    }
+    // fit: all-equal samples with a frame period, absurd replicate and trial counts.
+    let zeros = dir.path().join("zeros.csv");
+    std::fs::write(&zeros, format!("latency_ms\n{}", "0\n".repeat(100))).expect("write");
+    let z = zeros.to_str().expect("utf8");
+    assert_clean_failure(
+        &evade(&["latency", "fit", z, "--frame-period-ms", "25"]),
+        "without spread",
+    );
+    assert_clean_failure(
+        &evade(&["latency", "fit", z, "--replicates", "18446744073709551615"]),
+        "--replicates must be",
+    );
+    assert_clean_failure(&sim("18446744073709551615", false), "--trials must be");
+}

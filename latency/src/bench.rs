@@ -98,16 +98,63 @@ pub struct BenchSummary {
     pub frame_period_ms: Option<f64>,
 }
 
-/// Reads an existing samples file: the number of trials in it.
+/// Reads an existing samples file to resume it: the number of trials in it. The file must be
+/// one this bench wrote: the [`HEADER`], then rows of its eight columns numbered 0, 1, 2, ...;
+/// anything else (another header, a short or garbled row, a gap) is an error naming the line,
+/// so new trials never go into a file that cannot be read back.
 pub fn existing_trials(path: &Path) -> Result<usize, BenchError> {
-    match std::fs::read_to_string(path) {
-        Ok(t) => Ok(t.lines().skip(1).filter(|l| !l.trim().is_empty()).count()),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(0),
-        Err(cause) => Err(BenchError::Io {
-            path: path.into(),
-            cause,
-        }),
+    let bad = |line: usize, what: String| BenchError::Io {
+        path: path.into(),
+        cause: std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("line {line}: {what}; cannot resume (move the file away or drop --resume)"),
+        ),
+    };
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(cause) => {
+            return Err(BenchError::Io {
+                path: path.into(),
+                cause,
+            });
+        }
+    };
+    let mut lines = text.lines();
+    match lines.next() {
+        None => return Ok(0),
+        Some(h) if h.trim() == HEADER => {}
+        Some(h) => return Err(bad(1, format!("header '{h}' is not '{HEADER}'"))),
     }
+    if !text.ends_with('\n') {
+        let last = text.lines().count();
+        return Err(bad(
+            last,
+            "the last row has no line end (a partial write)".into(),
+        ));
+    }
+    let columns = HEADER.split(',').count();
+    let mut n = 0;
+    for (i, line) in lines.enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').collect();
+        if fields.len() != columns {
+            return Err(bad(
+                i + 2,
+                format!("{} columns where the header has {columns}", fields.len()),
+            ));
+        }
+        if fields[0].trim().parse::<usize>().ok() != Some(n) {
+            return Err(bad(
+                i + 2,
+                format!("trial '{}' where trial {n} was expected", fields[0]),
+            ));
+        }
+        n += 1;
+    }
+    Ok(n)
 }
 
 /// Runs the trials, appending to `samples` (created with a header if new; with `resume`,

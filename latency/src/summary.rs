@@ -94,9 +94,35 @@ pub fn summarise(
     replicates: usize,
     seed: u64,
 ) -> Result<FitSummary, FitError> {
+    if let (Some(lo), Some(hi)) = (
+        y.iter().copied().reduce(f64::min),
+        y.iter().copied().reduce(f64::max),
+    ) && y.len() > 1
+        && hi - lo <= 1e-9 * hi.abs().max(1.0)
+    {
+        return Err(FitError::NotFinite(format!(
+            "all {} samples are {lo} ms: without spread neither sigma nor an interval can be fitted",
+            y.len()
+        )));
+    }
     let f = mle(y, period)?;
     let b = bootstrap(y, &f, period, replicates, seed)?;
     let mom = method_of_moments(y, f.model.dt);
+    let fitted = [
+        f.model.mu,
+        f.model.sigma,
+        b.mu_ci95.0,
+        b.mu_ci95.1,
+        b.sigma_ci95.0,
+        b.sigma_ci95.1,
+    ];
+    if fitted.iter().any(|v| !v.is_finite()) {
+        return Err(FitError::NoConvergence(format!(
+            "the fit or its bootstrap gave non-finite values (mu {}, sigma {}, intervals \
+             [{}, {}], [{}, {}]): the samples do not fit the model with this frame period",
+            fitted[0], fitted[1], fitted[2], fitted[3], fitted[4], fitted[5]
+        )));
+    }
     Ok(FitSummary {
         n: y.len(),
         mu_ms: f.model.mu,

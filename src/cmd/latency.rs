@@ -35,16 +35,14 @@ fn fit(a: &LatencyFitArgs) -> anyhow::Result<ExitCode> {
     let (period, source) = match (a.frame_period_ms, a.estimate_period) {
         (_, true) => (Period::Estimate, "estimated"),
         (Some(dt), false) => {
-            if !(dt.is_finite() && dt >= 0.0) {
-                bail!("--frame-period-ms must be zero or positive, got {dt}");
+            if !(dt.is_finite() && (0.0..=10_000.0).contains(&dt)) {
+                bail!("--frame-period-ms must be 0-10000, got {dt}");
             }
             (Period::Known(dt), "given")
         }
         (None, false) => (Period::Known(0.0), "given"),
     };
-    if a.replicates < 20 {
-        bail!("--replicates must be at least 20");
-    }
+    check_replicates(a.replicates)?;
     let run = |y: &[f64]| summarise(y, period, source, a.replicates, a.seed);
     let mut parts: Vec<(&str, FitSummary)> = Vec::new();
     if samples.direction.is_some() {
@@ -172,7 +170,28 @@ impl Running {
     }
 }
 
+/// Bootstrap replicates: at least 20 for an interval, at most [`MAX_REPLICATES`] so that the
+/// run time is bounded.
+const MAX_REPLICATES: usize = 100_000;
+/// The most trials of one bench run.
+const MAX_TRIALS: usize = 1_000_000;
+
+fn check_replicates(n: usize) -> anyhow::Result<()> {
+    if !(20..=MAX_REPLICATES).contains(&n) {
+        bail!("--replicates must be 20-{MAX_REPLICATES}, got {n}");
+    }
+    Ok(())
+}
+
+fn check_trials(n: usize) -> anyhow::Result<()> {
+    if !(1..=MAX_TRIALS).contains(&n) {
+        bail!("--trials must be 1-{MAX_TRIALS}, got {n}");
+    }
+    Ok(())
+}
+
 fn sim(a: &LatencySimArgs) -> anyhow::Result<ExitCode> {
+    check_trials(a.trials)?;
     let row = row_for(&a.sensor, &a.platform)?;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create {}", a.out.display()))?;
@@ -294,6 +313,7 @@ fn open_sensor(spec: &str, clock: &Clock) -> anyhow::Result<Box<dyn ChangeSensor
 }
 
 fn bench(a: &LatencyBenchArgs) -> anyhow::Result<ExitCode> {
+    check_trials(a.trials)?;
     let clock = Clock::real();
     // The sensor first: without it nothing should move.
     let mut sensor = open_sensor(&a.sensor, &clock)?;
@@ -346,6 +366,12 @@ fn bench(a: &LatencyBenchArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn report_cmd(a: &LatencyReportArgs) -> anyhow::Result<ExitCode> {
+    check_replicates(a.replicates)?;
+    if let Some(dt) = a.frame_period_ms
+        && !(dt.is_finite() && (0.0..=10_000.0).contains(&dt))
+    {
+        bail!("--frame-period-ms must be 0-10000, got {dt}");
+    }
     let period = a.frame_period_ms.map(Period::Known);
     let mut runs = Vec::new();
     for d in &a.dirs {
