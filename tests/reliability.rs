@@ -425,3 +425,110 @@ fn latency_resume_and_fit_refuse_what_they_cannot_do() {
     );
     assert_clean_failure(&sim("18446744073709551615", false), "--trials must be");
 }
+
+/// Item 16: `eval --n 0`, and `calib --rig` with a rig of another size than the recordings.
+#[test]
+fn small_nonsense_is_refused() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("e");
+    assert_clean_failure(
+        &evade(&[
+            "eval",
+            "throws",
+            "--n",
+            "0",
+            "--out",
+            out.to_str().expect("utf8"),
+        ]),
+        "--n must be 1-100000",
+    );
+    assert!(!out.exists());
+    // A 240x180 rig for 128x128 recordings.
+    let o = evade(&[
+        "sim",
+        "board",
+        "--poses",
+        "2",
+        "--hold",
+        "0.2",
+        "--move",
+        "0.1",
+        "--out",
+        dir.path().join("b").to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut rig = evade_rigs::catalog::load_rig("paper").expect("rig");
+    for c in [&mut rig.left, &mut rig.right] {
+        c.width = 240;
+        c.height = 180;
+        c.intrinsics.cx = 119.5;
+        c.intrinsics.cy = 89.5;
+    }
+    let rig_file = dir.path().join("davis.yaml");
+    std::fs::write(&rig_file, rig.to_yaml()).expect("write");
+    let b = |n: &str| {
+        dir.path()
+            .join("b")
+            .join(n)
+            .to_str()
+            .expect("utf8")
+            .to_string()
+    };
+    assert_clean_failure(
+        &evade(&[
+            "calib",
+            "--board",
+            "led-board-5x5-marker",
+            "--rig",
+            rig_file.to_str().expect("utf8"),
+            "--left",
+            &b("left.aedat"),
+            "--right",
+            &b("right.aedat"),
+            "--out",
+            dir.path().join("cal").to_str().expect("utf8"),
+        ]),
+        "the recording is 128x128 but the --rig cameras are 240x180",
+    );
+}
+
+/// Item 10 in `calib`: swapped recordings get an explicit hint; the right order gets none.
+#[test]
+fn calib_hints_at_swapped_recordings() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let s = |n: &str| dir.path().join(n).to_str().expect("utf8").to_string();
+    let o = evade(&[
+        "sim",
+        "board",
+        "--poses",
+        "10",
+        "--hold",
+        "0.3",
+        "--move",
+        "0.2",
+        "--seed",
+        "9",
+        "--out",
+        &s("b"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let calib = |left: &str, right: &str, out: &str| {
+        let o = evade(&[
+            "calib",
+            "--board",
+            "led-board-5x5-marker",
+            "--left",
+            &s(left),
+            "--right",
+            &s(right),
+            "--out",
+            &s(out),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        stderr(&o)
+    };
+    let err = calib("b/right.aedat", "b/left.aedat", "swapped");
+    assert!(err.contains("are --left and --right swapped?"), "{err}");
+    let err = calib("b/left.aedat", "b/right.aedat", "right");
+    assert!(!err.contains("swapped"), "{err}");
+}

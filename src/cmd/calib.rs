@@ -50,10 +50,13 @@ fn options(args: &CalibArgs) -> anyhow::Result<Options> {
     })
 }
 
-/// Reads one recording and finds its views.
+/// Reads one recording and finds its views; `fallback` is the size for recordings that do
+/// not say theirs, and with `explicit` (a `--rig` given) a recording of another size is an
+/// error rather than silently calibrated at its own size.
 fn detect_file(
     path: &Path,
     fallback: (u16, u16),
+    explicit: bool,
     board: &Board,
     options: &Options,
     bar: &ProgressBar,
@@ -64,6 +67,16 @@ fn detect_file(
         .info()
         .geometry
         .map_or(fallback, |g| (g.width, g.height));
+    if explicit && size != fallback {
+        bail!(
+            "{}: the recording is {}x{} but the --rig cameras are {}x{}",
+            path.display(),
+            size.0,
+            size.1,
+            fallback.0,
+            fallback.1
+        );
+    }
     let views = session::detect(reader.as_mut(), size, board, &options.view, &mut |p| {
         bar.set_position(offset + p)
     })?;
@@ -107,7 +120,7 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("cannot read {}", events.display()))?
             .len();
         let b = crate::progress::bytes(len, "detecting");
-        let views = detect_file(events, size, &board, &options, &b, 0)?;
+        let views = detect_file(events, size, args.rig.is_some(), &board, &options, &b, 0)?;
         b.finish_and_clear();
         let outcome = calibrate_mono_views(views, &board, &options)
             .with_context(|| format!("calibrating {}", events.display()))?;
@@ -146,12 +159,15 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
         };
         let (ll, rl) = (len(&lp)?, len(&rp)?);
         let b = crate::progress::bytes(ll + rl, "detecting");
-        let l = detect_file(&lp, size, &board, &options, &b, 0)?;
-        let r = detect_file(&rp, size, &board, &options, &b, ll)?;
+        let l = detect_file(&lp, size, args.rig.is_some(), &board, &options, &b, 0)?;
+        let r = detect_file(&rp, size, args.rig.is_some(), &board, &options, &b, ll)?;
         b.finish_and_clear();
         [l, r]
     };
     let outcome = calibrate_views(l, r, &board, &options).context("stereo calibration")?;
+    if let Some(h) = swap_hint(&outcome) {
+        eprintln!("hint: {h}");
+    }
     let files = super::outdir::write_set(&args.out, |dir| {
         Ok(write_stereo(dir, &outcome, &rig, &board, &name)?)
     })?;
@@ -249,4 +265,18 @@ fn live(
     }
     live.finish()?;
     Ok(collector.finish())
+}
+
+/// A hint when the calibrated right camera sits on the left of the left one (`X_r = R X_l +
+/// T`, so its centre is `-Rᵀ T`): the recordings were probably given the wrong way round.
+fn swap_hint(o: &StereoOutcome) -> Option<String> {
+    let e = &o.calibration.extrinsics;
+    let centre = -(e.r.inverse() * e.t);
+    (centre.x < 0.0).then(|| {
+        format!(
+            "the right camera comes out {:.3} m to the LEFT of the left one: are --left and \
+             --right swapped? (evade expects the left camera as --left)",
+            -centre.x
+        )
+    })
 }

@@ -203,6 +203,9 @@ impl Figure for Margins<'_> {
 }
 
 fn throws(a: &EvalThrowsArgs) -> anyhow::Result<ExitCode> {
+    if !(1..=100_000).contains(&a.n) {
+        anyhow::bail!("--n must be 1-100000 throws, got {}", a.n);
+    }
     let bar = crate::progress::items(a.n, "throws");
     let results = evaluate(a, &bar)?;
     bar.finish_and_clear();
