@@ -1,0 +1,177 @@
+//! The fuzzing harness (issue 18): every reader, the calibration and board loaders and the
+//! bounded YAML check get mutated valid inputs and random bytes, many cases, and must return
+//! (an error or data), never panic, hang or allocate without bound. The case count is bounded
+//! for CI (`EVADE_FUZZ_CASES`, default 1500 per target); proptest keeps each failing input it
+//! finds as a regression file in `proptest-regressions/fuzz.txt`, replayed first on every run.
+
+use std::path::Path;
+
+use evade_rigs::calibration::{self, RmsPx, StereoCalibrationFile, evade, kalibr, opencv};
+use evade_rigs::recording::aedat4::{self, Compression};
+use evade_rigs::recording::{self, AtomicFile, EventReader, EventWriter, Format, WriteOptions};
+use evade_rigs::{Event, EventBatch, Polarity, catalog};
+use nalgebra::Matrix3;
+use proptest::prelude::*;
+
+fn cases() -> u32 {
+    std::env::var("EVADE_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1500)
+}
+
+fn recording_bytes(format: Format, compression: Compression) -> Vec<u8> {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("f");
+    let mut b = EventBatch::default();
+    for i in 0..700 {
+        b.events.push(Event::new(
+            i * 13,
+            (i % 128) as u16,
+            (i * 7 % 128) as u16,
+            Polarity::from_on(i % 2 == 0),
+        ));
+    }
+    let opts = WriteOptions::default();
+    let mut w: Box<dyn EventWriter> = match format {
+        Format::Aedat4 => Box::new(
+            aedat4::Writer::new(
+                AtomicFile::create(&path).expect("c"),
+                &path,
+                &opts,
+                compression,
+            )
+            .expect("w"),
+        ),
+        f => recording::create(&path, f, &opts).expect("w"),
+    };
+    w.write_batch(&b).expect("write");
+    w.finish().expect("finish");
+    std::fs::read(&path).expect("read")
+}
+
+/// Reads `bytes` as `format` to the end; the events read, or an error. Never panics.
+fn read_all(format: Format, bytes: &[u8]) -> usize {
+    let path = Path::new("fuzz.bin");
+    let r: Result<Box<dyn EventReader>, _> = match format {
+        Format::Aedat2 => recording::aedat2::Reader::new(bytes, path).map(|r| Box::new(r) as _),
+        Format::Aedat4 => {
+            recording::aedat4::Reader::new(bytes, path, None).map(|r| Box::new(r) as _)
+        }
+        Format::Text => recording::text::Reader::new(bytes, path).map(|r| Box::new(r) as _),
+    };
+    let Ok(mut r) = r else {
+        return 0;
+    };
+    let mut b = EventBatch::default();
+    let mut n = 0;
+    while let Ok(true) = r.read_batch(&mut b) {
+        n += b.events.len();
+        // Bounded: no reader yields more events than its input could hold.
+        assert!(
+            n <= 4 * bytes.len() + 64,
+            "{n} events from {} bytes",
+            bytes.len()
+        );
+    }
+    n
+}
+
+fn calibration_texts() -> Vec<String> {
+    let cal = StereoCalibrationFile {
+        rig: catalog::load_rig("paper").expect("rig"),
+        rms_px: RmsPx {
+            left: 0.1,
+            right: 0.1,
+            stereo: 0.1,
+        },
+        board: "led-board-5x5-marker".into(),
+        views_used: 20,
+        e: Matrix3::identity(),
+        f: Matrix3::identity(),
+    };
+    vec![evade::write(&cal), opencv::write(&cal), kalibr::write(&cal)]
+}
+
+/// Flips, inserts or deletes bytes of `base` at the given places.
+fn mutate(base: &[u8], edits: &[(prop::sample::Index, u8, u8)]) -> Vec<u8> {
+    let mut b = base.to_vec();
+    for (at, kind, v) in edits {
+        if b.is_empty() {
+            b.push(*v);
+            continue;
+        }
+        let i = at.index(b.len());
+        match kind % 4 {
+            0 => b[i] ^= v | 1,
+            1 => b.insert(i, *v),
+            2 => {
+                b.remove(i);
+            }
+            _ => b[i] = *v,
+        }
+    }
+    b
+}
+
+const READERS: [(Format, Compression); 5] = [
+    (Format::Aedat2, Compression::None),
+    (Format::Text, Compression::None),
+    (Format::Aedat4, Compression::None),
+    (Format::Aedat4, Compression::Lz4),
+    (Format::Aedat4, Compression::Zstd),
+];
+
+fn edits() -> impl Strategy<Value = Vec<(prop::sample::Index, u8, u8)>> {
+    prop::collection::vec(
+        (any::<prop::sample::Index>(), any::<u8>(), any::<u8>()),
+        1..16,
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(cases()))]
+
+    #[test]
+    fn readers_survive_mutated_recordings(which in 0..READERS.len(), e in edits(),
+                                          cut in any::<prop::sample::Index>()) {
+        let (f, c) = READERS[which];
+        let bytes = mutate(&recording_bytes(f, c), &e);
+        let keep = cut.index(bytes.len() + 1);
+        read_all(f, &bytes[..keep]);
+        read_all(f, &bytes);
+        // Detection on the same bytes never panics either.
+        let _ = recording::detect_bytes(&bytes);
+    }
+
+    #[test]
+    fn readers_survive_random_bytes(which in 0..3usize,
+                                    bytes in prop::collection::vec(any::<u8>(), 0..4096)) {
+        let f = [Format::Aedat2, Format::Aedat4, Format::Text][which];
+        read_all(f, &bytes);
+    }
+
+    #[test]
+    fn calibration_loaders_survive_mutated_files(which in 0..3usize, e in edits()) {
+        let base = &calibration_texts()[which];
+        let bytes = mutate(base.as_bytes(), &e);
+        let text = String::from_utf8_lossy(&bytes);
+        if let Ok((rig, _)) = calibration::from_text(&text, Path::new("cal.yaml")) {
+            // Whatever loads is within the documented limits.
+            for c in [&rig.left, &rig.right] {
+                prop_assert!(c.validate().is_ok());
+            }
+        }
+        let _ = evade_rigs::yaml::check(&text);
+    }
+
+    #[test]
+    fn board_loader_survives_mutated_files(e in edits()) {
+        let base = catalog::load_board("led-board-5x5-marker").expect("board").to_yaml();
+        let bytes = mutate(base.as_bytes(), &e);
+        let text = String::from_utf8_lossy(&bytes);
+        if let Ok(b) = evade_rigs::Board::from_yaml(&text, Path::new("board.yaml")) {
+            prop_assert!(b.validate().is_ok());
+        }
+    }
+}
