@@ -532,3 +532,28 @@ fn calib_hints_at_swapped_recordings() {
     let err = calib("b/left.aedat", "b/right.aedat", "right");
     assert!(!err.contains("swapped"), "{err}");
 }
+
+/// Item 16: on a non-terminal stderr (as here, and in CI logs) long jobs print plain progress
+/// lines instead of nothing.
+#[test]
+fn progress_shows_as_plain_lines_off_a_terminal() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let o = evade(&[
+        "eval",
+        "throws",
+        "--n",
+        "2",
+        "--seed",
+        "40",
+        "--out",
+        dir.path().join("e").to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("throws [") && l.contains("/2")),
+        "{err}"
+    );
+    assert!(!err.contains('\r') && !err.contains('\u{1b}'), "{err:?}");
+}
