@@ -191,9 +191,18 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             "running live on {} + {}; Ctrl-C stops",
             args.left, args.right
         );
+        // The same robust clock per camera as for recordings.
+        let mut guards = [ClockGuard::default(), ClockGuard::default()];
+        let mut passed: Vec<Event> = Vec::new();
         loop {
             match live.rx.recv_timeout(Duration::from_millis(200)) {
-                Ok((k, events)) => predictor.push_all(k, &events, &mut |o| sinks.take(o)),
+                Ok((k, events)) => {
+                    passed.clear();
+                    for e in &events {
+                        guards[k & 1].push(*e, &mut |e| passed.push(e));
+                    }
+                    predictor.push_all(k, &passed, &mut |o| sinks.take(o));
+                }
                 Err(mpsc::RecvTimeoutError::Timeout) => {}
                 Err(mpsc::RecvTimeoutError::Disconnected) => break,
             }
