@@ -160,3 +160,400 @@ fn run_survives_timing_faults_and_hints_at_wrong_inputs() {
     );
     assert!(s["inputs"]["right"]["first_t_us"].as_i64().expect("t") > 400_000);
 }
+
+/// The files of folder `d`, by name, with their bytes.
+fn snapshot(d: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    std::fs::read_dir(d)
+        .expect("ls")
+        .map(|e| {
+            let e = e.expect("entry");
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).expect("read"),
+            )
+        })
+        .collect()
+}
+
+/// Names in `d` other than `keep`: leftovers such as temporaries.
+fn leftovers(d: &Path, keep: &[&str]) -> Vec<String> {
+    std::fs::read_dir(d)
+        .expect("ls")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .filter(|n| !keep.contains(&n.as_str()))
+        .collect()
+}
+
+fn spawn(args: &[&str]) -> std::process::Child {
+    Command::new(env!("CARGO_BIN_EXE_evade"))
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn")
+}
+
+fn kill(child: &mut std::process::Child, signal: &str) {
+    let _ = Command::new("kill")
+        .args([signal, &child.id().to_string()])
+        .status();
+    let _ = child.wait();
+}
+
+/// Items 5 and 6: `sim` killed at moments spread over its run, while it overwrites a previous
+/// output, leaves either the old set or the complete new one and no temporary; SIGKILL's
+/// leftovers are cleaned by the next run; `convert` interrupted leaves no temporary.
+#[test]
+fn interrupted_outputs_are_whole_and_leave_no_temporaries() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = |n: &str| dir.path().join(n);
+    let s = |n: &str| p(n).to_str().expect("utf8").to_string();
+    for (seed, out) in [("7", "ref7"), ("8", "ref8")] {
+        let o = evade(&["sim", "throw", "--hit", "--seed", seed, "--out", &s(out)]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let (old, new) = (snapshot(&p("ref7")), snapshot(&p("ref8")));
+    assert_ne!(old, new);
+    let work = p("work");
+    std::fs::create_dir(&work).expect("mkdir");
+    let reset = || {
+        let _ = std::fs::remove_dir_all(work.join("out"));
+        std::fs::create_dir(work.join("out")).expect("mkdir");
+        for (name, bytes) in &old {
+            std::fs::write(work.join("out").join(name), bytes).expect("write");
+        }
+    };
+    let out = work.join("out");
+    let out_s = out.to_str().expect("utf8").to_string();
+    let (mut saw_old, mut saw_new) = (0, 0);
+    // Moments spread over the run (it takes about 0.1-0.5 s), by a fixed LCG.
+    let mut x: u64 = 12345;
+    for i in 0..16 {
+        reset();
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let delay_ms = (x >> 33) % 400;
+        let signal = if i % 2 == 0 { "-TERM" } else { "-INT" };
+        let mut child = spawn(&["sim", "throw", "--hit", "--seed", "8", "--out", &out_s]);
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        kill(&mut child, signal);
+        let now = snapshot(&out);
+        if now == old {
+            saw_old += 1;
+        } else if now == new {
+            saw_new += 1;
+        } else {
+            panic!(
+                "{signal} after {delay_ms} ms left a mixed folder: {:?}",
+                now.keys()
+            );
+        }
+        assert_eq!(
+            leftovers(&work, &["out"]),
+            Vec::<String>::new(),
+            "{signal} after {delay_ms} ms"
+        );
+    }
+    assert!(saw_old + saw_new == 16, "{saw_old} {saw_new}");
+    // SIGKILL cannot be caught: its temporaries stay until the next run for the same output,
+    // which removes them (the process is gone) and writes the whole set.
+    let mut killed_with_leftovers = 0;
+    for delay_ms in [30, 60, 90, 120, 150] {
+        reset();
+        let mut child = spawn(&["sim", "throw", "--hit", "--seed", "8", "--out", &out_s]);
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        kill(&mut child, "-KILL");
+        let now = snapshot(&out);
+        assert!(now == old || now == new, "SIGKILL left a mixed folder");
+        if !leftovers(&work, &["out"]).is_empty() {
+            killed_with_leftovers += 1;
+        }
+        let o = evade(&["sim", "throw", "--hit", "--seed", "8", "--out", &out_s]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_eq!(snapshot(&out), new);
+        assert_eq!(leftovers(&work, &["out"]), Vec::<String>::new());
+    }
+    eprintln!(
+        "SIGTERM/INT: {saw_old} old, {saw_new} new; SIGKILL left temporaries {killed_with_leftovers} of 5 times"
+    );
+    // convert: interrupted, no temporary beside the output.
+    let big = s("ref8/right.aedat");
+    for delay_ms in [0, 5, 10, 20, 40] {
+        let target = work.join("conv.txt");
+        let mut child = spawn(&["convert", &big, target.to_str().expect("utf8")]);
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        kill(&mut child, "-TERM");
+        let left = leftovers(&work, &["out", "conv.txt"]);
+        assert!(left.is_empty(), "after {delay_ms} ms: {left:?}");
+    }
+}
+
+/// Fails unless the command failed cleanly: non-zero exit, the message, no panic.
+fn assert_clean_failure(o: &Output, expect: &str) {
+    let err = stderr(o);
+    assert!(!o.status.success(), "succeeded: {err}");
+    assert!(!err.contains("panicked"), "panic: {err}");
+    assert!(err.contains(expect), "message lacks '{expect}': {err}");
+}
+
+/// Items 8 and 9: nonsense or unbounded simulator options fail at once, naming the option,
+/// and write nothing.
+#[test]
+fn sim_refuses_nonsense_and_unbounded_options() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("out");
+    let out_s = out.to_str().expect("utf8");
+    let cases: &[(&[&str], &str)] = &[
+        (&["board", "--hold=-1"], "hold (s) must be positive"),
+        (&["board", "--hold", "nan"], "hold (s) must be positive"),
+        (&["board", "--hold", "inf"], "hold (s) must be positive"),
+        (&["board", "--move=-1"], "move (s)"),
+        (&["board", "--move", "nan"], "move (s)"),
+        (&["board", "--poses", "4294967296"], "poses must be 1-10000"),
+        (&["board", "--noise-hz", "1e9"], "noise_hz must be at most"),
+        (&["throw", "--hit", "--drag", "nan"], "drag (1/m)"),
+        (&["throw", "--hit", "--drag=-1"], "drag (1/m)"),
+        (
+            &["throw", "--hit", "--noise-hz", "1e9"],
+            "noise_hz must be at most",
+        ),
+    ];
+    for (args, expect) in cases {
+        let mut all = vec!["sim"];
+        all.extend_from_slice(args);
+        all.extend_from_slice(&["--out", out_s]);
+        let started = std::time::Instant::now();
+        assert_clean_failure(&evade(&all), expect);
+        assert!(started.elapsed().as_secs() < 10, "{args:?} took long");
+        assert!(!out.exists(), "{args:?} wrote {out_s}");
+    }
+}
+
+/// Item 11: a configuration or calibration from /dev/zero, or nested 100 000 deep, is refused
+/// quickly in bounded memory, naming the file.
+#[test]
+fn endless_or_deep_yaml_is_refused_quickly() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let zero = dir.path().join("zero.yaml");
+    std::os::unix::fs::symlink("/dev/zero", &zero).expect("symlink");
+    let deep = dir.path().join("deep.yaml");
+    std::fs::write(&deep, "[".repeat(100_000)).expect("write");
+    for (flag, file, expect) in [
+        ("--calibration", &zero, "larger than"),
+        ("--calibration", &deep, "nested more than"),
+        ("--config", &zero, "larger than"),
+        ("--config", &deep, "nested more than"),
+    ] {
+        let f = file.to_str().expect("utf8");
+        let mut args = vec!["run", "--left", "a.txt", "--right", "b.txt"];
+        if flag == "--config" {
+            args.extend_from_slice(&["--calibration", "paper"]);
+        }
+        args.extend_from_slice(&[flag, f]);
+        let started = std::time::Instant::now();
+        let o = evade(&args);
+        assert_clean_failure(&o, expect);
+        assert!(stderr(&o).contains(f), "{}", stderr(&o));
+        assert!(started.elapsed().as_secs() < 5, "{flag} {f}");
+    }
+}
+
+/// Items 14 and 15: `latency sim --resume` refuses a samples file it did not write (new rows
+/// never go under a foreign header); `latency fit` refuses samples without spread and
+/// unbounded replicate or trial counts.
+#[test]
+fn latency_resume_and_fit_refuse_what_they_cannot_do() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("l");
+    let out_s = out.to_str().expect("utf8");
+    let sim = |trials: &str, resume: bool| {
+        let mut a = vec![
+            "latency", "sim", "--sensor", "dvs", "--trials", trials, "--out", out_s,
+        ];
+        if resume {
+            a.push("--resume");
+        }
+        evade(&a)
+    };
+    let o = sim("10", false);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let samples = out.join("samples.csv");
+    let good = std::fs::read_to_string(&samples).expect("samples");
+    assert_eq!(good.lines().count(), 11);
+    let o = sim("14", true);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let resumed = std::fs::read_to_string(&samples).expect("samples");
+    assert_eq!(resumed.lines().count(), 15);
+    assert!(resumed.starts_with(&good));
+    // A 4-column header, a garbled row, a partial last row.
+    let header = good.lines().next().expect("header").to_string();
+    for (name, text, expect) in [
+        (
+            "header",
+            resumed.replacen(&header, "trial,direction,status,latency_ms", 1),
+            "line 1: header",
+        ),
+        ("garbled", resumed.replacen("\n3,", "\n3;", 1), "line 5"),
+        (
+            "partial",
+            resumed[..resumed.len() - 7].to_string(),
+            "partial write",
+        ),
+    ] {
+        std::fs::write(&samples, &text).expect("write");
+        let o = sim("20", true);
+        assert_clean_failure(&o, expect);
+        assert!(stderr(&o).contains("cannot resume"), "{name}");
+        assert_eq!(
+            std::fs::read_to_string(&samples).expect("read"),
+            text,
+            "{name}: the file is untouched"
+        );
+    }
+    // fit: all-equal samples with a frame period, absurd replicate and trial counts.
+    let zeros = dir.path().join("zeros.csv");
+    std::fs::write(&zeros, format!("latency_ms\n{}", "0\n".repeat(100))).expect("write");
+    let z = zeros.to_str().expect("utf8");
+    assert_clean_failure(
+        &evade(&["latency", "fit", z, "--frame-period-ms", "25"]),
+        "without spread",
+    );
+    assert_clean_failure(
+        &evade(&["latency", "fit", z, "--replicates", "18446744073709551615"]),
+        "--replicates must be",
+    );
+    assert_clean_failure(&sim("18446744073709551615", false), "--trials must be");
+}
+
+/// Item 16: `eval --n 0`, and `calib --rig` with a rig of another size than the recordings.
+#[test]
+fn small_nonsense_is_refused() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("e");
+    assert_clean_failure(
+        &evade(&[
+            "eval",
+            "throws",
+            "--n",
+            "0",
+            "--out",
+            out.to_str().expect("utf8"),
+        ]),
+        "--n must be 1-100000",
+    );
+    assert!(!out.exists());
+    // A 240x180 rig for 128x128 recordings.
+    let o = evade(&[
+        "sim",
+        "board",
+        "--poses",
+        "2",
+        "--hold",
+        "0.2",
+        "--move",
+        "0.1",
+        "--out",
+        dir.path().join("b").to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut rig = evade_rigs::catalog::load_rig("paper").expect("rig");
+    for c in [&mut rig.left, &mut rig.right] {
+        c.width = 240;
+        c.height = 180;
+        c.intrinsics.cx = 119.5;
+        c.intrinsics.cy = 89.5;
+    }
+    let rig_file = dir.path().join("davis.yaml");
+    std::fs::write(&rig_file, rig.to_yaml()).expect("write");
+    let b = |n: &str| {
+        dir.path()
+            .join("b")
+            .join(n)
+            .to_str()
+            .expect("utf8")
+            .to_string()
+    };
+    assert_clean_failure(
+        &evade(&[
+            "calib",
+            "--board",
+            "led-board-5x5-marker",
+            "--rig",
+            rig_file.to_str().expect("utf8"),
+            "--left",
+            &b("left.aedat"),
+            "--right",
+            &b("right.aedat"),
+            "--out",
+            dir.path().join("cal").to_str().expect("utf8"),
+        ]),
+        "the recording is 128x128 but the --rig cameras are 240x180",
+    );
+}
+
+/// Item 10 in `calib`: swapped recordings get an explicit hint; the right order gets none.
+#[test]
+fn calib_hints_at_swapped_recordings() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let s = |n: &str| dir.path().join(n).to_str().expect("utf8").to_string();
+    let o = evade(&[
+        "sim",
+        "board",
+        "--poses",
+        "10",
+        "--hold",
+        "0.3",
+        "--move",
+        "0.2",
+        "--seed",
+        "9",
+        "--out",
+        &s("b"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let calib = |left: &str, right: &str, out: &str| {
+        let o = evade(&[
+            "calib",
+            "--board",
+            "led-board-5x5-marker",
+            "--left",
+            &s(left),
+            "--right",
+            &s(right),
+            "--out",
+            &s(out),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        stderr(&o)
+    };
+    let err = calib("b/right.aedat", "b/left.aedat", "swapped");
+    assert!(err.contains("are --left and --right swapped?"), "{err}");
+    let err = calib("b/left.aedat", "b/right.aedat", "right");
+    assert!(!err.contains("swapped"), "{err}");
+}
+
+/// Item 16: on a non-terminal stderr (as here, and in CI logs) long jobs print plain progress
+/// lines instead of nothing.
+#[test]
+fn progress_shows_as_plain_lines_off_a_terminal() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let o = evade(&[
+        "eval",
+        "throws",
+        "--n",
+        "2",
+        "--seed",
+        "40",
+        "--out",
+        dir.path().join("e").to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("throws [") && l.contains("/2")),
+        "{err}"
+    );
+    assert!(!err.contains('\r') && !err.contains('\u{1b}'), "{err:?}");
+}

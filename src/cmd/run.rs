@@ -41,8 +41,7 @@ pub fn load_config(path: Option<&Path>) -> anyhow::Result<PredictorConfig> {
     let Some(p) = path else {
         return Ok(PredictorConfig::default());
     };
-    let text =
-        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+    let text = evade_rigs::yaml::read_text(p)?;
     PredictorConfig::from_yaml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))
 }
 
@@ -248,9 +247,18 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
             "running live on {} + {}; Ctrl-C stops",
             args.left, args.right
         );
+        // The same robust clock per camera as for recordings.
+        let mut guards = [ClockGuard::default(), ClockGuard::default()];
+        let mut passed: Vec<Event> = Vec::new();
         loop {
             match live.rx.recv_timeout(Duration::from_millis(200)) {
-                Ok((k, events)) => predictor.push_all(k, &events, &mut |o| sinks.take(o)),
+                Ok((k, events)) => {
+                    passed.clear();
+                    for e in &events {
+                        guards[k & 1].push(*e, &mut |e| passed.push(e));
+                    }
+                    predictor.push_all(k, &passed, &mut |o| sinks.take(o));
+                }
                 Err(mpsc::RecvTimeoutError::Timeout) => {}
                 Err(mpsc::RecvTimeoutError::Disconnected) => break,
             }
@@ -351,8 +359,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn load_truth(p: &Path) -> anyhow::Result<evade_rigs::sim::truth::ThrowTruth> {
-    let text =
-        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+    let text = evade_rigs::yaml::read_text(p)?;
     serde_yaml::from_str(&text).with_context(|| format!("{}: not a throw truth file", p.display()))
 }
 

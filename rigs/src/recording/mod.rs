@@ -24,7 +24,7 @@ pub mod raw;
 pub mod rosmsg;
 pub mod text;
 
-pub use atomic::AtomicFile;
+pub use atomic::{AtomicDir, AtomicFile, TempPath, remove_temporaries};
 
 use std::fmt;
 use std::fs::File;
