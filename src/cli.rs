@@ -47,8 +47,9 @@ pub enum Command {
 /// `evade calib`.
 #[derive(Args, Debug)]
 pub struct CalibArgs {
-    /// The LED board: a catalog name (led-board-5x5-marker, led-board-5x5,
-    /// led-board-4x6-marker) or a board YAML file.
+    /// The board: a catalog name (led-board-5x5-marker, led-board-5x5,
+    /// led-board-4x6-marker, checkerboard-8x4-55mm) or a board YAML file (an LED board, or
+    /// `type: checkerboard` for a checkerboard on a flickering screen, with --events).
     #[arg(long)]
     pub board: String,
     /// Left camera: a recording (any readable format), or with --live a DVS128 serial.
@@ -57,9 +58,10 @@ pub struct CalibArgs {
     /// Right camera: a recording, or with --live a DVS128 serial.
     #[arg(long)]
     pub right: Option<String>,
-    /// One camera's recording: calibrate it alone (mono).
-    #[arg(long, conflicts_with_all = ["left", "right", "live"])]
-    pub events: Option<PathBuf>,
+    /// One camera's recordings (one or more, each one or more views): calibrate it alone
+    /// (mono).
+    #[arg(long, num_args = 1.., conflicts_with_all = ["left", "right", "live"])]
+    pub events: Vec<PathBuf>,
     /// Read two DVS128 cameras live (left is the timestamp master) instead of recordings.
     #[arg(long)]
     pub live: bool,

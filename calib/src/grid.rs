@@ -48,6 +48,9 @@ pub enum GridError {
     /// The orientation cannot be decided.
     #[error("ambiguous orientation: {0}")]
     Ambiguous(String),
+    /// No checkerboard corners in a count image.
+    #[error("no checkerboard: {0}")]
+    Corners(String),
 }
 
 impl GridError {
@@ -59,6 +62,7 @@ impl GridError {
             GridError::TooClose(_) => "LEDs too close",
             GridError::NotAGrid(_) => "not a grid",
             GridError::Ambiguous(_) => "ambiguous orientation",
+            GridError::Corners(_) => "no checkerboard corners found",
         }
     }
 }

@@ -2,6 +2,7 @@
 //!
 //! - [`blink`]: per-pixel blink detection (ON→ON and OFF→OFF burst intervals).
 //! - [`blobs`]: LED blobs and their event-weighted centres.
+//! - [`checker`]: checkerboards on a flickering screen (corners from event-count images).
 //! - [`grid`]: ordering the blobs into the board's grid, or a reason not to.
 //! - [`views`]: windows, still views, stereo pairing by event time.
 //! - [`calibrate`]: the OpenCV calls (calibrateCamera, stereoCalibrate).
@@ -13,6 +14,7 @@
 pub mod blink;
 pub mod blobs;
 pub mod calibrate;
+pub mod checker;
 pub mod grid;
 pub mod live;
 pub mod output;

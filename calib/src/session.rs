@@ -380,3 +380,68 @@ pub fn calibrate_mono_views(
         rejected,
     })
 }
+
+/// Reads a recording of a checkerboard on a flickering screen to its end and finds its still
+/// views: corners per window, runs of agreeing windows, each view's corners then found again
+/// on the summed count image of its windows.
+pub fn detect_checker(
+    reader: &mut dyn EventReader,
+    size: (u16, u16),
+    board: &evade_rigs::board::Checkerboard,
+    config: &crate::checker::CheckerConfig,
+    progress: &mut dyn FnMut(u64),
+) -> evade_rigs::Result<CameraViews> {
+    use crate::checker::{CheckerDetector, find_corners};
+    let mut det = CheckerDetector::new(size.0, size.1, board, config);
+    let mut windows = Vec::new();
+    let mut batch = EventBatch::default();
+    let (mut events, mut last_us) = (0u64, i64::MIN);
+    while reader.read_batch(&mut batch)? {
+        events += batch.events.len() as u64;
+        if let Some(e) = batch.events.last() {
+            last_us = e.t_us;
+        }
+        det.push(&batch.events, &mut windows);
+        progress(reader.position());
+    }
+    det.finish(&mut windows, last_us);
+    let vc = config.view_config();
+    let mut cam = CameraViews {
+        size,
+        events,
+        windows,
+        views: Vec::new(),
+    };
+    let mut views = still_views(&cam.windows, &vc);
+    for v in &mut views {
+        let sum = cam.view_image(v);
+        if let Ok(p) = find_corners(&sum, size.0, size.1, board)
+            && p.iter()
+                .zip(&v.points)
+                .all(|(a, b)| (a - b).norm() <= vc.still_px)
+        {
+            v.points = p;
+        }
+    }
+    cam.views = views;
+    Ok(cam)
+}
+
+impl CameraViews {
+    /// The views of several recordings of one camera, as one set (windows and views in file
+    /// order).
+    pub fn concat(parts: Vec<CameraViews>) -> Option<CameraViews> {
+        let mut it = parts.into_iter();
+        let mut all = it.next()?;
+        for p in it {
+            let offset = all.windows.len();
+            all.events += p.events;
+            all.windows.extend(p.windows);
+            all.views.extend(p.views.into_iter().map(|mut v| {
+                v.first_window += offset;
+                v
+            }));
+        }
+        Some(all)
+    }
+}

@@ -1,7 +1,9 @@
-//! LED calibration boards. The keys are a contract that other tools write:
+//! Calibration boards. The keys are a contract that other tools write. An LED board
+//! (`type: led`, the default when `type` is absent):
 //!
 //! ```yaml
 //! board:
+//!   type: led                                 # optional
 //!   rows: 5
 //!   cols: 5
 //!   spacing_m: 0.05
@@ -11,6 +13,18 @@
 //!   duty: 0.5                                 # optional, fraction of the period the LED is on
 //! ```
 //! LED `(r, c)` sits at `(c · spacing, r · spacing, 0)` in the board frame.
+//!
+//! A checkerboard shown on a flickering screen (only its white squares make events):
+//!
+//! ```yaml
+//! board:
+//!   type: checkerboard
+//!   rows: 4          # inner corners down the board
+//!   cols: 8          # inner corners across
+//!   square_m: 0.055
+//!   flicker_hz: 30   # optional
+//! ```
+//! Inner corner `(r, c)` sits at `(c · square, r · square, 0)`.
 
 use std::path::Path;
 
@@ -65,6 +79,129 @@ pub struct Board {
 #[serde(deny_unknown_fields)]
 struct BoardFile {
     board: Board,
+}
+
+/// A checkerboard on a flickering screen.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Checkerboard {
+    /// Inner corners down the board.
+    pub rows: u32,
+    /// Inner corners across the board.
+    pub cols: u32,
+    /// Side of one square, metres.
+    pub square_m: f64,
+    /// How often the screen toggles the pattern, Hz (informative; detection does not need it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flicker_hz: Option<f64>,
+}
+
+impl Checkerboard {
+    /// Checks every value; the message names the key.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if self.rows < 2 || self.cols < 2 || self.rows > 64 || self.cols > 64 {
+            return Err(format!(
+                "board.rows and board.cols: need 2-64 inner corners each, got {} x {}",
+                self.rows, self.cols
+            ));
+        }
+        if self.rows == self.cols {
+            return Err(format!(
+                "board.rows and board.cols: a square grid of inner corners ({} x {}) has no defined orientation; use a board with different counts",
+                self.rows, self.cols
+            ));
+        }
+        if !(self.square_m.is_finite() && self.square_m > 0.0 && self.square_m < 10.0) {
+            return Err(format!(
+                "board.square_m: must be positive (metres), got {}",
+                self.square_m
+            ));
+        }
+        if let Some(f) = self.flicker_hz
+            && !(f.is_finite() && f > 0.0 && f <= 10_000.0)
+        {
+            return Err(format!("board.flicker_hz: must lie in (0, 10000], got {f}"));
+        }
+        Ok(())
+    }
+
+    /// Inner corners in row-major order, board frame.
+    pub fn corners(&self) -> Vec<Vector3<f64>> {
+        (0..self.rows)
+            .flat_map(|r| {
+                (0..self.cols).map(move |c| {
+                    Vector3::new(c as f64 * self.square_m, r as f64 * self.square_m, 0.0)
+                })
+            })
+            .collect()
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CheckerboardFile {
+    board: Checkerboard,
+}
+
+/// Any calibration board: an LED board or a flickering checkerboard.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum BoardSpec {
+    /// Blinking LEDs.
+    Led(Board),
+    /// A checkerboard on a flickering screen.
+    Checkerboard(Checkerboard),
+}
+
+/// The board file's `board.type` (`led` when absent), and the text without that key.
+fn split_type(text: &str, path: &Path) -> Result<(String, String)> {
+    let config = |reason: String| Error::Config {
+        path: path.into(),
+        reason,
+    };
+    let mut v: serde_yaml::Value = serde_yaml::from_str(text).map_err(|e| config(e.to_string()))?;
+    let kind = match v.get_mut("board").and_then(|b| b.as_mapping_mut()) {
+        Some(m) => match m.remove("type") {
+            None => "led".to_string(),
+            Some(serde_yaml::Value::String(s)) => s,
+            Some(other) => {
+                return Err(config(format!(
+                    "board.type: must be `led` or `checkerboard`, got {other:?}"
+                )));
+            }
+        },
+        None => return Err(config("missing field `board`".into())),
+    };
+    let rest = serde_yaml::to_string(&v).map_err(|e| config(e.to_string()))?;
+    Ok((kind, rest))
+}
+
+impl BoardSpec {
+    /// Parses and validates a board file's text of either type.
+    pub fn from_yaml(text: &str, path: &Path) -> Result<Self> {
+        let config = |reason: String| Error::Config {
+            path: path.into(),
+            reason,
+        };
+        let (kind, rest) = split_type(text, path)?;
+        match kind.as_str() {
+            "led" => Board::from_yaml(&rest, path).map(BoardSpec::Led),
+            "checkerboard" => {
+                let f: CheckerboardFile =
+                    serde_yaml::from_str(&rest).map_err(|e| config(e.to_string()))?;
+                f.board.validate().map_err(config)?;
+                Ok(BoardSpec::Checkerboard(f.board))
+            }
+            other => Err(config(format!(
+                "board.type: must be `led` or `checkerboard`, got `{other}`"
+            ))),
+        }
+    }
+
+    /// Loads a board file of either type.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_yaml(&text, path)
+    }
 }
 
 impl Board {
@@ -126,13 +263,19 @@ impl Board {
         Ok(())
     }
 
-    /// Parses and validates a board file's text.
+    /// Parses and validates an LED board file's text (`type: led` or no `type`).
     pub fn from_yaml(text: &str, path: &Path) -> Result<Self> {
         let config = |reason: String| Error::Config {
             path: path.into(),
             reason,
         };
-        let f: BoardFile = serde_yaml::from_str(text).map_err(|e| config(e.to_string()))?;
+        let (kind, rest) = split_type(text, path)?;
+        if kind != "led" {
+            return Err(config(format!(
+                "board.type: this needs an LED board (`type: led`), got `{kind}`"
+            )));
+        }
+        let f: BoardFile = serde_yaml::from_str(&rest).map_err(|e| config(e.to_string()))?;
         f.board.validate().map_err(config)?;
         Ok(f.board)
     }
@@ -214,5 +357,33 @@ mod tests {
         );
         assert!(e(MARKER.replace("  rows: 5\n", "")).contains("rows"));
         assert!(e(MARKER.replace("blink_hz: 500", "blink_hz: 1010")).contains("too close"));
+        assert!(e(MARKER.replace("board:\n", "board:\n  type: laser\n")).contains("board.type"));
+    }
+
+    #[test]
+    fn checkerboards_and_typed_led_boards_load() {
+        let p = Path::new("c.yaml");
+        let text = "board: {type: checkerboard, rows: 4, cols: 8, square_m: 0.055}\n";
+        let BoardSpec::Checkerboard(c) = BoardSpec::from_yaml(text, p).expect("loads") else {
+            panic!("not a checkerboard");
+        };
+        assert_eq!((c.rows, c.cols, c.flicker_hz), (4, 8, None));
+        let corners = c.corners();
+        assert_eq!(corners.len(), 32);
+        assert!((corners[9] - Vector3::new(0.055, 0.055, 0.0)).norm() < 1e-12);
+        assert!(Board::from_yaml(text, p).is_err());
+        let with_type = MARKER.replace("board:\n", "board:\n  type: led\n");
+        assert_eq!(
+            BoardSpec::from_yaml(&with_type, p).expect("led"),
+            BoardSpec::Led(Board::from_yaml(MARKER, p).expect("led"))
+        );
+        for bad in [
+            "board: {type: checkerboard, rows: 4, cols: 4, square_m: 0.055}",
+            "board: {type: checkerboard, rows: 4, cols: 8, square_m: -1}",
+            "board: {type: checkerboard, rows: 4, cols: 8, square_m: 0.05, flicker_hz: .nan}",
+            "board: {type: checkerboard, rows: 4, cols: 8, square_m: 0.05, spacing_m: 0.05}",
+        ] {
+            assert!(BoardSpec::from_yaml(bad, p).is_err(), "{bad}");
+        }
     }
 }

@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use crate::board::Board;
+use crate::board::{Board, BoardSpec};
 use crate::error::Result;
 use crate::rig::Rig;
 
@@ -26,6 +26,10 @@ pub const BOARDS: &[(&str, &str)] = &[
     (
         "led-board-4x6-marker",
         include_str!("../catalog/led-board-4x6-marker.yaml"),
+    ),
+    (
+        "checkerboard-8x4-55mm",
+        include_str!("../catalog/checkerboard-8x4-55mm.yaml"),
     ),
 ];
 
@@ -61,6 +65,18 @@ pub fn load_board(spec: &str) -> Result<Board> {
     }
 }
 
+/// Loads a board of either type (LED or checkerboard) from a path, or from the catalog by name.
+pub fn load_board_spec(spec: &str) -> Result<BoardSpec> {
+    let path = Path::new(spec);
+    if path.exists() {
+        return BoardSpec::load(path);
+    }
+    match lookup(BOARDS, spec) {
+        Some(text) => BoardSpec::from_yaml(text, Path::new(&format!("catalog:{spec}"))),
+        None => BoardSpec::load(path),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -71,8 +87,10 @@ mod tests {
             load_rig(name).expect("rig");
         }
         for (name, _) in BOARDS {
-            load_board(name).expect("board");
+            load_board_spec(name).expect("board");
         }
+        load_board("led-board-5x5").expect("LED board");
+        assert!(load_board("checkerboard-8x4-55mm").is_err());
         assert!(load_rig("no-such-rig").is_err());
     }
 }

@@ -9,12 +9,14 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use evade_calib::checker::{CheckerConfig, as_grid_board};
 use evade_calib::live::LiveCollector;
 use evade_calib::output::{write_mono, write_stereo};
 use evade_calib::session::{
-    self, CameraViews, Options, StereoOutcome, calibrate_mono_views, calibrate_views,
+    self, CameraViews, MonoOutcome, Options, StereoOutcome, calibrate_mono_views, calibrate_views,
 };
 use evade_calib::views::ViewConfig;
+use evade_rigs::board::BoardSpec;
 use evade_rigs::recording;
 use evade_rigs::{Board, Rig, catalog};
 use indicatif::ProgressBar;
@@ -96,38 +98,79 @@ fn board_name(spec: &str) -> String {
 
 /// Runs `evade calib`.
 pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
-    let board = catalog::load_board(&args.board)?;
+    let spec = catalog::load_board_spec(&args.board)?;
     let options = options(args)?;
     let rig = base_rig(args)?;
     let size = (rig.left.width, rig.left.height);
     let name = board_name(&args.board);
     let started = Instant::now();
-    if let Some(events) = &args.events {
-        let len = std::fs::metadata(events)
-            .with_context(|| format!("cannot read {}", events.display()))?
-            .len();
-        let b = crate::progress::bytes(len, "detecting");
-        let views = detect_file(events, size, &board, &options, &b, 0)?;
-        b.finish_and_clear();
-        let outcome = calibrate_mono_views(views, &board, &options)
-            .with_context(|| format!("calibrating {}", events.display()))?;
+    if !args.events.is_empty() {
+        let (views, board) = match &spec {
+            BoardSpec::Led(board) => {
+                let mut parts = Vec::new();
+                for path in &args.events {
+                    parts.push(detect_one(path, |reader, bar| {
+                        let size = file_size(reader, size);
+                        Ok(session::detect(
+                            reader,
+                            size,
+                            board,
+                            &options.view,
+                            &mut |p| bar.set_position(p),
+                        )?)
+                    })?);
+                }
+                (parts, *board)
+            }
+            BoardSpec::Checkerboard(cb) => {
+                let config = CheckerConfig::default();
+                let mut parts = Vec::new();
+                for path in &args.events {
+                    parts.push(detect_one(path, |reader, bar| {
+                        let size = file_size(reader, size);
+                        Ok(session::detect_checker(
+                            reader,
+                            size,
+                            cb,
+                            &config,
+                            &mut |p| bar.set_position(p),
+                        )?)
+                    })?);
+                }
+                (parts, as_grid_board(cb))
+            }
+        };
+        if let Some(w) = views.windows(2).find(|w| w[0].size != w[1].size) {
+            bail!(
+                "--events: the recordings come from sensors of different sizes ({}x{} and {}x{})",
+                w[0].size.0,
+                w[0].size.1,
+                w[1].size.0,
+                w[1].size.1
+            );
+        }
+        let views = CameraViews::concat(views).context("--events: no recording given")?;
+        let outcome = calibrate_mono_views(views, &board, &options).with_context(|| {
+            format!(
+                "calibrating from {}",
+                args.events
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })?;
         let files = write_mono(&args.out, &outcome, &board, &name)?;
-        let c = &outcome.calibration;
-        let i = c.camera.intrinsics;
-        println!(
-            "mono: {} views found, {} used, RMS {:.3} px; fx {:.2} fy {:.2} cx {:.2} cy {:.2} px ({:.1} s)",
-            outcome.camera.views.len(),
-            c.per_view_px.len(),
-            c.rms_px,
-            i.fx,
-            i.fy,
-            i.cx,
-            i.cy,
-            started.elapsed().as_secs_f64()
-        );
+        mono_summary(&outcome, started.elapsed().as_secs_f64());
         print_files(&files);
         return Ok(ExitCode::SUCCESS);
     }
+    let BoardSpec::Led(board) = spec else {
+        bail!(
+            "--board {}: a checkerboard calibrates one camera at a time: give --events FILE...",
+            args.board
+        );
+    };
     let (Some(left), Some(right)) = (&args.left, &args.right) else {
         bail!(
             "give --left L --right R (recordings, or serials with --live), or --events E for one camera"
@@ -154,6 +197,57 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
     summary(&outcome, started.elapsed().as_secs_f64());
     print_files(&files);
     Ok(ExitCode::SUCCESS)
+}
+
+/// The sensor size a recording declares, else the rig's.
+fn file_size(reader: &dyn recording::EventReader, fallback: (u16, u16)) -> (u16, u16) {
+    reader
+        .info()
+        .geometry
+        .map_or(fallback, |g| (g.width, g.height))
+}
+
+/// Opens `path` and finds its views with `detect`, behind a progress bar.
+fn detect_one(
+    path: &Path,
+    detect: impl FnOnce(&mut dyn recording::EventReader, &ProgressBar) -> anyhow::Result<CameraViews>,
+) -> anyhow::Result<CameraViews> {
+    let len = std::fs::metadata(path)
+        .with_context(|| format!("cannot read {}", path.display()))?
+        .len();
+    let bar = crate::progress::bytes(len, "detecting");
+    let mut reader = recording::open(path)?;
+    let views = detect(reader.as_mut(), &bar).with_context(|| format!("{}", path.display()))?;
+    bar.finish_and_clear();
+    tracing::info!(
+        "{}: {} events, {} windows, {} still views",
+        path.display(),
+        views.events,
+        views.windows.len(),
+        views.views.len()
+    );
+    Ok(views)
+}
+
+fn mono_summary(outcome: &MonoOutcome, secs: f64) {
+    let c = &outcome.calibration;
+    let i = c.camera.intrinsics;
+    let d = c.camera.distortion;
+    println!(
+        "mono: {} views found, {} used, RMS {:.3} px; fx {:.2} fy {:.2} cx {:.2} cy {:.2} px ({:.1} s)",
+        outcome.camera.views.len(),
+        c.per_view_px.len(),
+        c.rms_px,
+        i.fx,
+        i.fy,
+        i.cx,
+        i.cy,
+        secs
+    );
+    println!(
+        "distortion k1 {:.4} k2 {:.4} p1 {:.5} p2 {:.5} k3 {:.4}",
+        d.k1, d.k2, d.p1, d.p2, d.k3
+    );
 }
 
 fn print_files(files: &[PathBuf]) {
