@@ -191,11 +191,31 @@ fn image_points(view: &[Vector2<f64>]) -> Vector<Point2f> {
         .collect()
 }
 
+/// Standard deviations of a camera's intrinsics and distortion (zero for a coefficient held
+/// fixed), from the covariance of the fit that produced them: `σ² (JᵀJ)⁻¹`, with `σ²` the
+/// residual variance per coordinate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IntrinsicSigma {
+    /// Of fx, px.
+    pub fx: f64,
+    /// Of fy, px.
+    pub fy: f64,
+    /// Of cx, px.
+    pub cx: f64,
+    /// Of cy, px.
+    pub cy: f64,
+    /// Of k1, k2, p1, p2, k3.
+    pub distortion: [f64; 5],
+}
+
 /// One camera's calibration.
 #[derive(Clone, Debug)]
 pub struct MonoCalibration {
     /// The camera.
     pub camera: CameraModel,
+    /// Standard deviations of its intrinsics from the final fit (OpenCV's
+    /// `calibrateCameraExtended`; replaced by the joint fit's in a stereo calibration).
+    pub sigma: IntrinsicSigma,
     /// RMS reprojection error of the final fit, px.
     pub rms_px: f64,
     /// Per used view: index into the input and its RMS error, px.
@@ -279,12 +299,16 @@ fn single_threaded() {
     });
 }
 
+/// One fit: the camera, its RMS error, the board poses and the intrinsics' standard
+/// deviations.
+type MonoFit = (CameraModel, f64, Vec<BoardPose>, IntrinsicSigma);
+
 fn fit_mono(
     views: &[&Vec<Vector2<f64>>],
     board: &Board,
     size: (u16, u16),
     flags: i32,
-) -> Result<(CameraModel, f64, Vec<BoardPose>), CalibError> {
+) -> Result<MonoFit, CalibError> {
     single_threaded();
     let obj: Vector<Vector<Point3f>> = views.iter().map(|_| object_points(board)).collect();
     let img: Vector<Vector<Point2f>> = views.iter().map(|v| image_points(v)).collect();
@@ -293,7 +317,9 @@ fn fit_mono(
     let mut rvecs = Vector::<Mat>::new();
     let mut tvecs = Vector::<Mat>::new();
     let crit = criteria()?;
-    let rms = calib3d::calibrate_camera(
+    let (mut sd_intrinsics, mut sd_extrinsics, mut per_view) =
+        (Mat::default(), Mat::default(), Mat::default());
+    let rms = calib3d::calibrate_camera_extended(
         &obj,
         &img,
         Size::new(size.0 as i32, size.1 as i32),
@@ -301,10 +327,21 @@ fn fit_mono(
         &mut d,
         &mut rvecs,
         &mut tvecs,
+        &mut sd_intrinsics,
+        &mut sd_extrinsics,
+        &mut per_view,
         flags,
         crit,
     )
     .map_err(cv("calibrateCamera"))?;
+    let sd = |i: i32| sd_intrinsics.at::<f64>(i).copied().unwrap_or(f64::NAN);
+    let sigma = IntrinsicSigma {
+        fx: sd(0),
+        fy: sd(1),
+        cx: sd(2),
+        cy: sd(3),
+        distortion: [sd(4), sd(5), sd(6), sd(7), sd(8)],
+    };
     let camera = CameraModel {
         width: size.0,
         height: size.1,
@@ -320,7 +357,7 @@ fn fit_mono(
         .zip(tvecs.iter())
         .map(|(r, t)| (rvec_to_rotation(&r), tvec(&t)))
         .collect();
-    Ok((camera, rms, poses))
+    Ok((camera, rms, poses, sigma))
 }
 
 /// Calibrates one camera from ordered views (row-major board points): a first fit, views
@@ -343,7 +380,7 @@ pub fn calibrate_mono(
         flags |= calib3d::CALIB_ZERO_TANGENT_DIST;
     }
     let all: Vec<&Vec<Vector2<f64>>> = views.iter().collect();
-    let (camera, _, poses) = fit_mono(&all, board, size, flags)?;
+    let (camera, _, poses, _) = fit_mono(&all, board, size, flags)?;
     let max_tilt = poses
         .iter()
         .map(|(r, _)| {
@@ -380,18 +417,18 @@ pub fn calibrate_mono(
         });
     }
     let used: Vec<&Vec<Vector2<f64>>> = keep.iter().map(|&i| &views[i]).collect();
-    let (mut camera, mut rms, mut poses) = fit_mono(&used, board, size, flags)?;
+    let (mut camera, mut rms, mut poses, mut sigma) = fit_mono(&used, board, size, flags)?;
     let mut tangential_test = None;
     if model.tangential == Tangential::Auto && flags & calib3d::CALIB_ZERO_TANGENT_DIST == 0 {
         let without = flags | calib3d::CALIB_ZERO_TANGENT_DIST;
-        let (camera0, rms0, poses0) = fit_mono(&used, board, size, without)?;
+        let (camera0, rms0, poses0, sigma0) = fit_mono(&used, board, size, without)?;
         let points = used.iter().map(|v| v.len()).sum::<usize>();
         // fx, fy, cx, cy, the free radial terms, p1, p2, and six pose parameters per view.
         let parameters = 4 + free_radial(flags) + 2 + 6 * used.len();
         let test = TangentialTest::new(rms0, rms, points, 2, parameters);
         tracing::debug!("tangential terms: {test:?}");
         if !test.significant() {
-            (camera, rms, poses, flags) = (camera0, rms0, poses0, without);
+            (camera, rms, poses, sigma, flags) = (camera0, rms0, poses0, sigma0, without);
         }
         tangential_test = Some(test);
     }
@@ -402,6 +439,7 @@ pub fn calibrate_mono(
         .collect();
     Ok(MonoCalibration {
         camera,
+        sigma,
         rms_px: rms,
         per_view_px,
         rejected,

@@ -68,6 +68,14 @@ fn per_view(views: &CameraViews, mono: &MonoCalibration) -> Vec<Value> {
         .collect()
 }
 
+/// Standard deviations of the intrinsics (same layout as `camera_json`).
+fn sigma_json(s: &crate::calibrate::IntrinsicSigma) -> Value {
+    json!({
+        "intrinsics": [s.fx, s.fy, s.cx, s.cy],
+        "distortion": s.distortion,
+    })
+}
+
 /// Whether the tangential terms are in the final model, and the test that chose (if one ran).
 fn tangential_json(fitted: bool, test: Option<TangentialTest>) -> Value {
     json!({
@@ -91,6 +99,7 @@ fn camera_report(views: &CameraViews, mono: &MonoCalibration) -> Value {
         "views_used": mono.per_view_px.len(),
         "rms_px": mono.rms_px,
         "camera": camera_json(&mono.camera),
+        "sigma": sigma_json(&mono.sigma),
         "tangential": tangential_json(
             mono.flags & crate::calibrate::flags::ZERO_TANGENT_DIST == 0,
             mono.tangential_test,

@@ -231,22 +231,22 @@ fn detect_one(
 
 fn mono_summary(outcome: &MonoOutcome, secs: f64) {
     let c = &outcome.calibration;
-    let i = c.camera.intrinsics;
-    let d = c.camera.distortion;
+    let (i, d, s) = (c.camera.intrinsics, c.camera.distortion, c.sigma);
     println!(
-        "mono: {} views found, {} used, RMS {:.3} px; fx {:.2} fy {:.2} cx {:.2} cy {:.2} px ({:.1} s)",
+        "mono: {} views found, {} used, RMS {:.3} px ({:.1} s)",
         outcome.camera.views.len(),
         c.per_view_px.len(),
         c.rms_px,
-        i.fx,
-        i.fy,
-        i.cx,
-        i.cy,
         secs
     );
     println!(
-        "distortion k1 {:.4} k2 {:.4} p1 {:.5} p2 {:.5} k3 {:.4}",
-        d.k1, d.k2, d.p1, d.p2, d.k3
+        "fx {:.2} ± {:.2}  fy {:.2} ± {:.2}  cx {:.2} ± {:.2}  cy {:.2} ± {:.2} px (±1σ)",
+        i.fx, s.fx, i.fy, s.fy, i.cx, s.cx, i.cy, s.cy
+    );
+    let sd = s.distortion;
+    println!(
+        "k1 {:.4} ± {:.4}  k2 {:.4} ± {:.4}  p1 {:.5} ± {:.5}  p2 {:.5} ± {:.5}  k3 {:.4} ± {:.4}",
+        d.k1, sd[0], d.k2, sd[1], d.p1, sd[2], d.p2, sd[3], d.k3, sd[4]
     );
 }
 

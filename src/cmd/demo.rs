@@ -66,6 +66,9 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<ExitCode> {
 
     let rig = catalog::load_rig("paper")?;
     let recovered = calibration_step(&mut out, &rig, args)?;
+    if !args.quick {
+        checkerboard_step(&mut out, args)?;
+    }
 
     writeln!(
         out,
@@ -167,6 +170,87 @@ fn throws_step(
         .map_err(anyhow::Error::msg)?;
     evade_runtime::replay::replay(&mut p, &ev[0], &ev[1], &mut |o| history.push(&o));
     super::run_plot::write_plots(&args.out.join("throw-plots"), &history, Some(&truth))?;
+    Ok(())
+}
+
+/// Calibrates the real DVS128 checkerboard set (../shared/realdata/dvs128-checkerboard) and
+/// prints its intrinsics, distortion and RMS.
+fn checkerboard_step(out: &mut impl Write, args: &DemoArgs) -> anyhow::Result<()> {
+    use evade_calib::checker::{CheckerConfig, as_grid_board};
+    use evade_calib::session::{CameraViews, calibrate_mono_views, detect_checker};
+    let dir = PathBuf::from("../shared/realdata/dvs128-checkerboard");
+    let mut files: Vec<PathBuf> = match std::fs::read_dir(&dir) {
+        Ok(d) => d
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "aedat"))
+            .collect(),
+        Err(_) => Vec::new(),
+    };
+    files.sort();
+    writeln!(
+        out,
+        "   real DVS128 checkerboard set ({} files in {}):",
+        files.len(),
+        dir.display()
+    )?;
+    if files.is_empty() {
+        writeln!(out, "   not found, skipped")?;
+        return Ok(());
+    }
+    let board_name = "checkerboard-8x4-55mm";
+    let evade_rigs::board::BoardSpec::Checkerboard(cb) = catalog::load_board_spec(board_name)?
+    else {
+        anyhow::bail!("catalog board {board_name} is not a checkerboard");
+    };
+    let started = std::time::Instant::now();
+    let mut parts = Vec::new();
+    for f in &files {
+        let mut reader = evade_rigs::recording::open(f)?;
+        let size = reader
+            .info()
+            .geometry
+            .map_or((128, 128), |g| (g.width, g.height));
+        parts.push(
+            detect_checker(
+                reader.as_mut(),
+                size,
+                &cb,
+                &CheckerConfig::default(),
+                &mut |_| {},
+            )
+            .with_context(|| format!("{}", f.display()))?,
+        );
+    }
+    let found = parts.iter().filter(|p| !p.views.is_empty()).count();
+    let views = CameraViews::concat(parts).context("no views")?;
+    let board = as_grid_board(&cb);
+    let outcome = calibrate_mono_views(views, &board, &Options::default())
+        .context("calibrating the real checkerboard set")?;
+    let out_dir = args.out.join("calibration-checkerboard");
+    evade_calib::output::write_mono(&out_dir, &outcome, &board, board_name)?;
+    let c = &outcome.calibration;
+    let (i, d, s) = (c.camera.intrinsics, c.camera.distortion, c.sigma);
+    writeln!(
+        out,
+        "   corners in {found} of {} files, {} views used, RMS {:.3} px; fx {:.2} ± {:.2}, fy {:.2} ± {:.2}, cx {:.2} ± {:.2}, cy {:.2} ± {:.2} px; k1 {:.4} ± {:.4}, k2 {:.4} ± {:.4} ({:.1} s)",
+        files.len(),
+        c.per_view_px.len(),
+        c.rms_px,
+        i.fx,
+        s.fx,
+        i.fy,
+        s.fy,
+        i.cx,
+        s.cx,
+        i.cy,
+        s.cy,
+        d.k1,
+        s.distortion[0],
+        d.k2,
+        s.distortion[1],
+        started.elapsed().as_secs_f64()
+    )?;
+    writeln!(out, "   wrote {}", out_dir.display())?;
     Ok(())
 }
 
