@@ -471,6 +471,9 @@ pub struct StereoCalibration {
     /// [`Tangential::Auto`]'s test on the joint fit, when it ran (the joint fit's choice
     /// replaces the cameras' own).
     pub tangential_test: Option<TangentialTest>,
+    /// Standard deviations from the joint fit's covariance (with the joint refinement; the
+    /// cameras' `sigma` are then the joint fit's too).
+    pub sigma: Option<crate::covariance::StereoSigma>,
 }
 
 fn mat3(m: &Mat) -> Matrix3<f64> {
@@ -641,7 +644,50 @@ pub fn calibrate_stereo(
             ((el * el + er * er) / 2.0).sqrt()
         })
         .collect();
+    let mut sigma = None;
+    if refine_jointly {
+        let object: Vec<Vector3<f64>> = board.leds().map(|(_, _, p, _)| p).collect();
+        let mut views = Vec::new();
+        let mut poses = Vec::new();
+        for &(i, j) in pairs {
+            if let Some(k) = left.per_view_px.iter().position(|p| p.0 == i) {
+                views.push((&left_views[i][..], &right_views[j][..]));
+                poses.push(left.poses[k]);
+            }
+        }
+        let free_of = |m: &MonoCalibration| {
+            let f = m.flags;
+            let tangential = f & calib3d::CALIB_ZERO_TANGENT_DIST == 0;
+            [
+                true,
+                true,
+                true,
+                true,
+                f & calib3d::CALIB_FIX_K1 == 0,
+                f & calib3d::CALIB_FIX_K2 == 0,
+                tangential,
+                tangential,
+                f & calib3d::CALIB_FIX_K3 == 0,
+            ]
+        };
+        let problem = crate::covariance::JointProblem {
+            object: &object,
+            views,
+        };
+        sigma = crate::covariance::joint_sigma(
+            &problem,
+            [&left.camera, &right.camera],
+            &extrinsics,
+            &poses,
+            [free_of(&left), free_of(&right)],
+        );
+        if let Some(sg) = sigma {
+            left.sigma = sg.left;
+            right.sigma = sg.right;
+        }
+    }
     Ok(StereoCalibration {
+        sigma,
         left,
         right,
         extrinsics,

@@ -3,6 +3,7 @@
 //! - [`blink`]: per-pixel blink detection (ON→ON and OFF→OFF burst intervals).
 //! - [`blobs`]: LED blobs and their event-weighted centres.
 //! - [`checker`]: checkerboards on a flickering screen (corners from event-count images).
+//! - [`covariance`]: standard deviations of a stereo rig's joint fit.
 //! - [`grid`]: ordering the blobs into the board's grid, or a reason not to.
 //! - [`views`]: windows, still views, stereo pairing by event time.
 //! - [`calibrate`]: the OpenCV calls (calibrateCamera, stereoCalibrate).
@@ -15,6 +16,7 @@ pub mod blink;
 pub mod blobs;
 pub mod calibrate;
 pub mod checker;
+pub mod covariance;
 pub mod grid;
 pub mod live;
 pub mod output;

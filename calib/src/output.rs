@@ -123,6 +123,11 @@ pub fn stereo_report(outcome: &StereoOutcome, board_name: &str) -> Value {
         "baseline_m": c.extrinsics.baseline_m(),
         "rotation_deg": c.extrinsics.r.angle().to_degrees(),
         "T_m": [c.extrinsics.t.x, c.extrinsics.t.y, c.extrinsics.t.z],
+        "sigma": c.sigma.map(|s| json!({
+            "rotation_rad": s.rotation_rad,
+            "T_m": s.translation_m,
+            "baseline_m": s.baseline_m,
+        })),
         "rectified_f_px": rect.f_px,
         "tangential": tangential_json(
             c.left.flags & crate::calibrate::flags::ZERO_TANGENT_DIST == 0,

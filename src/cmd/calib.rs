@@ -275,10 +275,25 @@ fn summary(o: &StereoOutcome, secs: f64) {
         "RMS left {:.3} px, right {:.3} px, stereo {:.3} px",
         c.left.rms_px, c.right.rms_px, c.rms_px
     );
-    println!(
-        "left  fx {:.2} fy {:.2} cx {:.2} cy {:.2} px\nright fx {:.2} fy {:.2} cx {:.2} cy {:.2} px",
-        li.fx, li.fy, li.cx, li.cy, ri.fx, ri.fy, ri.cx, ri.cy
-    );
+    for (name, i, s) in [("left ", li, c.left.sigma), ("right", ri, c.right.sigma)] {
+        println!(
+            "{name} fx {:.2} ± {:.2}  fy {:.2} ± {:.2}  cx {:.2} ± {:.2}  cy {:.2} ± {:.2} px (±1σ)",
+            i.fx, s.fx, i.fy, s.fy, i.cx, s.cx, i.cy, s.cy
+        );
+    }
+    if let Some(s) = c.sigma {
+        let deg = s.rotation_rad.map(f64::to_degrees);
+        println!(
+            "σ: rotation vector ({:.3}, {:.3}, {:.3}) deg, T ({:.2}, {:.2}, {:.2}) mm, baseline {:.2} mm",
+            deg[0],
+            deg[1],
+            deg[2],
+            1e3 * s.translation_m[0],
+            1e3 * s.translation_m[1],
+            1e3 * s.translation_m[2],
+            1e3 * s.baseline_m
+        );
+    }
     println!(
         "baseline {:.4} m, relative rotation {:.3} deg ({secs:.1} s)",
         c.extrinsics.baseline_m(),
