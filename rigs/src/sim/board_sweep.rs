@@ -539,7 +539,7 @@ impl View {
         board: &Board,
         pose: &Pose,
         config: &BoardSweepConfig,
-        profile: &DiscProfile,
+        profile: Option<&'static DiscProfile>,
     ) {
         let cam = self.sensor.model;
         let (r, t) = self.pose_in_cam(pose);
@@ -557,6 +557,7 @@ impl View {
                         psf_sigma_px,
                         saturation,
                     } => {
+                        let profile = profile.unwrap_or_else(DiscProfile::shared);
                         let sigma = psf_sigma_px[self.camera.min(1)];
                         let centre = (pc.x / pc.z, pc.y / pc.z);
                         let spot_in = DiscSpot {
@@ -749,7 +750,8 @@ pub fn simulate(
     let board_tex = Texture::new(seed ^ 0xB0A2D, 0.02, 2);
     let wall_tex = Texture::new(seed ^ 0x3A11, 0.15, 3);
     let stereo = Stereo::new(rig, params, seed, config.wall_albedo);
-    let profile = DiscProfile::shared();
+    // The disc profile's table is made only when a disc spot is drawn.
+    let profile = matches!(config.spot, SpotModel::DiscPsf { .. }).then(DiscProfile::shared);
     let mut views: Vec<View> = stereo
         .sensors
         .into_iter()
