@@ -68,6 +68,14 @@ fn per_view(views: &CameraViews, mono: &MonoCalibration) -> Vec<Value> {
         .collect()
 }
 
+/// Standard deviations of the intrinsics (same layout as `camera_json`).
+fn sigma_json(s: &crate::calibrate::IntrinsicSigma) -> Value {
+    json!({
+        "intrinsics": [s.fx, s.fy, s.cx, s.cy],
+        "distortion": s.distortion,
+    })
+}
+
 /// Whether the tangential terms are in the final model, and the test that chose (if one ran).
 fn tangential_json(fitted: bool, test: Option<TangentialTest>) -> Value {
     json!({
@@ -91,6 +99,7 @@ fn camera_report(views: &CameraViews, mono: &MonoCalibration) -> Value {
         "views_used": mono.per_view_px.len(),
         "rms_px": mono.rms_px,
         "camera": camera_json(&mono.camera),
+        "sigma": sigma_json(&mono.sigma),
         "tangential": tangential_json(
             mono.flags & crate::calibrate::flags::ZERO_TANGENT_DIST == 0,
             mono.tangential_test,
@@ -114,6 +123,11 @@ pub fn stereo_report(outcome: &StereoOutcome, board_name: &str) -> Value {
         "baseline_m": c.extrinsics.baseline_m(),
         "rotation_deg": c.extrinsics.r.angle().to_degrees(),
         "T_m": [c.extrinsics.t.x, c.extrinsics.t.y, c.extrinsics.t.z],
+        "sigma": c.sigma.map(|s| json!({
+            "rotation_rad": s.rotation_rad,
+            "T_m": s.translation_m,
+            "baseline_m": s.baseline_m,
+        })),
         "rectified_f_px": rect.f_px,
         "tangential": tangential_json(
             c.left.flags & crate::calibrate::flags::ZERO_TANGENT_DIST == 0,

@@ -9,12 +9,14 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
+use evade_calib::checker::{CheckerConfig, as_grid_board};
 use evade_calib::live::LiveCollector;
 use evade_calib::output::{write_mono, write_stereo};
 use evade_calib::session::{
-    self, CameraViews, Options, StereoOutcome, calibrate_mono_views, calibrate_views,
+    self, CameraViews, MonoOutcome, Options, StereoOutcome, calibrate_mono_views, calibrate_views,
 };
 use evade_calib::views::ViewConfig;
+use evade_rigs::board::BoardSpec;
 use evade_rigs::recording;
 use evade_rigs::{Board, Rig, catalog};
 use indicatif::ProgressBar;
@@ -63,20 +65,7 @@ fn detect_file(
     offset: u64,
 ) -> anyhow::Result<CameraViews> {
     let mut reader = recording::open(path)?;
-    let size = reader
-        .info()
-        .geometry
-        .map_or(fallback, |g| (g.width, g.height));
-    if explicit && size != fallback {
-        bail!(
-            "{}: the recording is {}x{} but the --rig cameras are {}x{}",
-            path.display(),
-            size.0,
-            size.1,
-            fallback.0,
-            fallback.1
-        );
-    }
+    let size = file_size(reader.as_ref(), path, fallback, explicit)?;
     let views = session::detect(reader.as_mut(), size, board, &options.view, &mut |p| {
         bar.set_position(offset + p)
     })?;
@@ -109,40 +98,81 @@ fn board_name(spec: &str) -> String {
 
 /// Runs `evade calib`.
 pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
-    let board = catalog::load_board(&args.board)?;
+    let spec = catalog::load_board_spec(&args.board)?;
     let options = options(args)?;
     let rig = base_rig(args)?;
     let size = (rig.left.width, rig.left.height);
     let name = board_name(&args.board);
     let started = Instant::now();
-    if let Some(events) = &args.events {
-        let len = std::fs::metadata(events)
-            .with_context(|| format!("cannot read {}", events.display()))?
-            .len();
-        let b = crate::progress::bytes(len, "detecting");
-        let views = detect_file(events, size, args.rig.is_some(), &board, &options, &b, 0)?;
-        b.finish_and_clear();
-        let outcome = calibrate_mono_views(views, &board, &options)
-            .with_context(|| format!("calibrating {}", events.display()))?;
+    if !args.events.is_empty() {
+        let (views, board) = match &spec {
+            BoardSpec::Led(board) => {
+                let mut parts = Vec::new();
+                for path in &args.events {
+                    parts.push(detect_one(path, |reader, bar| {
+                        let size = file_size(reader, path, size, args.rig.is_some())?;
+                        Ok(session::detect(
+                            reader,
+                            size,
+                            board,
+                            &options.view,
+                            &mut |p| bar.set_position(p),
+                        )?)
+                    })?);
+                }
+                (parts, *board)
+            }
+            BoardSpec::Checkerboard(cb) => {
+                let config = CheckerConfig::default();
+                let mut parts = Vec::new();
+                for path in &args.events {
+                    parts.push(detect_one(path, |reader, bar| {
+                        let size = file_size(reader, path, size, args.rig.is_some())?;
+                        Ok(session::detect_checker(
+                            reader,
+                            size,
+                            cb,
+                            &config,
+                            &mut |p| bar.set_position(p),
+                        )?)
+                    })?);
+                }
+                (parts, as_grid_board(cb))
+            }
+        };
+        if let Some(w) = views.windows(2).find(|w| w[0].size != w[1].size) {
+            bail!(
+                "--events: the recordings come from sensors of different sizes ({}x{} and {}x{})",
+                w[0].size.0,
+                w[0].size.1,
+                w[1].size.0,
+                w[1].size.1
+            );
+        }
+        let views = CameraViews::concat(views).context("--events: no recording given")?;
+        let outcome = calibrate_mono_views(views, &board, &options).with_context(|| {
+            format!(
+                "calibrating from {}",
+                args.events
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })?;
         let files = super::outdir::write_set(&args.out, |dir| {
             Ok(write_mono(dir, &outcome, &board, &name)?)
         })?;
-        let c = &outcome.calibration;
-        let i = c.camera.intrinsics;
-        println!(
-            "mono: {} views found, {} used, RMS {:.3} px; fx {:.2} fy {:.2} cx {:.2} cy {:.2} px ({:.1} s)",
-            outcome.camera.views.len(),
-            c.per_view_px.len(),
-            c.rms_px,
-            i.fx,
-            i.fy,
-            i.cx,
-            i.cy,
-            started.elapsed().as_secs_f64()
-        );
+        mono_summary(&outcome, started.elapsed().as_secs_f64());
         print_files(&files);
         return Ok(ExitCode::SUCCESS);
     }
+    let BoardSpec::Led(board) = spec else {
+        bail!(
+            "--board {}: a checkerboard calibrates one camera at a time: give --events FILE...",
+            args.board
+        );
+    };
     let (Some(left), Some(right)) = (&args.left, &args.right) else {
         bail!(
             "give --left L --right R (recordings, or serials with --live), or --events E for one camera"
@@ -176,6 +206,74 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The sensor size a recording declares, else the rig's; with `explicit` (a `--rig` given) a
+/// recording of another size is an error rather than silently calibrated at its own size.
+fn file_size(
+    reader: &dyn recording::EventReader,
+    path: &Path,
+    fallback: (u16, u16),
+    explicit: bool,
+) -> anyhow::Result<(u16, u16)> {
+    let size = reader
+        .info()
+        .geometry
+        .map_or(fallback, |g| (g.width, g.height));
+    if explicit && size != fallback {
+        bail!(
+            "{}: the recording is {}x{} but the --rig cameras are {}x{}",
+            path.display(),
+            size.0,
+            size.1,
+            fallback.0,
+            fallback.1
+        );
+    }
+    Ok(size)
+}
+
+/// Opens `path` and finds its views with `detect`, behind a progress bar.
+fn detect_one(
+    path: &Path,
+    detect: impl FnOnce(&mut dyn recording::EventReader, &ProgressBar) -> anyhow::Result<CameraViews>,
+) -> anyhow::Result<CameraViews> {
+    let len = std::fs::metadata(path)
+        .with_context(|| format!("cannot read {}", path.display()))?
+        .len();
+    let bar = crate::progress::bytes(len, "detecting");
+    let mut reader = recording::open(path)?;
+    let views = detect(reader.as_mut(), &bar).with_context(|| format!("{}", path.display()))?;
+    bar.finish_and_clear();
+    tracing::info!(
+        "{}: {} events, {} windows, {} still views",
+        path.display(),
+        views.events,
+        views.windows.len(),
+        views.views.len()
+    );
+    Ok(views)
+}
+
+fn mono_summary(outcome: &MonoOutcome, secs: f64) {
+    let c = &outcome.calibration;
+    let (i, d, s) = (c.camera.intrinsics, c.camera.distortion, c.sigma);
+    println!(
+        "mono: {} views found, {} used, RMS {:.3} px ({:.1} s)",
+        outcome.camera.views.len(),
+        c.per_view_px.len(),
+        c.rms_px,
+        secs
+    );
+    println!(
+        "fx {:.2} ± {:.2}  fy {:.2} ± {:.2}  cx {:.2} ± {:.2}  cy {:.2} ± {:.2} px (±1σ)",
+        i.fx, s.fx, i.fy, s.fy, i.cx, s.cx, i.cy, s.cy
+    );
+    let sd = s.distortion;
+    println!(
+        "k1 {:.4} ± {:.4}  k2 {:.4} ± {:.4}  p1 {:.5} ± {:.5}  p2 {:.5} ± {:.5}  k3 {:.4} ± {:.4}",
+        d.k1, sd[0], d.k2, sd[1], d.p1, sd[2], d.p2, sd[3], d.k3, sd[4]
+    );
+}
+
 fn print_files(files: &[PathBuf]) {
     let names: Vec<String> = files
         .iter()
@@ -201,10 +299,25 @@ fn summary(o: &StereoOutcome, secs: f64) {
         "RMS left {:.3} px, right {:.3} px, stereo {:.3} px",
         c.left.rms_px, c.right.rms_px, c.rms_px
     );
-    println!(
-        "left  fx {:.2} fy {:.2} cx {:.2} cy {:.2} px\nright fx {:.2} fy {:.2} cx {:.2} cy {:.2} px",
-        li.fx, li.fy, li.cx, li.cy, ri.fx, ri.fy, ri.cx, ri.cy
-    );
+    for (name, i, s) in [("left ", li, c.left.sigma), ("right", ri, c.right.sigma)] {
+        println!(
+            "{name} fx {:.2} ± {:.2}  fy {:.2} ± {:.2}  cx {:.2} ± {:.2}  cy {:.2} ± {:.2} px (±1σ)",
+            i.fx, s.fx, i.fy, s.fy, i.cx, s.cx, i.cy, s.cy
+        );
+    }
+    if let Some(s) = c.sigma {
+        let deg = s.rotation_rad.map(f64::to_degrees);
+        println!(
+            "σ: rotation vector ({:.3}, {:.3}, {:.3}) deg, T ({:.2}, {:.2}, {:.2}) mm, baseline {:.2} mm",
+            deg[0],
+            deg[1],
+            deg[2],
+            1e3 * s.translation_m[0],
+            1e3 * s.translation_m[1],
+            1e3 * s.translation_m[2],
+            1e3 * s.baseline_m
+        );
+    }
     println!(
         "baseline {:.4} m, relative rotation {:.3} deg ({secs:.1} s)",
         c.extrinsics.baseline_m(),
