@@ -21,5 +21,5 @@ for crate in evade-rigs evade-runtime; do
 done
 check "the onboard evade (--no-default-features)" normal,build -p evade --no-default-features
 check "evade-latency without its opencv feature" normal,build -p evade-latency --no-default-features
-cargo build --locked --no-default-features --bin evade
+cargo build --locked --profile test --no-default-features --bin evade
 echo "layering: the onboard evade builds"
