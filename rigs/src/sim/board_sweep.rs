@@ -49,7 +49,8 @@ pub struct BoardSweepConfig {
     pub psf_sigma_px: f64,
     /// How an LED's spot is drawn.
     pub spot: SpotModel,
-    /// Keep every LED at least this far inside both images, pixels.
+    /// Keep every LED at least this far inside both images, pixels; negative lets LEDs fall up
+    /// to that far outside the images (boards partly out of view).
     pub margin_px: f64,
     /// Keep neighbouring LEDs at least this far apart in both images, pixels (closer, their
     /// blurred spots merge and no detector can separate them).
@@ -99,7 +100,7 @@ impl BoardSweepConfig {
         }
         check_positive("wall_distance_m", self.wall_distance_m, 1000.0)?;
         check_range("psf_sigma_px", self.psf_sigma_px, 0.0, 100.0)?;
-        check_range("margin_px", self.margin_px, 0.0, 10_000.0)?;
+        check_range("margin_px", self.margin_px, -10_000.0, 10_000.0)?;
         check_range("min_led_spacing_px", self.min_led_spacing_px, 0.0, 10_000.0)?;
         check_range("motion_step_us", self.motion_step_us, 1.0, 1e6)
     }
