@@ -542,6 +542,9 @@ pub struct LatencyReportArgs {
     /// Bootstrap replicates.
     #[arg(long, default_value_t = 500)]
     pub replicates: usize,
+    /// The most rows a samples.csv may have (a bench run has at most 1 000 000).
+    #[arg(long, default_value_t = evade_latency::samples::DEFAULT_MAX_ROWS)]
+    pub max_rows: u64,
 }
 
 /// `evade latency fit`.
@@ -564,4 +567,7 @@ pub struct LatencyFitArgs {
     /// Seed of the bootstrap.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// The most rows the samples file may have (memory grows with them).
+    #[arg(long, default_value_t = evade_latency::samples::DEFAULT_MAX_ROWS)]
+    pub max_rows: u64,
 }

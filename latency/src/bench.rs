@@ -4,7 +4,7 @@
 //! an interrupt or crash loses nothing and a run can be resumed.
 
 use std::fs::OpenOptions;
-use std::io::Write;
+use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 
 use rand::{Rng, SeedableRng};
@@ -110,45 +110,70 @@ pub fn existing_trials(path: &Path) -> Result<usize, BenchError> {
             format!("line {line}: {what}; cannot resume (move the file away or drop --resume)"),
         ),
     };
-    let text = match std::fs::read_to_string(path) {
-        Ok(t) => t,
+    let io = |cause| BenchError::Io {
+        path: path.into(),
+        cause,
+    };
+    let file = match std::fs::File::open(path) {
+        Ok(f) => f,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
-        Err(cause) => {
-            return Err(BenchError::Io {
-                path: path.into(),
-                cause,
-            });
+        Err(cause) => return Err(io(cause)),
+    };
+    // Bounded lines and rows: a link to /dev/zero or a line of gigabytes fails at once.
+    let mut reader = std::io::BufReader::new(crate::samples::LineLimited::new(
+        file,
+        crate::samples::Limits::default(),
+    ));
+    let mut line = String::new();
+    let mut read = |line: &mut String, number: usize| -> Result<bool, BenchError> {
+        line.clear();
+        match reader.read_line(line) {
+            Ok(n) => Ok(n > 0),
+            Err(e) => Err(match crate::samples::limit_exceeded(&e) {
+                Some(l) => bad(l.line as usize, l.reason.clone()),
+                None if e.kind() == std::io::ErrorKind::InvalidData => {
+                    bad(number, "not UTF-8 text".into())
+                }
+                None => io(e),
+            }),
         }
     };
-    let mut lines = text.lines();
-    match lines.next() {
-        None => return Ok(0),
-        Some(h) if h.trim() == HEADER => {}
-        Some(h) => return Err(bad(1, format!("header '{h}' is not '{HEADER}'"))),
+    if !read(&mut line, 1)? {
+        return Ok(0);
     }
-    if !text.ends_with('\n') {
-        let last = text.lines().count();
-        return Err(bad(
-            last,
-            "the last row has no line end (a partial write)".into(),
-        ));
+    let header = line.trim_end_matches(['\n', '\r']);
+    if header.trim() != HEADER {
+        return Err(bad(1, format!("header '{header}' is not '{HEADER}'")));
     }
     let columns = HEADER.split(',').count();
     let mut n = 0;
-    for (i, line) in lines.enumerate() {
-        if line.trim().is_empty() {
+    let mut number = 1;
+    loop {
+        let ended = line.ends_with('\n');
+        number += 1;
+        if !read(&mut line, number)? {
+            if !ended {
+                return Err(bad(
+                    number - 1,
+                    "the last row has no line end (a partial write)".into(),
+                ));
+            }
+            break;
+        }
+        let row = line.trim_end_matches(['\n', '\r']);
+        if row.trim().is_empty() {
             continue;
         }
-        let fields: Vec<&str> = line.split(',').collect();
+        let fields: Vec<&str> = row.split(',').collect();
         if fields.len() != columns {
             return Err(bad(
-                i + 2,
+                number,
                 format!("{} columns where the header has {columns}", fields.len()),
             ));
         }
         if fields[0].trim().parse::<usize>().ok() != Some(n) {
             return Err(bad(
-                i + 2,
+                number,
                 format!("trial '{}' where trial {n} was expected", fields[0]),
             ));
         }

@@ -66,18 +66,6 @@ pub struct RunReport {
     samples_off: Vec<f64>,
 }
 
-/// The mean of a samples file's `frame_period_ms` column, if it has one.
-fn measured_period(text: &str) -> Option<f64> {
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next()?.split(',').collect();
-    let col = header.iter().position(|h| h.trim() == "frame_period_ms")?;
-    let vals: Vec<f64> = lines
-        .filter_map(|l| l.split(',').nth(col))
-        .filter_map(|v| v.trim().parse().ok())
-        .collect();
-    (!vals.is_empty()).then(|| vals.iter().sum::<f64>() / vals.len() as f64)
-}
-
 impl RunReport {
     /// Fits a samples file. `period`: given; `None` uses the file's measured frame period, or
     /// 0 (a DVS) when it has none.
@@ -89,11 +77,22 @@ impl RunReport {
         seed: u64,
     ) -> Result<Self, ReportError> {
         let samples = Samples::load(path)?;
-        let text = std::fs::read_to_string(path).unwrap_or_default();
+        Self::fit(path, &samples, sensor, period, replicates, seed)
+    }
+
+    /// Fits samples already read from `path` (named in errors), as [`RunReport::from_samples`].
+    pub fn fit(
+        path: &Path,
+        samples: &Samples,
+        sensor: &str,
+        period: Option<Period>,
+        replicates: usize,
+        seed: u64,
+    ) -> Result<Self, ReportError> {
         let (period, source) = match period {
             Some(Period::Estimate) => (Period::Estimate, "estimated"),
             Some(p) => (p, "given"),
-            None => match measured_period(&text) {
+            None => match samples.frame_period_ms {
                 Some(dt) => (Period::Known(dt), "measured"),
                 None => (Period::Known(0.0), "given"),
             },

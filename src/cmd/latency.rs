@@ -8,7 +8,7 @@ use evade_latency::bench::{BenchConfig, Trial};
 use evade_latency::fit::Period;
 use evade_latency::hw::Dvs128Sensor;
 use evade_latency::report::{self, RunReport};
-use evade_latency::samples::{Direction, Samples};
+use evade_latency::samples::{Direction, Limits, Samples};
 use evade_latency::sensor::ChangeSensor;
 use evade_latency::simbench::{self, SimBench};
 use evade_latency::summary::{FitSummary, summarise};
@@ -31,7 +31,7 @@ pub fn run(cmd: &LatencyCommand) -> anyhow::Result<ExitCode> {
 }
 
 fn fit(a: &LatencyFitArgs) -> anyhow::Result<ExitCode> {
-    let samples = Samples::load(&a.samples)?;
+    let samples = Samples::load_with(&a.samples, limits(a.max_rows)?)?;
     let (period, source) = match (a.frame_period_ms, a.estimate_period) {
         (_, true) => (Period::Estimate, "estimated"),
         (Some(dt), false) => {
@@ -186,6 +186,17 @@ fn check_replicates(n: usize) -> anyhow::Result<()> {
         bail!("--replicates must be 20-{MAX_REPLICATES}, got {n}");
     }
     Ok(())
+}
+
+/// The samples-file limits with `--max-rows`.
+fn limits(max_rows: u64) -> anyhow::Result<Limits> {
+    if max_rows == 0 {
+        bail!("--max-rows must be at least 1, got 0");
+    }
+    Ok(Limits {
+        max_rows,
+        ..Limits::default()
+    })
 }
 
 fn check_trials(n: usize) -> anyhow::Result<()> {
@@ -390,13 +401,17 @@ fn report_cmd(a: &LatencyReportArgs) -> anyhow::Result<ExitCode> {
         bail!("--frame-period-ms must be 0-10000, got {dt}");
     }
     let period = a.frame_period_ms.map(Period::Known);
+    let limits = limits(a.max_rows)?;
     let mut runs = Vec::new();
     for d in &a.dirs {
         let label = d
             .file_name()
             .map_or("run".to_string(), |n| n.to_string_lossy().into_owned());
-        runs.push(RunReport::from_samples(
-            &d.join("samples.csv"),
+        let path = d.join("samples.csv");
+        let samples = Samples::load_with(&path, limits)?;
+        runs.push(RunReport::fit(
+            &path,
+            &samples,
             &label,
             period,
             a.replicates,
