@@ -16,6 +16,7 @@
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 use crate::model::{GaussUniform, phi, phi_diff};
 
@@ -226,9 +227,11 @@ fn fit_known(y: &[f64], dt: f64) -> Result<Fit, FitError> {
     let (mut ll, mut g, mut h) = derivs2(y, mu, s.exp(), dt);
     for it in 0..200 {
         let newton = newton_step(&g, &h);
-        // Converged when the Newton decrement g·δ (twice the predicted gain) is negligible.
+        // Converged when the Newton decrement g·δ (twice the predicted gain) is negligible:
+        // below the rounding of a sum of n log-densities, else large n stalls in the line
+        // search.
         if let Some(d) = newton
-            && g[0] * d[0] + g[1] * d[1] < 1e-12
+            && g[0] * d[0] + g[1] * d[1] < 1e-12 * (y.len() as f64).max(1.0)
         {
             return Ok(done(y, mu, s.exp(), dt, false, ll, it));
         }
@@ -415,7 +418,7 @@ fn fit_estimated(y: &[f64]) -> Result<Fit, FitError> {
 /// The Kolmogorov-Smirnov statistic of `y` against `model` (`y` need not be sorted).
 pub fn ks_statistic(y: &[f64], model: &GaussUniform) -> f64 {
     let mut s = y.to_vec();
-    s.sort_by(f64::total_cmp);
+    s.sort_unstable_by(f64::total_cmp);
     let n = s.len() as f64;
     s.iter()
         .enumerate()
@@ -476,31 +479,67 @@ pub fn bootstrap_at(
     level: f64,
     seed: u64,
 ) -> Result<Bootstrap, FitError> {
+    bootstrap_with(y, fit, period, replicates, level, seed, &|| {})
+}
+
+/// One bootstrap replicate: the refit's studentised statistics `t*` and whether its KS
+/// statistic reached the data's; `None` when the refit failed.
+type Replicate = Option<([f64; 3], bool)>;
+
+/// [`bootstrap_at`], the replicates spread over rayon's threads, calling `progress` after
+/// each. Replicate `r` draws from its own generator (`seed`, stream `r`) and the results are
+/// combined in replicate order, so the result depends on the seed only, never on the number
+/// of threads; the time is proportional to `replicates`.
+pub fn bootstrap_with(
+    y: &[f64],
+    fit: &Fit,
+    period: Period,
+    replicates: usize,
+    level: f64,
+    seed: u64,
+    progress: &(dyn Fn() + Sync),
+) -> Result<Bootstrap, FitError> {
     let (q_lo, q_hi) = ((1.0 - level) / 2.0, (1.0 + level) / 2.0);
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let ks = ks_statistic(y, &fit.model);
     // Studentised bootstrap: t* = (θ* − θ̂)/se*, on μ, ln σ and ln Δt.
     let m = fit.model;
     let est = [m.mu, m.sigma.ln(), m.dt.max(1e-300).ln()];
+    let params = if fit.dt_estimated { 3 } else { 2 };
+    let one = |sample: &mut Vec<f64>, r: usize| -> Replicate {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(r as u64);
+        fit.model.sample_into(&mut rng, y.len(), sample);
+        let f = mle(sample, period).ok()?;
+        let p = [f.model.mu, f.model.sigma.ln(), f.model.dt.max(1e-300).ln()];
+        if (0..params).any(|k| !(f.se[k].is_finite() && f.se[k] > 0.0)) {
+            return None;
+        }
+        let mut t = [0.0; 3];
+        for k in 0..params {
+            t[k] = (p[k] - est[k]) / f.se[k];
+        }
+        Some((t, ks_statistic(sample, &f.model) >= ks))
+    };
+    let results: Vec<Replicate> = (0..replicates)
+        .into_par_iter()
+        .map_init(
+            || Vec::with_capacity(y.len()),
+            |sample, r| {
+                let out = one(sample, r);
+                progress();
+                out
+            },
+        )
+        .collect();
     let mut ts: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
     let mut ks_exceed = 0usize;
     let mut ok = 0usize;
-    let mut sample = Vec::with_capacity(y.len());
-    for _ in 0..replicates {
-        fit.model.sample_into(&mut rng, y.len(), &mut sample);
-        let Ok(f) = mle(&sample, period) else {
-            continue;
-        };
-        let p = [f.model.mu, f.model.sigma.ln(), f.model.dt.max(1e-300).ln()];
-        let params = if fit.dt_estimated { 3 } else { 2 };
-        if (0..params).any(|k| !(f.se[k].is_finite() && f.se[k] > 0.0)) {
-            continue;
-        }
+    for (t, exceeded) in results.into_iter().flatten() {
         ok += 1;
         for k in 0..params {
-            ts[k].push((p[k] - est[k]) / f.se[k]);
+            ts[k].push(t[k]);
         }
-        if ks_statistic(&sample, &f.model) >= ks {
+        if exceeded {
             ks_exceed += 1;
         }
     }
@@ -689,5 +728,36 @@ mod tests {
         let g = mle(&y, Period::Known(0.0)).expect("gauss");
         let bg = bootstrap(&y, &g, Period::Known(0.0), 100, 9).expect("bootstrap");
         assert!(bg.p_value < 0.02, "{bg:?}");
+    }
+
+    #[test]
+    fn bootstrap_is_the_same_whatever_the_thread_count() {
+        let m = GaussUniform {
+            mu: 14.5,
+            sigma: 0.5,
+            dt: 25.0,
+        };
+        let y = draw(m, 500, 4);
+        let f = mle(&y, Period::Known(25.0)).expect("fit");
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            let count = std::sync::atomic::AtomicUsize::new(0);
+            let b = pool.install(|| {
+                bootstrap_with(&y, &f, Period::Known(25.0), 60, 0.95, 11, &|| {
+                    count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                })
+            });
+            assert_eq!(count.into_inner(), 60, "one progress call a replicate");
+            b.expect("bootstrap")
+        };
+        let one = run(1);
+        assert_eq!(one, run(3));
+        assert_eq!(one, run(2));
+        // Another seed gives other replicates.
+        let other = bootstrap(&y, &f, Period::Known(25.0), 60, 12).expect("bootstrap");
+        assert_ne!(one.mu_ci95, other.mu_ci95);
     }
 }

@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 
-use crate::fit::{FitError, Period, bootstrap, method_of_moments, mle};
+use crate::fit::{FitError, Period, bootstrap_with, method_of_moments, mle};
 
 /// The method-of-moments values printed beside the MLE ones.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -94,6 +94,18 @@ pub fn summarise(
     replicates: usize,
     seed: u64,
 ) -> Result<FitSummary, FitError> {
+    summarise_with(y, period, dt_source, replicates, seed, &|| {})
+}
+
+/// [`summarise`], calling `progress` after each bootstrap replicate (from rayon's threads).
+pub fn summarise_with(
+    y: &[f64],
+    period: Period,
+    dt_source: &str,
+    replicates: usize,
+    seed: u64,
+    progress: &(dyn Fn() + Sync),
+) -> Result<FitSummary, FitError> {
     if let (Some(lo), Some(hi)) = (
         y.iter().copied().reduce(f64::min),
         y.iter().copied().reduce(f64::max),
@@ -106,7 +118,7 @@ pub fn summarise(
         )));
     }
     let f = mle(y, period)?;
-    let b = bootstrap(y, &f, period, replicates, seed)?;
+    let b = bootstrap_with(y, &f, period, replicates, 0.95, seed, progress)?;
     let mom = method_of_moments(y, f.model.dt);
     let fitted = [
         f.model.mu,

@@ -11,7 +11,7 @@ use evade_latency::report::{self, RunReport};
 use evade_latency::samples::{Direction, Limits, Samples};
 use evade_latency::sensor::ChangeSensor;
 use evade_latency::simbench::{self, SimBench};
-use evade_latency::summary::{FitSummary, summarise};
+use evade_latency::summary::{FitSummary, summarise_with};
 use evade_latency::trigger::{ConnectOptions, MavMode, MavlinkTrigger, ModemLineTrigger, Trigger};
 use evade_rigs::clock::Clock;
 use evade_rigs::mavlink::{Link, LinkConfig};
@@ -43,7 +43,17 @@ fn fit(a: &LatencyFitArgs) -> anyhow::Result<ExitCode> {
         (None, false) => (Period::Known(0.0), "given"),
     };
     check_replicates(a.replicates)?;
-    let run = |y: &[f64]| summarise(y, period, source, a.replicates, a.seed);
+    // One bar over every bootstrap replicate of the directions fitted (on, off, all), for
+    // inputs large enough to take more than a moment.
+    let fits = if samples.direction.is_some() { 3 } else { 1 };
+    let work = (samples.latency_ms.len() as u64).saturating_mul(a.replicates as u64);
+    let bar = if work >= BAR_FROM_SAMPLE_REPLICATES {
+        crate::progress::items(fits * a.replicates as u64, "bootstrap replicates")
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let tick = || bar.inc(1);
+    let run = |y: &[f64]| summarise_with(y, period, source, a.replicates, a.seed, &tick);
     let mut parts: Vec<(&str, FitSummary)> = Vec::new();
     if samples.direction.is_some() {
         for (name, d) in [("on", Direction::On), ("off", Direction::Off)] {
@@ -60,6 +70,7 @@ fn fit(a: &LatencyFitArgs) -> anyhow::Result<ExitCode> {
         "all",
         run(&samples.latency_ms).map_err(|e| anyhow::anyhow!("{}: {e}", a.samples.display()))?,
     ));
+    bar.finish_and_clear();
     let mut out = std::io::stdout().lock();
     if a.json {
         let v = if samples.direction.is_some() {
@@ -174,6 +185,9 @@ impl Running {
         )
     }
 }
+
+/// `latency fit` shows progress from this many samples times replicates (about a second).
+const BAR_FROM_SAMPLE_REPLICATES: u64 = 20_000_000;
 
 /// Bootstrap replicates: at least 20 for an interval, at most [`MAX_REPLICATES`] so that the
 /// run time is bounded.
