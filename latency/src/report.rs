@@ -313,13 +313,23 @@ where
     Ok(())
 }
 
-/// Writes `report.md`, `report.json`, `histogram.svg` and `histogram.png` into `dir`.
+/// Writes `report.md`, `report.json`, `histogram.svg` and `histogram.png` into `dir`, made
+/// if missing.
 pub fn write(dir: &Path, runs: &[RunReport]) -> Result<Vec<PathBuf>, ReportError> {
+    std::fs::create_dir_all(dir).map_err(|e| ReportError::Write {
+        path: dir.into(),
+        cause: e.to_string(),
+    })?;
+    write_into(dir, runs)
+}
+
+/// [`write`] into a folder that must exist (a temporary output folder: never recreated after
+/// a signal handler removed it).
+pub fn write_into(dir: &Path, runs: &[RunReport]) -> Result<Vec<PathBuf>, ReportError> {
     let werr = |path: &Path, cause: String| ReportError::Write {
         path: path.into(),
         cause,
     };
-    std::fs::create_dir_all(dir).map_err(|e| werr(dir, e.to_string()))?;
     let md = dir.join("report.md");
     evade_rigs::recording::AtomicFile::write_all_to(&md, markdown(runs).as_bytes())
         .map_err(|e| werr(&md, e.to_string()))?;

@@ -433,7 +433,9 @@ fn report_cmd(a: &LatencyReportArgs) -> anyhow::Result<ExitCode> {
         )?);
     }
     let out = a.out.clone().unwrap_or_else(|| a.dirs[0].clone());
-    let files = report::write(&out, &runs)?;
+    // The report files appear as one set: written into a temporary sibling folder that
+    // replaces `out` whole, the folder's other files (its samples.csv) carried over untouched.
+    let files = super::outdir::write_set(&out, |dir| Ok(report::write_into(dir, &runs)?))?;
     print_table(&runs);
     for f in files {
         eprintln!("wrote {}", f.display());
