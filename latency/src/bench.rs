@@ -160,6 +160,13 @@ pub fn existing_trials(path: &Path) -> Result<usize, BenchError> {
             }
             break;
         }
+        if !line.ends_with('\n') {
+            // The last line, cut short: say so before judging its columns.
+            return Err(bad(
+                number,
+                "the last row has no line end (a partial write)".into(),
+            ));
+        }
         let row = line.trim_end_matches(['\n', '\r']);
         if row.trim().is_empty() {
             continue;
