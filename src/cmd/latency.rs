@@ -8,10 +8,10 @@ use evade_latency::bench::{BenchConfig, Trial};
 use evade_latency::fit::Period;
 use evade_latency::hw::Dvs128Sensor;
 use evade_latency::report::{self, RunReport};
-use evade_latency::samples::{Direction, Samples};
+use evade_latency::samples::{Direction, Limits, Samples};
 use evade_latency::sensor::ChangeSensor;
 use evade_latency::simbench::{self, SimBench};
-use evade_latency::summary::{FitSummary, summarise};
+use evade_latency::summary::{FitSummary, summarise_with};
 use evade_latency::trigger::{ConnectOptions, MavMode, MavlinkTrigger, ModemLineTrigger, Trigger};
 use evade_rigs::clock::Clock;
 use evade_rigs::mavlink::{Link, LinkConfig};
@@ -31,7 +31,7 @@ pub fn run(cmd: &LatencyCommand) -> anyhow::Result<ExitCode> {
 }
 
 fn fit(a: &LatencyFitArgs) -> anyhow::Result<ExitCode> {
-    let samples = Samples::load(&a.samples)?;
+    let samples = Samples::load_with(&a.samples, limits(a.max_rows)?)?;
     let (period, source) = match (a.frame_period_ms, a.estimate_period) {
         (_, true) => (Period::Estimate, "estimated"),
         (Some(dt), false) => {
@@ -43,7 +43,17 @@ fn fit(a: &LatencyFitArgs) -> anyhow::Result<ExitCode> {
         (None, false) => (Period::Known(0.0), "given"),
     };
     check_replicates(a.replicates)?;
-    let run = |y: &[f64]| summarise(y, period, source, a.replicates, a.seed);
+    // One bar over every bootstrap replicate of the directions fitted (on, off, all), for
+    // inputs large enough to take more than a moment.
+    let fits = if samples.direction.is_some() { 3 } else { 1 };
+    let work = (samples.latency_ms.len() as u64).saturating_mul(a.replicates as u64);
+    let bar = if work >= BAR_FROM_SAMPLE_REPLICATES {
+        crate::progress::items(fits * a.replicates as u64, "bootstrap replicates")
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let tick = || bar.inc(1);
+    let run = |y: &[f64]| summarise_with(y, period, source, a.replicates, a.seed, &tick);
     let mut parts: Vec<(&str, FitSummary)> = Vec::new();
     if samples.direction.is_some() {
         for (name, d) in [("on", Direction::On), ("off", Direction::Off)] {
@@ -60,6 +70,7 @@ fn fit(a: &LatencyFitArgs) -> anyhow::Result<ExitCode> {
         "all",
         run(&samples.latency_ms).map_err(|e| anyhow::anyhow!("{}: {e}", a.samples.display()))?,
     ));
+    bar.finish_and_clear();
     let mut out = std::io::stdout().lock();
     if a.json {
         let v = if samples.direction.is_some() {
@@ -175,6 +186,9 @@ impl Running {
     }
 }
 
+/// `latency fit` shows progress from this many samples times replicates (about a second).
+const BAR_FROM_SAMPLE_REPLICATES: u64 = 20_000_000;
+
 /// Bootstrap replicates: at least 20 for an interval, at most [`MAX_REPLICATES`] so that the
 /// run time is bounded.
 const MAX_REPLICATES: usize = 100_000;
@@ -186,6 +200,17 @@ fn check_replicates(n: usize) -> anyhow::Result<()> {
         bail!("--replicates must be 20-{MAX_REPLICATES}, got {n}");
     }
     Ok(())
+}
+
+/// The samples-file limits with `--max-rows`.
+fn limits(max_rows: u64) -> anyhow::Result<Limits> {
+    if max_rows == 0 {
+        bail!("--max-rows must be at least 1, got 0");
+    }
+    Ok(Limits {
+        max_rows,
+        ..Limits::default()
+    })
 }
 
 fn check_trials(n: usize) -> anyhow::Result<()> {
@@ -390,13 +415,17 @@ fn report_cmd(a: &LatencyReportArgs) -> anyhow::Result<ExitCode> {
         bail!("--frame-period-ms must be 0-10000, got {dt}");
     }
     let period = a.frame_period_ms.map(Period::Known);
+    let limits = limits(a.max_rows)?;
     let mut runs = Vec::new();
     for d in &a.dirs {
         let label = d
             .file_name()
             .map_or("run".to_string(), |n| n.to_string_lossy().into_owned());
-        runs.push(RunReport::from_samples(
-            &d.join("samples.csv"),
+        let path = d.join("samples.csv");
+        let samples = Samples::load_with(&path, limits)?;
+        runs.push(RunReport::fit(
+            &path,
+            &samples,
             &label,
             period,
             a.replicates,
@@ -404,7 +433,9 @@ fn report_cmd(a: &LatencyReportArgs) -> anyhow::Result<ExitCode> {
         )?);
     }
     let out = a.out.clone().unwrap_or_else(|| a.dirs[0].clone());
-    let files = report::write(&out, &runs)?;
+    // The report files appear as one set: written into a temporary sibling folder that
+    // replaces `out` whole, the folder's other files (its samples.csv) carried over untouched.
+    let files = super::outdir::write_set(&out, |dir| Ok(report::write_into(dir, &runs)?))?;
     print_table(&runs);
     for f in files {
         eprintln!("wrote {}", f.display());
