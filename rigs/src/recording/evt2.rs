@@ -11,12 +11,9 @@
 //! one starts the next epoch. Events before the first TIME_HIGH have no time and are skipped
 //! (OpenEB's rule).
 
-use std::io::{BufWriter, Write};
-use std::path::{Path, PathBuf};
-
-use super::evt3::{Item, finish_writer, merge, raw_header};
-use super::{EventWriter, Geometry, Sink, WriteOptions};
-use crate::error::{Error, Result};
+use super::Geometry;
+use super::evt3::{RawEncoder, RawWriter};
+use crate::error::Result;
 use crate::event::{Event, EventBatch, Polarity, SpecialEvent, SpecialKind};
 
 const HIGH_HALF_RANGE: u32 = 1 << 27;
@@ -177,60 +174,18 @@ fn push32(out: &mut Vec<u8>, w: u32) {
     out.extend_from_slice(&w.to_le_bytes());
 }
 
+impl RawEncoder for Encoder {
+    const VERSION: &'static str = "2.0";
+    fn event(&mut self, e: &Event, out: &mut Vec<u8>) -> Result<(), String> {
+        Encoder::event(self, e, out)
+    }
+    fn trigger(&mut self, t_us: i64, rising: bool, out: &mut Vec<u8>) -> Result<(), String> {
+        Encoder::trigger(self, t_us, rising, out)
+    }
+}
+
 /// EVT 2.0 `.raw` writer (same rules as the EVT 3.0 one).
-pub struct Writer<W: Write> {
-    out: BufWriter<W>,
-    path: PathBuf,
-    enc: Encoder,
-    scratch: Vec<u8>,
-    written: u64,
-    dropped: u64,
-}
-
-impl<W: Sink> Writer<W> {
-    /// A writer into `out`; `path` names the file in errors.
-    pub fn new(out: W, path: &Path, options: &WriteOptions) -> Result<Self> {
-        let mut out = BufWriter::with_capacity(1 << 16, out);
-        out.write_all(raw_header("2.0", options).as_bytes())
-            .map_err(|e| Error::io(path, e))?;
-        Ok(Writer {
-            out,
-            path: path.into(),
-            enc: Encoder::default(),
-            scratch: Vec::new(),
-            written: 0,
-            dropped: 0,
-        })
-    }
-}
-
-impl<W: Sink> EventWriter for Writer<W> {
-    fn write_batch(&mut self, batch: &EventBatch) -> Result<()> {
-        let mut s = std::mem::take(&mut self.scratch);
-        s.clear();
-        let r = merge(batch, &mut self.dropped, |item| match item {
-            Item::Event(e) => self.enc.event(e, &mut s),
-            Item::Trigger(t, rising) => self.enc.trigger(t, rising, &mut s),
-        })
-        .map_err(|(i, reason)| Error::Unwritable {
-            path: self.path.clone(),
-            index: self.written + i,
-            reason,
-        });
-        self.written += batch.events.len() as u64;
-        let w = self.out.write_all(&s).map_err(|e| Error::io(&self.path, e));
-        self.scratch = s;
-        r.and(w)
-    }
-
-    fn flush(&mut self) -> Result<()> {
-        self.out.flush().map_err(|e| Error::io(&self.path, e))
-    }
-
-    fn finish(self: Box<Self>) -> Result<()> {
-        finish_writer(self.out, &self.path, self.dropped, "EVT")
-    }
-}
+pub type Writer<W> = RawWriter<W, Encoder>;
 
 #[cfg(test)]
 mod tests {

@@ -339,27 +339,51 @@ pub(crate) fn raw_header(evt: &str, options: &WriteOptions) -> String {
     h
 }
 
+/// A Prophesee word encoder: EVT 2.0's or EVT 3.0's, behind one [`RawWriter`].
+pub(crate) trait RawEncoder: Default {
+    /// The `% evt` version written into the header.
+    const VERSION: &'static str;
+    /// Appends one CD event's words.
+    fn event(&mut self, e: &Event, out: &mut Vec<u8>) -> Result<(), String>;
+    /// Appends one external-trigger edge's words.
+    fn trigger(&mut self, t_us: i64, rising: bool, out: &mut Vec<u8>) -> Result<(), String>;
+}
+
+impl RawEncoder for Encoder {
+    const VERSION: &'static str = "3.0";
+    fn event(&mut self, e: &Event, out: &mut Vec<u8>) -> Result<(), String> {
+        Encoder::event(self, e, out)
+    }
+    fn trigger(&mut self, t_us: i64, rising: bool, out: &mut Vec<u8>) -> Result<(), String> {
+        Encoder::trigger(self, t_us, rising, out)
+    }
+}
+
 /// EVT 3.0 `.raw` writer. Events must not step back in time by 8 s or more; special events
 /// other than external-trigger edges have no EVT form and are counted, not written.
-pub struct Writer<W: Write> {
+pub type Writer<W> = RawWriter<W, Encoder>;
+
+/// A `.raw` writer over the encoder `E` (see [`Writer`] and `evt2::Writer`).
+pub struct RawWriter<W: Write, E> {
     out: BufWriter<W>,
     path: PathBuf,
-    enc: Encoder,
+    enc: E,
     scratch: Vec<u8>,
     written: u64,
     dropped: u64,
 }
 
-impl<W: Sink> Writer<W> {
+#[allow(private_bounds)]
+impl<W: Sink, E: RawEncoder> RawWriter<W, E> {
     /// A writer into `out`; `path` names the file in errors.
     pub fn new(out: W, path: &Path, options: &WriteOptions) -> Result<Self> {
         let mut out = BufWriter::with_capacity(1 << 16, out);
-        out.write_all(raw_header("3.0", options).as_bytes())
+        out.write_all(raw_header(E::VERSION, options).as_bytes())
             .map_err(|e| Error::io(path, e))?;
-        Ok(Writer {
+        Ok(RawWriter {
             out,
             path: path.into(),
-            enc: Encoder::default(),
+            enc: E::default(),
             scratch: Vec::new(),
             written: 0,
             dropped: 0,
@@ -367,7 +391,8 @@ impl<W: Sink> Writer<W> {
     }
 }
 
-impl<W: Sink> EventWriter for Writer<W> {
+#[allow(private_bounds)]
+impl<W: Sink, E: RawEncoder> EventWriter for RawWriter<W, E> {
     fn write_batch(&mut self, batch: &EventBatch) -> Result<()> {
         let mut s = std::mem::take(&mut self.scratch);
         s.clear();
