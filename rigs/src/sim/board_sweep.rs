@@ -10,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use super::sensor::Sensor;
 use super::texture::Texture;
 use super::truth::{BoardHold, BoardTruth};
-use super::{SimError, Stereo};
+use super::{SimError, Stereo, check_positive, check_range};
 use crate::board::Board;
 use crate::camera::CameraModel;
 use crate::rig::{Rig, TransformFile};
@@ -103,26 +103,6 @@ impl BoardSweepConfig {
         check_range("margin_px", self.margin_px, -10_000.0, 10_000.0)?;
         check_range("min_led_spacing_px", self.min_led_spacing_px, 0.0, 10_000.0)?;
         check_range("motion_step_us", self.motion_step_us, 1.0, 1e6)
-    }
-}
-
-/// `v` (named `n`) must be finite and in `[lo, hi]`.
-fn check_range(n: &str, v: f64, lo: f64, hi: f64) -> Result<(), String> {
-    if v.is_finite() && v >= lo && v <= hi {
-        Ok(())
-    } else {
-        Err(format!(
-            "{n} must be a finite number in [{lo}, {hi}], got {v}"
-        ))
-    }
-}
-
-/// `v` (named `n`) must be finite, above 0 and at most `hi`.
-fn check_positive(n: &str, v: f64, hi: f64) -> Result<(), String> {
-    if v.is_finite() && v > 0.0 && v <= hi {
-        Ok(())
-    } else {
-        Err(format!("{n} must be positive and at most {hi}, got {v}"))
     }
 }
 

@@ -70,3 +70,23 @@ impl Stereo {
         }
     }
 }
+
+/// `v` (named `n`) must be finite and in `[lo, hi]`.
+pub(crate) fn check_range(n: &str, v: f64, lo: f64, hi: f64) -> Result<(), String> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(format!(
+            "{n} must be a finite number in [{lo}, {hi}], got {v}"
+        ))
+    }
+}
+
+/// `v` (named `n`) must be finite, above 0 and at most `hi`.
+pub(crate) fn check_positive(n: &str, v: f64, hi: f64) -> Result<(), String> {
+    if v.is_finite() && v > 0.0 && v <= hi {
+        Ok(())
+    } else {
+        Err(format!("{n} must be positive and at most {hi}, got {v}"))
+    }
+}

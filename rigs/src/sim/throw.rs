@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use super::sensor::Sensor;
 use super::texture::Texture;
 use super::truth::{BallSample, ThrowTruth};
-use super::{PixelParams, SimError, Stereo};
+use super::{PixelParams, SimError, Stereo, check_positive, check_range};
 use crate::rig::Rig;
 
 /// Where the throw is aimed.
@@ -125,26 +125,6 @@ impl ThrowConfig {
             ));
         }
         check_range("background_step_us", self.background_step_us, 1.0, 1e6)
-    }
-}
-
-/// `v` (named `n`) must be finite and in `[lo, hi]`.
-fn check_range(n: &str, v: f64, lo: f64, hi: f64) -> Result<(), String> {
-    if v.is_finite() && v >= lo && v <= hi {
-        Ok(())
-    } else {
-        Err(format!(
-            "{n} must be a finite number in [{lo}, {hi}], got {v}"
-        ))
-    }
-}
-
-/// `v` (named `n`) must be finite, above 0 and at most `hi`.
-fn check_positive(n: &str, v: f64, hi: f64) -> Result<(), String> {
-    if v.is_finite() && v > 0.0 && v <= hi {
-        Ok(())
-    } else {
-        Err(format!("{n} must be positive and at most {hi}, got {v}"))
     }
 }
 
