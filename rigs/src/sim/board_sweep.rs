@@ -439,6 +439,8 @@ struct View {
     /// Pixels lit by any LED at the last key time.
     lit: Vec<u32>,
     in_lit: Vec<bool>,
+    /// Scratch for the next `lit`, kept to reuse its memory.
+    next_lit: Vec<u32>,
     acc: Vec<f32>,
     /// 0 left, 1 right.
     camera: usize,
@@ -484,6 +486,7 @@ impl View {
             spots: Vec::new(),
             lit: Vec::new(),
             in_lit: vec![false; n],
+            next_lit: Vec::new(),
             acc: vec![0.0; n],
             camera,
             sensor,
@@ -630,7 +633,8 @@ impl View {
         for &idx in &touched {
             self.in_lit[idx as usize] = false;
         }
-        let mut next_lit = Vec::with_capacity(touched.len());
+        let mut next_lit = std::mem::take(&mut self.next_lit);
+        next_lit.clear();
         for (spot, &is_on) in self.spots.iter().zip(on) {
             for &(idx, w) in spot {
                 if is_on {
@@ -653,6 +657,8 @@ impl View {
         for &idx in &next_lit {
             self.acc[idx as usize] = 0.0;
         }
+        touched.clear();
+        self.next_lit = touched;
         self.lit = next_lit;
     }
 }

@@ -23,12 +23,17 @@ pub struct Sensor {
     params: PixelParams,
     pixels: Vec<Pixel>,
     intensity: Vec<f32>,
+    /// Per pixel, the intensity it saw before the current one and that intensity's log input:
+    /// a blinking LED alternates between two intensities, so this saves a `ln` per edge.
+    previous: Vec<(f32, f64)>,
     active: Vec<u32>,
     is_active: Vec<bool>,
     rng: ChaCha8Rng,
     jitter: Option<Normal<f64>>,
     raw: Vec<(f64, u32, bool)>,
     pending: Vec<(i64, u32, bool)>,
+    /// Scratch for sorting `pending`.
+    sort_scratch: Vec<(i64, u32, bool)>,
     noise_next_us: f64,
     flushed_to_us: f64,
     bus_free_us: f64,
@@ -77,12 +82,14 @@ impl Sensor {
             params,
             pixels,
             intensity: vec![initial as f32; n],
+            previous: vec![(f32::NAN, 0.0); n],
             active: Vec::new(),
             is_active: vec![false; n],
             rng,
             jitter,
             raw: Vec::new(),
             pending: Vec::new(),
+            sort_scratch: Vec::new(),
             noise_next_us: t0_us,
             flushed_to_us: t0_us,
             bus_free_us: f64::NEG_INFINITY,
@@ -144,8 +151,14 @@ impl Sensor {
         if self.intensity[index] == v {
             return;
         }
+        let (seen, seen_u) = self.previous[index];
+        let u = if seen == v {
+            seen_u
+        } else {
+            libm::log(v as f64 + self.params.dark_offset)
+        };
+        self.previous[index] = (self.intensity[index], self.pixels[index].u);
         self.intensity[index] = v;
-        let u = libm::log(v as f64 + self.params.dark_offset);
         let tau = self.params.tau_us(v as f64);
         let refr = self.params.refractory_us;
         let raw = &mut self.raw;
@@ -187,9 +200,7 @@ impl Sensor {
             self.noise_next_us = t + self.noise_gap_us();
         }
         self.commit_raw();
-        // One u64 key (time, then pixel) sorts faster than the tuple.
-        self.pending
-            .sort_unstable_by_key(|e| ((e.0 as u64) << 24) | e.1 as u64);
+        sort_by_time_then_pixel(&mut self.pending, &mut self.sort_scratch);
         let limit = t_us.floor() as i64;
         let split = self.pending.partition_point(|e| e.0 <= limit);
         let w = self.model.width as u32;
@@ -222,6 +233,78 @@ impl Sensor {
                 None => 0.0,
             };
             self.pending.push(((t + j).round() as i64, idx, on));
+        }
+    }
+}
+
+/// Sorts `events` by time, then pixel index (stable), with `scratch` as the buffer: a least
+/// significant digit radix sort on the key `(t - t_min, pixel)`, 8 bits a pass, as many passes
+/// as the key's range needs (three or four for a flush's millisecond of a 128 x 128 array),
+/// several times cheaper than a comparison sort on the thousands of events a flush sorts.
+fn sort_by_time_then_pixel(
+    events: &mut Vec<(i64, u32, bool)>,
+    scratch: &mut Vec<(i64, u32, bool)>,
+) {
+    if events.len() < 64 {
+        events.sort_by_key(|e| (e.0, e.1));
+        return;
+    }
+    let (mut t_min, mut t_max, mut idx_max) = (i64::MAX, i64::MIN, 0u32);
+    for e in events.iter() {
+        t_min = t_min.min(e.0);
+        t_max = t_max.max(e.0);
+        idx_max = idx_max.max(e.1);
+    }
+    let pixel_bits = 32 - idx_max.leading_zeros();
+    let span = t_max.abs_diff(t_min);
+    let time_bits = 64 - span.leading_zeros();
+    if time_bits + pixel_bits > 64 {
+        events.sort_by_key(|e| (e.0, e.1));
+        return;
+    }
+    let key = |e: &(i64, u32, bool)| (e.0.abs_diff(t_min) << pixel_bits) | e.1 as u64;
+    let passes = (time_bits + pixel_bits).div_ceil(8);
+    scratch.clear();
+    scratch.resize(events.len(), (0, 0, false));
+    for pass in 0..passes {
+        let shift = 8 * pass;
+        let mut offsets = [0usize; 256];
+        for e in events.iter() {
+            offsets[((key(e) >> shift) & 0xFF) as usize] += 1;
+        }
+        let mut sum = 0;
+        for o in offsets.iter_mut() {
+            let c = *o;
+            *o = sum;
+            sum += c;
+        }
+        for e in events.iter() {
+            let b = ((key(e) >> shift) & 0xFF) as usize;
+            scratch[offsets[b]] = *e;
+            offsets[b] += 1;
+        }
+        std::mem::swap(events, scratch);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sort_by_time_then_pixel;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn the_radix_sort_agrees_with_a_plain_stable_sort(
+            base in -1_000_000_000i64..1_000_000_000,
+            spans in prop::sample::select(vec![10i64, 3_000, 1 << 20, 1 << 40]),
+            raw in proptest::collection::vec((0i64..1 << 40, 0u32..90_000, any::<bool>()), 0..3000),
+        ) {
+            let mut events: Vec<(i64, u32, bool)> =
+                raw.iter().map(|&(t, i, on)| (base + t % spans, i, on)).collect();
+            let mut want = events.clone();
+            want.sort_by_key(|e| (e.0, e.1));
+            sort_by_time_then_pixel(&mut events, &mut Vec::new());
+            prop_assert_eq!(events, want);
         }
     }
 }
