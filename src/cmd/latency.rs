@@ -314,7 +314,7 @@ fn open_sensor(spec: &str, clock: &Clock) -> anyhow::Result<Box<dyn ChangeSensor
     let kind = parts.next().unwrap_or("");
     Ok(match kind {
         "dvs128" => Box::new(Dvs128Sensor::open(parts.next(), clock.clone())?),
-        #[cfg(feature = "opencv")]
+        #[cfg(feature = "frame-camera")]
         "camera" => {
             let index: i32 = parts
                 .next()
@@ -343,9 +343,9 @@ fn open_sensor(spec: &str, clock: &Clock) -> anyhow::Result<Box<dyn ChangeSensor
                 clock.clone(),
             )?)
         }
-        #[cfg(not(feature = "opencv"))]
+        #[cfg(not(feature = "frame-camera"))]
         "camera" => bail!(
-            "--sensor {spec}: this evade was built without OpenCV (the onboard build): frame cameras need the default build"
+            "--sensor {spec}: this evade was built without frame cameras (OpenCV videoio, which loads some 240 shared libraries): rebuild with `cargo build --release --features frame-camera`"
         ),
         "sim" => bail!(
             "simulated sensors need the emulated board: use `evade latency sim --sensor {spec}`"
