@@ -14,16 +14,18 @@ fn evade(args: &[&str]) -> Output {
         .expect("evade runs")
 }
 
-fn realdata(name: &str) -> Option<PathBuf> {
+/// `../shared/realdata/NAME`; panics when it is absent (CI has `../shared`: a test must not
+/// pass by skipping).
+fn realdata(name: &str) -> PathBuf {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/realdata")
         .join(name);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent", p.display());
-        None
-    }
+    assert!(
+        p.exists(),
+        "{} is missing: this test needs the shared real recordings",
+        p.display()
+    );
+    p
 }
 
 fn stderr(o: &Output) -> String {
@@ -60,7 +62,8 @@ fn events_of(path: &Path) -> EventBatch {
 
 #[test]
 fn info_json_on_real_recordings() {
-    if let Some(p) = realdata("ouyang_alex_walking_again.aedat") {
+    {
+        let p = realdata("ouyang_alex_walking_again.aedat");
         let v = info_json(&p);
         assert_eq!(v["format"], "aedat2");
         assert_eq!(
@@ -79,19 +82,22 @@ fn info_json_on_real_recordings() {
         let span = v["t_last_us"].as_i64().expect("t") - v["t_first_us"].as_i64().expect("t");
         assert!((span as f64 * 1e-6 - d).abs() < 1e-9);
     }
-    if let Some(p) = realdata("eber_Lapiseira.aedat") {
+    {
+        let p = realdata("eber_Lapiseira.aedat");
         let v = info_json(&p);
         assert_eq!(v["events"], 126_164);
         assert!(v["t_first_us"].as_i64().expect("t") < 0);
         assert_eq!(v["monotonic"], true);
     }
-    if let Some(p) = realdata("redpob_dvSave-2024_06_13_16_16_25.aedat4") {
+    {
+        let p = realdata("redpob_dvSave-2024_06_13_16_16_25.aedat4");
         let v = info_json(&p);
         assert_eq!(v["format"], "aedat4");
         assert_eq!(v["events"], 18_342);
         assert!((v["duration_s"].as_f64().expect("d") - 5.46).abs() < 0.01);
     }
-    if let Some(p) = realdata("tonic_sample.aedat4") {
+    {
+        let p = realdata("tonic_sample.aedat4");
         let v = info_json(&p);
         assert_eq!(
             (v["width"].as_u64(), v["height"].as_u64()),
@@ -103,9 +109,7 @@ fn info_json_on_real_recordings() {
 
 #[test]
 fn info_text_output() {
-    let Some(p) = realdata("ouyang_alex_walking_again.aedat") else {
-        return;
-    };
+    let p = realdata("ouyang_alex_walking_again.aedat");
     let o = evade(&["info", p.to_str().expect("utf8")]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success());
@@ -116,9 +120,7 @@ fn info_text_output() {
 
 #[test]
 fn convert_chain_preserves_every_event() {
-    let Some(src) = realdata("eber_pendulo2.aedat") else {
-        return;
-    };
+    let src = realdata("eber_pendulo2.aedat");
     let dir = tempfile::tempdir().expect("tempdir");
     let txt = dir.path().join("p.txt");
     let a4 = dir.path().join("p.aedat4");
@@ -139,9 +141,7 @@ fn convert_chain_preserves_every_event() {
 
 #[test]
 fn convert_rebase_makes_dv_times_fit_aedat2() {
-    let Some(src) = realdata("redpob_dvSave-2024_06_13_16_16_25.aedat4") else {
-        return;
-    };
+    let src = realdata("redpob_dvSave-2024_06_13_16_16_25.aedat4");
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("r.aedat");
     let s = src.to_str().expect("utf8");

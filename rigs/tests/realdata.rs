@@ -1,4 +1,4 @@
-//! The shared real recordings decode exactly (skipped when ../shared/realdata is absent).
+//! The shared real recordings decode exactly (they need ../shared/realdata, and fail without it).
 
 mod common;
 
@@ -7,9 +7,7 @@ use evade_rigs::recording::{self, Format, Geometry};
 
 #[test]
 fn ouyang_dvs128_aedat2_without_end_line() {
-    let Some(path) = realdata("ouyang_alex_walking_again.aedat") else {
-        return;
-    };
+    let path = realdata("ouyang_alex_walking_again.aedat");
     assert_eq!(recording::detect(&path).expect("detects"), Format::Aedat2);
     let r = recording::aedat2::Reader::new(std::fs::File::open(&path).expect("open"), &path)
         .expect("header");
@@ -28,9 +26,7 @@ fn ouyang_dvs128_aedat2_without_end_line() {
 
 #[test]
 fn eber_lapiseira_negative_monotonic_timestamps() {
-    let Some(path) = realdata("eber_Lapiseira.aedat") else {
-        return;
-    };
+    let path = realdata("eber_Lapiseira.aedat");
     let s = stats_of(&path);
     assert_eq!(s.events, 126_164);
     assert!(s.t_first_us.expect("first") < 0 && s.t_last_us.expect("last") < 0);
@@ -42,9 +38,7 @@ fn eber_lapiseira_negative_monotonic_timestamps() {
 
 #[test]
 fn eber_pendulum_decodes() {
-    let Some(path) = realdata("eber_pendulo2.aedat") else {
-        return;
-    };
+    let path = realdata("eber_pendulo2.aedat");
     let s = stats_of(&path);
     assert_eq!(s.events, 160_245);
     assert!((s.duration_s() - 12.1).abs() < 0.06, "{}", s.duration_s());
@@ -52,9 +46,7 @@ fn eber_pendulum_decodes() {
 
 #[test]
 fn redpob_dvs128_aedat4() {
-    let Some(path) = realdata("redpob_dvSave-2024_06_13_16_16_25.aedat4") else {
-        return;
-    };
+    let path = realdata("redpob_dvSave-2024_06_13_16_16_25.aedat4");
     let r = recording::open(&path).expect("opens");
     assert_eq!(r.info().format, Format::Aedat4);
     assert_eq!(r.info().geometry, Some(Geometry::DVS128));
@@ -67,9 +59,7 @@ fn redpob_dvs128_aedat4() {
 
 #[test]
 fn tonic_dvxplorer_aedat4() {
-    let Some(path) = realdata("tonic_sample.aedat4") else {
-        return;
-    };
+    let path = realdata("tonic_sample.aedat4");
     let r = recording::open(&path).expect("opens");
     assert_eq!(
         r.info().geometry,

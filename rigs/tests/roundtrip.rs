@@ -135,9 +135,7 @@ fn real_recordings_survive_conversion_to_every_format() {
         "ouyang_alex_walking_again.aedat",
         "redpob_dvSave-2024_06_13_16_16_25.aedat4",
     ] {
-        let Some(src) = common::realdata(name) else {
-            continue;
-        };
+        let src = common::realdata(name);
         let mut r = recording::open(&src).expect("open");
         let info = r.info().clone();
         let mut original = read_all(r.as_mut()).expect("read");

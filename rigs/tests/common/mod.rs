@@ -6,16 +6,18 @@ use std::path::{Path, PathBuf};
 use evade_rigs::recording::EventReader;
 use evade_rigs::{EventBatch, StreamStats};
 
-/// `../shared/realdata/NAME` if present; otherwise prints why the test is skipped.
-pub fn realdata(name: &str) -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/realdata");
-    let path = dir.join(name);
-    if path.exists() {
-        Some(path)
-    } else {
-        eprintln!("skipping: {} is absent", path.display());
-        None
-    }
+/// `../shared/realdata/NAME`; panics when it is absent (CI has `../shared`: a test must not
+/// pass by skipping).
+pub fn realdata(name: &str) -> PathBuf {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/realdata")
+        .join(name);
+    assert!(
+        path.exists(),
+        "{} is missing: this test needs the shared real recordings",
+        path.display()
+    );
+    path
 }
 
 /// Reads every batch, concatenated.
