@@ -11,6 +11,7 @@ setup:
 test: setup
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --workspace --all-targets --locked -- -D warnings
+	$(CARGO) clippy --locked --bin evade --features frame-camera -- -D warnings
 	$(CARGO) test --workspace --locked
 	bash scripts/check-layering.sh
 	$(CARGO) build --locked --profile test --bin evade
