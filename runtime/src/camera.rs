@@ -4,12 +4,12 @@
 
 use evade_rigs::Event;
 
+use crate::bank::{BLOCK, Block, BlockEvent, TrackerBank};
 use crate::config::PredictorConfig;
 use crate::geometry::RectifiedRig;
 use crate::noise::NoiseFilter;
 use crate::predictor::Stats;
 use crate::sae::Sae;
-use crate::tracker::{BLOCK, Block, BlockEvent, TrackerBank};
 
 /// What the table holds for a raw pixel: its rectified position (NaN when it has none) and
 /// its SAE cell.

@@ -38,7 +38,7 @@ pub struct TrackerConfig {
     pub min_score: f64,
     /// The radius score's σ never falls below this, px (events are on a pixel grid).
     pub sigma_floor_px: f64,
-    /// Most trackers per camera.
+    /// Most trackers per camera (at most [`crate::tracker::MAX_TRACKERS`]).
     pub max_trackers: usize,
     /// Spawning: unexplained events are counted in cells of this size, px.
     pub seed_cell_px: f64,
@@ -425,7 +425,12 @@ impl TrackerConfig {
         interval("tracker.variance_to_mean", self.variance_to_mean, 1e6)?;
         non_negative("tracker.min_score", self.min_score, 1.0)?;
         positive("tracker.sigma_floor_px", self.sigma_floor_px, MAX_PX)?;
-        count("tracker.max_trackers", self.max_trackers, 1, 64)?;
+        count(
+            "tracker.max_trackers",
+            self.max_trackers,
+            1,
+            crate::tracker::MAX_TRACKERS as i128,
+        )?;
         in_range(
             "tracker.seed_cell_px",
             self.seed_cell_px,

@@ -13,15 +13,15 @@
 //! The `f32` snapshot only chooses; the chosen tracker's update (eqs. 2-3) recomputes the
 //! residual in `f64` from its current state.
 
-use crate::tracker::{BLOCK, Tracker};
+use crate::bank::BLOCK;
+use crate::tracker::{MAX_TRACKERS, Tracker};
 
 /// Trackers whose `ln(1/sigma)` is computed together (one vector).
 const LANES: usize = 8;
-/// Bits of a packed score that hold the slot (up to 64 trackers).
-const SLOT_BITS: u32 = 6;
+/// Bits of a packed score that hold the slot (one slot per tracker, up to [`MAX_TRACKERS`]).
+const SLOT_BITS: u32 = MAX_TRACKERS.trailing_zeros();
 const SLOT_MASK: u32 = (1 << SLOT_BITS) - 1;
-/// Most trackers the snapshot holds.
-const MAX_TRACKERS: usize = 1 << SLOT_BITS;
+const _: () = assert!(MAX_TRACKERS.is_power_of_two());
 /// Packed scores lie in `(0, KEY_TOP]`: with 17 mantissa bits left, scores closer than
 /// `KEY_TOP * 2^-17` (0.02 % of the score at `KEY_TOP` 32) tie and the higher slot wins.
 const KEY_TOP: f32 = 32.0;
@@ -60,7 +60,7 @@ impl Lanes {
         }
     }
 
-    /// Takes the snapshot of `trackers` (at most 64; more are ignored).
+    /// Takes the snapshot of `trackers` (at most [`MAX_TRACKERS`]; more are ignored).
     #[inline(always)]
     pub(crate) fn load(&mut self, trackers: &[Tracker]) {
         let trackers = &trackers[..trackers.len().min(MAX_TRACKERS)];

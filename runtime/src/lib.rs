@@ -6,7 +6,9 @@
 //! - [`decay`]: the fast `exp(-x)` of the per-event decays.
 //! - [`noise`]: the background-activity filter in front of everything.
 //! - [`geometry`]: the rectified pair (per-pixel tables) and eq. 10.
-//! - [`tracker`]: circle trackers, eqs. 1-4, and their life cycle.
+//! - [`tracker`]: one circle tracker, eqs. 1-4; [`bank`]: a camera's trackers, the
+//!   assignment of events to them and their life cycle; `seeding`: spawning from unexplained
+//!   events; `lanes`: the vectorised choice of tracker (eq. 1).
 //! - [`stereo`]: matching trackers across cameras (section V-B).
 //! - [`sae`]: Surfaces of Active Events and the sub-pixel disparity, eqs. 5-7.
 //! - [`ekf`]: the mixed-state EKF, eqs. 9-12.
@@ -20,6 +22,7 @@
 
 #![deny(missing_docs)]
 
+pub mod bank;
 mod camera;
 pub mod clock;
 pub mod closest;
@@ -35,5 +38,6 @@ pub mod noise;
 pub mod predictor;
 pub mod replay;
 pub mod sae;
+mod seeding;
 pub mod stereo;
 pub mod tracker;

@@ -2,7 +2,10 @@
 //! radii, and each tracker in at most one pair (greedy on the row and radius differences).
 
 use crate::config::StereoConfig;
-use crate::tracker::Tracker;
+use crate::tracker::{MAX_TRACKERS, Tracker};
+
+// The used-tracker sets are bits of a `u64`.
+const _: () = assert!(MAX_TRACKERS <= 64);
 
 /// A matched pair.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -49,7 +52,8 @@ pub fn match_trackers(
     let mut used_l = 0u64;
     let mut used_r = 0u64;
     for &(_, i, j) in cands.iter() {
-        if i < 64 && j < 64 && used_l & (1 << i) == 0 && used_r & (1 << j) == 0 {
+        if i < MAX_TRACKERS && j < MAX_TRACKERS && used_l & (1 << i) == 0 && used_r & (1 << j) == 0
+        {
             used_l |= 1 << i;
             used_r |= 1 << j;
             out.push(Match {
