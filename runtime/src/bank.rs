@@ -13,7 +13,9 @@
 //! Invariants the bank keeps: every tracker's activities are stored as of the bank's one
 //! reference time (trackers are only made by [`Tracker::spawn`] with the bank's reference, and
 //! only the bank moves it, for all at once); at most `max_trackers` (at most
-//! [`MAX_TRACKERS`]) trackers; ids increase with age. The per-event path allocates nothing.
+//! [`MAX_TRACKERS`]) trackers; the trackers are stored in the order they spawned (nothing
+//! reorders them), so the lowest slot is the oldest tracker, which wins eq. 1's ties (see
+//! [`crate::lanes`]). The per-event path allocates nothing.
 
 use crate::config::TrackerConfig;
 use crate::lanes::Lanes;
@@ -320,7 +322,8 @@ impl TrackerBank {
             });
             match weakest {
                 Some(i) if !self.trackers[i].is_active(t_us, c) => {
-                    self.trackers.swap_remove(i);
+                    // In order: the slots stay in order of age (eq. 1's tie rule).
+                    self.trackers.remove(i);
                 }
                 _ => {
                     // Every tracker counts: no room until the next maintenance.
@@ -356,26 +359,39 @@ impl TrackerBank {
         });
         self.trackers
             .retain(|tr| tr.x >= -1.0 && tr.y >= -1.0 && tr.x <= w && tr.y <= h);
-        let mut i = 0;
-        while i < self.trackers.len() {
-            let mut j = i + 1;
-            while j < self.trackers.len() {
-                let (a, b) = (&self.trackers[i], &self.trackers[j]);
+        // Each tracker, oldest first, meets the younger ones; of two that overlap, the more
+        // active one stays (and meets the rest). The survivors keep their order of age.
+        let n = self.trackers.len().min(MAX_TRACKERS);
+        let mut gone = 0u64;
+        for i in 0..n {
+            if gone >> i & 1 == 1 {
+                continue;
+            }
+            let mut h = i;
+            for j in i + 1..n {
+                if gone >> j & 1 == 1 {
+                    continue;
+                }
+                let (a, b) = (&self.trackers[h], &self.trackers[j]);
                 let dist = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
                 let old_enough = t_us - a.born_us >= c.merge_min_age_us
                     && t_us - b.born_us >= c.merge_min_age_us;
                 if old_enough && dist < c.merge_fraction * a.radius.max(b.radius) + 1.0 {
                     let (ai, bj) = (a.activity_at(t_us, c.tau_us), b.activity_at(t_us, c.tau_us));
                     if bj > ai {
-                        self.trackers.swap(i, j);
+                        gone |= 1 << h;
+                        h = j;
+                    } else {
+                        gone |= 1 << j;
                     }
-                    self.trackers.swap_remove(j);
-                } else {
-                    j += 1;
                 }
             }
-            i += 1;
         }
+        let mut k = 0;
+        self.trackers.retain(|_| {
+            k += 1;
+            gone >> (k - 1) & 1 == 0
+        });
     }
 
     /// The trackers that count at `t_us` (section V-A's conditions).
@@ -671,5 +687,21 @@ mod tests {
         bank.maintain(c.merge_min_age_us);
         assert_eq!(bank.trackers().len(), 1);
         assert_eq!(bank.trackers()[0].id, 2);
+    }
+
+    #[test]
+    fn trackers_stay_in_order_of_age_through_merges() {
+        let c = TrackerConfig::default();
+        let mut bank = TrackerBank::new(&c, 128, 128);
+        // 1, 3 and 5 overlap (5 the most active), 2 and 4 stand alone.
+        for (id, x) in [(1, 20.0), (2, 60.0), (3, 21.0), (4, 100.0), (5, 20.5)] {
+            bank.trackers.push(Tracker::new(id, x, 20.0, 4.0, 0));
+        }
+        for (i, a) in [1.0, 2.0, 3.0, 2.0, 9.0].into_iter().enumerate() {
+            bank.trackers[i].set_activity(a);
+        }
+        bank.maintain(c.merge_min_age_us);
+        let ids: Vec<u32> = bank.trackers().iter().map(|t| t.id).collect();
+        assert_eq!(ids, [2, 4, 5]);
     }
 }

@@ -1,14 +1,25 @@
-//! Which tracker an event belongs to (eq. 1's highest score), for a block of events at once.
+//! Which tracker an event belongs to: eq. 1's highest score, for a block of events at once.
 //!
-//! A snapshot of the trackers' centres, radii and spreads is held in `f32`; the events of a
-//! block are scored against each tracker in turn by fixed-width loops over the block without
-//! branches, which the compiler turns into vector instructions (eight events per AVX2
-//! instruction), and each event keeps its running maximum in its own lane, so no maximum
-//! across lanes is needed. A score is the log of eq. 1 up to a constant,
-//! `ln(1/sigma) - z^2/2`, shifted to be positive and with the tracker's slot in its lowest
-//! mantissa bits, so one maximum gives both the best score and its slot; as the packed
-//! scores of different trackers always differ, the order the trackers are visited in does
-//! not change the result. Residuals beyond `z_max` score zero.
+//! Eq. 1 scores an event at distance `dᵢ` from tracker `i`'s centre by
+//! `pᵢ = 1/(√(2π) σᵢ) · exp(−½ ((dᵢ − μ_r,ᵢ)/σᵢ)²)`; the event belongs to
+//! `i_max = argmaxᵢ pᵢ` among the trackers whose residual `|zᵢ| = |dᵢ − μ_r,ᵢ|/σᵢ` is within
+//! `z_max` (the bank's `min_score` gate). [`best_plain`] is that definition, literally, in
+//! `f64`; [`Lanes`] is the fast form the bank uses, and a property test says they agree.
+//!
+//! **Ties** go to the tracker in the lowest slot, which is the oldest tracker: the bank keeps
+//! its trackers in the order they spawned (see [`crate::bank`]), so the rule does not depend on
+//! how the trackers happen to be stored.
+//!
+//! The fast form: a snapshot of the trackers' centres, radii and spreads is held in `f32`;
+//! the events of a block are scored against each tracker in turn by fixed-width loops over
+//! the block without branches, which the compiler turns into vector instructions (eight
+//! events per AVX2 instruction), and each event keeps its running maximum in its own lane, so
+//! no maximum across lanes is needed. A score is `ln pᵢ` up to a constant,
+//! `ln(1/σᵢ) − zᵢ²/2`, shifted to be positive, with the tracker's slot, inverted
+//! (`SLOT_MASK − slot`), in its lowest mantissa bits: one maximum gives both the best score and
+//! its slot, and scores equal to within the key's resolution (`KEY_TOP · 2⁻¹⁷`, 0.02 % of the
+//! score) go to the lower slot, whatever order the trackers are visited in. Residuals beyond
+//! `z_max` score zero.
 //!
 //! The `f32` snapshot only chooses; the chosen tracker's update (eqs. 2-3) recomputes the
 //! residual in `f64` from its current state.
@@ -23,7 +34,7 @@ const SLOT_BITS: u32 = MAX_TRACKERS.trailing_zeros();
 const SLOT_MASK: u32 = (1 << SLOT_BITS) - 1;
 const _: () = assert!(MAX_TRACKERS.is_power_of_two());
 /// Packed scores lie in `(0, KEY_TOP]`: with 17 mantissa bits left, scores closer than
-/// `KEY_TOP * 2^-17` (0.02 % of the score at `KEY_TOP` 32) tie and the higher slot wins.
+/// `KEY_TOP · 2⁻¹⁷` (0.02 % of the score at `KEY_TOP` 32) tie and the lower slot wins.
 const KEY_TOP: f32 = 32.0;
 /// No tracker.
 pub(crate) const NO_SLOT: u32 = u32::MAX;
@@ -158,7 +169,8 @@ impl Lanes {
 }
 
 /// The log of eq. 1 for an event at `(u, v)` and the tracker in `slot` whose snapshot `lane`
-/// is `[x, y, radius, 1/sigma, key0]`, packed with the slot (see the module docs); 0 beyond
+/// is `[x, y, radius, 1/sigma, key0]`, packed with the inverted slot (see the module docs),
+/// so that of equal keys the lower slot's is the larger; 0 beyond
 /// `z2_max` (comparisons with NaN are false: a non-finite tracker never scores).
 #[inline(always)]
 fn packed_score(u: f32, v: f32, lane: [f32; 5], slot: u32, z2_max: f32) -> f32 {
@@ -168,11 +180,12 @@ fn packed_score(u: f32, v: f32, lane: [f32; 5], slot: u32, z2_max: f32) -> f32 {
     let z2 = z * z;
     let key = key0 - 0.5 * z2;
     let inside = 0u32.wrapping_sub((z2 <= z2_max) as u32);
-    f32::from_bits(((key.to_bits() & !SLOT_MASK) | slot) & inside)
+    f32::from_bits(((key.to_bits() & !SLOT_MASK) | (SLOT_MASK - slot)) & inside)
 }
 
-/// The larger of two packed scores: positive floats order as their bits do, so the slot bits
-/// only break ties, and a (degenerate) negative key never beats no tracker's 0.
+/// The larger of two packed scores: positive floats order as their bits do, so the (inverted)
+/// slot bits only break ties, towards the lower slot, and a (degenerate) negative key never
+/// beats no tracker's 0.
 #[inline(always)]
 fn max(a: f32, b: f32) -> f32 {
     if a > b { a } else { b }
@@ -183,7 +196,29 @@ fn max(a: f32, b: f32) -> f32 {
 #[inline(always)]
 fn slot_of_best(best: f32) -> u32 {
     let none = ((best > 0.0) as u32).wrapping_sub(1);
-    (best.to_bits() & SLOT_MASK) | none
+    (SLOT_MASK - (best.to_bits() & SLOT_MASK)) | none
+}
+
+/// Eq. 1's choice as the paper states it, in `f64` (the reference [`Lanes`] is tested
+/// against): the slot of the tracker with the highest score
+/// `pᵢ = 1/(√(2π) σᵢ) · exp(−½ zᵢ²)`, `zᵢ = (‖p − μ_p,ᵢ‖ − μ_r,ᵢ)/σᵢ`, among those with
+/// `|zᵢ| ≤ z_max`, ties to the lowest slot; `None` if there is none.
+#[cfg_attr(not(test), allow(dead_code))]
+pub(crate) fn best_plain(trackers: &[Tracker], u: f64, v: f64, z_max: f64) -> Option<usize> {
+    let mut best: Option<(usize, f64)> = None;
+    for (i, tr) in trackers.iter().enumerate().take(MAX_TRACKERS) {
+        let (x, y, r, inv_sigma) = tr.lane_state();
+        let z = (((u - x).powi(2) + (v - y).powi(2)).sqrt() - r) * inv_sigma;
+        if z.is_nan() || z.abs() > z_max {
+            continue;
+        }
+        let p = inv_sigma / (2.0 * std::f64::consts::PI).sqrt() * (-0.5 * z * z).exp();
+        // Strictly greater: an equal score later (a higher slot) does not displace it.
+        if best.is_none_or(|(_, q)| p > q) {
+            best = Some((i, p));
+        }
+    }
+    best.map(|(i, _)| i)
 }
 
 /// `ln(x)` for the score keys, in `f32` and without branches (so the lanes' keys vectorise):
@@ -207,6 +242,7 @@ fn ln(x: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
 
     /// One event's slot, by the block assignment (checked against the one-event form).
     fn slot_of(lanes: &Lanes, u: f64, v: f64) -> usize {
@@ -327,5 +363,94 @@ mod tests {
             x *= 2.9;
         }
         assert_eq!(ln(1.0), 0.0);
+    }
+
+    /// `ln p` of eq. 1 up to a constant, and the residual `|z|`, in `f64`.
+    fn log_score(tr: &Tracker, u: f64, v: f64) -> (f64, f64) {
+        let (x, y, r, is) = tr.lane_state();
+        let z = (((u - x).powi(2) + (v - y).powi(2)).sqrt() - r) * is;
+        (is.ln() - 0.5 * z * z, z.abs())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(400))]
+        /// The fast choice equals the plain argmax of eq. 1 wherever the best score is
+        /// clear of the others and of the gate by the fast form's resolution (1e-3 in
+        /// `ln p`), and on exact ties (copies of a tracker) both take the lowest slot; in
+        /// the narrow band between, the fast choice is one of the near-best.
+        #[test]
+        fn the_lanes_agree_with_the_plain_argmax_ties_included(
+            specs in prop::collection::vec(
+                (30.0f64..70.0, 30.0f64..70.0, 1.0f64..9.0, 0.2f64..6.2),
+                1..=MAX_TRACKERS,
+            ),
+            copies in prop::collection::vec(
+                (any::<prop::sample::Index>(), any::<prop::sample::Index>()),
+                0..8,
+            ),
+            events in prop::collection::vec((20.0f64..80.0, 20.0f64..80.0), 1..40),
+        ) {
+            let z_max = (-2.0f64 * 0.05f64.ln()).sqrt();
+            let mut trackers: Vec<Tracker> = specs
+                .iter()
+                .enumerate()
+                .map(|(i, &(x, y, r, sigma))| {
+                    let mut t = Tracker::new(i as u32, x, y, r, 0);
+                    t.set_spread(sigma, 0.5);
+                    t
+                })
+                .collect();
+            let n = trackers.len();
+            let mut events = events;
+            for (from, to) in &copies {
+                let (f, t) = (from.index(n), to.index(n));
+                let id = trackers[t].id;
+                trackers[t] = trackers[f];
+                trackers[t].id = id;
+                // An event on the copied circle: the copies tie for it.
+                events.push((trackers[f].x + trackers[f].radius, trackers[f].y));
+            }
+            let mut lanes = Lanes::new(z_max, 0.5);
+            lanes.load(&trackers);
+            let eps = 1e-3;
+            for &(u, v) in &events {
+                let fast = slot_of(&lanes, u, v);
+                let plain = best_plain(&trackers, u, v, z_max);
+                let scores: Vec<(f64, f64)> = trackers.iter().map(|t| log_score(t, u, v)).collect();
+                let cand: Vec<usize> = (0..n).filter(|&i| scores[i].1 <= z_max + eps).collect();
+                if cand.is_empty() {
+                    prop_assert_eq!(fast, usize::MAX);
+                    prop_assert_eq!(plain, None);
+                    continue;
+                }
+                let top = cand.iter().map(|&i| scores[i].0).fold(f64::NEG_INFINITY, f64::max);
+                let near: Vec<usize> =
+                    cand.iter().copied().filter(|&i| scores[i].0 >= top - eps).collect();
+                let borderline = cand.iter().any(|&i| scores[i].1 > z_max - eps);
+                let same = near
+                    .iter()
+                    .all(|&i| trackers[i].lane_state() == trackers[near[0]].lane_state());
+                if !borderline && same {
+                    prop_assert_eq!(plain, Some(near[0]), "({}, {})", u, v);
+                    prop_assert_eq!(fast, near[0], "({}, {})", u, v);
+                } else {
+                    prop_assert!(
+                        near.contains(&fast) || (borderline && fast == usize::MAX),
+                        "({}, {}): {} not among {:?}", u, v, fast, near
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn ties_go_to_the_lowest_slot() {
+        let mut lanes = Lanes::new(2.0, 0.5);
+        let at = |id: u32, x: f64| Tracker::new(id, x, 50.0, 2.0, 0);
+        // Slots 1 and 3 are the same circle; slot 1 is the older tracker.
+        let trackers = [at(1, 10.0), at(2, 30.0), at(3, 70.0), at(4, 30.0)];
+        lanes.load(&trackers);
+        assert_eq!(slot_of(&lanes, 32.0, 50.0), 1);
+        assert_eq!(best_plain(&trackers, 32.0, 50.0, 2.0), Some(1));
     }
 }
