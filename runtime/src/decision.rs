@@ -201,7 +201,11 @@ pub struct Decision {
 }
 
 /// Eqs. 13-19 for body-frame kinematics `k` under gravity `g`, safety radius `r_safe`, with
-/// the critical point's covariance through `t_crit` (module documentation).
+/// the critical point's covariance through `t_crit` (module documentation): the critical
+/// time (eqs. 13-14, [`critical_time`]), the critical point's covariance
+/// (`CriticalSpread`, eq. 16), the distance to the sphere (`to_sphere`, eq. 15), the
+/// confidence vector (`confidence_vector`, eq. 17) and the two tests (`eq18`,
+/// `eq19`).
 pub fn decide(
     k: &Kinematics,
     g: &Vector3<f64>,
@@ -214,57 +218,25 @@ pub fn decide(
         return None;
     }
     let r = k.p + k.v * t + g * (0.5 * t * t);
-    let rd = k.v + g * t;
-    let phi_t = rd.norm_squared() + r.dot(g);
-    if phi_t.is_nan() || phi_t <= 0.0 {
+    let spread = CriticalSpread::new(k, g, t)?;
+    let max_eig = spread.lambdas.max();
+    if !max_eig.is_finite() || !dist.is_finite() || !spread.sigma_t.is_finite() {
         return None;
     }
-    // dt_crit/dx and the critical point's Jacobian J_c = [I, t I] + r' T.
-    let mut tx = SMatrix::<f64, 1, 6>::zeros();
-    for i in 0..3 {
-        tx[i] = -rd[i] / phi_t;
-        tx[3 + i] = -(t * rd[i] + r[i]) / phi_t;
-    }
-    let mut jc = SMatrix::<f64, 3, 6>::zeros();
-    for i in 0..3 {
-        jc[(i, i)] = 1.0;
-        jc[(i, 3 + i)] = t;
-    }
-    jc += rd * tx;
-    let sigma = jc * k.cov * jc.transpose();
-    let var_t = (tx * k.cov * tx.transpose())[0];
-    let sigma_t = var_t.max(0.0).sqrt();
-    let sym = (sigma + sigma.transpose()) * 0.5;
-    let eig = sym.symmetric_eigen();
-    // The along-track direction keeps a token variance so the ellipsoid stays regular; r_dist
-    // has no component along it (r is normal to r' at t_crit).
-    let lambdas = eig.eigenvalues.map(|l| l.max(1e-12));
-    let max_eig = lambdas.max();
-    if !max_eig.is_finite() || !dist.is_finite() || !sigma_t.is_finite() {
-        return None;
-    }
-    // Eq. 15: from the critical point to the closest point of the sphere.
-    let r_dist = if dist > 0.0 {
-        r * (r_safe / dist - 1.0)
-    } else {
-        Vector3::zeros()
-    };
-    // Eq. 17: in the principal axes, scaled by k standard deviations.
+    let r_dist = to_sphere(&r, dist, r_safe);
     let kp = conf.k_position;
-    let in_axes = eig.eigenvectors.transpose() * r_dist;
-    let rc = Vector3::new(
-        in_axes.x / (kp * lambdas.x.sqrt()),
-        in_axes.y / (kp * lambdas.y.sqrt()),
-        in_axes.z / (kp * lambdas.z.sqrt()),
-    );
-    let conf_norm = if dist <= r_safe { 0.0 } else { rc.norm() };
+    let conf_norm = if dist <= r_safe {
+        0.0
+    } else {
+        confidence_vector(&spread, &r_dist, kp).norm()
+    };
     let sigma_lambda = c.max_eigenvalue_m2.unwrap_or((r_safe / kp).powi(2));
-    let arrival_confident = t - conf.k_time * sigma_t > 0.0;
-    let trusted = max_eig <= sigma_lambda && arrival_confident;
-    let collision = trusted && (dist <= r_safe || conf_norm <= 1.0);
+    let arrival_confident = t - conf.k_time * spread.sigma_t > 0.0;
+    let collision = arrival_confident
+        && (eq18(max_eig, sigma_lambda, dist, r_safe) || eq19(max_eig, sigma_lambda, conf_norm));
     Some(Decision {
         t_crit_s: t,
-        t_crit_sigma_s: sigma_t,
+        t_crit_sigma_s: spread.sigma_t,
         critical_point_m: r,
         miss_distance_m: dist,
         confidence_norm: conf_norm,
@@ -272,6 +244,91 @@ pub fn decide(
         arrival_confident,
         collision,
     })
+}
+
+/// Eq. 16 with `t_crit` uncertain too (module documentation): the critical point's
+/// covariance `Σ_c = J_c Σ J_cᵀ` in its principal axes, `Σ_c = U Λ Uᵀ`, and the standard
+/// deviation `σ_t = √(T Σ Tᵀ)` of `t_crit`, where `T = −[ṙᵀ, t ṙᵀ + rᵀ] / φ_t`,
+/// `J_c = [I, t I] + ṙ T` and `φ_t = |ṙ|² + r·g`.
+#[derive(Clone, Copy, Debug)]
+struct CriticalSpread {
+    /// `U`: the principal axes (columns).
+    axes: Matrix3<f64>,
+    /// `Λ`, each at least 1e-12 m² (the along-track direction keeps a token variance so the
+    /// ellipsoid stays regular; `r_dist` has no component along it, `r` being normal to `ṙ`
+    /// at `t_crit`).
+    lambdas: Vector3<f64>,
+    /// `σ_t`, s.
+    sigma_t: f64,
+}
+
+impl CriticalSpread {
+    /// The spread of `k`'s critical point at `t` under `g`; `None` unless `φ_t > 0` (a
+    /// minimum of the distance).
+    fn new(k: &Kinematics, g: &Vector3<f64>, t: f64) -> Option<Self> {
+        let r = k.p + k.v * t + g * (0.5 * t * t);
+        let rd = k.v + g * t;
+        let phi_t = rd.norm_squared() + r.dot(g);
+        if phi_t.is_nan() || phi_t <= 0.0 {
+            return None;
+        }
+        // dt_crit/dx and the critical point's Jacobian J_c = [I, t I] + r' T.
+        let mut tx = SMatrix::<f64, 1, 6>::zeros();
+        for i in 0..3 {
+            tx[i] = -rd[i] / phi_t;
+            tx[3 + i] = -(t * rd[i] + r[i]) / phi_t;
+        }
+        let mut jc = SMatrix::<f64, 3, 6>::zeros();
+        for i in 0..3 {
+            jc[(i, i)] = 1.0;
+            jc[(i, 3 + i)] = t;
+        }
+        jc += rd * tx;
+        let sigma = jc * k.cov * jc.transpose();
+        let var_t = (tx * k.cov * tx.transpose())[0];
+        let sym = (sigma + sigma.transpose()) * 0.5;
+        let eig = sym.symmetric_eigen();
+        Some(CriticalSpread {
+            axes: eig.eigenvectors,
+            lambdas: eig.eigenvalues.map(|l| l.max(1e-12)),
+            sigma_t: var_t.max(0.0).sqrt(),
+        })
+    }
+}
+
+/// Eq. 15: from the critical point to the closest point of the sphere,
+/// `r_dist = (r_safe / ‖r(t_crit)‖ − 1) · r(t_crit)` (zero at the centre). `dist` is
+/// `‖r(t_crit)‖`.
+fn to_sphere(r: &Vector3<f64>, dist: f64, r_safe: f64) -> Vector3<f64> {
+    if dist > 0.0 {
+        r * (r_safe / dist - 1.0)
+    } else {
+        Vector3::zeros()
+    }
+}
+
+/// Eq. 17 with `Σ_c`: `r_dist` in the principal axes, scaled by `k` standard deviations,
+/// `_U r_conf = (k √Λ)⁻¹ · Uᵀ · r_dist` (the paper's `k` is 3; see [`Confidence`]).
+fn confidence_vector(spread: &CriticalSpread, r_dist: &Vector3<f64>, k: f64) -> Vector3<f64> {
+    let l = &spread.lambdas;
+    let in_axes = spread.axes.transpose() * r_dist;
+    Vector3::new(
+        in_axes.x / (k * l.x.sqrt()),
+        in_axes.y / (k * l.y.sqrt()),
+        in_axes.z / (k * l.z.sqrt()),
+    )
+}
+
+/// Eq. 18: the prediction is trusted and the critical point is inside the safety sphere,
+/// `max(Λ) ≤ σ_λ ∧ ‖r(t_crit)‖ ≤ r_safe`.
+fn eq18(max_lambda: f64, sigma_lambda: f64, dist: f64, r_safe: f64) -> bool {
+    max_lambda <= sigma_lambda && dist <= r_safe
+}
+
+/// Eq. 19: the prediction is trusted and the sphere reaches into the confidence ellipsoid,
+/// `max(Λ) ≤ σ_λ ∧ ‖_U r_conf(t_crit)‖ ≤ 1`.
+fn eq19(max_lambda: f64, sigma_lambda: f64, conf_norm: f64) -> bool {
+    max_lambda <= sigma_lambda && conf_norm <= 1.0
 }
 
 #[cfg(test)]
