@@ -13,7 +13,7 @@ use std::process::{Command, Output};
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, RigRanges, ThrowConfig, ThrowVariation, random_rig};
 use evade_rigs::{Rig, catalog};
-use evade_runtime::config::PredictorConfig;
+use evade_runtime::PredictorConfig;
 use evade_runtime::eval::{Summary, ThrowResult, run_throw, summarise};
 
 fn evade(args: &[&str]) -> Output {

@@ -795,7 +795,7 @@ fn sim_board_calib_then_throws_warn_for_a_hit_only() {
                     "t_crit_us",
                     "miss_distance_m",
                     "confidence_norm",
-                    "max_eigenvalue",
+                    "max_eigenvalue_m2",
                 ] {
                     assert!(w[k].is_number(), "{k}: {w}");
                 }

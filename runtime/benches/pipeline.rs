@@ -7,10 +7,10 @@ use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_mai
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::Aim;
 use evade_rigs::{Event, catalog};
-use evade_runtime::config::PredictorConfig;
-use evade_runtime::geometry::RectifiedRig;
-use evade_runtime::predictor::Predictor;
-use evade_runtime::replay::replay;
+use evade_runtime::Predictor;
+use evade_runtime::PredictorConfig;
+use evade_runtime::RectifiedRig;
+use evade_runtime::replay;
 
 /// Eight throws (hits and misses, noise 1 Hz per pixel) one after another on one clock.
 fn streams() -> [Vec<Event>; 2] {
@@ -123,7 +123,7 @@ fn bench(c: &mut Criterion) {
             |mut p| {
                 let mut warnings = 0u32;
                 replay(&mut p, &l, &r, &mut |o| {
-                    if let evade_runtime::predictor::Output::Warning { .. } = o {
+                    if let evade_runtime::Output::Warning { .. } = o {
                         warnings += 1;
                     }
                 });

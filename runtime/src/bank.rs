@@ -173,6 +173,7 @@ impl TrackerBank {
     /// an event's best tracker changes within a block's span (32 events, microseconds at a
     /// DVS128's peak rates), and the per-event chain of dependent loads, square roots and
     /// unpredictable branches leaves the critical path.
+    #[cfg(test)]
     pub fn push_block(&mut self, events: &[BlockEvent]) {
         let mut block = Block::default();
         for chunk in events.chunks(BLOCK) {

@@ -6,7 +6,7 @@ use evade_rigs::Event;
 
 use crate::bank::{BLOCK, Block, BlockEvent, TrackerBank};
 use crate::config::PredictorConfig;
-use crate::geometry::RectifiedRig;
+use crate::geometry::{RectifiedRig, Side};
 use crate::noise::NoiseFilter;
 use crate::predictor::Stats;
 use crate::sae::Sae;
@@ -35,8 +35,8 @@ pub(crate) enum Fate {
 
 /// One camera's state.
 #[derive(Clone, Debug)]
-pub(crate) struct Camera {
-    k: usize,
+pub(crate) struct CameraPath {
+    side: Side,
     width: usize,
     pixels: Vec<Pixel>,
     filter: NoiseFilter,
@@ -45,20 +45,20 @@ pub(crate) struct Camera {
     /// The camera's trackers.
     pub(crate) bank: TrackerBank,
     last_us: i64,
-    /// The processor has AVX2 (see [`Camera::run`]).
+    /// The processor has AVX2 (see [`CameraPath::run`]).
     #[cfg(target_arch = "x86_64")]
     avx2: bool,
 }
 
-impl Camera {
-    /// Camera `k` (0 left) of `geom`.
-    pub(crate) fn new(geom: &RectifiedRig, k: usize, config: &PredictorConfig) -> Self {
+impl CameraPath {
+    /// The `side` camera's path of `geom`.
+    pub(crate) fn new(geom: &RectifiedRig, side: Side, config: &PredictorConfig) -> Self {
         let (w, h) = geom.size();
         let sae = Sae::new(w, h);
         let mut pixels = Vec::with_capacity(w as usize * h as usize);
         for y in 0..h {
             for x in 0..w {
-                pixels.push(match geom.rectify(k, x, y) {
+                pixels.push(match geom.rectify(side, x, y) {
                     Some([u, v]) => Pixel {
                         u,
                         v,
@@ -72,8 +72,8 @@ impl Camera {
                 });
             }
         }
-        Camera {
-            k,
+        CameraPath {
+            side,
             width: w as usize,
             pixels,
             filter: NoiseFilter::new(w, h, config.filter.background_window_us),
@@ -124,14 +124,14 @@ impl Camera {
         self.run_any(events, until_us, stats)
     }
 
-    /// [`Camera::run`] compiled for AVX2.
+    /// [`CameraPath::run`] compiled for AVX2.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn run_avx2(&mut self, events: &[Event], until_us: i64, stats: &mut Stats) -> usize {
         self.run_any(events, until_us, stats)
     }
 
-    /// [`Camera::run`] for the instruction set it is compiled for (inlined into each).
+    /// [`CameraPath::run`] for the instruction set it is compiled for (inlined into each).
     #[inline(always)]
     fn run_any(&mut self, events: &[Event], until_us: i64, stats: &mut Stats) -> usize {
         let mut block = Block::default();
@@ -158,8 +158,8 @@ impl Camera {
             }
         }
         self.bank.push_columns(&block, n);
-        stats.events[self.k] += taken as u64;
-        stats.backwards[self.k] += backwards;
+        stats.events[self.side.index()] += taken as u64;
+        stats.backwards[self.side.index()] += backwards;
         stats.filtered += filtered;
         stats.outside += outside;
         taken
@@ -178,12 +178,12 @@ mod tests {
         let geom = RectifiedRig::new(&rig).expect("geometry");
         let config = PredictorConfig::default();
         let (_, ev) = crate::eval::simulate_noisy_throw(&rig, Aim::Hit, 7, 2.0).expect("sim");
-        let mut dispatched = Camera::new(&geom, 0, &config);
+        let mut dispatched = CameraPath::new(&geom, Side::Left, &config);
         assert!(
             dispatched.avx2,
             "this test compares the AVX2 path and needs a processor with AVX2"
         );
-        let mut generic = Camera::new(&geom, 0, &config);
+        let mut generic = CameraPath::new(&geom, Side::Left, &config);
         let (mut sa, mut sb) = (Stats::default(), Stats::default());
         let mut trackers_seen = 0;
         // In runs of 1 ms, as between ticks, comparing the banks after each.

@@ -306,10 +306,56 @@ pub struct PredictorConfig {
     pub decision: DecisionConfig,
 }
 
+/// Why a predictor configuration was refused.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// The YAML did not parse into a configuration (the message names the line and column,
+    /// and the unknown or mistyped key).
+    #[error("predictor configuration: {0}")]
+    Yaml(String),
+    /// A value is out of its range.
+    #[error("{key}: {reason}")]
+    Invalid {
+        /// The key, `section.name` as in the YAML file.
+        key: String,
+        /// What is wrong with its value.
+        reason: String,
+    },
+}
+
+impl ConfigError {
+    fn invalid(key: &str, reason: String) -> Self {
+        ConfigError::Invalid {
+            key: key.to_string(),
+            reason,
+        }
+    }
+
+    /// The same error with `note` appended to its reason.
+    fn with_note(self, note: &str) -> Self {
+        match self {
+            ConfigError::Invalid { key, reason } => ConfigError::Invalid {
+                key,
+                reason: format!("{reason} ({note})"),
+            },
+            other => other,
+        }
+    }
+
+    /// The key at fault, if the error is about one value.
+    pub fn key(&self) -> Option<&str> {
+        match self {
+            ConfigError::Invalid { key, .. } => Some(key),
+            ConfigError::Yaml(_) => None,
+        }
+    }
+}
+
 impl PredictorConfig {
     /// Parses YAML (missing keys keep their defaults; unknown keys are errors).
-    pub fn from_yaml(text: &str) -> Result<Self, String> {
-        let c: PredictorConfig = serde_yaml::from_str(text).map_err(|e| e.to_string())?;
+    pub fn from_yaml(text: &str) -> Result<Self, ConfigError> {
+        let c: PredictorConfig =
+            serde_yaml::from_str(text).map_err(|e| ConfigError::Yaml(e.to_string()))?;
         c.validate()?;
         Ok(c)
     }
@@ -317,7 +363,7 @@ impl PredictorConfig {
     /// Checks every value for range and finiteness (each section with its own function), so
     /// that a configuration that loads cannot crash, hang or allocate without bound, and
     /// cannot silently disable the predictor (a NaN threshold that no value passes).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         self.filter.validate()?;
         self.tracker.validate()?;
         self.stereo.validate()?;
@@ -328,24 +374,25 @@ impl PredictorConfig {
 }
 
 /// A value `v` of key `k` must be finite and in `[lo, hi]` (`(lo, hi]` when `open_low`).
-fn in_range(k: &str, v: f64, lo: f64, hi: f64, open_low: bool) -> Result<(), String> {
+fn in_range(k: &str, v: f64, lo: f64, hi: f64, open_low: bool) -> Result<(), ConfigError> {
     let low_ok = if open_low { v > lo } else { v >= lo };
     if v.is_finite() && low_ok && v <= hi {
         return Ok(());
     }
     let low = if open_low { "(" } else { "[" };
-    Err(format!(
-        "{k}: must be a finite number in {low}{lo}, {hi}], got {v}"
+    Err(ConfigError::invalid(
+        k,
+        format!("must be a finite number in {low}{lo}, {hi}], got {v}"),
     ))
 }
 
 /// `v` in `(0, hi]`.
-fn positive(k: &str, v: f64, hi: f64) -> Result<(), String> {
+fn positive(k: &str, v: f64, hi: f64) -> Result<(), ConfigError> {
     in_range(k, v, 0.0, hi, true)
 }
 
 /// `v` in `[0, hi]`.
-fn non_negative(k: &str, v: f64, hi: f64) -> Result<(), String> {
+fn non_negative(k: &str, v: f64, hi: f64) -> Result<(), ConfigError> {
     in_range(k, v, 0.0, hi, false)
 }
 
@@ -355,21 +402,25 @@ fn count(
     v: impl TryInto<i128> + Copy + std::fmt::Display,
     lo: i128,
     hi: i128,
-) -> Result<(), String> {
+) -> Result<(), ConfigError> {
     if v.try_into().is_ok_and(|v| (lo..=hi).contains(&v)) {
         Ok(())
     } else {
-        Err(format!("{k}: must be an integer in [{lo}, {hi}], got {v}"))
+        Err(ConfigError::invalid(
+            k,
+            format!("must be an integer in [{lo}, {hi}], got {v}"),
+        ))
     }
 }
 
 /// An interval `[low, high]` with `0 <= low <= high <= hi`, finite.
-fn interval(k: &str, (a, b): (f64, f64), hi: f64) -> Result<(), String> {
+fn interval(k: &str, (a, b): (f64, f64), hi: f64) -> Result<(), ConfigError> {
     if a.is_finite() && b.is_finite() && 0.0 <= a && a <= b && b <= hi {
         Ok(())
     } else {
-        Err(format!(
-            "{k}: want [low, high] with 0 <= low <= high <= {hi}, got [{a}, {b}]"
+        Err(ConfigError::invalid(
+            k,
+            format!("want [low, high] with 0 <= low <= high <= {hi}, got [{a}, {b}]"),
         ))
     }
 }
@@ -384,7 +435,7 @@ const MAX_STEPS: f64 = 1000.0;
 
 impl FilterConfig {
     /// Range checks of [`FilterConfig`].
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         count(
             "filter.background_window_us",
             self.background_window_us,
@@ -398,14 +449,17 @@ impl TrackerConfig {
     /// Range checks of [`TrackerConfig`]: smoothing factors in (0, 1), positive times and
     /// sizes, ordered non-negative intervals, and seed cells of at least a pixel (the seed
     /// grid is the image divided by them).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         for (k, v) in [
             ("tracker.alpha_p", self.alpha_p),
             ("tracker.alpha_r", self.alpha_r),
             ("tracker.alpha_sigma", self.alpha_sigma),
         ] {
             if !(v > 0.0 && v < 1.0) {
-                return Err(format!("{k}: must be in (0, 1), got {v}"));
+                return Err(ConfigError::invalid(
+                    k,
+                    format!("must be in (0, 1), got {v}"),
+                ));
             }
         }
         positive("tracker.tau_us", self.tau_us, MAX_TIME_US)?;
@@ -419,7 +473,10 @@ impl TrackerConfig {
         )?;
         interval("tracker.radius_px", self.radius_px, MAX_PX)?;
         if self.radius_px.1 <= 0.0 {
-            return Err("tracker.radius_px: the upper radius must be positive".into());
+            return Err(ConfigError::invalid(
+                "tracker.radius_px",
+                "the upper radius must be positive".into(),
+            ));
         }
         interval("tracker.sigma_px", self.sigma_px, MAX_PX)?;
         interval("tracker.variance_to_mean", self.variance_to_mean, 1e6)?;
@@ -455,7 +512,7 @@ impl TrackerConfig {
 
 impl StereoConfig {
     /// Range checks of [`StereoConfig`].
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         non_negative(
             "stereo.max_row_difference_px",
             self.max_row_difference_px,
@@ -475,7 +532,7 @@ impl StereoConfig {
 impl DisparityConfig {
     /// Range checks of [`DisparityConfig`]: the search of eq. 7 takes at most 1000 coarse
     /// and 1000 fine steps, so one measurement's time and memory are bounded.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         positive("disparity.delta_t_us", self.delta_t_us, MAX_TIME_US)?;
         positive("disparity.window_radii", self.window_radii, 100.0)?;
         positive("disparity.search_px", self.search_px, 512.0)?;
@@ -485,20 +542,26 @@ impl DisparityConfig {
             self.fine_step_px,
             self.coarse_step_px,
         )
-        .map_err(|e| format!("{e} (at most disparity.coarse_step_px)"))?;
+        .map_err(|e| e.with_note("at most disparity.coarse_step_px"))?;
         if self.search_px / self.coarse_step_px > MAX_STEPS {
-            return Err(format!(
-                "disparity.coarse_step_px: {} px makes {:.0} steps over search_px {} (at most {MAX_STEPS})",
-                self.coarse_step_px,
-                self.search_px / self.coarse_step_px,
-                self.search_px
+            return Err(ConfigError::invalid(
+                "disparity.coarse_step_px",
+                format!(
+                    "{} px makes {:.0} steps over search_px {} (at most {MAX_STEPS})",
+                    self.coarse_step_px,
+                    self.search_px / self.coarse_step_px,
+                    self.search_px
+                ),
             ));
         }
         if self.coarse_step_px / self.fine_step_px > MAX_STEPS {
-            return Err(format!(
-                "disparity.fine_step_px: {} px makes {:.0} steps per coarse step (at most {MAX_STEPS})",
-                self.fine_step_px,
-                self.coarse_step_px / self.fine_step_px
+            return Err(ConfigError::invalid(
+                "disparity.fine_step_px",
+                format!(
+                    "{} px makes {:.0} steps per coarse step (at most {MAX_STEPS})",
+                    self.fine_step_px,
+                    self.coarse_step_px / self.fine_step_px
+                ),
             ));
         }
         positive("disparity.centroid_dt_us", self.centroid_dt_us, MAX_TIME_US)?;
@@ -524,7 +587,7 @@ impl DisparityConfig {
 impl EkfConfig {
     /// Range checks of [`EkfConfig`]: at most 1000 initial measurements, integration steps
     /// of at least 10 µs (a second's prediction takes at most 100 000 of them).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         positive("ekf.sigma_d_px", self.sigma_d_px, MAX_PX)?;
         positive("ekf.sigma_uv_px", self.sigma_uv_px, MAX_PX)?;
         non_negative("ekf.accel_noise_mps2", self.accel_noise_mps2, 1e4)?;
@@ -547,10 +610,13 @@ impl EkfConfig {
 
 impl DecisionConfig {
     /// Range checks of [`DecisionConfig`].
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         let c = self.confidence;
         if !(c > 0.5 && c < 1.0) {
-            return Err(format!("decision.confidence: must be in (0.5, 1), got {c}"));
+            return Err(ConfigError::invalid(
+                "decision.confidence",
+                format!("must be in (0.5, 1), got {c}"),
+            ));
         }
         positive("decision.max_speed_mps", self.max_speed_mps, 1e4)?;
         positive("decision.min_disparity_px", self.min_disparity_px, MAX_PX)?;
@@ -603,16 +669,19 @@ mod tests {
         assert!(
             PredictorConfig::from_yaml("decision:\n  confidence: 1.0\n")
                 .expect_err("rejected")
+                .to_string()
                 .contains("confidence")
         );
         assert!(
             PredictorConfig::from_yaml("ekf:\n  sigma_dd: 1\n")
                 .expect_err("rejected")
+                .to_string()
                 .contains("sigma_dd")
         );
         assert!(
             PredictorConfig::from_yaml("tracker:\n  alpha_p: 1.5\n")
                 .expect_err("rejected")
+                .to_string()
                 .contains("alpha_p")
         );
     }
@@ -699,7 +768,10 @@ mod tests {
         ];
         for (yaml, key) in cases {
             let err = PredictorConfig::from_yaml(yaml).expect_err(yaml);
-            assert!(err.contains(key), "{yaml:?}: {err}");
+            // The key at fault, or (for a step too fine for its coarse step) the key it is
+            // checked against, named in the message; every value error names a key.
+            assert!(err.key().is_some(), "{yaml:?}: {err}");
+            assert!(err.to_string().contains(key), "{yaml:?}: {err}");
         }
     }
 

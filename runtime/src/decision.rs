@@ -97,14 +97,6 @@ impl Kinematics {
             cov: big * self.cov * big.transpose(),
         }
     }
-
-    /// Position covariance after `t` seconds of ballistic flight (first order).
-    pub fn position_covariance_at(&self, t: f64) -> Matrix3<f64> {
-        let pp = self.cov.fixed_view::<3, 3>(0, 0).into_owned();
-        let pv = self.cov.fixed_view::<3, 3>(0, 3).into_owned();
-        let vv = self.cov.fixed_view::<3, 3>(3, 3).into_owned();
-        pp + (pv + pv.transpose()) * t + vv * (t * t)
-    }
 }
 
 /// The confidence scales of a confidence level (see the module documentation).
@@ -186,8 +178,9 @@ pub struct Decision {
     pub t_crit_s: f64,
     /// Standard deviation of `t_crit`, s (first order, see the module documentation).
     pub t_crit_sigma_s: f64,
-    /// The predicted critical position `r(t_crit)`, m (body frame).
-    pub critical_point_m: Vector3<f64>,
+    /// The miss vector: the predicted critical position `r(t_crit)` relative to the vehicle,
+    /// m (body frame).
+    pub miss_vector_m: Vector3<f64>,
     /// `|r(t_crit)|`, m.
     pub miss_distance_m: f64,
     /// `|r_conf|` of eq. 17 (0 when the critical point is inside the sphere).
@@ -237,7 +230,7 @@ pub fn decide(
     Some(Decision {
         t_crit_s: t,
         t_crit_sigma_s: spread.sigma_t,
-        critical_point_m: r,
+        miss_vector_m: r,
         miss_distance_m: dist,
         confidence_norm: conf_norm,
         max_eigenvalue_m2: max_eig,

@@ -92,7 +92,7 @@ pub fn run_throw(
 ) -> Result<ThrowResult, String> {
     let (truth, ev) = simulate_throw(true_rig, aim, seed, throw_config, pixel)?;
     let geom = RectifiedRig::new(calibration).map_err(|e| e.to_string())?;
-    let mut p = Predictor::new(geom, config)?;
+    let mut p = Predictor::new(geom, config).map_err(|e| e.to_string())?;
     let mut first = None;
     replay(&mut p, &ev[0], &ev[1], &mut |o| {
         if let Output::Warning { t_us, .. } = o

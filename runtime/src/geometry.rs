@@ -7,6 +7,28 @@ use evade_rigs::Rig;
 use evade_rigs::camera::{Rectification, RectifyMap, stereo_rectify};
 use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
 
+/// One camera of the stereo pair.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Side {
+    /// The left camera (the reference of the rectified frame and of the disparity).
+    Left,
+    /// The right camera.
+    Right,
+}
+
+impl Side {
+    /// Both, left first (the order of per-camera arrays such as [`crate::Stats::events`]).
+    pub const BOTH: [Side; 2] = [Side::Left, Side::Right];
+
+    /// The index of per-camera arrays: 0 left, 1 right.
+    pub const fn index(self) -> usize {
+        match self {
+            Side::Left => 0,
+            Side::Right => 1,
+        }
+    }
+}
+
 /// Why a calibration cannot drive the predictor.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -100,18 +122,20 @@ impl RectifiedRig {
         self.rect.c1
     }
 
-    /// Rectified coordinates of camera `k`'s (0 left) raw pixel: one table load.
+    /// Rectified coordinates of the `side` camera's raw pixel: one table load.
     #[inline]
-    pub fn rectify(&self, k: usize, x: u16, y: u16) -> Option<[f32; 2]> {
-        self.maps[k & 1].get(x, y).filter(|p| p[0].is_finite())
+    pub fn rectify(&self, side: Side, x: u16, y: u16) -> Option<[f32; 2]> {
+        self.maps[side.index()]
+            .get(x, y)
+            .filter(|p| p[0].is_finite())
     }
 
-    /// Rectified coordinates of a sub-pixel raw point of camera `k` (the tables' function).
-    pub fn rectify_point(&self, k: usize, u: f64, v: f64) -> Option<Vector2<f64>> {
-        let (cam, r, c) = if k == 0 {
-            (&self.rig.left, &self.rect.r1, self.rect.c1)
-        } else {
-            (&self.rig.right, &self.rect.r2, self.rect.c2)
+    /// Rectified coordinates of a sub-pixel raw point of the `side` camera (the tables'
+    /// function).
+    pub fn rectify_point(&self, side: Side, u: f64, v: f64) -> Option<Vector2<f64>> {
+        let (cam, r, c) = match side {
+            Side::Left => (&self.rig.left, &self.rect.r1, self.rect.c1),
+            Side::Right => (&self.rig.right, &self.rect.r2, self.rect.c2),
         };
         let n = cam.undistort(u, v);
         let p = r * Vector3::new(n.x, n.y, 1.0);
@@ -194,8 +218,8 @@ mod tests {
             ] {
                 let pl = rig.left.project(&p).expect("left");
                 let pr = rig.right.project(&rig.left_to_right(&p)).expect("right");
-                let l = g.rectify_point(0, pl.x, pl.y).expect("l");
-                let r = g.rectify_point(1, pr.x, pr.y).expect("r");
+                let l = g.rectify_point(Side::Left, pl.x, pl.y).expect("l");
+                let r = g.rectify_point(Side::Right, pr.x, pr.y).expect("r");
                 assert!((l.y - r.y).abs() < 1e-6, "{name}: rows {} vs {}", l.y, r.y);
                 let d = g.disparity(l.x, r.x);
                 let q = g.triangulate(l.x, l.y, d).expect("d > 0");
@@ -213,13 +237,13 @@ mod tests {
         let rig = catalog::load_rig("dvs128-4mm").expect("rig");
         let g = RectifiedRig::new(&rig).expect("rectifies");
         for (x, y) in [(0u16, 0u16), (64, 64), (127, 3), (100, 127)] {
-            for k in 0..2 {
-                let t = g.rectify(k, x, y).expect("inside");
-                let c = g.rectify_point(k, x as f64, y as f64).expect("inside");
+            for side in Side::BOTH {
+                let t = g.rectify(side, x, y).expect("inside");
+                let c = g.rectify_point(side, x as f64, y as f64).expect("inside");
                 assert!((t[0] as f64 - c.x).abs() < 1e-3 && (t[1] as f64 - c.y).abs() < 1e-3);
             }
         }
-        assert_eq!(g.rectify(0, 128, 0), None);
+        assert_eq!(g.rectify(Side::Left, 128, 0), None);
     }
 
     #[test]

@@ -83,7 +83,7 @@ pub fn run_pair(
     right: &[Event],
 ) -> Result<IdleRun, String> {
     let geom = RectifiedRig::new(calibration).map_err(|e| e.to_string())?;
-    let mut p = Predictor::new(geom, config)?;
+    let mut p = Predictor::new(geom, config).map_err(|e| e.to_string())?;
     let mut warnings = 0;
     p.push_streams(left, right, &mut |o| {
         if let Output::Warning { .. } = o {

@@ -1,43 +1,76 @@
 //! evade-runtime: the onboard collision predictor of the paper's section V, fed by two
 //! calibrated DVS event streams and ending in a maneuver decision. It builds without OpenCV.
 //!
-//! - [`config`]: every parameter, with the paper's values as defaults (and the documented
+//! # Entry points
+//!
+//! - [`Predictor`] (with its [`PredictorConfig`]): raw events of both cameras in
+//!   ([`Predictor::push_streams`], [`Predictor::push_all`], [`Predictor::push`], or
+//!   [`replay`]), [`Output`]s out — measurements, EKF states and warnings — and [`Stats`].
+//! - [`RectifiedRig`]: the calibrated rig, rectified, that the predictor works in; [`Side`]
+//!   names a camera.
+//! - [`ClockGuard`]: a robust running clock per camera, in front of the predictor.
+//! - [`Ekf`]: the mixed-state EKF on its own (eqs. 9-12), for consistency checks.
+//!
+//! # The hot path (per event, no allocation)
+//!
+//! `camera` (time order, `noise` filter, rectification table, `sae` eq. 5) → `bank`
+//! (`lanes`: eq. 1's choice of tracker, vectorised over blocks of 32 events; `tracker`:
+//! eqs. 2-3 on the chosen tracker; `seeding` for unexplained events). Every millisecond the
+//! banks are maintained (`bank`: merge, kill); every `disparity.interval_us` the predictor
+//! matches trackers (`stereo`), refines the disparity on the SAEs (`sae`, eqs. 6-7), updates
+//! the EKF (`ekf`, eqs. 9-12) and decides (`closest`, eqs. 13-14; `decision`, eqs. 15-19).
+//! Start reading at `predictor.rs`, then `camera.rs` and `bank.rs`; docs/crates/runtime.md
+//! lists the invariants.
+//!
+//! # Modules
+//!
+//! - `config`: every parameter, with the paper's values as defaults (and the documented
 //!   places where evade differs), loadable from YAML.
-//! - [`decay`]: the fast `exp(-x)` of the per-event decays.
-//! - [`noise`]: the background-activity filter in front of everything.
-//! - [`geometry`]: the rectified pair (per-pixel tables) and eq. 10.
-//! - [`tracker`]: one circle tracker, eqs. 1-4; [`bank`]: a camera's trackers, the
-//!   assignment of events to them and their life cycle; `seeding`: spawning from unexplained
-//!   events; `lanes`: the vectorised choice of tracker (eq. 1).
-//! - [`stereo`]: matching trackers across cameras (section V-B).
-//! - [`sae`]: Surfaces of Active Events and the sub-pixel disparity, eqs. 5-7.
-//! - [`ekf`]: the mixed-state EKF, eqs. 9-12.
-//! - [`clock`]: a robust running clock per camera, in front of the predictor.
-//! - [`closest`]: the critical time, eqs. 13-14.
-//! - [`decision`]: propagation and the maneuver decision, eqs. 15-19.
-//! - [`idle`]: real recordings paired with a shifted copy (nothing approaches), for the
-//!   false-warning figure.
-//! - [`predictor`]: the event pipeline tying them together; [`replay`] feeds it two event
-//!   lists; [`eval`] runs it on simulated throws.
+//! - `decay`: the fast `exp(-x)` of the per-event decays.
+//! - `noise`: the background-activity filter in front of everything.
+//! - `geometry`: the rectified pair (per-pixel tables) and eq. 10.
+//! - `tracker`: one circle tracker, eqs. 1-4; `bank`: a camera's trackers, the assignment of
+//!   events to them and their life cycle; `seeding`: spawning from unexplained events;
+//!   `lanes`: the vectorised choice of tracker (eq. 1) beside its plain form.
+//! - `stereo`: matching trackers across cameras (section V-B).
+//! - `sae`: Surfaces of Active Events and the sub-pixel disparity, eqs. 5-7.
+//! - `ekf`: the mixed-state EKF, eqs. 9-12.
+//! - `clock`: a robust running clock per camera.
+//! - `closest`: the critical time, eqs. 13-14.
+//! - `decision`: propagation and the maneuver decision, eqs. 15-19.
+//! - `predictor`: the event pipeline tying them together; `replay` feeds it two event lists.
+//! - [`eval`] and [`idle`]: simulated throws and idle real scenes (to leave this crate).
 
 #![deny(missing_docs)]
 
-pub mod bank;
+mod bank;
 mod camera;
-pub mod clock;
-pub mod closest;
-pub mod config;
-pub mod decay;
-pub mod decision;
-pub mod ekf;
+mod clock;
+mod closest;
+mod config;
+mod decay;
+mod decision;
+mod ekf;
 pub mod eval;
-pub mod geometry;
+mod geometry;
 pub mod idle;
 mod lanes;
-pub mod noise;
-pub mod predictor;
-pub mod replay;
-pub mod sae;
+mod noise;
+mod predictor;
+mod replay;
+mod sae;
 mod seeding;
-pub mod stereo;
-pub mod tracker;
+mod stereo;
+mod tracker;
+
+pub use clock::{ClockGuard, ClockStats};
+pub use config::{
+    ConfigError, DecisionConfig, DisparityConfig, EkfConfig, FilterConfig, PredictorConfig,
+    StereoConfig, TrackerConfig,
+};
+pub use decision::Decision;
+pub use ekf::{Ekf, Measurement, Update};
+pub use geometry::{GeometryError, RectifiedRig, Side};
+pub use predictor::{Output, Predictor, PredictorError, Stats};
+pub use replay::replay;
+pub use tracker::{MAX_TRACKERS, Tracker};

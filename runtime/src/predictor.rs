@@ -12,11 +12,11 @@ use std::time::Instant;
 use evade_rigs::Event;
 use nalgebra::Vector3;
 
-use crate::camera::{Camera, Fate};
-use crate::config::PredictorConfig;
+use crate::camera::{CameraPath, Fate};
+use crate::config::{ConfigError, PredictorConfig};
 use crate::decision::{Decision, decide, kinematics_from_state};
 use crate::ekf::{D, Ekf, Measurement, Update, X, Y};
-use crate::geometry::RectifiedRig;
+use crate::geometry::{RectifiedRig, Side};
 use crate::sae::{Around, Refiner};
 use crate::stereo::{Match, match_trackers};
 use crate::tracker::Tracker;
@@ -56,17 +56,17 @@ pub enum Output {
         miss_vector_m: [f64; 3],
         /// `|r_conf|` (eq. 17).
         confidence_norm: f64,
-        /// Largest eigenvalue of the position covariance at `t_crit`, m².
-        max_eigenvalue: f64,
+        /// `max(Λ)`: the largest eigenvalue of the critical point's covariance (eq. 16), m².
+        max_eigenvalue_m2: f64,
     },
 }
 
 /// Counters of a run.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Stats {
-    /// Events per camera.
+    /// Events per camera (indexed by [`Side::index`]).
     pub events: [u64; 2],
-    /// Events dropped because their time went backwards, per camera.
+    /// Events dropped because their time went backwards, per camera ([`Side::index`]).
     pub backwards: [u64; 2],
     /// Events outside the rectified image.
     pub outside: u64,
@@ -96,12 +96,24 @@ pub struct Stats {
     pub tick_ns_max: u64,
 }
 
+/// Why a predictor could not be made.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum PredictorError {
+    /// The configuration is refused.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The rig's safety radius (`safety_radius_m`, used when `decision.safety_radius_m` is not
+    /// set) is not a positive number.
+    #[error("the rig's safety_radius_m must be a positive number, got {0}")]
+    SafetyRadius(f64),
+}
+
 /// The collision predictor.
 #[derive(Debug)]
 pub struct Predictor {
     geom: RectifiedRig,
     config: PredictorConfig,
-    cams: [Camera; 2],
+    cams: [CameraPath; 2],
     refiner: Refiner,
     ekf: Ekf,
     next_maintain_us: i64,
@@ -121,7 +133,7 @@ pub struct Predictor {
 
 impl Predictor {
     /// A predictor for a rectified rig.
-    pub fn new(geom: RectifiedRig, config: &PredictorConfig) -> Result<Self, String> {
+    pub fn new(geom: RectifiedRig, config: &PredictorConfig) -> Result<Self, PredictorError> {
         config.validate()?;
         let rig = geom.rig();
         let r_safe = config
@@ -129,7 +141,7 @@ impl Predictor {
             .safety_radius_m
             .unwrap_or(rig.safety_radius_m);
         if !(r_safe.is_finite() && r_safe > 0.0) {
-            return Err(format!("safety radius must be positive, got {r_safe}"));
+            return Err(PredictorError::SafetyRadius(r_safe));
         }
         let g_body = rig.body_in_left.0.inverse() * rig.gravity_left_mps2;
         let ekf = Ekf::new(
@@ -140,7 +152,7 @@ impl Predictor {
         );
         let n = config.tracker.max_trackers;
         Ok(Predictor {
-            cams: [0, 1].map(|k| Camera::new(&geom, k, config)),
+            cams: Side::BOTH.map(|side| CameraPath::new(&geom, side, config)),
             refiner: Refiner::new(&config.disparity),
             ekf,
             next_maintain_us: i64::MIN,
@@ -174,15 +186,15 @@ impl Predictor {
         self.last_decision.as_ref()
     }
 
-    /// The trackers of camera `k`.
-    pub fn trackers(&self, k: usize) -> &[Tracker] {
-        self.cams[k & 1].bank.trackers()
+    /// The trackers of the `side` camera.
+    pub fn trackers(&self, side: Side) -> &[Tracker] {
+        self.cams[side.index()].bank.trackers()
     }
 
-    /// Feeds one event of camera `k` (0 left); events must come in time order across both
+    /// Feeds one event of the `side` camera; events must come in time order across both
     /// cameras (a camera's event older than its previous one is dropped and counted).
-    pub fn push(&mut self, k: usize, e: &Event, out: &mut dyn FnMut(Output)) {
-        let k = k & 1;
+    pub fn push(&mut self, side: Side, e: &Event, out: &mut dyn FnMut(Output)) {
+        let k = side.index();
         self.stats.events[k] += 1;
         match self.cams[k].accept(e) {
             Fate::Backwards => {
@@ -227,17 +239,17 @@ impl Predictor {
         }
     }
 
-    /// Feeds a batch of camera `k`'s events: the same as [`Predictor::push`] for each, with
-    /// the events between ticks taken in one tight loop.
-    pub fn push_all(&mut self, k: usize, events: &[Event], out: &mut dyn FnMut(Output)) {
-        let k = k & 1;
+    /// Feeds a batch of the `side` camera's events: the same as [`Predictor::push`] for each,
+    /// with the events between ticks taken in one tight loop.
+    pub fn push_all(&mut self, side: Side, events: &[Event], out: &mut dyn FnMut(Output)) {
+        let k = side.index();
         let mut rest = events;
         while !rest.is_empty() {
             let until = self.next_tick_us();
             let taken = self.cams[k].run(rest, until, &mut self.stats);
             rest = &rest[taken..];
             if let Some((e, later)) = rest.split_first() {
-                self.push(k, e, out);
+                self.push(side, e, out);
                 rest = later;
             }
         }
@@ -261,10 +273,10 @@ impl Predictor {
                 (None, None) => return,
             };
             if take_left {
-                self.push(0, &left[i], out);
+                self.push(Side::Left, &left[i], out);
                 i += 1;
             } else {
-                self.push(1, &right[j], out);
+                self.push(Side::Right, &right[j], out);
                 j += 1;
             }
         }
@@ -422,13 +434,9 @@ impl Predictor {
                 t_us,
                 t_crit_us: t_us + (d.t_crit_s * 1e6).round() as i64,
                 miss_distance_m: d.miss_distance_m,
-                miss_vector_m: [
-                    d.critical_point_m.x,
-                    d.critical_point_m.y,
-                    d.critical_point_m.z,
-                ],
+                miss_vector_m: [d.miss_vector_m.x, d.miss_vector_m.y, d.miss_vector_m.z],
                 confidence_norm: d.confidence_norm,
-                max_eigenvalue: d.max_eigenvalue_m2,
+                max_eigenvalue_m2: d.max_eigenvalue_m2,
             });
         }
     }

@@ -40,6 +40,7 @@ impl Sae {
 
     /// Eq. 5 for an event at rectified `(u, v)` (rounded to the pixel grid).
     #[inline]
+    #[cfg(test)]
     pub fn push(&mut self, u: f32, v: f32, on: bool, t_us: i64) {
         self.set(self.cell(u, v), on, t_us);
     }

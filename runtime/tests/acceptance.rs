@@ -11,7 +11,7 @@
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, HoverJitter, ThrowConfig};
 use evade_rigs::{Rig, catalog};
-use evade_runtime::config::PredictorConfig;
+use evade_runtime::PredictorConfig;
 use evade_runtime::eval::{Summary, ThrowResult, run_throw, summarise};
 
 fn throws(rig: &Rig, n: u64, seed: u64, tc: &ThrowConfig, px: &PixelParams) -> Vec<ThrowResult> {

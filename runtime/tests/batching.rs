@@ -4,10 +4,10 @@
 
 use evade_rigs::sim::throw::Aim;
 use evade_rigs::{Event, catalog};
-use evade_runtime::config::PredictorConfig;
+use evade_runtime::PredictorConfig;
+use evade_runtime::RectifiedRig;
 use evade_runtime::eval::simulate_noisy_throw;
-use evade_runtime::geometry::RectifiedRig;
-use evade_runtime::predictor::{Output, Predictor, Stats};
+use evade_runtime::{Output, Predictor, Side, Stats};
 
 /// A noisy throw with defects: timestamps going backwards and pixels outside the sensor
 /// (which the background filter drops).
@@ -31,9 +31,9 @@ fn merged(p: &mut Predictor, l: &[Event], r: &[Event], runs: bool, out: &mut dyn
     while i < l.len() || j < r.len() {
         let left = j >= r.len() || (i < l.len() && l[i].t_us <= r[j].t_us);
         let (k, s, pos, other) = if left {
-            (0, l, &mut i, r.get(j).map(|e| (e.t_us, true)))
+            (Side::Left, l, &mut i, r.get(j).map(|e| (e.t_us, true)))
         } else {
-            (1, r, &mut j, l.get(i).map(|e| (e.t_us, false)))
+            (Side::Right, r, &mut j, l.get(i).map(|e| (e.t_us, false)))
         };
         let mut end = *pos + 1;
         if runs {

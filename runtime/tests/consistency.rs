@@ -23,11 +23,11 @@
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_rigs::{Rig, catalog};
-use evade_runtime::config::PredictorConfig;
-use evade_runtime::ekf::{Ekf, Measurement, Update};
+use evade_runtime::PredictorConfig;
+use evade_runtime::RectifiedRig;
 use evade_runtime::eval::simulate_throw;
-use evade_runtime::geometry::RectifiedRig;
-use evade_runtime::predictor::{Output, Predictor};
+use evade_runtime::{Ekf, Measurement, Update};
+use evade_runtime::{Output, Predictor};
 use nalgebra::{Vector3, Vector6};
 
 /// The χ² quantile of `dof` degrees of freedom at the standard normal quantile `z`

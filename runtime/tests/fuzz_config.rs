@@ -3,7 +3,7 @@
 //! passes validation. Bounded for CI by `EVADE_FUZZ_CASES` (default
 //! 1500).
 
-use evade_runtime::config::PredictorConfig;
+use evade_runtime::PredictorConfig;
 use proptest::prelude::*;
 
 fn cases() -> u32 {

@@ -7,11 +7,11 @@
 use evade_rigs::catalog;
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, ThrowConfig};
-use evade_runtime::config::PredictorConfig;
+use evade_runtime::PredictorConfig;
+use evade_runtime::RectifiedRig;
 use evade_runtime::eval::simulate_throw;
-use evade_runtime::geometry::RectifiedRig;
-use evade_runtime::predictor::{Output, Predictor};
-use evade_runtime::replay::replay;
+use evade_runtime::replay;
+use evade_runtime::{Output, Predictor};
 use nalgebra::Vector3;
 
 #[test]

@@ -10,11 +10,11 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_rigs::{Event, catalog};
-use evade_runtime::config::PredictorConfig;
+use evade_runtime::PredictorConfig;
+use evade_runtime::RectifiedRig;
 use evade_runtime::eval::simulate_throw;
-use evade_runtime::geometry::RectifiedRig;
-use evade_runtime::predictor::{Output, Predictor};
-use evade_runtime::replay::replay;
+use evade_runtime::replay;
+use evade_runtime::{Output, Predictor};
 
 struct Counting;
 

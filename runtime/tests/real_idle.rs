@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 
 use evade_rigs::recording::{self, Geometry};
 use evade_rigs::{Event, EventBatch, Rig, catalog};
-use evade_runtime::config::PredictorConfig;
+use evade_runtime::PredictorConfig;
 use evade_runtime::idle::{IdleRun, Shift, run_pair, shifted_pair};
 
 fn realdata() -> PathBuf {

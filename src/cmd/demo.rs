@@ -175,11 +175,11 @@ fn throws_step(
         &PixelParams::default(),
     )
     .map_err(anyhow::Error::msg)?;
-    let geom = evade_runtime::geometry::RectifiedRig::new(recovered)?;
+    let geom = evade_runtime::RectifiedRig::new(recovered)?;
     let mut history = super::run_plot::History::new(&geom);
-    let mut p = evade_runtime::predictor::Predictor::new(geom, &Default::default())
-        .map_err(anyhow::Error::msg)?;
-    evade_runtime::replay::replay(&mut p, &ev[0], &ev[1], &mut |o| history.push(&o));
+    let mut p =
+        evade_runtime::Predictor::new(geom, &Default::default()).map_err(anyhow::Error::msg)?;
+    evade_runtime::replay(&mut p, &ev[0], &ev[1], &mut |o| history.push(&o));
     super::run_plot::write_plots(&root.join("throw-plots"), &history, Some(&truth))?;
     Ok(())
 }
@@ -225,7 +225,7 @@ fn idle_step(
         &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 1.5, 2.3, 3.4, 5.5]
     };
     let started = std::time::Instant::now();
-    let config = evade_runtime::config::PredictorConfig::default();
+    let config = evade_runtime::PredictorConfig::default();
     let (mut minutes, mut warnings, mut pairs) = (0.0, 0u64, 0usize);
     for f in &files {
         let mut reader = match evade_rigs::recording::open(f) {

@@ -14,10 +14,10 @@ use evade_rigs::mavlink::companion::Companion;
 use evade_rigs::mavlink::warning::Warning;
 use evade_rigs::recording::{self, EventReader};
 use evade_rigs::{Event, EventBatch, Rig, catalog};
-use evade_runtime::clock::{ClockGuard, ClockStats};
-use evade_runtime::config::PredictorConfig;
-use evade_runtime::geometry::RectifiedRig;
-use evade_runtime::predictor::{Output, Predictor};
+use evade_runtime::PredictorConfig;
+use evade_runtime::RectifiedRig;
+use evade_runtime::{ClockGuard, ClockStats};
+use evade_runtime::{Output, Predictor, Side};
 use nalgebra::Vector3;
 use serde_json::json;
 
@@ -166,7 +166,7 @@ impl Sinks<'_> {
                 miss_distance_m,
                 miss_vector_m,
                 confidence_norm,
-                max_eigenvalue,
+                max_eigenvalue_m2,
             } => {
                 if self.first_warning_us.is_none() {
                     self.first_warning_us = Some(t_us);
@@ -195,7 +195,7 @@ impl Sinks<'_> {
                 }
                 json!({"type": "warning", "t_us": t_us, "t_crit_us": t_crit_us,
                        "miss_distance_m": miss_distance_m, "miss_vector_m": miss_vector_m,
-                       "confidence_norm": confidence_norm, "max_eigenvalue": max_eigenvalue})
+                       "confidence_norm": confidence_norm, "max_eigenvalue_m2": max_eigenvalue_m2})
             }
         };
         if let Some(w) = &mut self.json {
@@ -257,7 +257,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
                     for e in &events {
                         guards[k & 1].push(*e, &mut |e| passed.push(e));
                     }
-                    predictor.push_all(k, &passed, &mut |o| sinks.take(o));
+                    predictor.push_all(Side::BOTH[k & 1], &passed, &mut |o| sinks.take(o));
                 }
                 Err(mpsc::RecvTimeoutError::Timeout) => {}
                 Err(mpsc::RecvTimeoutError::Disconnected) => break,
@@ -698,7 +698,7 @@ fn replay_files(
         let run = &s.batch.events[s.pos..s.pos + n];
         s.pos += n;
         s.last_us = Some(last_us);
-        predictor.push_all(k, run, out);
+        predictor.push_all(Side::BOTH[k], run, out);
     }
     Ok(Inputs {
         clocks: streams.each_ref().map(|s| *s.guard.stats()),

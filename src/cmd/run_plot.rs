@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use evade_rigs::plot::{Figure, write_svg_png};
 use evade_rigs::sim::truth::ThrowTruth;
-use evade_runtime::geometry::RectifiedRig;
-use evade_runtime::predictor::Output;
+use evade_runtime::Output;
+use evade_runtime::RectifiedRig;
 use nalgebra::Vector3;
 use plotters::prelude::*;
 
