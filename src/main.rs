@@ -3,6 +3,7 @@
 
 mod cli;
 mod cmd;
+mod eval;
 mod progress;
 mod signals;
 

@@ -7,6 +7,11 @@
 //! The calibrated paper rig runs by default; the table over every setting is known not to
 //! hold yet (see the README's figures) and runs with `--ignored`.
 
+// The evaluation lives in the CLI (it needs the simulator); the tests include its file.
+#[path = "../src/eval/throws.rs"]
+#[allow(dead_code)]
+mod throws;
+
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -14,7 +19,7 @@ use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, RigRanges, ThrowConfig, ThrowVariation, random_rig};
 use evade_rigs::{Rig, catalog};
 use evade_runtime::PredictorConfig;
-use evade_runtime::eval::{Summary, ThrowResult, run_throw, summarise};
+use throws::{Summary, ThrowResult, run_throw, summarise};
 
 fn evade(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_evade"))

@@ -12,7 +12,8 @@
 //! - [`calibration`]: stereo calibration files (evade, OpenCV, Kalibr, ROS) and a loader
 //!   that recognises them.
 //! - [`camera`]: pinhole + radtan projection, undistortion and stereo rectification.
-//! - [`sim`]: the event-camera simulator (LED board sweeps, ball throws, LED toggles).
+//! - `sim` (feature `sim`, on by default): the event-camera simulator (LED board sweeps, ball
+//!   throws, LED toggles). The onboard runtime builds without it.
 //! - [`mavlink`]: the flight-controller link (MAVLink 2): TIMESYNC, commands, parameters,
 //!   warnings, the offboard escape and a PX4 emulator; [`clock`]: real or virtual time.
 //!
@@ -45,6 +46,7 @@ pub mod mavlink;
 pub mod plot;
 pub mod recording;
 pub mod rig;
+#[cfg(feature = "sim")]
 pub mod sim;
 mod stats;
 pub mod yaml;

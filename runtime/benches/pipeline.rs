@@ -3,6 +3,11 @@
 //! board and a real DVS128 recording (as recorded, and 100 times faster), and the cost of one
 //! measurement step (from the event that completes a measurement to its warning).
 
+// The evaluation lives in the CLI (it needs the simulator); the benches include its file.
+#[path = "../../src/eval/throws.rs"]
+#[allow(dead_code)]
+mod throws;
+
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::Aim;
@@ -19,7 +24,7 @@ fn streams() -> [Vec<Event>; 2] {
     let mut offset = 0i64;
     for seed in 0..8u64 {
         let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
-        let (_, ev) = evade_runtime::eval::simulate_noisy_throw(&rig, aim, seed, 1.0).expect("sim");
+        let (_, ev) = throws::simulate_noisy_throw(&rig, aim, seed, 1.0).expect("sim");
         let end = ev
             .iter()
             .filter_map(|v| v.last())

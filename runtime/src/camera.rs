@@ -170,14 +170,28 @@ impl CameraPath {
 mod tests {
     use super::*;
     use evade_rigs::catalog;
-    use evade_rigs::sim::throw::Aim;
+    use evade_rigs::sim::PixelParams;
+    use evade_rigs::sim::throw::{self, Aim, ThrowConfig};
 
     #[test]
     fn the_avx2_path_equals_the_generic_one() {
         let rig = catalog::load_rig("paper").expect("rig");
         let geom = RectifiedRig::new(&rig).expect("geometry");
         let config = PredictorConfig::default();
-        let (_, ev) = crate::eval::simulate_noisy_throw(&rig, Aim::Hit, 7, 2.0).expect("sim");
+        let mut ev: [Vec<Event>; 2] = [Vec::new(), Vec::new()];
+        let pixel = PixelParams {
+            noise_hz: 2.0,
+            ..PixelParams::default()
+        };
+        let hit = ThrowConfig {
+            aim: Aim::Hit,
+            ..ThrowConfig::default()
+        };
+        throw::simulate(&rig, &hit, &pixel, 7, &mut |k, e| {
+            ev[k].extend_from_slice(e);
+            Ok(())
+        })
+        .expect("sim");
         let mut dispatched = CameraPath::new(&geom, Side::Left, &config);
         assert!(
             dispatched.avx2,

@@ -39,7 +39,6 @@
 //! - `closest`: the critical time, eqs. 13-14.
 //! - `decision`: propagation and the maneuver decision, eqs. 15-19.
 //! - `predictor`: the event pipeline tying them together; `replay` feeds it two event lists.
-//! - [`eval`] and [`idle`]: simulated throws and idle real scenes (to leave this crate).
 
 #![deny(missing_docs)]
 
@@ -51,9 +50,7 @@ mod config;
 mod decay;
 mod decision;
 mod ekf;
-pub mod eval;
 mod geometry;
-pub mod idle;
 mod lanes;
 mod noise;
 mod predictor;

@@ -4,15 +4,21 @@
 //!
 //! Asserted on the paper's rig (the runtime issue's acceptance): at least 95 % of the hits
 //! predicted before they enter the safety sphere, a median margin of at least 0.30 s, and at
-//! most 5 % of the misses warned (measured: 100 %, 0.32 s, 0 %). Other conditions on the
-//! paper's rig (noise, a hovering vehicle, drag) are asserted looser (90 % of hits, 20 % of
-//! misses) on 30 throws each.
+//! most 5 % of the misses warned (measured: 47 of 47 hits, median 0.317 s, 0 of 53 misses).
+//! Other conditions on the paper's rig (noise, a hovering vehicle, drag), 30 throws each, are
+//! asserted at 90 % of the hits (measured: 100 % in each) and, as issue 14 asks, at most 5 %
+//! of the misses warned (measured: 0 of 19, 17 and 16).
+
+// The evaluation lives in the CLI (it needs the simulator); the tests include its file.
+#[path = "../../src/eval/throws.rs"]
+#[allow(dead_code)]
+mod throws;
 
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, HoverJitter, ThrowConfig};
 use evade_rigs::{Rig, catalog};
 use evade_runtime::PredictorConfig;
-use evade_runtime::eval::{Summary, ThrowResult, run_throw, summarise};
+use throws::{Summary, ThrowResult, run_throw, summarise};
 
 fn throws(rig: &Rig, n: u64, seed: u64, tc: &ThrowConfig, px: &PixelParams) -> Vec<ThrowResult> {
     let config = PredictorConfig::default();
@@ -106,7 +112,7 @@ fn other_rigs_noise_and_a_hovering_vehicle() {
             "case {k}: {s:?}"
         );
         assert!(
-            (s.misses - s.misses_rejected) as f64 <= 0.2 * s.misses as f64,
+            (s.misses - s.misses_rejected) as f64 <= 0.05 * s.misses as f64,
             "case {k}: {s:?}"
         );
     }

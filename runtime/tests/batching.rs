@@ -1,13 +1,23 @@
 //! The predictor's batched paths (`push_streams`, `push_all`) against feeding the merged
-//! streams one event at a time: the same events reach the same stages and the same ticks,
-//! and the trackers' block-wise assignment gives the same predictions.
+//! streams one event at a time. Exactly the same: the events that reach each stage (counts of
+//! events, backwards, filtered, outside) and the ticks. Not exactly the same: `push_streams`
+//! and `push_all` assign the trackers' events in blocks of up to 32, against the trackers as
+//! they were at the block's start, where a single `push` assigns each event after its
+//! predecessor's update (see `TrackerBank::push_columns`); so the measurements may differ, and
+//! the test asserts that their number differs by at most 5 % and the first warning by at most
+//! 10 ms, on two noisy throws with defects (both warn either way).
+
+// The evaluation lives in the CLI (it needs the simulator); the tests include its file.
+#[path = "../../src/eval/throws.rs"]
+#[allow(dead_code)]
+mod throws;
 
 use evade_rigs::sim::throw::Aim;
 use evade_rigs::{Event, catalog};
 use evade_runtime::PredictorConfig;
 use evade_runtime::RectifiedRig;
-use evade_runtime::eval::simulate_noisy_throw;
 use evade_runtime::{Output, Predictor, Side, Stats};
+use throws::simulate_noisy_throw;
 
 /// A noisy throw with defects: timestamps going backwards and pixels outside the sensor
 /// (which the background filter drops).
@@ -93,7 +103,8 @@ fn batched_feeding_reaches_the_same_stages_and_ticks_as_single_events() {
                 "seed {seed}"
             );
         }
-        // Block-wise assignment may move a measurement, never the prediction.
+        // Block-wise assignment may change measurements (at most 5 % of their number) and move
+        // the first warning (at most 10 ms).
         let m = |o: &[Output]| {
             o.iter()
                 .filter(|o| matches!(o, Output::Measurement { .. }))

@@ -20,15 +20,20 @@
 //! (-0.155 px, see `measurements.rs`) are not white: the covariance shrinks as if each
 //! measurement were independent, faster than the error does.
 
+// The evaluation lives in the CLI (it needs the simulator); the tests include its file.
+#[path = "../../src/eval/throws.rs"]
+#[allow(dead_code)]
+mod throws;
+
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_rigs::{Rig, catalog};
 use evade_runtime::PredictorConfig;
 use evade_runtime::RectifiedRig;
-use evade_runtime::eval::simulate_throw;
 use evade_runtime::{Ekf, Measurement, Update};
 use evade_runtime::{Output, Predictor};
 use nalgebra::{Vector3, Vector6};
+use throws::simulate_throw;
 
 /// The χ² quantile of `dof` degrees of freedom at the standard normal quantile `z`
 /// (Wilson-Hilferty; relative error well below 1 % for the hundreds of degrees of freedom of

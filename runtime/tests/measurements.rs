@@ -4,15 +4,20 @@
 //! a standard deviation, and a median absolute deviation within a Gaussian's (0.6745 σ).
 //! Measured: u 0.02 / 0.21 px, v 0.05 / 0.47 px, d -0.155 / 0.11 px (bias / median |dev|).
 
+// The evaluation lives in the CLI (it needs the simulator); the tests include its file.
+#[path = "../../src/eval/throws.rs"]
+#[allow(dead_code)]
+mod throws;
+
 use evade_rigs::catalog;
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_runtime::PredictorConfig;
 use evade_runtime::RectifiedRig;
-use evade_runtime::eval::simulate_throw;
 use evade_runtime::replay;
 use evade_runtime::{Output, Predictor};
 use nalgebra::Vector3;
+use throws::simulate_throw;
 
 #[test]
 fn measurements_sit_on_the_true_ball() {

@@ -4,6 +4,11 @@
 // A global allocator is unsafe by nature; this one only counts and forwards to `System`.
 #![allow(unsafe_code)]
 
+// The evaluation lives in the CLI (it needs the simulator); the tests include its file.
+#[path = "../../src/eval/throws.rs"]
+#[allow(dead_code)]
+mod throws;
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
@@ -12,9 +17,9 @@ use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_rigs::{Event, catalog};
 use evade_runtime::PredictorConfig;
 use evade_runtime::RectifiedRig;
-use evade_runtime::eval::simulate_throw;
 use evade_runtime::replay;
 use evade_runtime::{Output, Predictor};
+use throws::simulate_throw;
 
 struct Counting;
 

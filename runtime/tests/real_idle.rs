@@ -7,12 +7,20 @@
 //! Reports the replayed time as "idle minutes" and the false warnings per idle minute. Needs
 //! `../shared/realdata` (relative to the repository root) and fails loudly without it.
 
+// The evaluation lives in the CLI (it needs the simulator); the tests include its file.
+#[path = "../../src/eval/idle.rs"]
+#[allow(dead_code)]
+mod idle;
+#[path = "../../src/eval/throws.rs"]
+#[allow(dead_code)]
+mod throws;
+
 use std::path::{Path, PathBuf};
 
 use evade_rigs::recording::{self, Geometry};
 use evade_rigs::{Event, EventBatch, Rig, catalog};
 use evade_runtime::PredictorConfig;
-use evade_runtime::idle::{IdleRun, Shift, run_pair, shifted_pair};
+use idle::{IdleRun, Shift, run_pair, shifted_pair};
 
 fn realdata() -> PathBuf {
     let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/realdata");

@@ -161,13 +161,13 @@ fn throws_step(
         &indicatif::ProgressBar::hidden(),
     )?;
     super::eval::write_report(&eval_args.out, &results)?;
-    let s = evade_runtime::eval::summarise(&results);
+    let s = crate::eval::throws::summarise(&results);
     for line in super::eval::table(&s).lines() {
         writeln!(out, "   {line}")?;
     }
     writeln!(out, "   ({:.1} s)", started.elapsed().as_secs_f64())?;
     // One hit drawn as the paper's Fig. 9 and Fig. 10.
-    let (truth, ev) = evade_runtime::eval::simulate_throw(
+    let (truth, ev) = crate::eval::throws::simulate_throw(
         rig,
         Aim::Hit,
         7,
@@ -193,7 +193,7 @@ fn idle_step(
     recovered: &Rig,
     args: &DemoArgs,
 ) -> anyhow::Result<()> {
-    use evade_runtime::idle::{Shift, run_pair, shifted_pair};
+    use crate::eval::idle::{Shift, run_pair, shifted_pair};
     writeln!(
         out,
         "5. Real recordings with nothing approaching (each paired with its copy shifted 1-8 px)"

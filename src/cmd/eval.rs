@@ -10,12 +10,12 @@ use std::process::ExitCode;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 
+use crate::eval::throws::{Summary, ThrowResult, run_throw, summarise};
 use evade_rigs::catalog;
 use evade_rigs::plot::{Figure, write_svg_png};
 use evade_rigs::recording::AtomicFile;
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, RigRanges, ThrowConfig, ThrowVariation, random_rig};
-use evade_runtime::eval::{Summary, ThrowResult, run_throw, summarise};
 use indicatif::ProgressBar;
 use plotters::prelude::*;
 

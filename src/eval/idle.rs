@@ -5,9 +5,9 @@
 
 use evade_rigs::{Event, Rig};
 
-use crate::config::PredictorConfig;
-use crate::geometry::RectifiedRig;
-use crate::predictor::{Output, Predictor};
+use evade_runtime::{Output, Predictor, PredictorConfig, RectifiedRig};
+
+use super::throws::EvalError;
 
 /// How the right camera's copy is made from the left camera's events.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -81,9 +81,9 @@ pub fn run_pair(
     config: &PredictorConfig,
     left: &[Event],
     right: &[Event],
-) -> Result<IdleRun, String> {
-    let geom = RectifiedRig::new(calibration).map_err(|e| e.to_string())?;
-    let mut p = Predictor::new(geom, config).map_err(|e| e.to_string())?;
+) -> Result<IdleRun, EvalError> {
+    let geom = RectifiedRig::new(calibration)?;
+    let mut p = Predictor::new(geom, config)?;
     let mut warnings = 0;
     p.push_streams(left, right, &mut |o| {
         if let Output::Warning { .. } = o {

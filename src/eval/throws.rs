@@ -1,5 +1,10 @@
 //! Evaluation on simulated throws: simulate a throw with the true rig, run the predictor with
-//! (possibly another) calibration, and compare its first warning with the truth.
+//! (possibly another) calibration, and compare its first warning with the truth
+//! (`evade eval throws`, `evade demo`).
+//!
+//! It lives in the CLI, not in the onboard runtime, because it needs the simulator and its
+//! truth. The runtime's tests and benches, and the end-to-end tests, include this file
+//! (`#[path]`); it names everything by absolute paths so that it compiles in each.
 
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{self, Aim, ThrowConfig};
@@ -7,10 +12,29 @@ use evade_rigs::sim::truth::ThrowTruth;
 use evade_rigs::{Event, Rig};
 use serde::Serialize;
 
-use crate::config::PredictorConfig;
-use crate::geometry::RectifiedRig;
-use crate::predictor::{Output, Predictor};
-use crate::replay::replay;
+use evade_rigs::sim::SimError;
+use evade_runtime::{
+    GeometryError, Output, Predictor, PredictorConfig, PredictorError, RectifiedRig, replay,
+};
+
+/// Why a throw could not be evaluated.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// The simulator refused the throw or its pixels.
+    #[error("simulating throw {seed}: {source}")]
+    Simulation {
+        /// The throw's seed.
+        seed: u64,
+        /// The simulator's error.
+        source: SimError,
+    },
+    /// The calibration cannot drive the predictor.
+    #[error("the calibration cannot drive the predictor: {0}")]
+    Geometry(#[from] GeometryError),
+    /// The predictor refused its configuration.
+    #[error("the predictor: {0}")]
+    Predictor(#[from] PredictorError),
+}
 
 /// One throw's outcome.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -46,7 +70,7 @@ pub fn simulate_throw(
     seed: u64,
     throw_config: &ThrowConfig,
     pixel: &PixelParams,
-) -> Result<(ThrowTruth, [Vec<Event>; 2]), String> {
+) -> Result<(ThrowTruth, [Vec<Event>; 2]), EvalError> {
     let mut ev: [Vec<Event>; 2] = [Vec::new(), Vec::new()];
     let truth = throw::simulate(
         rig,
@@ -61,18 +85,20 @@ pub fn simulate_throw(
             Ok(())
         },
     )
-    .map_err(|e| e.to_string())?;
+    .map_err(|source| EvalError::Simulation { seed, source })?;
     Ok((truth, ev))
 }
 
 /// [`simulate_throw`] with the default throw and pixels but background noise of `noise_hz`
 /// per pixel: the streams of the runtime's tests and benches.
+// Used by the runtime's tests and benches only, not by the CLI.
+#[allow(dead_code)]
 pub fn simulate_noisy_throw(
     rig: &Rig,
     aim: Aim,
     seed: u64,
     noise_hz: f64,
-) -> Result<(ThrowTruth, [Vec<Event>; 2]), String> {
+) -> Result<(ThrowTruth, [Vec<Event>; 2]), EvalError> {
     let pixel = PixelParams {
         noise_hz,
         ..PixelParams::default()
@@ -89,10 +115,10 @@ pub fn run_throw(
     throw_config: &ThrowConfig,
     pixel: &PixelParams,
     config: &PredictorConfig,
-) -> Result<ThrowResult, String> {
+) -> Result<ThrowResult, EvalError> {
     let (truth, ev) = simulate_throw(true_rig, aim, seed, throw_config, pixel)?;
-    let geom = RectifiedRig::new(calibration).map_err(|e| e.to_string())?;
-    let mut p = Predictor::new(geom, config).map_err(|e| e.to_string())?;
+    let geom = RectifiedRig::new(calibration)?;
+    let mut p = Predictor::new(geom, config)?;
     let mut first = None;
     replay(&mut p, &ev[0], &ev[1], &mut |o| {
         if let Output::Warning { t_us, .. } = o

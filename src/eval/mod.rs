@@ -1,0 +1,7 @@
+//! Evaluation against simulated truth and idle real scenes: the CLI's, not the onboard
+//! runtime's (it needs the simulator). `throws` runs the predictor on simulated throws
+//! (`evade eval throws`); `idle` pairs real recordings with shifted copies (`evade demo`'s
+//! false-warning figure).
+
+pub mod idle;
+pub mod throws;
