@@ -12,7 +12,8 @@
 //!
 //! Where eq. 6 maximises the raw product of the two surfaces, evade minimises their sum of
 //! squared differences: on the SAE's time ramps the product prefers shifts towards the most
-//! recent events and locks to whole pixels (a test shows 7.6 px measured as 8), while the
+//! recent events and locks to whole pixels (a true 7.6 px is found at 8 px; the test
+//! `the_papers_product_locks_to_whole_pixels_where_the_ssd_does_not`), while the
 //! squared difference is minimal at the true shift. The sub-pixel information is in the
 //! event times: a moving outline crosses each pixel at a time that encodes where it is.
 
@@ -726,6 +727,73 @@ mod tests {
                 assert!(got >= lo && got <= hi, "{m:?}: {got} outside [{lo}, {hi}]");
             }
         }
+    }
+
+    /// Eq. 6 as printed: the raw product of the left and right shifted surfaces (eq. 7) over
+    /// `win`, the right surface read at `u − d`.
+    fn product(left: &Sae, right: &Sae, win: (i64, i64, i64, i64), d: f64, dt: f64) -> f64 {
+        let (x0, x1, y0, y1) = win;
+        let now = 40_000;
+        let mut s = 0.0;
+        for p in 0..2 {
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    s += left.shifted(p, x, y, now, dt)
+                        * right.shifted_at(p, x as f64 - d, y, now, dt);
+                }
+            }
+        }
+        s
+    }
+
+    /// The departure from eq. 6 (module docs): a ball moving at a true disparity of 7.6 px,
+    /// matched over 5-11 px in 0.1 px steps on the same window, is found at a whole pixel by
+    /// eq. 6's raw product and within 0.15 px by the sum of squared differences (and by the
+    /// refinement).
+    #[test]
+    fn the_papers_product_locks_to_whole_pixels_where_the_ssd_does_not() {
+        let c = DisparityConfig::default();
+        let (true_d, vx, vy) = (7.6, 0.1, -0.25);
+        let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
+        moving(&mut l, 60.0, 50.0, vx, vy, 3.0);
+        moving(&mut r, 60.0 - true_d, 50.0, vx, vy, 3.0);
+        let (u, v) = (60.0 + 40.0 * vx, 50.0 + 40.0 * vy);
+        let h = (c.window_radii * 3.0).ceil();
+        let win = (
+            (u - h) as i64,
+            (u + h) as i64,
+            (v - h) as i64,
+            (v + h) as i64,
+        );
+        let dt = c.delta_t_us;
+        let grid = || (50..=110).map(|k| k as f64 * 0.1);
+        let argmax = |f: &dyn Fn(f64) -> f64| {
+            grid()
+                .max_by(|a, b| f(*a).total_cmp(&f(*b)))
+                .expect("a grid")
+        };
+        let by_product = argmax(&|d| product(&l, &r, win, d, dt));
+        let by_ssd = argmax(&|d| correlation(&l, &r, win, d, 40_000, dt));
+        eprintln!("true {true_d} px: eq. 6's product {by_product:.1} px, SSD {by_ssd:.1} px");
+        assert!(
+            (by_product - by_product.round()).abs() < 0.05 && (by_product - true_d).abs() > 0.3,
+            "product at {by_product}"
+        );
+        assert!((by_ssd - true_d).abs() <= 0.15, "SSD at {by_ssd}");
+        let m = refine(
+            &l,
+            &r,
+            &Around {
+                u,
+                v,
+                radius: 3.0,
+                disparity: 9.0,
+            },
+            40_000,
+            &c,
+        )
+        .expect("found");
+        assert!((m.d - true_d).abs() <= 0.15, "refined {}", m.d);
     }
 
     const AT: Around = Around {
