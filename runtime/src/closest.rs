@@ -100,8 +100,9 @@ fn cubic(a: f64, b: f64, c: f64) -> Roots {
     Roots::of(&buf[..n])
 }
 
-/// The first future time (`t > 0`, seconds) at which `p(t) = p0 + v t + g t² / 2` has a local
-/// minimum of its distance to the origin (eq. 14), and that distance; `None` when the distance
+/// Eqs. 13-14: the first future time `t_crit > 0` (seconds) at which
+/// `r(t) = p0 + v t + g t²/2` has a local minimum of its distance to the origin,
+/// `r(t_crit) · ṙ(t_crit) = 0`, and that distance `‖r(t_crit)‖`; `None` when the distance
 /// only grows from now on.
 pub fn critical_time(p0: &Vector3<f64>, v: &Vector3<f64>, g: &Vector3<f64>) -> Option<(f64, f64)> {
     let a = g / 2.0;

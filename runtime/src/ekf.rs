@@ -30,7 +30,7 @@ use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 
 use crate::config::EkfConfig;
 
-/// State indices (eq. 9).
+/// State indices of eq. 9, `x = [d, Ż, x_com, Ẋ, y_com, Ẏ]ᵀ`: the disparity.
 pub const D: usize = 0;
 /// `Zdot`.
 pub const VZ: usize = 1;
@@ -43,7 +43,8 @@ pub const Y: usize = 4;
 /// `Ydot`.
 pub const VY: usize = 5;
 
-/// A measurement `[d, x, y]` at a time (eq. 12); `x`, `y` relative to the principal point.
+/// A measurement at a time, eq. 12: `z = h(x) = [x₁, x₃, x₅]ᵀ = [d, x, y]ᵀ`; `x`, `y`
+/// relative to the principal point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Measurement {
     /// Time, µs.
@@ -155,7 +156,9 @@ impl Ekf {
         self.rejections = 0;
     }
 
-    /// Continuous dynamics (eq. 11, gravity as a vector).
+    /// Continuous dynamics, eq. 11 with gravity a vector `g`: `ẋ = q(x)` with
+    /// `ḋ = −d² Ż/(f b)`, `ẍ_com = (Ẋ/b − Ż x_com/(f b)) d`, `ẏ_com = (Ẏ/b − Ż y_com/(f b)) d`,
+    /// `Z̈ = g_z`, `Ẍ = g_x`, `Ÿ = g_y`.
     fn q(&self, s: &Vector6<f64>) -> Vector6<f64> {
         let fb = self.f_px * self.b_m;
         let (d, vz, x, vx, y, vy) = (s[D], s[VZ], s[X], s[VX], s[Y], s[VY]);

@@ -173,7 +173,9 @@ impl RectifiedRig {
         ))
     }
 
-    /// Eq. 10: rectified `(u, v, d)` of a rectified-frame point.
+    /// Eq. 10 inverted: rectified `(u, v, d)` of a rectified-frame point `(X, Y, Z)`,
+    /// `u = f X/Z + c_x`, `v = f Y/Z + c_y`, `d = f b/Z` (the paper's `X = b u/d`, `Y = b v/d`,
+    /// `Z = b f/d` with `u`, `v` from the principal point).
     pub fn project(&self, p: &Vector3<f64>) -> Option<Vector3<f64>> {
         (p.z > 0.0).then(|| {
             let f = self.rect.f_px;

@@ -39,7 +39,7 @@ impl Sae {
         }
     }
 
-    /// Eq. 5 for an event at rectified `(u, v)` (rounded to the pixel grid).
+    /// Eq. 5, `Σₚ(p) ← t`, for an event at rectified `p = (u, v)` (rounded to the pixel grid).
     #[inline]
     #[cfg(test)]
     pub fn push(&mut self, u: f32, v: f32, on: bool, t_us: i64) {
@@ -99,7 +99,7 @@ impl Sae {
         }
     }
 
-    /// Eq. 7 at integer pixel `(x, y)`.
+    /// Eq. 7, `Σ̃(p) = max(Σ(p) − t_curr + ΔT, 0)`, at integer pixel `(x, y)`.
     #[cfg(test)]
     fn shifted(&self, p: usize, x: i64, y: i64, now: i64, dt: f64) -> f64 {
         ramp(self.at(p, x, y), now, dt)
