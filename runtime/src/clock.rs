@@ -30,7 +30,7 @@ pub struct ClockStats {
     pub passed: u64,
     /// Events dropped as out of line (not followed by the next events).
     pub outliers: u64,
-    /// Confirmed forward jumps of more than [`REPORTED_JUMP_US`].
+    /// Confirmed forward jumps of more than `REPORTED_JUMP_US` (1 s).
     pub jumps_forward: u64,
     /// Confirmed backward jumps of more than the gap (the clock went back).
     pub jumps_backward: u64,
@@ -112,7 +112,7 @@ impl ClockGuard {
     }
 
     /// Ends the stream: held events pass if at least two agree (a lone one is dropped); a
-    /// stream shorter than [`START`] events passes whole (too few to judge).
+    /// stream shorter than `START` events passes whole (too few to judge).
     pub fn finish(&mut self, out: &mut impl FnMut(Event)) {
         if self.clock_us.is_none() {
             let n = std::mem::take(&mut self.n_start);

@@ -231,7 +231,7 @@ pub struct DecisionConfig {
     /// Confidence level of the decision, in (0.5, 1): the critical point's ellipse of eq. 17
     /// is scaled to hold this probability (`k = sqrt(-2 ln(1 - c))`: 3.03 at the default 99 %,
     /// 3.44 at the paper's 99.73 %), and the ball's arrival must be in the future with it (the
-    /// one-sided normal quantile: 2.33 at 99 %); see [`crate::decision`]. The paper's 99.73 %
+    /// one-sided normal quantile: 2.33 at 99 %); see the `decision` module. The paper's 99.73 %
     /// costs 0.03 s of median margin on the simulated throws (0.29 s against 0.32 s).
     pub confidence: f64,
     /// `sigma_lambda` of eqs. 18-19: predictions whose largest covariance eigenvalue exceeds

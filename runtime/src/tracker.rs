@@ -59,7 +59,7 @@ impl Spread {
 /// One circle tracker.
 ///
 /// Its activities are stored as of a reference time that only its bank sets (all trackers of
-/// a bank share the bank's, see [`crate::bank::TrackerBank`]); [`Tracker::activity_at`] decays
+/// a bank share the bank's, see `TrackerBank`); [`Tracker::activity_at`] decays
 /// them to any later time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Tracker {
