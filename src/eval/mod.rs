@@ -3,5 +3,7 @@
 //! (`evade eval throws`); `idle` pairs real recordings with shifted copies (`evade demo`'s
 //! false-warning figure).
 
+// Only `evade demo` (built with the calibrator, feature `opencv`) uses it.
+#[cfg(feature = "opencv")]
 pub mod idle;
 pub mod throws;
