@@ -3,14 +3,19 @@
 //! board and a real DVS128 recording (as recorded, and 100 times faster), and the cost of one
 //! measurement step (from the event that completes a measurement to its warning).
 
+// The evaluation lives in the CLI (it needs the simulator); the benches include its file.
+#[path = "../../src/eval/throws.rs"]
+#[allow(dead_code)]
+mod throws;
+
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::Aim;
 use evade_rigs::{Event, catalog};
-use evade_runtime::config::PredictorConfig;
-use evade_runtime::geometry::RectifiedRig;
-use evade_runtime::predictor::Predictor;
-use evade_runtime::replay::replay;
+use evade_runtime::Predictor;
+use evade_runtime::PredictorConfig;
+use evade_runtime::RectifiedRig;
+use evade_runtime::replay;
 
 /// Eight throws (hits and misses, noise 1 Hz per pixel) one after another on one clock.
 fn streams() -> [Vec<Event>; 2] {
@@ -19,7 +24,7 @@ fn streams() -> [Vec<Event>; 2] {
     let mut offset = 0i64;
     for seed in 0..8u64 {
         let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
-        let (_, ev) = evade_runtime::eval::simulate_noisy_throw(&rig, aim, seed, 1.0).expect("sim");
+        let (_, ev) = throws::simulate_noisy_throw(&rig, aim, seed, 1.0).expect("sim");
         let end = ev
             .iter()
             .filter_map(|v| v.last())
@@ -123,7 +128,7 @@ fn bench(c: &mut Criterion) {
             |mut p| {
                 let mut warnings = 0u32;
                 replay(&mut p, &l, &r, &mut |o| {
-                    if let evade_runtime::predictor::Output::Warning { .. } = o {
+                    if let evade_runtime::Output::Warning { .. } = o {
                         warnings += 1;
                     }
                 });
