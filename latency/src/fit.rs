@@ -19,6 +19,12 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::model::{GaussUniform, phi, phi_diff};
+use nalgebra::{DMatrix, DVector};
+
+/// [`evade_rigs::quantile_sorted`] of a slice known not to be empty (NaN if it is).
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    evade_rigs::quantile_sorted(sorted, q).unwrap_or(f64::NAN)
+}
 
 /// How the frame period `Δt` is known.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -162,17 +168,22 @@ fn log_lik(y: &[f64], m: &GaussUniform) -> f64 {
     y.iter().map(|&v| m.pdf(v).max(1e-300).ln()).sum()
 }
 
-/// Solves `H δ = −g` for a 2x2 or 3x3 symmetric `H` (Gaussian elimination); `None` if singular
-/// or not a maximisation direction.
+/// Solves `H δ = −g` for a 2x2 or 3x3 symmetric `H` (nalgebra's LU with partial pivoting);
+/// `None` if singular or not a maximisation direction.
 fn newton_step<const N: usize>(g: &[f64; N], h: &[[f64; N]; N]) -> Option<[f64; N]> {
-    let mut minus_g = [0.0; N];
-    for i in 0..N {
-        minus_g[i] = -g[i];
-    }
-    let x = solve(h, &minus_g)?;
+    let g = DVector::from_row_slice(g);
+    let x = matrix(h).lu().solve(&-&g)?;
     // An ascent direction: g·δ > 0.
-    let dot: f64 = (0..N).map(|i| g[i] * x[i]).sum();
-    (dot > 0.0).then_some(x)
+    (x.iter().all(|v| v.is_finite()) && g.dot(&x) > 0.0).then(|| array(&x))
+}
+
+/// `h` as a nalgebra matrix (`h[r][c]` is row `r`, column `c`).
+fn matrix<const N: usize>(h: &[[f64; N]; N]) -> DMatrix<f64> {
+    DMatrix::from_fn(N, N, |r, c| h[r][c])
+}
+
+fn array<const N: usize>(v: &DVector<f64>) -> [f64; N] {
+    std::array::from_fn(|i| v[i])
 }
 
 /// Maximum likelihood. `dt = 0` (known) gives the Gaussian closed form.
@@ -286,53 +297,18 @@ fn done(y: &[f64], mu: f64, sigma: f64, dt: f64, est: bool, ll: f64, it: usize) 
     }
 }
 
-/// Square roots of the diagonal of `−H⁻¹` (NaN where `H` is not negative definite).
+/// Square roots of the diagonal of `−H⁻¹`, from nalgebra's Cholesky factor of `−H`; NaN where
+/// `H` is not negative definite.
 fn inverse_diag<const N: usize>(h: &[[f64; N]; N]) -> [f64; N] {
-    let mut out = [f64::NAN; N];
-    for k in 0..N {
-        // Solve H x = e_k; (−H⁻¹)_kk = −x_k.
-        let mut e = [0.0; N];
-        e[k] = 1.0;
-        if let Some(x) = solve(h, &e) {
-            let v = -x[k];
-            if v > 0.0 {
-                out[k] = v.sqrt();
-            }
-        }
+    match (-matrix(h)).cholesky() {
+        Some(c) => array(&c.inverse().diagonal().map(f64::sqrt)),
+        None => [f64::NAN; N],
     }
-    out
-}
-
-fn solve<const N: usize>(h: &[[f64; N]; N], rhs: &[f64; N]) -> Option<[f64; N]> {
-    let mut a = *h;
-    let mut b = *rhs;
-    for c in 0..N {
-        let p = (c..N).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
-        if a[p][c].abs() < 1e-300 {
-            return None;
-        }
-        a.swap(c, p);
-        b.swap(c, p);
-        for r in c + 1..N {
-            let f = a[r][c] / a[c][c];
-            for k in c..N {
-                a[r][k] -= f * a[c][k];
-            }
-            b[r] -= f * b[c];
-        }
-    }
-    let mut x = [0.0; N];
-    for i in (0..N).rev() {
-        let mut s = b[i];
-        for k in i + 1..N {
-            s -= a[i][k] * x[k];
-        }
-        x[i] = s / a[i][i];
-    }
-    x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
 /// Finite-difference Hessian of the analytic gradient in `(μ, ln σ, ln Δt)`, symmetrised.
+/// Written here because no dependency differentiates numerically (nalgebra does not); tested
+/// against the analytic Hessian of [`derivs2`] in `hessian3_matches_the_analytic_hessian`.
 fn hessian3(y: &[f64], p: &[f64; 3]) -> [[f64; 3]; 3] {
     let eval = |p: &[f64; 3]| grad3(y, p[0], p[1].exp(), p[2].exp()).1;
     let mut h = [[0.0; 3]; 3];
@@ -446,15 +422,6 @@ pub struct Bootstrap {
     pub replicates: usize,
 }
 
-fn percentile(sorted: &[f64], q: f64) -> f64 {
-    let pos = q * (sorted.len() - 1) as f64;
-    let (i, f) = (pos.floor() as usize, pos - pos.floor());
-    if i + 1 >= sorted.len() {
-        return sorted[sorted.len() - 1];
-    }
-    sorted[i] * (1.0 - f) + sorted[i + 1] * f
-}
-
 /// Simulates `replicates` samples of `y.len()` from `fit`, refits each the same way, and
 /// returns studentised-bootstrap 95 % intervals (`t* = (θ* − θ̂)/se*` with `se` from the
 /// observed information; σ and Δt on the log scale) and the KS goodness-of-fit p-value.
@@ -555,8 +522,8 @@ pub fn bootstrap_with(
             return (f64::NAN, f64::NAN);
         }
         (
-            est[k] - percentile(ts, q_hi) * se,
-            est[k] - percentile(ts, q_lo) * se,
+            est[k] - quantile(ts, q_hi) * se,
+            est[k] - quantile(ts, q_lo) * se,
         )
     };
     let [t_mu, t_s, t_d] = &mut ts;
@@ -641,6 +608,46 @@ mod tests {
             - grad3(&y, mu, sigma, (dt.ln() - e).exp()).0)
             / (2.0 * e);
         assert!((gd - g3[2]).abs() < 1e-4 * (1.0 + g3[2].abs()));
+    }
+
+    #[test]
+    fn hessian3_matches_the_analytic_hessian() {
+        let y = draw(
+            GaussUniform {
+                mu: 14.5,
+                sigma: 0.7,
+                dt: 25.0,
+            },
+            300,
+            2,
+        );
+        let (mu, sigma, dt) = (14.4, 0.8, 25.0);
+        let (_, _, h2) = derivs2(&y, mu, sigma, dt);
+        let h3 = hessian3(&y, &[mu, sigma.ln(), dt.ln()]);
+        for r in 0..2 {
+            for c in 0..2 {
+                let tol = 1e-4 * (1.0 + h2[r][c].abs());
+                assert!((h3[r][c] - h2[r][c]).abs() < tol, "{r}{c}: {h3:?} {h2:?}");
+            }
+        }
+    }
+
+    /// By hand: `−H = [[2, −1], [−1, 3]]`, `(−H)⁻¹ = [[3, 1], [1, 2]] / 5`.
+    #[test]
+    fn newton_step_and_standard_errors_by_hand() {
+        let h = [[-2.0, 1.0], [1.0, -3.0]];
+        let d = newton_step(&[1.0, 1.0], &h).expect("ascent");
+        assert!(
+            (d[0] - 0.8).abs() < 1e-15 && (d[1] - 0.6).abs() < 1e-15,
+            "{d:?}"
+        );
+        let se = inverse_diag(&h);
+        assert!((se[0] - 0.6f64.sqrt()).abs() < 1e-15 && (se[1] - 0.4f64.sqrt()).abs() < 1e-15);
+        // Not a maximum: no Newton step uphill, no standard errors.
+        let up = [[2.0, -1.0], [-1.0, 3.0]];
+        assert_eq!(newton_step(&[1.0, 1.0], &up), None);
+        assert!(inverse_diag(&up).iter().all(|v| v.is_nan()));
+        assert_eq!(newton_step(&[1.0, 1.0], &[[1.0, 2.0], [2.0, 4.0]]), None);
     }
 
     #[test]

@@ -3,36 +3,41 @@
 //! `Δt = 0` for an asynchronous DVS).
 //!
 //! Density `f(y) = [Φ((y − μ)/σ) − Φ((y − μ − Δt)/σ)] / Δt` and distribution function
-//! `F(y) = [G(y − μ) − G(y − μ − Δt)] / Δt` with `G(x) = x·Φ(x/σ) + σ·φ(x/σ)`; both computed
-//! with `erfc` on the side of the tail to avoid cancellation.
+//! `F(y) = [G(y − μ) − G(y − μ − Δt)] / Δt` with `G(x) = x·Φ(x/σ) + σ·φ(x/σ)`; `φ` and `Φ`
+//! are statrs' standard normal, differences taken on the side of the tail to avoid
+//! cancellation.
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
-use statrs::function::erf::erfc;
+use statrs::distribution::{Continuous, ContinuousCDF, Normal as StdNormal};
 
-const SQRT_2: f64 = std::f64::consts::SQRT_2;
-const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
+/// The standard normal `N(0, 1)` of statrs.
+#[inline]
+fn standard() -> StdNormal {
+    StdNormal::standard()
+}
 
-/// Standard normal density.
+/// Standard normal density `φ(x)` (statrs).
 #[inline]
 pub fn phi(x: f64) -> f64 {
-    INV_SQRT_2PI * (-0.5 * x * x).exp()
+    standard().pdf(x)
 }
 
-/// Standard normal distribution function.
+/// Standard normal distribution function `Φ(x)` (statrs).
 #[inline]
 pub fn big_phi(x: f64) -> f64 {
-    0.5 * erfc(-x / SQRT_2)
+    standard().cdf(x)
 }
 
-/// `Φ(a) − Φ(b)` for `a ≥ b`, accurate in both tails.
+/// `Φ(a) − Φ(b)` for `a ≥ b`, accurate in both tails: the difference of statrs' survival
+/// functions `Q(b) − Q(a)` above zero, of its distribution functions below.
 #[inline]
 pub fn phi_diff(a: f64, b: f64) -> f64 {
+    let n = standard();
     if b > 0.0 {
-        // Upper tail: Q(b) − Q(a).
-        0.5 * (erfc(b / SQRT_2) - erfc(a / SQRT_2))
+        n.sf(b) - n.sf(a)
     } else {
-        0.5 * (erfc(-a / SQRT_2) - erfc(-b / SQRT_2))
+        n.cdf(a) - n.cdf(b)
     }
 }
 
@@ -97,6 +102,20 @@ impl GaussUniform {
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    /// statrs' normal against values from the C library's `erfc` (Python's `math.erfc`).
+    /// statrs' `erfc` is good to about 1e-10 relative (Φ(1.96) is 1.1e-12 high, Φ(10) − Φ(9)
+    /// 5e-11 and Φ(−1) − Φ(−2) 1.1e-10 relative), so the tolerance is 1e-9.
+    #[test]
+    fn normal_functions_match_hand_values() {
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
+        assert!(close(phi(0.0), 0.398_942_280_401_432_7));
+        assert!(close(phi(2.0), 0.053_990_966_513_188_06));
+        assert!(close(big_phi(1.96), 0.975_002_104_851_779_5));
+        // Upper tail: Φ(10) − Φ(9) is 0 when written as a difference of distribution functions.
+        assert!(close(phi_diff(10.0, 9.0), 1.128_512_207_423_600_6e-19));
+        assert!(close(phi_diff(-1.0, -2.0), 0.135_905_121_983_277_87));
+    }
 
     #[test]
     fn density_integrates_to_one_and_matches_cdf() {

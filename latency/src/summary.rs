@@ -65,24 +65,16 @@ pub struct Percentiles {
     pub max: f64,
 }
 
+/// Percentiles by [`evade_rigs::quantile_sorted`]; NaN for no samples.
 fn percentiles(y: &[f64]) -> Percentiles {
     let mut s = y.to_vec();
     s.sort_by(f64::total_cmp);
-    let q = |p: f64| {
-        let pos = p * (s.len() - 1) as f64;
-        let i = pos.floor() as usize;
-        let f = pos - i as f64;
-        if i + 1 < s.len() {
-            s[i] * (1.0 - f) + s[i + 1] * f
-        } else {
-            s[i]
-        }
-    };
+    let q = |p: f64| evade_rigs::quantile_sorted(&s, p).unwrap_or(f64::NAN);
     Percentiles {
         p50: q(0.5),
         p90: q(0.9),
         p99: q(0.99),
-        max: s[s.len() - 1],
+        max: q(1.0),
     }
 }
 

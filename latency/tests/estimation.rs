@@ -98,6 +98,17 @@ fn every_table_row_is_recovered_within_its_interval() {
             truth.sample_into(&mut rng, 1000, &mut y);
             let period = Period::Known(row.dt_ms);
             let f = mle(&y, period).expect("fit");
+            // Printed in full so that a change of solver can be compared figure by figure.
+            let e = mle(&y, Period::Estimate);
+            eprintln!(
+                "{} {} {dir}: known dt: mu {:.9} sigma {:.9} se {:.9?}; estimated dt: {:?}",
+                row.sensor,
+                row.platform,
+                f.model.mu,
+                f.model.sigma,
+                f.se,
+                e.map(|e| (e.model.mu, e.model.sigma, e.model.dt, e.se))
+            );
             let wide = bootstrap_at(&y, &f, period, 400, 0.999, 7).expect("bootstrap");
             let b = bootstrap(&y, &f, period, 400, 7).expect("bootstrap");
             let inside = |ci: (f64, f64), v: f64| ci.0 <= v && v <= ci.1;

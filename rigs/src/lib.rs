@@ -54,4 +54,4 @@ pub use camera::CameraModel;
 pub use error::{Error, Result};
 pub use event::{Event, EventBatch, Polarity, SpecialEvent, SpecialKind};
 pub use rig::Rig;
-pub use stats::{BackwardJump, StreamStats};
+pub use stats::{BackwardJump, StreamStats, quantile_sorted};

@@ -157,10 +157,49 @@ impl PeakWindow {
     }
 }
 
+/// The `q`-quantile of `sorted` (ascending, NaN-free), `0 ≤ q ≤ 1`: linear interpolation
+/// between the closest ranks, at position `q·(n − 1)` counted from 0 (Hyndman and Fan's
+/// definition 7, numpy's and R's default). `None` for an empty slice; `q` outside `[0, 1]` is
+/// clamped. The workspace's one percentile definition (the latency bootstrap and summary use
+/// it; the runtime's evaluation keeps its own nearest-rank copy in `runtime/src/eval.rs`).
+pub fn quantile_sorted(sorted: &[f64], q: f64) -> Option<f64> {
+    let last = sorted.len().checked_sub(1)?;
+    let pos = q.clamp(0.0, 1.0) * last as f64;
+    let i = pos.floor() as usize;
+    let f = pos - i as f64;
+    Some(if i >= last {
+        sorted[last]
+    } else {
+        sorted[i] * (1.0 - f) + sorted[i + 1] * f
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::event::{Event, Polarity};
+
+    /// By hand: of 1, 2, 4, 8, 16, the 10th percentile sits at position 0.4 (1·0.6 + 2·0.4),
+    /// the 90th at 3.6 (8·0.4 + 16·0.6).
+    #[test]
+    fn quantiles_by_hand() {
+        let v = [1.0, 2.0, 4.0, 8.0, 16.0];
+        for (q, want) in [
+            (0.0, 1.0),
+            (0.1, 1.4),
+            (0.25, 2.0),
+            (0.5, 4.0),
+            (0.9, 12.8),
+            (1.0, 16.0),
+            (1.5, 16.0),
+            (-1.0, 1.0),
+        ] {
+            let got = quantile_sorted(&v, q).expect("not empty");
+            assert!((got - want).abs() < 1e-12, "q {q}: {got} != {want}");
+        }
+        assert_eq!(quantile_sorted(&[3.0], 0.7), Some(3.0));
+        assert_eq!(quantile_sorted(&[], 0.5), None);
+    }
     use proptest::prelude::*;
 
     proptest! {
