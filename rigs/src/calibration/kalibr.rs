@@ -2,6 +2,10 @@
 //! `[fu, fv, pu, pv]` (floats), `distortion_model: radtan` with exactly four
 //! `distortion_coeffs` `[k1, k2, p1, p2]`, `resolution` `[width, height]`, `rostopic`, and for
 //! `cam1` `T_cn_cnm1`, the 4x4 transform taking cam0 coordinates to cam1 coordinates.
+//!
+//! Written line by line rather than by serde_yaml: Kalibr reads with PyYAML (YAML 1.1), which
+//! takes serde_yaml's float form `1e-5` for a string ([`super::py_float`] writes `1.0e-5`).
+//! Read back with serde_yaml in `rigs/tests/calibration_files.rs`.
 
 use std::fmt::Write as _;
 use std::path::Path;

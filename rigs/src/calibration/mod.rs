@@ -183,14 +183,32 @@ pub(crate) fn cv_float(v: f64) -> String {
     }
 }
 
-/// A finite float that Python reads as a float (Kalibr, ROS): `129.0`, not `129`.
+/// A finite float that Python reads as a float (Kalibr, ROS): `129.0`, not `129`; `1.0e-5`,
+/// not `1e-5`; `1.5e+16`, not `1.5e16`. PyYAML (YAML 1.1) takes a plain scalar for a float
+/// only with a dot in the mantissa and a signed exponent; anything else is a string. This is
+/// why the Kalibr and ROS writers are not serde_yaml, whose floats are ryu's shortest form
+/// (`1e-5`).
 pub(crate) fn py_float(v: f64) -> String {
     let s = format!("{v:?}");
-    if s.contains(['.', 'e', 'E', 'N', 'i']) {
-        s
-    } else {
-        format!("{s}.0")
+    if s.contains(['N', 'i']) {
+        return s;
     }
+    let (mantissa, exponent) = match s.split_once('e') {
+        Some((m, e)) => (m, Some(e)),
+        None => (s.as_str(), None),
+    };
+    let mut out = mantissa.to_string();
+    if !out.contains('.') {
+        out.push_str(".0");
+    }
+    if let Some(e) = exponent {
+        out.push('e');
+        if !e.starts_with('-') {
+            out.push('+');
+        }
+        out.push_str(e);
+    }
+    out
 }
 
 /// Reads a numeric sequence under `key` of a YAML mapping.
@@ -221,4 +239,60 @@ pub(crate) fn yaml_floats(
         return Err(bad(format!("expected {n} numbers, got {}", out.len())));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// PyYAML's (YAML 1.1) float rule for a plain decimal scalar:
+    /// `[-+]?[0-9][0-9_]*\.[0-9_]*([eE][-+][0-9]+)?`.
+    fn pyyaml_reads_a_float(s: &str) -> bool {
+        let s = s.strip_prefix(['-', '+']).unwrap_or(s);
+        let (mantissa, exponent) = match s.split_once(['e', 'E']) {
+            Some((m, e)) => (m, Some(e)),
+            None => (s, None),
+        };
+        let Some((int, frac)) = mantissa.split_once('.') else {
+            return false;
+        };
+        let digits = |t: &str| t.chars().all(|c| c.is_ascii_digit() || c == '_');
+        let int_ok = int.starts_with(|c: char| c.is_ascii_digit()) && digits(int);
+        let exp_ok = exponent.is_none_or(|e| {
+            e.strip_prefix(['-', '+'])
+                .is_some_and(|d| !d.is_empty() && d.chars().all(|c| c.is_ascii_digit()))
+        });
+        int_ok && digits(frac) && exp_ok
+    }
+
+    /// The bug: `1e-5` and `1.5e16` were written as such, which PyYAML (Kalibr, rospy) reads
+    /// as strings.
+    #[test]
+    fn py_floats_are_floats_to_pyyaml_and_exact() {
+        for v in [
+            0.0,
+            -0.0,
+            1.0,
+            129.0,
+            -3.5,
+            0.1,
+            1e-5,
+            -1e-5,
+            1.2e-5,
+            1.5e16,
+            1e300,
+            5e-324,
+            0.000123,
+            123456789.125,
+            -2.2250738585072014e-308,
+        ] {
+            let s = py_float(v);
+            assert!(pyyaml_reads_a_float(&s), "{v:?} written as {s}");
+            let back: f64 = s.parse().expect("parses");
+            assert_eq!(back.to_bits(), v.to_bits(), "{v:?} written as {s}");
+        }
+        assert_eq!(py_float(1e-5), "1.0e-5");
+        assert_eq!(py_float(1.5e16), "1.5e+16");
+        assert!(!pyyaml_reads_a_float("1e-5") && !pyyaml_reads_a_float("129"));
+    }
 }

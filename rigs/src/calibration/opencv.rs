@@ -2,6 +2,10 @@
 //! then `image_width`, `image_height`, `K1`, `D1`, `K2`, `D2`, `R`, `T`, `E`, `F`, `R1`, `R2`,
 //! `P1`, `P2`, `Q` as `!!opencv-matrix` nodes (`rows`, `cols`, `dt: d`, `data`) and `rms`.
 //! The reader also takes OpenCV's sample names `M1`/`M2` for the camera matrices.
+//!
+//! Written line by line rather than by serde_yaml, which can produce neither the `%YAML:1.0`
+//! directive nor the `!!opencv-matrix` tags `cv::FileStorage` requires; OpenCV itself reads the
+//! output in `calib/tests/files_vs_opencv.rs`.
 
 use std::fmt::Write as _;
 use std::path::Path;

@@ -7,6 +7,11 @@
 //! MVSEC's ship them) is a stereo calibration: [`read_pair`]. The distortion model must be
 //! `plumb_bob` (or `radtan`); `equidistant` (fisheye) and the others are refused by name,
 //! never read as radtan.
+//!
+//! Written line by line rather than by serde_yaml: rospy reads with PyYAML (YAML 1.1), which
+//! takes serde_yaml's float form `1e-5` for a string ([`super::py_float`] writes `1.0e-5`),
+//! and `camera_calibration_parsers` writes flow sequences, which serde_yaml cannot. Read back
+//! with serde_yaml in `rigs/tests/calibration_files.rs` and `rigs/tests/camera_info.rs`.
 
 use std::fmt::Write as _;
 use std::path::Path;
