@@ -2,13 +2,12 @@
 # Idempotent setup for evade on Debian/Ubuntu.
 #
 # Installs the system packages evade builds against (OpenCV for the calibrator, clang for the
-# OpenCV bindings, libudev for serial-port discovery, pkg-config, DejaVu for plot labels) when they
-# are missing, and does
-# nothing when they are all present. As root it installs them with apt-get; otherwise it prints
+# OpenCV bindings, libudev for serial-port discovery, pkg-config; the plot font is bundled in
+# rigs/assets) when they are missing, and does nothing when they are all present. As root it installs them with apt-get; otherwise it prints
 # the exact command to run and fails.
 set -euo pipefail
 
-packages=(libopencv-dev clang libclang-dev libudev-dev pkg-config fonts-dejavu-core)
+packages=(libopencv-dev clang libclang-dev libudev-dev pkg-config)
 
 missing=()
 for p in "${packages[@]}"; do

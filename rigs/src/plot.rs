@@ -1,4 +1,4 @@
-//! Figures written as SVG and PNG side by side (plotters), atomically, with a system DejaVu
+//! Figures written as SVG and PNG side by side (plotters), atomically, with a bundled DejaVu
 //! font registered for PNG text. Enabled by the `plot` feature, so the onboard runtime does not
 //! carry a plotting library.
 
@@ -22,25 +22,22 @@ pub trait Figure {
         DB::ErrorType: 'static;
 }
 
-/// Registers a system sans-serif font for text; false if none is found.
+/// DejaVu Sans 2.37, bundled (`rigs/assets/`, Bitstream Vera licence beside it), so figures
+/// have the same labels on every machine and no system font path is looked up.
+static DEJAVU_SANS: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+/// Registers the bundled sans-serif font for PNG text; false only if plotters refuses it
+/// (then figures are drawn without labels, with a warning).
 pub fn register_font() -> bool {
     use std::sync::OnceLock;
     static DONE: OnceLock<bool> = OnceLock::new();
     *DONE.get_or_init(|| {
-        for p in [
-            "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-            "/usr/share/fonts/TTF/DejaVuSans.ttf",
-            "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-        ] {
-            if let Ok(bytes) = std::fs::read(p) {
-                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
-                    return true;
-                }
-            }
+        let ok =
+            plotters::style::register_font("sans-serif", FontStyle::Normal, DEJAVU_SANS).is_ok();
+        if !ok {
+            tracing::warn!("the bundled DejaVu Sans font was refused: figures have no labels");
         }
-        tracing::warn!("no DejaVu font found (install fonts-dejavu-core): figures have no labels");
-        false
+        ok
     })
 }
 
@@ -107,6 +104,26 @@ mod tests {
         {
             Ok(())
         }
+    }
+
+    /// The bundled font registers and draws text, with no system font installed or looked up.
+    #[test]
+    fn the_bundled_font_draws_labels() {
+        assert!(register_font());
+        let (w, h) = (120u32, 40u32);
+        let mut buf = vec![255u8; (w * h * 3) as usize];
+        {
+            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+            root.draw_text(
+                "σ 0.5 ms",
+                &("sans-serif", 20).into_font().color(&BLACK),
+                (5, 5),
+            )
+            .expect("text");
+            root.present().expect("present");
+        }
+        let inked = buf.chunks(3).filter(|p| p[0] < 128).count();
+        assert!(inked > 50, "{inked} dark pixels");
     }
 
     /// Issue 18 item 6: a failed rename (here onto a folder) leaves no temporary file.
