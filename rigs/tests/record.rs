@@ -263,3 +263,77 @@ fn slave_without_sync_cable_is_reset_directly() {
             .any(|(s, r, _)| s == "R" && *r == REQUEST_RESET_TIMESTAMPS)
     );
 }
+
+/// The live pair (what `run --live` and `calib --live` read): both cameras' post-reset batches
+/// arrive on the channel tagged 0 (left) and 1 (right), and the recorded files hold the same
+/// events.
+#[test]
+fn live_stereo_hands_both_streams_to_the_channel_and_records_them() {
+    use evade_rigs::dvs128::stereo::LiveStereo;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let log: Log = Arc::default();
+    let right_q = queue(vec![Step::Data(words(&[(9, 9)], 50))]);
+    let left = Scripted {
+        serial: "0273".into(),
+        log: Arc::clone(&log),
+        queue: queue(vec![Step::Data(words(&[(1, 1)], 100))]),
+        after_reset: vec![Step::Data(words(&[(10, 11), (12, 13)], 5))],
+        linked: vec![(
+            Arc::clone(&right_q),
+            vec![Step::Data(words(&[(20, 21)], 7))],
+        )],
+    };
+    let right = Scripted {
+        serial: "0272".into(),
+        log,
+        queue: right_q,
+        after_reset: vec![],
+        linked: vec![],
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let live = LiveStereo::from_cameras(
+        [Camera::new(left), Camera::new(right)],
+        Some(dir.path()),
+        Arc::clone(&stop),
+    )
+    .expect("starts");
+    let mut got: [Vec<(u16, u16, i64)>; 2] = Default::default();
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while got[0].len() < 2 || got[1].is_empty() {
+        assert!(std::time::Instant::now() < deadline, "only {got:?}");
+        if let Ok((k, events)) = live.rx.recv_timeout(Duration::from_millis(100)) {
+            got[k].extend(events.iter().map(|e| (e.x, e.y, e.t_us)));
+        }
+    }
+    let reports = live.finish().expect("no panic");
+    assert!(reports.iter().all(|r| r.error.is_none()), "{reports:?}");
+    assert_eq!(got[0], vec![(10, 11, 5), (12, 13, 6)]);
+    assert_eq!(got[1], vec![(20, 21, 7)]);
+    let xy = |b: EventBatch| {
+        b.events
+            .iter()
+            .map(|e| (e.x, e.y, e.t_us))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(xy(read(&dir.path().join("left.aedat"))), got[0]);
+    assert_eq!(xy(read(&dir.path().join("right.aedat"))), got[1]);
+}
+
+#[test]
+fn live_stereo_refuses_one_camera_as_both_sides() {
+    let err = evade_rigs::dvs128::stereo::LiveStereo::start(
+        "0273",
+        "0273",
+        None,
+        Arc::new(AtomicBool::new(false)),
+    )
+    .err()
+    .expect("refused");
+    assert!(
+        matches!(
+            err,
+            evade_rigs::Error::Usb(UsbError::SameCamera { ref serial }) if serial == "0273"
+        ),
+        "{err}"
+    );
+}

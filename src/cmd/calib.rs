@@ -334,7 +334,7 @@ fn live(
     options: &Options,
     args: &CalibArgs,
 ) -> anyhow::Result<[CameraViews; 2]> {
-    let live = super::live::LiveStereo::start(left, right, Some(&args.out))?;
+    let live = super::live::start(left, right, Some(&args.out))?;
     let (rx, stop) = (&live.rx, Arc::clone(&live.stop));
     eprintln!(
         "move the board slowly and hold it still in many places and tilts; Ctrl-C ends collection"
@@ -376,7 +376,7 @@ fn live(
             break;
         }
     }
-    live.finish()?;
+    super::live::finish(live)?;
     Ok(collector.finish())
 }
 

@@ -242,7 +242,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let mut hints: Vec<String> = Vec::new();
     let mut input_report: Option<Inputs> = None;
     if args.live {
-        let live = super::live::LiveStereo::start(&args.left, &args.right, None)?;
+        let live = super::live::start(&args.left, &args.right, None)?;
         eprintln!(
             "running live on {} + {}; Ctrl-C stops",
             args.left, args.right
@@ -266,7 +266,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
                 break;
             }
         }
-        live.finish()?;
+        super::live::finish(live)?;
     } else {
         let paths = [Path::new(&args.left), Path::new(&args.right)];
         let inputs = replay_files(args, paths, &rig, &mut predictor, &mut |o| sinks.take(o))?;

@@ -8,12 +8,14 @@
 //!
 //! Stereo: the left camera is the timestamp master and the right a slave clocked by the
 //! master's OUT pin (wire master OUT to slave IN, and GND to GND). [`record::record`] resets
-//! the timestamps once both stream and drops whatever each camera sent before its reset.
+//! the timestamps once both stream and drops whatever each camera sent before its reset;
+//! [`stereo::LiveStereo`] runs it in a thread and hands the batches to the process.
 
 pub mod decode;
 mod device;
 pub mod protocol;
 pub mod record;
+pub mod stereo;
 
 use std::time::Duration;
 
@@ -76,6 +78,12 @@ pub enum UsbError {
     /// The camera was unplugged.
     #[error("DVS128 {serial} disconnected")]
     Disconnected {
+        /// The camera.
+        serial: String,
+    },
+    /// A stereo pair was asked to open one camera as both left and right.
+    #[error("left and right name the same DVS128 {serial}")]
+    SameCamera {
         /// The camera.
         serial: String,
     },
