@@ -3,6 +3,7 @@
 # flight computer, and so does the onboard build of the binary (`--no-default-features`:
 # run, record, info, convert, devices, latency fit/bench with a DVS128, sim, eval).
 # Fails if `cargo tree` of any of them mentions opencv, or if the onboard binary does not build.
+# The runtime must not compile the simulator: rigs' `sim` feature stays off in its normal tree.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 check() {
@@ -23,3 +24,12 @@ check "the onboard evade (--no-default-features)" normal,build -p evade --no-def
 check "evade-latency without its opencv feature" normal,build -p evade-latency --no-default-features
 cargo build --locked --profile test --no-default-features --bin evade
 echo "layering: the onboard evade builds"
+
+# TODO: enable after runtime eval move (the evaluation against simulated truth leaves
+# runtime/ and rigs puts the simulator behind its `sim` feature).
+# if cargo tree -p evade-runtime --locked -e normal -f '{p} {f}' | grep -E 'evade-rigs v[^ ]+ \([^)]*\) ([^ ]*,)?sim(,|$)'; then
+#   echo "layering: evade-runtime compiles the simulator (rigs' sim feature)" >&2
+#   exit 1
+# fi
+# cargo tree -p evade-runtime --locked -e normal >/dev/null
+# echo "layering: evade-runtime does not compile the simulator"
