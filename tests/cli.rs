@@ -6,6 +6,9 @@ use std::process::{Command, Output};
 
 use evade_rigs::EventBatch;
 use evade_rigs::recording;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::Distribution;
 
 fn evade(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_evade"))
@@ -378,17 +381,11 @@ fn latency_fit_json_has_the_documented_keys_and_rejects_bad_rows() {
     let csv = dir.path().join("s.csv");
     // A deterministic BlueFOX-like sample: N(14.5, 0.5) + U(0, 25) on, +3.5 ms off.
     let mut text = String::from("trial,latency_ms,direction\n");
-    let mut s: u64 = 12345;
-    let mut rnd = || {
-        s = s
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((s >> 11) as f64) / ((1u64 << 53) as f64)
-    };
+    let mut rng = StdRng::seed_from_u64(12345);
+    let gauss = rand_distr::Normal::new(0.0, 0.5).expect("normal");
     for i in 0..600 {
-        let g: f64 = (0..12).map(|_| rnd()).sum::<f64>() - 6.0;
         let on = i % 2 == 0;
-        let y = if on { 14.5 } else { 18.0 } + 0.5 * g + 25.0 * rnd();
+        let y = if on { 14.5 } else { 18.0 } + gauss.sample(&mut rng) + 25.0 * rng.random::<f64>();
         text.push_str(&format!("{i},{y:.4},{}\n", if on { "on" } else { "off" }));
     }
     std::fs::write(&csv, &text).expect("write");

@@ -6,6 +6,9 @@ use std::path::Path;
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
 fn evade(args: &[&str]) -> (Output, Duration) {
     let t = Instant::now();
     let o = Command::new(env!("CARGO_BIN_EXE_evade"))
@@ -205,14 +208,11 @@ fn interrupted_report_is_whole_and_keeps_the_samples() {
         let _ = child.wait();
     };
     let (mut saw_old, mut saw_new) = (0, 0);
-    let mut x: u64 = 4242;
+    let mut rng = StdRng::seed_from_u64(4242);
     for i in 0..10 {
         copy_folder(&p("bench"), &out);
-        x = x
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
         // Moments spread over the whole run and a little beyond.
-        let delay_ms = (x >> 33) % (run_ms * 5 / 4 + 1);
+        let delay_ms = rng.random_range(0..=run_ms * 5 / 4);
         let signal = if i % 2 == 0 { "-TERM" } else { "-INT" };
         let mut child = spawn();
         std::thread::sleep(Duration::from_millis(delay_ms));

@@ -5,6 +5,9 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
 fn evade(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_evade"))
         .args(args)
@@ -226,14 +229,11 @@ fn interrupted_outputs_are_whole_and_leave_no_temporaries() {
     let out = work.join("out");
     let out_s = out.to_str().expect("utf8").to_string();
     let (mut saw_old, mut saw_new) = (0, 0);
-    // Moments spread over the run (it takes about 0.1-0.5 s), by a fixed LCG.
-    let mut x: u64 = 12345;
+    // Moments spread over the run (it takes about 0.1-0.5 s), by a seeded generator.
+    let mut rng = StdRng::seed_from_u64(12345);
     for i in 0..16 {
         reset();
-        x = x
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        let delay_ms = (x >> 33) % 400;
+        let delay_ms = rng.random_range(0..400);
         let signal = if i % 2 == 0 { "-TERM" } else { "-INT" };
         let mut child = spawn(&["sim", "throw", "--hit", "--seed", "8", "--out", &out_s]);
         std::thread::sleep(std::time::Duration::from_millis(delay_ms));
