@@ -25,11 +25,13 @@ check "evade-latency without its opencv feature" normal,build -p evade-latency -
 cargo build --locked --profile test --no-default-features --bin evade
 echo "layering: the onboard evade builds"
 
-# TODO: enable after runtime eval move (the evaluation against simulated truth leaves
-# runtime/ and rigs puts the simulator behind its `sim` feature).
-# if cargo tree -p evade-runtime --locked -e normal -f '{p} {f}' | grep -E 'evade-rigs v[^ ]+ \([^)]*\) ([^ ]*,)?sim(,|$)'; then
-#   echo "layering: evade-runtime compiles the simulator (rigs' sim feature)" >&2
-#   exit 1
-# fi
-# cargo tree -p evade-runtime --locked -e normal >/dev/null
-# echo "layering: evade-runtime does not compile the simulator"
+# The runtime must not compile the simulator: rigs' `sim` feature stays off in its normal tree.
+if cargo tree -p evade-runtime --locked -e normal -f '{p} {f}' | grep -E 'evade-rigs v[^ ]+ \([^)]*\) ([^ ]*,)?sim(,|$)'; then
+  echo "layering: evade-runtime compiles the simulator (rigs' sim feature)" >&2
+  exit 1
+fi
+cargo tree -p evade-runtime --locked -e normal >/dev/null
+echo "layering: evade-runtime does not compile the simulator"
+# ... and builds that way on its own (rigs without `sim`).
+cargo check --locked -p evade-runtime --lib
+echo "layering: evade-runtime builds without the simulator"
