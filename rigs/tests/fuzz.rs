@@ -1,5 +1,5 @@
-//! The fuzzing harness (issue 18): every reader, the calibration and board loaders and the
-//! bounded YAML check get mutated valid inputs and random bytes, many cases, and must return
+//! The fuzzing harness (issue 18): every reader (the ROS bag one with plain and LZ4 chunks),
+//! the calibration and board loaders and the bounded YAML check get mutated valid inputs and random bytes, many cases, and must return
 //! (an error or data), never panic, hang or allocate without bound. The case count is bounded
 //! for CI (`EVADE_FUZZ_CASES`, default 1500 per target); proptest keeps each failing input it
 //! finds as a regression file in `proptest-regressions/fuzz.txt`, replayed first on every run.
@@ -20,7 +20,21 @@ fn cases() -> u32 {
         .unwrap_or(1500)
 }
 
+#[path = "support/bag.rs"]
+mod bag_support;
+
 fn recording_bytes(format: Format, compression: Compression) -> Vec<u8> {
+    if format == Format::Bag {
+        // evade writes uncompressed chunks; the LZ4 one is rosbag's usual compressed form.
+        let plain = bag_support::plain_bag(700);
+        let data = bag_support::chunk_data(&plain);
+        return match compression {
+            Compression::Lz4 => {
+                bag_support::with_chunk(&plain, "lz4", data.len() as u32, &bag_support::lz4(&data))
+            }
+            _ => plain,
+        };
+    }
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("f");
     let mut b = EventBatch::default();
@@ -131,7 +145,7 @@ fn mutate(base: &[u8], edits: &[(prop::sample::Index, u8, u8)]) -> Vec<u8> {
     b
 }
 
-const READERS: [(Format, Compression); 8] = [
+const READERS: [(Format, Compression); 10] = [
     (Format::Aedat2, Compression::None),
     (Format::Text, Compression::None),
     (Format::Evt2, Compression::None),
@@ -140,6 +154,8 @@ const READERS: [(Format, Compression); 8] = [
     (Format::Aedat4, Compression::None),
     (Format::Aedat4, Compression::Lz4),
     (Format::Aedat4, Compression::Zstd),
+    (Format::Bag, Compression::None),
+    (Format::Bag, Compression::Lz4),
 ];
 
 fn edits() -> impl Strategy<Value = Vec<(prop::sample::Index, u8, u8)>> {
@@ -165,11 +181,18 @@ proptest! {
     }
 
     #[test]
-    fn readers_survive_random_bytes(which in 0..6usize,
+    fn readers_survive_random_bytes(which in 0..7usize,
                                     bytes in prop::collection::vec(any::<u8>(), 0..4096)) {
         let f = [Format::Aedat2, Format::Aedat4, Format::Text, Format::Evt2, Format::Evt3,
-                 Format::Dat][which];
-        read_all(f, &bytes);
+                 Format::Dat, Format::Bag][which];
+        if f == Format::Bag {
+            // Past the magic, so that the header and index parsing get the random bytes.
+            let mut b = b"#ROSBAG V2.0\n".to_vec();
+            b.extend_from_slice(&bytes);
+            read_all(f, &b);
+        } else {
+            read_all(f, &bytes);
+        }
     }
 
     #[test]

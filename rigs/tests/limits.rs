@@ -263,3 +263,133 @@ fn aedat4_arrays_of_32768_columns_or_more_read() {
     assert_eq!(r.info().geometry, Some(geometry));
     assert_eq!(drain(r.as_mut()).expect("reads"), b.events);
 }
+
+#[path = "support/bag.rs"]
+mod bag_support;
+
+/// Reads the bag `bytes` (written to a file: a bag is indexed) with chunk limit `limit`.
+fn read_bag(bytes: &[u8], limit: usize) -> Result<Vec<Event>, String> {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("crafted.bag");
+    std::fs::write(&path, bytes).expect("write");
+    let mut r =
+        recording::bag::Reader::open_limited(&path, None, limit).map_err(|e| e.to_string())?;
+    drain(&mut r)
+}
+
+#[test]
+fn bag_chunks_compressed_with_lz4_or_bz2_read_like_the_plain_bag() {
+    let plain = bag_support::plain_bag(3000);
+    let data = bag_support::chunk_data(&plain);
+    let want = read_bag(&plain, aedat4::DEFAULT_MAX_UNPACKED).expect("plain bag");
+    assert_eq!(want.len(), 3000);
+    for (name, packed) in [
+        ("lz4", bag_support::lz4(&data)),
+        ("bz2", bag_support::bz2(&data)),
+    ] {
+        let bag = bag_support::with_chunk(&plain, name, data.len() as u32, &packed);
+        assert_eq!(
+            read_bag(&bag, aedat4::DEFAULT_MAX_UNPACKED).as_ref(),
+            Ok(&want),
+            "{name}"
+        );
+        // A limit just at the chunk's size still reads; one byte less refuses it.
+        assert_eq!(read_bag(&bag, data.len()).as_ref(), Ok(&want), "{name}");
+        let e = read_bag(&bag, data.len() - 1).expect_err("over the limit");
+        assert!(
+            e.contains(&format!("over the {}-byte limit", data.len() - 1)),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn an_lz4_bag_bomb_stops_at_the_declared_size() {
+    // 2 MiB of LZ4 that inflates to 512 MiB, in a chunk declaring the plain chunk's size.
+    let plain = bag_support::plain_bag(3000);
+    let data = bag_support::chunk_data(&plain);
+    let pos = bag_support::chunk_pos(&plain);
+    let bomb = bag_support::lz4_zeros(128);
+    assert!(bomb.len() < 4 << 20, "{}", bomb.len());
+    let bag = bag_support::with_chunk(&plain, "lz4", data.len() as u32, &bomb);
+    let t = std::time::Instant::now();
+    let e = read_bag(&bag, aedat4::DEFAULT_MAX_UNPACKED).expect_err("a bomb");
+    // Stopped after the declared size: far quicker than inflating 512 MiB into memory.
+    assert!(t.elapsed().as_secs_f64() < 2.0, "{:?}", t.elapsed());
+    assert!(e.contains("crafted.bag"), "{e}");
+    assert!(e.contains(&format!("at byte {pos}")), "{e}");
+    assert!(
+        e.contains(&format!(
+            "inflates to more than the {} bytes it declares",
+            data.len()
+        )),
+        "{e}"
+    );
+    // The same bytes declaring 512 MiB are over the limit.
+    let bag = bag_support::with_chunk(&plain, "lz4", 512 << 20, &bomb);
+    let e = read_bag(&bag, aedat4::DEFAULT_MAX_UNPACKED).expect_err("over the limit");
+    assert!(
+        e.contains(&format!(
+            "declares {} bytes unpacked, over the {}-byte limit",
+            512 << 20,
+            64 << 20
+        )),
+        "{e}"
+    );
+    // A bz2 chunk that inflates to more than it declares is refused the same way.
+    let zeros = bag_support::bz2(&vec![0u8; 16 << 20]);
+    let bag = bag_support::with_chunk(&plain, "bz2", data.len() as u32, &zeros);
+    let e = read_bag(&bag, aedat4::DEFAULT_MAX_UNPACKED).expect_err("a bz2 bomb");
+    assert!(e.contains("bz2 data inflates to more than"), "{e}");
+}
+
+#[test]
+fn a_bag_chunk_declaring_a_huge_size_fails_before_decompressing() {
+    let plain = bag_support::plain_bag(3000);
+    let data = bag_support::chunk_data(&plain);
+    let pos = bag_support::chunk_pos(&plain);
+    let packed = bag_support::lz4(&data);
+    // 4 GiB - 1 declared: over the limit, and far more than the LZ4 bytes could hold.
+    let bag = bag_support::with_chunk(&plain, "lz4", u32::MAX, &packed);
+    let e = read_bag(&bag, usize::MAX).expect_err("impossible size");
+    assert!(e.contains(&format!("at byte {pos}")), "{e}");
+    assert!(
+        e.contains(&format!(
+            "declares {} bytes unpacked, more than its {} bytes of LZ4 could hold",
+            u32::MAX,
+            packed.len()
+        )),
+        "{e}"
+    );
+    let e = read_bag(&bag, aedat4::DEFAULT_MAX_UNPACKED).expect_err("over the limit");
+    assert!(e.contains("over the 67108864-byte limit on a chunk"), "{e}");
+    // An uncompressed chunk must hold what it declares.
+    let bag = bag_support::with_chunk(&plain, "none", data.len() as u32 + 1, &data);
+    let e = read_bag(&bag, aedat4::DEFAULT_MAX_UNPACKED).expect_err("wrong size");
+    assert!(e.contains("uncompressed, it declares"), "{e}");
+    // An unknown codec is named.
+    let bag = bag_support::with_chunk(&plain, "zstd", data.len() as u32, &data);
+    let e = read_bag(&bag, aedat4::DEFAULT_MAX_UNPACKED).expect_err("codec");
+    assert!(e.contains("the chunk compression 'zstd'"), "{e}");
+}
+
+#[test]
+fn the_process_wide_limit_reaches_bags_and_aedat4_opened_by_path() {
+    // recording::open takes the limit set with set_max_unpacked (evade's --max-unpacked-mib);
+    // OpenOptions::max_unpacked overrides it for one file.
+    let plain = bag_support::plain_bag(3000);
+    let data = bag_support::chunk_data(&plain);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("b.bag");
+    std::fs::write(&path, &plain).expect("write");
+    let limited = recording::OpenOptions {
+        max_unpacked: Some(data.len() - 1),
+        ..recording::OpenOptions::default()
+    };
+    let e = recording::open_with(&path, &limited)
+        .err()
+        .expect("limited");
+    assert!(e.to_string().contains("limit on a chunk"), "{e}");
+    assert!(recording::open(&path).is_ok());
+    assert_eq!(recording::max_unpacked(), recording::DEFAULT_MAX_UNPACKED);
+}

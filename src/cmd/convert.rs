@@ -33,6 +33,7 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<ExitCode> {
             format: None,
             stream: args.stream,
             topic: args.topic.clone(),
+            max_unpacked: None,
         },
     )?;
     let info = reader.info().clone();

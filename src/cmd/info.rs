@@ -49,6 +49,7 @@ pub fn summarise(
             format: None,
             stream,
             topic,
+            max_unpacked: None,
         },
     )?;
     let bar = crate::progress::bytes(len, "reading");

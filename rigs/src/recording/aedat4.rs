@@ -27,10 +27,9 @@ use crate::event::{Event, EventBatch, Polarity, SpecialEvent, SpecialKind};
 const MAGIC: &[u8; 14] = b"#!AER-DAT4.0\r\n";
 /// Packets larger than this are taken as a lie about sizes rather than allocated.
 const MAX_PACKET: usize = 256 << 20;
-/// The default limit on one packet's decompressed size (see [`Reader::set_max_unpacked`]).
-/// DV writes packets of a few thousand events (tens of KiB unpacked); 64 MiB holds four million
-/// events, so only a decompression bomb exceeds it.
-pub const DEFAULT_MAX_UNPACKED: usize = 64 << 20;
+/// The default limit on one packet's decompressed size (see [`Reader::set_max_unpacked`]):
+/// [`super::DEFAULT_MAX_UNPACKED`], 64 MiB.
+pub const DEFAULT_MAX_UNPACKED: usize = super::DEFAULT_MAX_UNPACKED;
 /// Headers larger than this are taken as a lie about sizes.
 const MAX_HEADER: usize = 16 << 20;
 
@@ -189,13 +188,15 @@ impl<R: Read + Send> Reader<R> {
             lz4: FrameDecoder::new(Cursor::new(Vec::new())),
             lz4_descriptor: [0; 2],
             zstd: None,
-            max_unpacked: DEFAULT_MAX_UNPACKED,
+            max_unpacked: super::max_unpacked(),
         })
     }
 
-    /// Sets the limit on one packet's decompressed size (default [`DEFAULT_MAX_UNPACKED`]); a
-    /// packet that unpacks to more is reported as corrupt instead of being held in memory, so
-    /// memory stays proportional to this limit whatever the file says.
+    /// Sets the limit on one packet's decompressed size (default the process-wide
+    /// [`super::max_unpacked`], itself [`DEFAULT_MAX_UNPACKED`] unless set); a packet that
+    /// unpacks to more is reported as corrupt instead of being held in memory, so memory stays
+    /// proportional to this limit whatever the file says. The limit on a packet's packed size
+    /// is 256 MiB or, above that, this limit and a margin for incompressible data.
     pub fn set_max_unpacked(&mut self, bytes: usize) {
         self.max_unpacked = bytes;
     }
@@ -228,7 +229,12 @@ impl<R: Read + Send> Reader<R> {
         }
         let id = i32::from_le_bytes([head[0], head[1], head[2], head[3]]);
         let size = i32::from_le_bytes([head[4], head[5], head[6], head[7]]);
-        if size < 0 || size as usize > MAX_PACKET {
+        let max_packet = MAX_PACKET.max(
+            self.max_unpacked
+                .saturating_add(self.max_unpacked / 64)
+                .saturating_add(1 << 16),
+        );
+        if size < 0 || size as usize > max_packet {
             return Err(Error::corrupt(
                 &self.path,
                 at,

@@ -5,10 +5,16 @@
 //! A bag is indexed, so it must be a regular file (not a pipe). The topic is chosen with
 //! [`super::OpenOptions::topic`] or the path syntax `rec.bag#/dvs/left/events`; without one, the
 //! bag's only event topic is read, and a bag with several is an error naming them.
+//!
+//! Chunks are bounded before `rosbag` decompresses them (it inflates LZ4 without a limit):
+//! the reader reads the chunk record's header itself and refuses a chunk that declares more
+//! than the limit on an unpacked chunk ([`super::max_unpacked`], 64 MiB by default), whose
+//! compressed bytes could not produce the declared size, or that inflates to more (or less)
+//! than it declares, checked by a bounded streaming decompression that stores nothing.
 
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{Read, Seek, SeekFrom};
+use std::io::{self, BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
@@ -199,9 +205,165 @@ fn topic_list(topics: &[Topic]) -> String {
         .join(", ")
 }
 
+/// The most one byte of an LZ4 frame can expand to: a match-length byte of 255 adds 255
+/// bytes. A chunk declaring more than this times its compressed size (plus a frame's worth)
+/// is refused without decompressing.
+const LZ4_MAX_RATIO: u64 = 255;
+/// A chunk record header longer than this is a lie (rosbag writes about 40 bytes).
+const MAX_CHUNK_HEADER: u32 = 64 << 10;
+
+/// A chunk's codec, from its record header.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ChunkCodec {
+    None,
+    Lz4,
+    Bz2,
+}
+
+/// Reads and checks the chunk record at `pos` of `file` (`len` bytes) before `rosbag` unpacks
+/// it: the record header's `op`, `compression` and `size`, and the data length. Refuses a
+/// declared size over `limit`, one the compressed data could not produce, and data that
+/// inflates to anything but the declared size. Memory: the header and the decoders' buffers.
+fn check_chunk(file: &mut File, len: u64, pos: u64, limit: usize, path: &Path) -> Result<()> {
+    let corrupt = |what: String| Error::corrupt(path, pos, format!("chunk: {what}"));
+    let mut u32_at = |at: u64| -> Result<u32> {
+        let mut b = [0u8; 4];
+        file.seek(SeekFrom::Start(at))
+            .and_then(|_| file.read_exact(&mut b))
+            .map_err(|e| match e.kind() {
+                io::ErrorKind::UnexpectedEof => corrupt("the file ends inside its record".into()),
+                _ => Error::io(path, e),
+            })?;
+        Ok(u32::from_le_bytes(b))
+    };
+    let hlen = u32_at(pos)?;
+    if hlen > MAX_CHUNK_HEADER {
+        return Err(corrupt(format!("a record header of {hlen} bytes")));
+    }
+    let data_len = u32_at(pos + 4 + u64::from(hlen))?;
+    let data_at = pos + 8 + u64::from(hlen);
+    if data_at + u64::from(data_len) > len {
+        return Err(corrupt(format!(
+            "{data_len} bytes of data declared but the file ends {} bytes after the header",
+            len.saturating_sub(data_at)
+        )));
+    }
+    let mut header = vec![0u8; hlen as usize];
+    file.seek(SeekFrom::Start(pos + 4))
+        .and_then(|_| file.read_exact(&mut header))
+        .map_err(|e| Error::io(path, e))?;
+    let (mut op, mut codec, mut size) = (None, None, None);
+    let mut rest = header.as_slice();
+    while rest.len() >= 4 {
+        let n = u32::from_le_bytes([rest[0], rest[1], rest[2], rest[3]]) as usize;
+        let Some(f) = rest.get(4..4 + n) else {
+            return Err(corrupt("a header field runs past the header".into()));
+        };
+        rest = &rest[4 + n..];
+        let Some(eq) = f.iter().position(|&b| b == b'=') else {
+            return Err(corrupt("a header field without '='".into()));
+        };
+        let (name, value) = (&f[..eq], &f[eq + 1..]);
+        match name {
+            b"op" => op = value.first().copied(),
+            b"compression" => {
+                codec = Some(match value {
+                    b"none" => ChunkCodec::None,
+                    b"lz4" => ChunkCodec::Lz4,
+                    b"bz2" => ChunkCodec::Bz2,
+                    other => {
+                        return Err(Error::Unsupported {
+                            path: path.into(),
+                            what: format!(
+                                "the chunk compression '{}' at byte {pos} (none, lz4 and bz2 \
+                                 are read)",
+                                String::from_utf8_lossy(other)
+                            ),
+                        });
+                    }
+                })
+            }
+            b"size" => {
+                let v: [u8; 4] = value
+                    .try_into()
+                    .map_err(|_| corrupt(format!("a {}-byte size field", value.len())))?;
+                size = Some(u32::from_le_bytes(v));
+            }
+            _ => {}
+        }
+    }
+    if op != Some(0x05) {
+        return Err(corrupt("the index points at a non-chunk record".into()));
+    }
+    let (Some(codec), Some(size)) = (codec, size) else {
+        return Err(corrupt(
+            "no compression or size in the record header".into(),
+        ));
+    };
+    let (size, data_len) = (u64::from(size), u64::from(data_len));
+    if size > limit as u64 {
+        return Err(corrupt(format!(
+            "it declares {size} bytes unpacked, over the {limit}-byte limit on a chunk (a \
+             decompression bomb? evade's --max-unpacked-mib raises the limit)"
+        )));
+    }
+    let bomb = |what: String| corrupt(format!("{what} (a decompression bomb?)"));
+    match codec {
+        ChunkCodec::None if size != data_len => Err(corrupt(format!(
+            "uncompressed, it declares {size} bytes but holds {data_len}"
+        ))),
+        ChunkCodec::None => Ok(()),
+        ChunkCodec::Lz4 if size > data_len.saturating_mul(LZ4_MAX_RATIO) + 64 => {
+            Err(bomb(format!(
+                "it declares {size} bytes unpacked, more than its {data_len} bytes of LZ4 could \
+             hold ({LZ4_MAX_RATIO}x at most)"
+            )))
+        }
+        ChunkCodec::Lz4 | ChunkCodec::Bz2 => {
+            file.seek(SeekFrom::Start(data_at))
+                .map_err(|e| Error::io(path, e))?;
+            let src = BufReader::new((&mut *file).take(data_len));
+            let name = if codec == ChunkCodec::Lz4 {
+                "LZ4"
+            } else {
+                "bz2"
+            };
+            let bad = |e: io::Error| corrupt(format!("corrupt {name} data: {e}"));
+            // One more byte than declared tells a chunk that inflates to more.
+            let got = match codec {
+                ChunkCodec::Lz4 => {
+                    let d = lz4::Decoder::new(src).map_err(bad)?;
+                    io::copy(&mut d.take(size + 1), &mut io::sink())
+                }
+                _ => io::copy(
+                    &mut bzip2::read::BzDecoder::new(src).take(size + 1),
+                    &mut io::sink(),
+                ),
+            }
+            .map_err(bad)?;
+            if got > size {
+                Err(bomb(format!(
+                    "its {name} data inflates to more than the {size} bytes it declares"
+                )))
+            } else if got < size {
+                Err(corrupt(format!(
+                    "its {name} data inflates to {got} bytes, not the {size} it declares"
+                )))
+            } else {
+                Ok(())
+            }
+        }
+    }
+}
+
 /// Streaming reader of one event topic of a bag.
 pub struct Reader {
     bag: RosBag,
+    /// The bag file, for reading chunk headers before `rosbag` unpacks them.
+    file: File,
+    len: u64,
+    /// The limit on one chunk's unpacked size, bytes.
+    max_unpacked: usize,
     path: PathBuf,
     info: StreamInfo,
     topic: Topic,
@@ -219,9 +381,18 @@ pub struct Reader {
 }
 
 impl Reader {
-    /// Opens `topic` of the bag at `path` (or its only event topic).
+    /// Opens `topic` of the bag at `path` (or its only event topic), with the process-wide
+    /// limit on a chunk's unpacked size ([`super::max_unpacked`]).
     pub fn open(path: &Path, topic: Option<&str>) -> Result<Self> {
+        Self::open_limited(path, topic, super::max_unpacked())
+    }
+
+    /// Opens `topic` of the bag at `path` (or its only event topic); a chunk that declares or
+    /// unpacks to more than `max_unpacked` bytes is an error naming its byte offset.
+    pub fn open_limited(path: &Path, topic: Option<&str>, max_unpacked: usize) -> Result<Self> {
         let bag = open_bag(path)?;
+        let file = File::open(path).map_err(|e| Error::io(path, e))?;
+        let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
         let index = read_index(&bag, path)?;
         let events: Vec<&Topic> = index.topics.iter().filter(|t| t.is_events()).collect();
         let chosen = match topic {
@@ -302,6 +473,9 @@ impl Reader {
             .collect();
         let mut r = Reader {
             bag,
+            file,
+            len,
+            max_unpacked,
             path: path.into(),
             info: StreamInfo {
                 format: Format::Bag,
@@ -339,6 +513,7 @@ impl Reader {
             return Ok(false);
         };
         self.next_chunk += 1;
+        check_chunk(&mut self.file, self.len, pos, self.max_unpacked, &self.path)?;
         let path = &self.path;
         let mut it = self.bag.chunk_records();
         it.seek(pos)

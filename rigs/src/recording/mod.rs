@@ -30,9 +30,31 @@ use std::fmt;
 use std::fs::File;
 use std::io::{self, Read, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
+
+/// The default limit on one decompressed unit of a recording: an AEDAT 4 packet or a ROS bag
+/// chunk. DV writes packets of tens of KiB and rosbag chunks of 768 KiB; 64 MiB holds four
+/// million events, so only a decompression bomb (or an unusual writer) exceeds it.
+pub const DEFAULT_MAX_UNPACKED: usize = 64 << 20;
+
+/// The process-wide limit readers start with (see [`set_max_unpacked`]).
+static MAX_UNPACKED: AtomicUsize = AtomicUsize::new(DEFAULT_MAX_UNPACKED);
+
+/// Sets the limit, in bytes, on one decompressed AEDAT 4 packet or ROS bag chunk for every
+/// reader opened afterwards in this process (default [`DEFAULT_MAX_UNPACKED`]). A unit that
+/// declares or unpacks to more is an error naming the file and byte offset; memory stays
+/// proportional to this limit whatever the file says. evade's `--max-unpacked-mib` sets it.
+pub fn set_max_unpacked(bytes: usize) {
+    MAX_UNPACKED.store(bytes, Ordering::Relaxed);
+}
+
+/// The limit readers opened now start with (see [`set_max_unpacked`]).
+pub fn max_unpacked() -> usize {
+    MAX_UNPACKED.load(Ordering::Relaxed)
+}
 
 /// A recording file format.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -345,6 +367,9 @@ pub struct OpenOptions {
     /// For a ROS bag: the topic; `None` takes the one in the path (`rec.bag#/topic`) or the
     /// bag's only event topic.
     pub topic: Option<String>,
+    /// The limit on one decompressed AEDAT 4 packet or bag chunk, bytes; `None` takes the
+    /// process-wide [`max_unpacked`].
+    pub max_unpacked: Option<usize>,
 }
 
 /// Opens the recording at `path` (a file, `-` for standard input, or `rec.bag#/topic`) with
@@ -373,14 +398,23 @@ pub fn open_with(path: &Path, options: &OpenOptions) -> Result<Box<dyn EventRead
             what: format!("choosing a topic in a {format} file (only ROS bags have topics)"),
         });
     }
+    let limit = options.max_unpacked.unwrap_or_else(max_unpacked);
     if format == Format::Bag && matches!(input, Input::File(_)) {
         drop(input);
-        return Ok(Box::new(bag::Reader::open(path, topic.as_deref())?));
+        return Ok(Box::new(bag::Reader::open_limited(
+            path,
+            topic.as_deref(),
+            limit,
+        )?));
     }
     let src: Peeked = io::Cursor::new(head).chain(input);
     Ok(match format {
         Format::Aedat2 => Box::new(aedat2::Reader::new(src, path)?),
-        Format::Aedat4 => Box::new(aedat4::Reader::new(src, path, options.stream)?),
+        Format::Aedat4 => {
+            let mut r = aedat4::Reader::new(src, path, options.stream)?;
+            r.set_max_unpacked(limit);
+            Box::new(r)
+        }
         Format::Text => Box::new(text::Reader::new(src, path)?),
         Format::Evt2 => Box::new(raw::Reader::new(
             src,
