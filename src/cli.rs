@@ -11,6 +11,12 @@ pub struct Cli {
     /// More log output (-v info, -vv debug); RUST_LOG overrides.
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     pub verbose: u8,
+    /// The largest decompressed AEDAT 4 packet or ROS bag chunk a recording may hold, MiB
+    /// (1-4096): more is refused as a decompression bomb. Raise it for a file written with
+    /// unusually large packets or chunks; memory grows with it.
+    #[arg(long, global = true, value_name = "MIB", default_value_t = 64,
+          value_parser = clap::value_parser!(u64).range(1..=4096))]
+    pub max_unpacked_mib: u64,
     /// What to do.
     #[command(subcommand)]
     pub command: Command,

@@ -13,6 +13,10 @@ use clap::Parser;
 fn main() -> ExitCode {
     let args = cli::Cli::parse();
     init_logging(args.verbose);
+    // Every recording this process opens is bounded by the same limit (range-checked by clap).
+    evade_rigs::recording::set_max_unpacked(
+        usize::try_from(args.max_unpacked_mib << 20).unwrap_or(usize::MAX),
+    );
     if let Err(e) = signals::install() {
         eprintln!("error: {e:#}");
         return ExitCode::from(1);

@@ -557,3 +557,74 @@ fn progress_shows_as_plain_lines_off_a_terminal() {
     );
     assert!(!err.contains('\r') && !err.contains('\u{1b}'), "{err:?}");
 }
+
+#[path = "../rigs/tests/support/bag.rs"]
+mod bag_support;
+
+/// Runs `evade ARGS` with its address space limited to `mib` MiB (`ulimit -v`), so that an
+/// unbounded allocation aborts instead of succeeding on a large machine. (evade with OpenCV
+/// needs 300-500 MiB of address space to start.)
+fn evade_within(mib: u64, args: &[&str]) -> Output {
+    let mut script = format!("ulimit -v {} && exec \"$0\"", mib << 10);
+    for i in 0..args.len() {
+        script.push_str(&format!(" \"${}\"", i + 1));
+    }
+    Command::new("sh")
+        .arg("-c")
+        .arg(script)
+        .arg(env!("CARGO_BIN_EXE_evade"))
+        .args(args)
+        .output()
+        .expect("sh runs")
+}
+
+/// Item 1 and the limits' override: a ROS bag LZ4 bomb fails fast within bounded memory, and
+/// `--max-unpacked-mib` (global, range-checked at parse time) sets the limit on a decompressed
+/// AEDAT 4 packet or bag chunk for every command that reads recordings.
+#[test]
+fn bag_bombs_fail_in_bounded_memory_and_the_unpacked_limit_is_an_option() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let plain = bag_support::plain_bag(55_000);
+    let data = bag_support::chunk_data(&plain);
+    // 4 MiB of LZ4 inflating to 1 GiB, in a chunk that declares the plain chunk's size.
+    let bomb = dir.path().join("bomb.bag");
+    let zeros = bag_support::lz4_zeros(256);
+    std::fs::write(
+        &bomb,
+        bag_support::with_chunk(&plain, "lz4", data.len() as u32, &zeros),
+    )
+    .expect("write");
+    let t = std::time::Instant::now();
+    // 1000 MiB: room to start, not for inflating the bomb (rosbag did, doubling a buffer).
+    let o = evade_within(1000, &["info", bomb.to_str().expect("utf8")]);
+    assert_clean_failure(&o, "bomb.bag: at byte");
+    assert_clean_failure(&o, "inflates to more than");
+    assert!(t.elapsed().as_secs_f64() < 10.0, "{:?}", t.elapsed());
+    // A 2.1 MiB chunk (the plain one three times over, LZ4): over a 1 MiB limit, within 4.
+    let mut big = data.clone();
+    big.extend_from_slice(&data);
+    big.extend_from_slice(&data);
+    assert!(big.len() > 2 << 20 && big.len() < 4 << 20, "{}", big.len());
+    let file = dir.path().join("big.bag");
+    std::fs::write(
+        &file,
+        bag_support::with_chunk(&plain, "lz4", big.len() as u32, &bag_support::lz4(&big)),
+    )
+    .expect("write");
+    let f = file.to_str().expect("utf8");
+    let o = evade(&["info", "--max-unpacked-mib", "1", f]);
+    assert_clean_failure(&o, "over the 1048576-byte limit on a chunk");
+    for args in [
+        &["info", "--json", "--max-unpacked-mib", "4", f][..],
+        &["--max-unpacked-mib", "4", "info", "--json", f][..],
+    ] {
+        let o = evade(args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        assert_eq!(v["events"], 165_000, "{v}");
+    }
+    for bad in ["0", "4097", "-1", "1e3", "nan"] {
+        let o = evade(&["info", &format!("--max-unpacked-mib={bad}"), f]);
+        assert_clean_failure(&o, "--max-unpacked-mib");
+    }
+}
