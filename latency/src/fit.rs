@@ -233,7 +233,7 @@ fn fit_known(y: &[f64], dt: f64) -> Result<Fit, FitError> {
         if let Some(d) = newton
             && g[0] * d[0] + g[1] * d[1] < 1e-12 * (y.len() as f64).max(1.0)
         {
-            return Ok(done(y, mu, s.exp(), dt, false, ll, it));
+            return Ok(done_known(mu, s.exp(), dt, ll, &h, it));
         }
         let step = newton.unwrap_or_else(|| {
             // Not concave here: a scaled gradient step.
@@ -258,7 +258,7 @@ fn fit_known(y: &[f64], dt: f64) -> Result<Fit, FitError> {
         }
         if !accepted {
             // No ascent along the step: converged to numerical precision.
-            return Ok(done(y, mu, s.exp(), dt, false, ll, it + 1));
+            return Ok(done_known(mu, s.exp(), dt, ll, &h, it + 1));
         }
     }
     Err(FitError::NoConvergence(format!(
@@ -267,19 +267,26 @@ fn fit_known(y: &[f64], dt: f64) -> Result<Fit, FitError> {
     )))
 }
 
-fn done(y: &[f64], mu: f64, sigma: f64, dt: f64, est: bool, ll: f64, it: usize) -> Fit {
-    let se = if est {
-        let p = [mu, sigma.ln(), dt.ln()];
-        let h = hessian3(y, &p);
-        inverse_diag(&h)
-    } else {
-        let (_, _, h) = derivs2(y, mu, sigma, dt);
-        let d = inverse_diag(&h);
-        [d[0], d[1], 0.0]
-    };
+/// A known-`dt` fit at `(μ, σ)`, its standard errors from `h`, the Hessian [`derivs2`] gave
+/// there (the same pass that tested convergence: not computed again).
+fn done_known(mu: f64, sigma: f64, dt: f64, ll: f64, h: &[[f64; 2]; 2], it: usize) -> Fit {
+    let d = inverse_diag(h);
     Fit {
         model: GaussUniform { mu, sigma, dt },
-        dt_estimated: est,
+        dt_estimated: false,
+        log_likelihood: ll,
+        iterations: it,
+        se: [d[0], d[1], 0.0],
+    }
+}
+
+/// A fit with `dt` estimated, its standard errors from the finite-difference Hessian.
+fn done_estimated(y: &[f64], mu: f64, sigma: f64, dt: f64, ll: f64, it: usize) -> Fit {
+    let p = [mu, sigma.ln(), dt.ln()];
+    let se = inverse_diag(&hessian3(y, &p));
+    Fit {
+        model: GaussUniform { mu, sigma, dt },
+        dt_estimated: true,
         log_likelihood: ll,
         iterations: it,
         se,
@@ -404,12 +411,11 @@ fn fit_estimated(y: &[f64]) -> Result<Fit, FitError> {
     }
     let dt = (a + b) / 2.0;
     let f = fit_known(y, dt)?;
-    Ok(done(
+    Ok(done_estimated(
         y,
         f.model.mu,
         f.model.sigma,
         dt,
-        true,
         f.log_likelihood,
         f.iterations + it,
     ))
@@ -418,6 +424,11 @@ fn fit_estimated(y: &[f64]) -> Result<Fit, FitError> {
 /// The Kolmogorov-Smirnov statistic of `y` against `model` (`y` need not be sorted).
 pub fn ks_statistic(y: &[f64], model: &GaussUniform) -> f64 {
     let mut s = y.to_vec();
+    ks_statistic_sorting(&mut s, model)
+}
+
+/// [`ks_statistic`] sorting `y` in place instead of a copy.
+fn ks_statistic_sorting(s: &mut [f64], model: &GaussUniform) -> f64 {
     s.sort_unstable_by(f64::total_cmp);
     let n = s.len() as f64;
     s.iter()
@@ -518,7 +529,8 @@ pub fn bootstrap_with(
         for k in 0..params {
             t[k] = (p[k] - est[k]) / f.se[k];
         }
-        Some((t, ks_statistic(sample, &f.model) >= ks))
+        // The sample is not needed after this: sorted in place, not copied.
+        Some((t, ks_statistic_sorting(sample, &f.model) >= ks))
     };
     let results: Vec<Replicate> = (0..replicates)
         .into_par_iter()
@@ -759,5 +771,28 @@ mod tests {
         // Another seed gives other replicates.
         let other = bootstrap(&y, &f, Period::Known(25.0), 60, 12).expect("bootstrap");
         assert_ne!(one.mu_ci95, other.mu_ci95);
+    }
+}
+
+#[cfg(test)]
+mod hessian_reuse {
+    use super::*;
+
+    /// Reusing the convergence pass's Hessian for the standard errors gives what computing
+    /// it again at the optimum gives, bit for bit.
+    #[test]
+    fn the_known_period_fit_reuses_its_hessian_exactly() {
+        let m = GaussUniform {
+            mu: 3.0,
+            sigma: 0.5,
+            dt: 25.0,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut y = Vec::new();
+        m.sample_into(&mut rng, 5000, &mut y);
+        let f = mle(&y, Period::Known(25.0)).expect("fit");
+        let (_, _, h) = derivs2(&y, f.model.mu, f.model.sigma, 25.0);
+        let d = inverse_diag(&h);
+        assert_eq!(f.se, [d[0], d[1], 0.0]);
     }
 }
