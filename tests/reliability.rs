@@ -556,6 +556,29 @@ fn progress_shows_as_plain_lines_off_a_terminal() {
         "{err}"
     );
     assert!(!err.contains('\r') && !err.contains('\u{1b}'), "{err:?}");
+    // `latency fit` on a large input (100 000 samples x 200 replicates: a bar's worth).
+    let csv = dir.path().join("samples.csv");
+    let mut text = String::from("latency_ms\n");
+    for i in 0..100_000u32 {
+        // A spread of values (no fit is judged here, only the progress lines).
+        text.push_str(&format!("{}\n", 5.0 + f64::from(i % 997) * 0.01));
+    }
+    std::fs::write(&csv, text).expect("write");
+    let o = evade(&[
+        "latency",
+        "fit",
+        csv.to_str().expect("utf8"),
+        "--replicates",
+        "200",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("bootstrap replicates [") && l.contains("/200")),
+        "{err}"
+    );
+    assert!(!err.contains('\r') && !err.contains('\u{1b}'), "{err:?}");
 }
 
 #[path = "../rigs/tests/support/bag.rs"]
