@@ -530,7 +530,47 @@ fn calib_hints_at_swapped_recordings() {
     let err = calib("b/right.aedat", "b/left.aedat", "swapped");
     assert!(err.contains("are --left and --right swapped?"), "{err}");
     let err = calib("b/left.aedat", "b/right.aedat", "right");
-    assert!(!err.contains("swapped"), "{err}");
+    assert!(!err.contains("swapped") && !err.contains("hint"), "{err}");
+    // The same recording twice, and a right camera whose clock starts 1000 s late: explicit
+    // hints, and no calibration written.
+    let shifted = dir.path().join("b/late.aedat");
+    {
+        use evade_rigs::recording;
+        let mut r = recording::open(&dir.path().join("b/right.aedat")).expect("open");
+        let info = r.info().clone();
+        let opts = recording::WriteOptions {
+            source: info.source,
+            geometry: info.geometry,
+        };
+        let mut w = recording::create(&shifted, recording::Format::Aedat2, &opts).expect("w");
+        let mut b = evade_rigs::EventBatch::default();
+        while r.read_batch(&mut b).expect("read") {
+            for e in &mut b.events {
+                e.t_us += 1_000_000_000;
+            }
+            b.specials.clear();
+            w.write_batch(&b).expect("write");
+        }
+        w.finish().expect("finish");
+    }
+    for (right, out, expect) in [
+        ("b/left.aedat", "same", "identical board views"),
+        ("b/late.aedat", "late", "clocks do not overlap"),
+    ] {
+        let o = evade(&[
+            "calib",
+            "--board",
+            "led-board-5x5-marker",
+            "--left",
+            &s("b/left.aedat"),
+            "--right",
+            &s(right),
+            "--out",
+            &s(out),
+        ]);
+        assert_clean_failure(&o, expect);
+        assert!(!dir.path().join(out).exists(), "{out} written");
+    }
 }
 
 /// Item 16: on a non-terminal stderr (as here, and in CI logs) long jobs print plain progress

@@ -194,7 +194,14 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
         b.finish_and_clear();
         [l, r]
     };
-    let outcome = calibrate_views(l, r, &board, &options).context("stereo calibration")?;
+    let hint = input_hint(&l, &r);
+    if let Some(h) = &hint {
+        eprintln!("hint: {h}");
+    }
+    let outcome = calibrate_views(l, r, &board, &options).with_context(|| match &hint {
+        Some(h) => format!("stereo calibration (hint: {h})"),
+        None => "stereo calibration".into(),
+    })?;
     if let Some(h) = swap_hint(&outcome) {
         eprintln!("hint: {h}");
     }
@@ -378,6 +385,45 @@ fn live(
     }
     live.finish()?;
     Ok(collector.finish())
+}
+
+/// The time span of a camera's detection windows, µs (`None` without windows).
+fn window_span(v: &CameraViews) -> Option<(i64, i64)> {
+    Some((v.windows.first()?.start_us, v.windows.last()?.start_us))
+}
+
+/// A hint when the two recordings cannot be one stereo session: one without events or board
+/// views, identical board views (the same recording twice, or a copy), or clocks that do not
+/// overlap (the recordings of different sessions, or a clock offset).
+fn input_hint(l: &CameraViews, r: &CameraViews) -> Option<String> {
+    for (name, v) in [("left", l), ("right", r)] {
+        if v.events == 0 {
+            return Some(format!("the {name} recording has no events"));
+        }
+        if v.views.is_empty() {
+            return Some(format!(
+                "the {name} recording shows the board in no still view"
+            ));
+        }
+    }
+    if l.views == r.views {
+        return Some(
+            "the left and right recordings give identical board views: is the same recording \
+             given twice (--left and --right must be the two cameras)?"
+                .into(),
+        );
+    }
+    let (a, b) = (window_span(l)?, window_span(r)?);
+    (a.1 < b.0 || b.1 < a.0).then(|| {
+        format!(
+            "the recordings' clocks do not overlap (left {:.3}-{:.3} s, right {:.3}-{:.3} s): \
+             are they of the same session, with synchronised cameras?",
+            a.0 as f64 * 1e-6,
+            a.1 as f64 * 1e-6,
+            b.0 as f64 * 1e-6,
+            b.1 as f64 * 1e-6
+        )
+    })
 }
 
 /// A hint when the calibrated right camera sits on the left of the left one (`X_r = R X_l +
