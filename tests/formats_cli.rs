@@ -101,7 +101,12 @@ fn every_stream_format_reads_from_a_pipe_and_a_fifo() {
         let (src, dst) = (f.clone(), fifo.clone());
         let writer = std::thread::spawn(move || {
             let bytes = std::fs::read(src).expect("read");
-            std::fs::write(dst, bytes).expect("write fifo");
+            // A reader may stop before the end (AEDAT 4 at its data table) and close the
+            // FIFO while this still writes: a broken pipe then is not an error.
+            match std::fs::write(dst, bytes) {
+                Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => panic!("write fifo: {e}"),
+                _ => {}
+            }
         });
         same_counts(&direct, &info_json(&[s(&fifo)]));
         writer.join().expect("writer");
