@@ -570,7 +570,8 @@ impl DisparityConfig {
             self.max_refinement_px,
             MAX_PX,
         )?;
-        positive(
+        // 0 is valid: it switches the row check off (as documented on the field).
+        non_negative(
             "disparity.max_row_offset_px",
             self.max_row_offset_px,
             MAX_PX,
@@ -787,5 +788,13 @@ mod tests {
         ] {
             PredictorConfig::from_yaml(yaml).expect(yaml);
         }
+    }
+
+    /// Regression: `max_row_offset_px: 0` is documented as switching the row check off, but
+    /// the range check refused it.
+    #[test]
+    fn a_zero_row_offset_switches_the_row_check_off_and_loads() {
+        let c = PredictorConfig::from_yaml("disparity:\n  max_row_offset_px: 0\n").expect("loads");
+        assert_eq!(c.disparity.max_row_offset_px, 0.0);
     }
 }

@@ -174,9 +174,8 @@ pub fn summarise(results: &[ThrowResult]) -> Summary {
         .filter(|m| *m > 0.0)
         .collect();
     margins.sort_by(f64::total_cmp);
-    let q = |p: f64| {
-        (!margins.is_empty()).then(|| margins[((margins.len() - 1) as f64 * p).round() as usize])
-    };
+    // The one percentile definition of the workspace (linear interpolation, Hyndman-Fan 7).
+    let q = |p: f64| evade_rigs::quantile_sorted(&margins, p);
     let misses = results.len() - hits.len();
     Summary {
         hits: hits.len(),
