@@ -406,6 +406,8 @@ impl TrackerBank {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
 
     /// Events on a circle of radius `r` around `(cx, cy)`, `n` per ms for `ms` ms, with the
     /// angle stepping by a golden-ratio fraction so the circle fills evenly.
@@ -458,10 +460,9 @@ mod tests {
         );
         // Uniform noise at 1 Hz per pixel for a second: no tracker.
         let mut noise = TrackerBank::new(&c, 128, 128);
-        let mut s: u64 = 7;
+        let mut rng = StdRng::seed_from_u64(7);
         for k in 0..16_384i64 {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
-            let (x, y) = ((s >> 33) % 128, (s >> 17) % 128);
+            let (x, y): (u32, u32) = (rng.random_range(0..128), rng.random_range(0..128));
             noise.push(x as f64, y as f64, k * 61);
             if k % 16 == 0 {
                 noise.maintain(k * 61);
@@ -612,17 +613,14 @@ mod tests {
         let c = TrackerConfig::default();
         let mut bank = TrackerBank::new(&c, 128, 128);
         bank.trackers.push(Tracker::new(1, 60.0, 60.0, 6.0, 0));
-        let mut s: u64 = 3;
+        let mut rng = StdRng::seed_from_u64(3);
         let mut worst = 0.0f64;
         let mut above_floor = 0u32;
         for k in 0..20_000i64 {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
             // Radii spread by up to +-1.5 px, then (after 10 000 events) by +-0.2 px: the
             // variance falls below the floor and the floor takes over.
             let spread = if k < 10_000 { 1.5 } else { 0.2 };
-            let r = 6.0 + spread * (2.0 * ((s >> 11) as f64 / (1u64 << 53) as f64) - 1.0);
+            let r = 6.0 + spread * (2.0 * rng.random::<f64>() - 1.0);
             let a = k as f64 * 2.4;
             bank.push(60.0 + r * a.cos(), 60.0 + r * a.sin(), k * 20);
             let tr = &bank.trackers()[0];

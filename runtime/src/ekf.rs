@@ -404,6 +404,8 @@ impl Ekf {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
 
     const F: f64 = 129.0;
     const B: f64 = 0.12;
@@ -425,15 +427,9 @@ mod tests {
         }
     }
 
-    fn gauss(s: &mut u64) -> f64 {
-        let mut acc = 0.0;
-        for _ in 0..12 {
-            *s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            acc += (*s >> 11) as f64 / (1u64 << 53) as f64;
-        }
-        acc - 6.0
+    /// A unit normal sample (Irwin-Hall: twelve uniforms, minus six).
+    fn gauss(rng: &mut StdRng) -> f64 {
+        (0..12).map(|_| rng.random::<f64>()).sum::<f64>() - 6.0
     }
 
     #[test]
@@ -479,7 +475,7 @@ mod tests {
         );
         let c = EkfConfig::default();
         let mut ekf = Ekf::new(&c, F, B, g);
-        let mut s = 3u64;
+        let mut s = StdRng::seed_from_u64(3);
         let mut rejected = 0;
         for k in 0..200 {
             let t = k as f64 * 0.002;
@@ -591,7 +587,7 @@ mod tests {
         );
         let mut worst: f64 = 0.0;
         for seed in 1..50u64 {
-            let mut s = seed;
+            let mut s = StdRng::seed_from_u64(seed);
             let mut ekf = Ekf::new(&c, F, B, g);
             let mut k = 0;
             while !ekf.is_initialised() {

@@ -243,6 +243,8 @@ fn ln(x: f32) -> f32 {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
 
     /// One event's slot, by the block assignment (checked against the one-event form).
     fn slot_of(lanes: &Lanes, u: f64, v: f64) -> usize {
@@ -271,13 +273,8 @@ mod tests {
     #[test]
     fn the_lanes_choose_the_highest_score_within_the_gate() {
         let z_max = (-2.0f64 * 0.05f64.ln()).sqrt();
-        let mut s: u64 = 5;
-        let mut rnd = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = StdRng::seed_from_u64(5);
+        let mut rnd = || rng.random::<f64>();
         for n in [1usize, 3, 8, 9, 23, 64] {
             let mut lanes = Lanes::new(z_max, 0.5);
             let mut agree = 0;

@@ -68,6 +68,8 @@ impl NoiseFilter {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
 
     #[test]
     fn isolated_events_fail_and_neighbours_pass() {
@@ -90,14 +92,11 @@ mod tests {
         let (w, h, window) = (12u16, 9u16, 3_000i64);
         let mut f = NoiseFilter::new(w, h, window);
         let mut seen: Vec<(u16, u16, i64)> = Vec::new();
-        let mut s: u64 = 11;
+        let mut rng = StdRng::seed_from_u64(11);
         let mut t = 0i64;
         for _ in 0..5_000 {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            let (x, y) = ((s >> 33) as u16 % (w + 1), (s >> 45) as u16 % (h + 1));
-            t += ((s >> 20) % 400) as i64;
+            let (x, y) = (rng.random_range(0..=w), rng.random_range(0..=h));
+            t += rng.random_range(0..400i64);
             let inside = x < w && y < h;
             let expected = inside
                 && seen.iter().any(|&(a, b, u)| {

@@ -662,6 +662,8 @@ fn refine(left: &Sae, right: &Sae, at: &Around, now: i64, c: &DisparityConfig) -
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
 
     /// A ring of events at `(cx, cy)` radius `r`, stamped at `t`.
     fn ring(s: &mut Sae, cx: f64, cy: f64, r: f64, t: i64) {
@@ -822,13 +824,8 @@ mod tests {
     #[test]
     fn skipping_empty_columns_changes_no_score() {
         // Sparse random surfaces (a few events per row, some rows empty), every shift.
-        let mut seed: u64 = 3;
-        let mut next = |m: u64| {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 33) % m
-        };
+        let mut rng = StdRng::seed_from_u64(3);
+        let mut next = |m: u64| rng.random_range(0..m);
         for _ in 0..20 {
             let (mut l, mut r) = (Sae::new(64, 64), Sae::new(64, 64));
             for _ in 0..(5 + next(40)) {

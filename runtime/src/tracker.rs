@@ -352,6 +352,8 @@ fn sector(dx: f64, dy: f64, k: usize) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
 
     #[test]
     fn the_gauss_table_matches_exp() {
@@ -365,10 +367,9 @@ mod tests {
 
     #[test]
     fn eight_sectors_by_comparison_equal_atan2() {
-        let mut s: u64 = 11;
+        let mut rng = StdRng::seed_from_u64(11);
         for _ in 0..10_000 {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
-            let a = (s >> 11) as f64 / (1u64 << 53) as f64 * std::f64::consts::TAU;
+            let a = rng.random::<f64>() * std::f64::consts::TAU;
             // Away from the boundaries (rounding decides those).
             let frac = (a / std::f64::consts::TAU * 8.0 + 0.5).fract();
             if !(0.01..0.99).contains(&frac) {
