@@ -164,8 +164,11 @@ fn run_survives_timing_faults_and_hints_at_wrong_inputs() {
     assert!(s["inputs"]["right"]["first_t_us"].as_i64().expect("t") > 400_000);
 }
 
+/// A folder's files, by name, with their bytes.
+type Snapshot = std::collections::BTreeMap<String, Vec<u8>>;
+
 /// The files of folder `d`, by name, with their bytes.
-fn snapshot(d: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+fn snapshot(d: &Path) -> Snapshot {
     std::fs::read_dir(d)
         .expect("ls")
         .map(|e| {
@@ -286,6 +289,162 @@ fn interrupted_outputs_are_whole_and_leave_no_temporaries() {
         kill(&mut child, "-TERM");
         let left = leftovers(&work, &["out", "conv.txt"]);
         assert!(left.is_empty(), "after {delay_ms} ms: {left:?}");
+    }
+}
+
+/// Runs `args` (which write the folder `out`, inside `work`) `n` times, each over a copy of
+/// the `old` set, interrupting it with SIGTERM or SIGINT at a moment drawn below
+/// `max_delay_ms`; then twice with SIGKILL, each followed by a whole run. After every signal
+/// the folder must be the old set or the complete `new` one, with no temporary beside it, and
+/// the run after SIGKILL must clean up and write `new`. Returns how often each set was seen.
+fn kill_loop(
+    work: &Path,
+    out: &Path,
+    args: &[&str],
+    (old, new): (&Snapshot, &Snapshot),
+    max_delay_ms: u64,
+    n: usize,
+    seed: u64,
+) -> (usize, usize) {
+    let name = out
+        .file_name()
+        .expect("name")
+        .to_string_lossy()
+        .into_owned();
+    let reset = || {
+        let _ = std::fs::remove_dir_all(out);
+        std::fs::create_dir(out).expect("mkdir");
+        for (file, bytes) in old {
+            std::fs::write(out.join(file), bytes).expect("write");
+        }
+    };
+    let (mut saw_old, mut saw_new) = (0, 0);
+    let mut rng = StdRng::seed_from_u64(seed);
+    for i in 0..n {
+        reset();
+        let delay_ms = rng.random_range(0..max_delay_ms);
+        let signal = if i % 2 == 0 { "-TERM" } else { "-INT" };
+        let mut child = spawn(args);
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        kill(&mut child, signal);
+        let now = snapshot(out);
+        if &now == old {
+            saw_old += 1;
+        } else if &now == new {
+            saw_new += 1;
+        } else {
+            panic!(
+                "{args:?}: {signal} after {delay_ms} ms left a mixed folder: {:?}",
+                now.keys()
+            );
+        }
+        assert_eq!(
+            leftovers(work, &[name.as_str()]),
+            Vec::<String>::new(),
+            "{args:?}: {signal} after {delay_ms} ms"
+        );
+    }
+    for _ in 0..2 {
+        reset();
+        let delay_ms = rng.random_range(0..max_delay_ms);
+        let mut child = spawn(args);
+        std::thread::sleep(std::time::Duration::from_millis(delay_ms));
+        kill(&mut child, "-KILL");
+        let now = snapshot(out);
+        assert!(
+            &now == old || &now == new,
+            "{args:?}: SIGKILL left a mixed folder"
+        );
+        let o = evade(args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_eq!(&snapshot(out), new, "{args:?}: the run after SIGKILL");
+        assert_eq!(leftovers(work, &[name.as_str()]), Vec::<String>::new());
+    }
+    (saw_old, saw_new)
+}
+
+/// Item 6 for `calib` and `eval`: interrupted at random moments while they overwrite a
+/// previous output, they leave the old set or the whole new one, and no temporary.
+#[test]
+fn interrupted_calib_and_eval_leave_the_old_or_the_new_set() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = |n: &str| dir.path().join(n);
+    let s = |n: &str| p(n).to_str().expect("utf8").to_string();
+    let sweep = |seed: &str, out: &str| {
+        let o = evade(&[
+            "sim",
+            "board",
+            "--poses",
+            "6",
+            "--hold",
+            "0.3",
+            "--move",
+            "0.2",
+            "--seed",
+            seed,
+            "--out",
+            &s(out),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    sweep("7", "sweep7");
+    sweep("8", "sweep8");
+    let calib = |sweep: &str, out: &str| -> Vec<String> {
+        [
+            "calib",
+            "--board",
+            "led-board-5x5-marker",
+            "--left",
+            &s(&format!("{sweep}/left.aedat")),
+            "--right",
+            &s(&format!("{sweep}/right.aedat")),
+            "--out",
+            out,
+        ]
+        .map(str::to_string)
+        .to_vec()
+    };
+    let eval = |seed: &str, out: &str| -> Vec<String> {
+        [
+            "eval", "throws", "--n", "40", "--jobs", "1", "--seed", seed, "--out", out,
+        ]
+        .map(str::to_string)
+        .to_vec()
+    };
+    type Make<'a> = &'a dyn Fn(&str, &str) -> Vec<String>;
+    let cases: [(&str, Make, [&str; 2]); 2] = [
+        ("calib", &calib, ["sweep7", "sweep8"]),
+        ("eval", &eval, ["1", "2"]),
+    ];
+    for (what, make, [a, b]) in cases {
+        let run_to = |input: &str, out: &str| {
+            let args = make(input, out);
+            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            let start = std::time::Instant::now();
+            let o = evade(&args);
+            assert!(o.status.success(), "{what}: {}", stderr(&o));
+            start.elapsed()
+        };
+        run_to(a, &s(&format!("{what}-old")));
+        // The moments are drawn over the measured length of a whole run (and a little after).
+        let took = run_to(b, &s(&format!("{what}-new")));
+        let max_delay_ms = (took.as_millis() as u64 * 11 / 10).max(20);
+        let (old, new) = (
+            snapshot(&p(&format!("{what}-old"))),
+            snapshot(&p(&format!("{what}-new"))),
+        );
+        assert_ne!(old, new, "{what}: the two references must differ");
+        let work = p(&format!("{what}-work"));
+        std::fs::create_dir(&work).expect("mkdir");
+        let out = work.join("out");
+        let args = make(b, out.to_str().expect("utf8"));
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let (o, n) = kill_loop(&work, &out, &args, (&old, &new), max_delay_ms, 8, 99);
+        eprintln!(
+            "{what} ({} ms a run): SIGTERM/INT left the old set {o} times, the new one {n} times",
+            took.as_millis()
+        );
+        assert_eq!(o + n, 8);
     }
 }
 

@@ -12,15 +12,7 @@ use evade_rigs::{Event, EventBatch, Polarity, SpecialEvent, SpecialKind};
 
 /// `../shared/realdata/formats/NAME`; a missing file fails the test.
 fn formats(name: &str) -> PathBuf {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/realdata/formats")
-        .join(name);
-    assert!(
-        p.exists(),
-        "{} is missing: the real-data tests need ../shared",
-        p.display()
-    );
-    p
+    common::realdata(&format!("formats/{name}"))
 }
 
 fn on_off(b: &EventBatch) -> (usize, usize) {
