@@ -8,6 +8,9 @@
 //!   [`replay`]), [`Output`]s out — measurements, EKF states and warnings — and [`Stats`].
 //! - [`RectifiedRig`]: the calibrated rig, rectified, that the predictor works in; [`Side`]
 //!   names a camera.
+//! - [`replay_files`]: two recordings through the predictor (as `evade run` replays them),
+//!   each behind its [`ClockGuard`], with what was seen of them ([`Inputs`],
+//!   [`input_hints`]).
 //! - [`ClockGuard`]: a robust running clock per camera, in front of the predictor.
 //! - [`Ekf`]: the mixed-state EKF on its own (eqs. 9-12), for consistency checks.
 //!
@@ -69,5 +72,5 @@ pub use decision::Decision;
 pub use ekf::{Ekf, Measurement, Update};
 pub use geometry::{GeometryError, RectifiedRig, Side};
 pub use predictor::{Output, Predictor, PredictorError, Stats};
-pub use replay::replay;
+pub use replay::{Inputs, ReplayError, ReplayOptions, input_hints, replay, replay_files};
 pub use tracker::{MAX_TRACKERS, Tracker};
