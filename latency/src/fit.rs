@@ -578,17 +578,22 @@ mod tests {
         assert!(neg.sigma2 < 0.0);
     }
 
-    #[test]
-    fn gradient_and_hessian_match_finite_differences() {
-        let y = draw(
+    /// 300 draws of the model `N(14.5 ms, 0.7 ms) + U(0, 25 ms)` for the derivative tests.
+    fn derivative_sample(seed: u64) -> Vec<f64> {
+        draw(
             GaussUniform {
                 mu: 14.5,
                 sigma: 0.7,
                 dt: 25.0,
             },
             300,
-            1,
-        );
+            seed,
+        )
+    }
+
+    #[test]
+    fn gradient_and_hessian_match_finite_differences() {
+        let y = derivative_sample(1);
         let (mu, sigma, dt) = (14.3, 0.9, 25.0);
         let (ll, g, h) = derivs2(&y, mu, sigma, dt);
         let m = GaussUniform { mu, sigma, dt };
@@ -624,15 +629,7 @@ mod tests {
 
     #[test]
     fn hessian3_matches_the_analytic_hessian() {
-        let y = draw(
-            GaussUniform {
-                mu: 14.5,
-                sigma: 0.7,
-                dt: 25.0,
-            },
-            300,
-            2,
-        );
+        let y = derivative_sample(2);
         let (mu, sigma, dt) = (14.4, 0.8, 25.0);
         let (_, _, h2) = derivs2(&y, mu, sigma, dt);
         let h3 = hessian3(&y, &[mu, sigma.ln(), dt.ln()]);
