@@ -123,6 +123,25 @@ fn kalibr_has_four_float_coefficients_and_the_chain_transform() {
     assert_eq!(doc["cam1"]["resolution"][0].as_u64(), Some(128));
 }
 
+/// Regression: the camera name was written unquoted, so `left: cam #1` broke the file.
+#[test]
+fn ros_camera_names_that_need_quoting_round_trip() {
+    let cal = sample();
+    for name in [
+        "left: cam #1",
+        "yes",
+        "1.5",
+        " padded",
+        "dvs_left",
+        "it's \"quoted\"",
+    ] {
+        let info = ros::CameraInfo::mono(name, &cal.rig.left);
+        let text = ros::write(&info);
+        let back = ros::read(&text, Path::new("mono.yaml")).expect(&text);
+        assert_eq!(back.name, name, "{text}");
+    }
+}
+
 #[test]
 fn ros_camera_info_round_trips() {
     let cal = sample();

@@ -62,6 +62,14 @@ fn matrix(out: &mut String, name: &str, rows: usize, cols: usize, data: &[f64]) 
     );
 }
 
+/// `text` as one YAML scalar: serde_yaml quotes it where a plain scalar would be read as
+/// something else (`a: b`, `#`, `yes`, `1.0`, a leading space), so any camera name reads back.
+fn yaml_scalar(text: &str) -> String {
+    serde_yaml::to_string(text)
+        .map(|s| s.trim_end_matches('\n').to_string())
+        .unwrap_or_else(|_| format!("{text:?}"))
+}
+
 /// The file's text.
 pub fn write(info: &CameraInfo) -> String {
     let c = &info.camera;
@@ -69,7 +77,7 @@ pub fn write(info: &CameraInfo) -> String {
     let mut out = String::new();
     let _ = writeln!(out, "image_width: {}", c.width);
     let _ = writeln!(out, "image_height: {}", c.height);
-    let _ = writeln!(out, "camera_name: {}", info.name);
+    let _ = writeln!(out, "camera_name: {}", yaml_scalar(&info.name));
     let k9: Vec<f64> = (0..3)
         .flat_map(|i| (0..3).map(move |j| k[(i, j)]))
         .collect();
