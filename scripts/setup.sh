@@ -7,7 +7,7 @@
 # the exact command to run and fails.
 set -euo pipefail
 
-packages=(libopencv-dev clang libclang-dev libudev-dev pkg-config)
+packages=(libopencv-dev clang libclang-dev libudev-dev pkg-config fontconfig fonts-dejavu-core)
 
 missing=()
 for p in "${packages[@]}"; do

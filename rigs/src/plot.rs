@@ -1,5 +1,5 @@
-//! Figures written as SVG and PNG side by side (plotters), atomically, with a bundled DejaVu
-//! font registered for PNG text. Enabled by the `plot` feature, so the onboard runtime does not
+//! Figures written as SVG and PNG side by side (plotters), atomically, with the system's
+//! sans-serif font (fontconfig) registered for PNG text. Enabled by the `plot` feature, so the onboard runtime does not
 //! carry a plotting library.
 
 use std::path::{Path, PathBuf};
@@ -22,22 +22,50 @@ pub trait Figure {
         DB::ErrorType: 'static;
 }
 
-/// DejaVu Sans 2.37, bundled (`rigs/assets/`, Bitstream Vera licence beside it), so figures
-/// have the same labels on every machine and no system font path is looked up.
-static DEJAVU_SANS: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+/// The largest font file read, bytes.
+const MAX_FONT_BYTES: u64 = 32 << 20;
 
-/// Registers the bundled sans-serif font for PNG text; false only if plotters refuses it
-/// (then figures are drawn without labels, with a warning).
+/// The system's sans-serif font file as fontconfig resolves it (`fc-match`), read once; no
+/// font path is hard-coded. An error without fontconfig or a font.
+fn system_sans_serif() -> Result<&'static [u8], String> {
+    let out = std::process::Command::new("fc-match")
+        .args(["-f", "%{file}", "sans-serif"])
+        .output()
+        .map_err(|e| format!("fc-match (fontconfig) did not run: {e}"))?;
+    let path = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    if !out.status.success() || path.is_empty() {
+        return Err("fc-match found no sans-serif font".into());
+    }
+    let len = std::fs::metadata(&path)
+        .map_err(|e| format!("{path}: {e}"))?
+        .len();
+    if len > MAX_FONT_BYTES {
+        return Err(format!(
+            "{path}: {len} bytes, more than a font file should be"
+        ));
+    }
+    let bytes = std::fs::read(&path).map_err(|e| format!("{path}: {e}"))?;
+    Ok(Box::leak(bytes.into_boxed_slice()))
+}
+
+/// Registers the system's sans-serif font (found by fontconfig) for PNG text, once; false when
+/// there is none or plotters refuses it (then figures are drawn without labels, with a
+/// warning). `scripts/setup.sh` installs fontconfig and DejaVu.
 pub fn register_font() -> bool {
     use std::sync::OnceLock;
     static DONE: OnceLock<bool> = OnceLock::new();
     *DONE.get_or_init(|| {
-        let ok =
-            plotters::style::register_font("sans-serif", FontStyle::Normal, DEJAVU_SANS).is_ok();
-        if !ok {
-            tracing::warn!("the bundled DejaVu Sans font was refused: figures have no labels");
+        let font = system_sans_serif().and_then(|f| {
+            plotters::style::register_font("sans-serif", FontStyle::Normal, f)
+                .map_err(|_| "plotters refused the font".to_string())
+        });
+        match font {
+            Ok(()) => true,
+            Err(why) => {
+                tracing::warn!("{why}: figures have no labels");
+                false
+            }
         }
-        ok
     })
 }
 
@@ -106,9 +134,9 @@ mod tests {
         }
     }
 
-    /// The bundled font registers and draws text, with no system font installed or looked up.
+    /// The system's sans-serif font registers and draws text (CI's setup installs it).
     #[test]
-    fn the_bundled_font_draws_labels() {
+    fn the_system_font_draws_labels() {
         assert!(register_font());
         let (w, h) = (120u32, 40u32);
         let mut buf = vec![255u8; (w * h * 3) as usize];
