@@ -369,12 +369,98 @@ mod tests {
         (is.ln() - 0.5 * z * z, z.abs())
     }
 
+    /// The fast choice `fast` is right for an event whose trackers score `scores` (`ln p`,
+    /// `|z|`): it is the argmax of eq. 1 over the trackers clearly inside the gate plus any
+    /// of those within `eps` of it (where `f32` and `f64` may decide the gate differently),
+    /// up to near-ties of `eps` in `ln p`. Returns why not, if it is not.
+    fn check_choice(
+        scores: &[(f64, f64)],
+        fast: usize,
+        z_max: f64,
+        eps: f64,
+    ) -> Result<(), String> {
+        let inside = |i: &usize| scores[*i].1 <= z_max - eps;
+        let at_gate = |i: &usize| (scores[*i].1 - z_max).abs() < eps;
+        let n = scores.len();
+        let top_inside = (0..n)
+            .filter(inside)
+            .map(|i| scores[i].0)
+            .fold(f64::NEG_INFINITY, f64::max);
+        if fast == usize::MAX {
+            return match (0..n).find(inside) {
+                Some(i) => Err(format!("no tracker chosen, but {i} is inside the gate")),
+                None => Ok(()),
+            };
+        }
+        if fast >= n || !(inside(&fast) || at_gate(&fast)) {
+            return Err(format!("{fast} is outside the gate"));
+        }
+        let chosen = scores[fast].0;
+        if chosen < top_inside - eps {
+            return Err(format!(
+                "{fast} scores {chosen}, below {top_inside} inside the gate"
+            ));
+        }
+        match (0..n).find(|i| inside(i) && scores[*i].0 > chosen + eps) {
+            Some(i) => Err(format!("{i} scores clearly above {fast}")),
+            None => Ok(()),
+        }
+    }
+
+    /// A case proptest found: tracker 0's residual is 2.1e-4 beyond the gate in `f64`, and
+    /// the fast form, which excludes it too, rightly chooses tracker 1; an earlier version
+    /// of the property wrongly required the excluded tracker.
+    #[test]
+    fn a_tracker_just_beyond_the_gate_gives_way_to_the_next() {
+        let z_max = (-2.0f64 * 0.05f64.ln()).sqrt();
+        let specs = [
+            (
+                64.91066593680017,
+                46.164404084446666,
+                5.76802669486403,
+                4.361231125587538,
+            ),
+            (
+                55.42038376308438,
+                33.83756635530222,
+                6.179828953782729,
+                5.416375701907117,
+            ),
+            (30.0, 30.0, 1.0, 0.2),
+        ];
+        let trackers: Vec<Tracker> = specs
+            .iter()
+            .enumerate()
+            .map(|(i, &(x, y, r, sigma))| {
+                let mut t = Tracker::new(i as u32, x, y, r, 0);
+                t.set_spread(sigma, 0.5);
+                t
+            })
+            .collect();
+        let mut lanes = Lanes::new(z_max, 0.5);
+        lanes.load(&trackers);
+        let (u, v) = (74.69242783328902, 32.945974780389854);
+        let scores: Vec<(f64, f64)> = trackers.iter().map(|t| log_score(t, u, v)).collect();
+        assert!(
+            scores[0].1 > z_max && scores[0].1 < z_max + 1e-3,
+            "{scores:?}"
+        );
+        assert_eq!(best_plain(&trackers, u, v, z_max), Some(1));
+        assert_eq!(slot_of(&lanes, u, v), 1);
+        assert_eq!(check_choice(&scores, 1, z_max, 1e-3), Ok(()));
+        // The rule is not vacuous: the excluded tracker, no tracker and the far one all fail.
+        assert!(check_choice(&scores, 2, z_max, 1e-3).is_err());
+        assert!(check_choice(&scores, usize::MAX, z_max, 1e-3).is_err());
+        assert!(check_choice(&[(-1.0, 0.5), (-2.0, 0.5)], 1, z_max, 1e-3).is_err());
+        assert!(check_choice(&[(-1.0, 0.5), (-1.0005, 0.5)], 1, z_max, 1e-3).is_ok());
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(400))]
         /// The fast choice equals the plain argmax of eq. 1 wherever the best score is
         /// clear of the others and of the gate by the fast form's resolution (1e-3 in
         /// `ln p`), and on exact ties (copies of a tracker) both take the lowest slot; in
-        /// the narrow band between, the fast choice is one of the near-best.
+        /// the narrow bands between, both choices pass [`check_choice`].
         #[test]
         fn the_lanes_agree_with_the_plain_argmax_ties_included(
             specs in prop::collection::vec(
@@ -415,11 +501,6 @@ mod tests {
                 let plain = best_plain(&trackers, u, v, z_max);
                 let scores: Vec<(f64, f64)> = trackers.iter().map(|t| log_score(t, u, v)).collect();
                 let cand: Vec<usize> = (0..n).filter(|&i| scores[i].1 <= z_max + eps).collect();
-                if cand.is_empty() {
-                    prop_assert_eq!(fast, usize::MAX);
-                    prop_assert_eq!(plain, None);
-                    continue;
-                }
                 let top = cand.iter().map(|&i| scores[i].0).fold(f64::NEG_INFINITY, f64::max);
                 let near: Vec<usize> =
                     cand.iter().copied().filter(|&i| scores[i].0 >= top - eps).collect();
@@ -427,14 +508,17 @@ mod tests {
                 let same = near
                     .iter()
                     .all(|&i| trackers[i].lane_state() == trackers[near[0]].lane_state());
-                if !borderline && same {
+                if cand.is_empty() {
+                    prop_assert_eq!(fast, usize::MAX);
+                    prop_assert_eq!(plain, None);
+                } else if !borderline && same {
                     prop_assert_eq!(plain, Some(near[0]), "({}, {})", u, v);
                     prop_assert_eq!(fast, near[0], "({}, {})", u, v);
                 } else {
-                    prop_assert!(
-                        near.contains(&fast) || (borderline && fast == usize::MAX),
-                        "({}, {}): {} not among {:?}", u, v, fast, near
-                    );
+                    let why = |c: usize| check_choice(&scores, c, z_max, eps);
+                    prop_assert!(why(fast).is_ok(), "({}, {}) fast: {:?}", u, v, why(fast));
+                    let p = plain.unwrap_or(usize::MAX);
+                    prop_assert!(why(p).is_ok(), "({}, {}) plain: {:?}", u, v, why(p));
                 }
             }
         }
