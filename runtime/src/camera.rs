@@ -5,6 +5,7 @@
 use evade_rigs::Event;
 
 use crate::bank::{BLOCK, Block, BlockEvent, TrackerBank};
+use crate::cells::CellOffsets;
 use crate::config::PredictorConfig;
 use crate::geometry::{RectifiedRig, Side};
 use crate::noise::NoiseFilter;
@@ -42,6 +43,8 @@ pub(crate) struct CameraPath {
     filter: NoiseFilter,
     /// The camera's Surface of Active Events.
     pub(crate) sae: Sae,
+    /// Where the SAE's cells' events lie on the rectified plane.
+    pub(crate) offsets: CellOffsets,
     /// The camera's trackers.
     pub(crate) bank: TrackerBank,
     last_us: i64,
@@ -55,15 +58,16 @@ impl CameraPath {
     pub(crate) fn new(geom: &RectifiedRig, side: Side, config: &PredictorConfig) -> Self {
         let (w, h) = geom.size();
         let sae = Sae::new(w, h);
+        let mut offsets = CellOffsets::new(w, h);
         let mut pixels = Vec::with_capacity(w as usize * h as usize);
         for y in 0..h {
             for x in 0..w {
                 pixels.push(match geom.rectify(side, x, y) {
-                    Some([u, v]) => Pixel {
-                        u,
-                        v,
-                        cell: sae.cell(u, v),
-                    },
+                    Some([u, v]) => {
+                        let cell = sae.cell(u, v);
+                        offsets.add(cell, u, v);
+                        Pixel { u, v, cell }
+                    }
                     None => Pixel {
                         u: f32::NAN,
                         v: f32::NAN,
@@ -78,6 +82,7 @@ impl CameraPath {
             pixels,
             filter: NoiseFilter::new(w, h, config.filter.background_window_us),
             sae,
+            offsets,
             bank: TrackerBank::new(&config.tracker, w, h),
             last_us: i64::MIN,
             #[cfg(target_arch = "x86_64")]

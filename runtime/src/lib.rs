@@ -36,7 +36,9 @@
 //!   events to them and their life cycle; `seeding`: spawning from unexplained events;
 //!   `lanes`: the vectorised choice of tracker (eq. 1) beside its plain form.
 //! - `stereo`: matching trackers across cameras (section V-B).
-//! - `sae`: Surfaces of Active Events and the sub-pixel disparity, eqs. 5-7.
+//! - `sae`: Surfaces of Active Events and the sub-pixel disparity, eqs. 5-7; `cells`: where
+//!   an SAE cell's events lie on the rectified plane, which corrects eq. 6's disparity for
+//!   the rounding of eq. 5.
 //! - `ekf`: the mixed-state EKF, eqs. 9-12.
 //! - `clock`: a robust running clock per camera.
 //! - `closest`: the critical time, eqs. 13-14.
@@ -47,6 +49,7 @@
 
 mod bank;
 mod camera;
+mod cells;
 mod clock;
 mod closest;
 mod config;

@@ -17,7 +17,7 @@ use crate::config::{ConfigError, PredictorConfig};
 use crate::decision::{Decision, decide, kinematics_from_state};
 use crate::ekf::{D, Ekf, Measurement, Update, X, Y};
 use crate::geometry::{RectifiedRig, Side};
-use crate::sae::{Around, Refiner};
+use crate::sae::{Around, Refined, Refiner};
 use crate::stereo::{Match, match_trackers};
 use crate::tracker::Tracker;
 
@@ -324,17 +324,33 @@ impl Predictor {
             self.ekf.predict(t_us);
             return;
         };
+        // Where the tracker's surroundings lie in each camera's cells (see `cells`).
+        let reach = self.refiner.reach(m.left.radius);
+        let [_, lv] = self.cams[0].offsets.mean(m.left.x, m.left.y, reach);
+        let [_, rv] = self.cams[1]
+            .offsets
+            .mean(m.left.x - m.disparity, m.left.y, reach);
         let at = Around {
             u: m.left.x,
             v: m.left.y,
             radius: m.left.radius,
             disparity: m.disparity,
+            row_offset_px: lv - rv,
         };
-        let Some(r) = self
+        let Some(cells) = self
             .refiner
             .refine(&self.cams[0].sae, &self.cams[1].sae, &at, t_us)
         else {
             return;
+        };
+        // Eq. 6 matched cells: from cell to rectified coordinates (see `cells`).
+        let [lu, lv] = self.cams[0].offsets.mean(cells.u, cells.v, reach);
+        let [ru, _] = self.cams[1].offsets.mean(cells.u - cells.d, cells.v, reach);
+        let r = Refined {
+            u: cells.u + lu,
+            v: cells.v + lv,
+            d: cells.d + lu - ru,
+            ..cells
         };
         if (r.d - m.disparity).abs() > self.config.disparity.max_refinement_px {
             self.stats.refused += 1;

@@ -119,11 +119,12 @@ impl Sae {
 /// A sub-pixel stereo measurement.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Refined {
-    /// Centre of mass of the left window's events of the last `centroid_dt_us`, rectified px.
+    /// Centre of mass of the left window's events of the last `centroid_dt_us`, in SAE cells
+    /// (see `crate::cells` for their rectified position).
     pub u: f64,
     /// Its row.
     pub v: f64,
-    /// Disparity, px.
+    /// Disparity between the cameras' cells, px.
     pub d: f64,
     /// The matching score at the best shift (negative SSD, for diagnostics).
     pub peak: f64,
@@ -484,6 +485,10 @@ pub struct Around {
     pub radius: f64,
     /// Disparity from the tracker match, px.
     pub disparity: f64,
+    /// The rows' offset expected between the cameras' cells here, px: the right surface's
+    /// row of a point is the left's plus this (the difference of the cameras' rounding
+    /// offsets, `crate::cells`; 0 on a rig whose pixels map onto the cells exactly).
+    pub row_offset_px: f64,
 }
 
 /// The disparity refinement of eqs. 6-7 with its working buffers, allocated once (a
@@ -508,6 +513,15 @@ impl Refiner {
             #[cfg(target_arch = "x86_64")]
             avx2: std::arch::is_x86_feature_detected!("avx2"),
         }
+    }
+
+    /// How far the correlated window reaches either side of a tracker of `radius` px:
+    /// `window_radii` radii plus 2 px, bounded, so one measurement's cost is bounded however
+    /// large the object looks.
+    pub fn reach(&self, radius: f64) -> i64 {
+        (self.config.window_radii * radius + 2.0)
+            .ceil()
+            .clamp(0.0, MAX_REACH as f64) as i64
     }
 
     /// Eqs. 6-7: refines the disparity around `at`; `None` when the window holds no recent
@@ -544,10 +558,7 @@ impl Refiner {
         if !(u.is_finite() && v.is_finite() && r.is_finite() && d0.is_finite()) {
             return None;
         }
-        // Bounded, so one measurement's cost is bounded however large the object looks.
-        let reach = (c.window_radii * r + 2.0)
-            .ceil()
-            .clamp(0.0, MAX_REACH as f64) as i64;
+        let reach = self.reach(r);
         let (cx, cy) = (u.round() as i64, v.round() as i64);
         let win = (cx - reach, cx + reach, cy - reach, cy + reach);
         let steps = (c.search_px / c.coarse_step_px).round() as i64;
@@ -607,7 +618,7 @@ impl Refiner {
                 return None;
             }
             let vertex = (m_up - m_down) / (2.0 * curvature);
-            if vertex.abs() > c.max_row_offset_px {
+            if (vertex - at.row_offset_px).abs() > c.max_row_offset_px {
                 return None;
             }
         }
@@ -716,6 +727,7 @@ mod tests {
                     v,
                     radius: 3.0,
                     disparity: true_d.round() + 1.0,
+                    row_offset_px: 0.0,
                 },
                 40_000,
                 &c,
@@ -790,6 +802,7 @@ mod tests {
                 v,
                 radius: 3.0,
                 disparity: 9.0,
+                row_offset_px: 0.0,
             },
             40_000,
             &c,
@@ -803,6 +816,7 @@ mod tests {
         v: 50.0,
         radius: 4.0,
         disparity: 5.0,
+        row_offset_px: 0.0,
     };
 
     #[test]
@@ -900,6 +914,7 @@ mod tests {
                 v: 54.0,
                 radius: 3.0,
                 disparity: 4.0,
+                row_offset_px: 0.0,
             };
             let got = refine(&l, &r, &at, 40_000, &c);
             assert_eq!(got.is_some(), measured, "dy {dy}: {got:?}");
@@ -927,6 +942,7 @@ mod tests {
                 v: 54.0,
                 radius: 3.0,
                 disparity: d,
+                row_offset_px: 0.0,
             };
             let a = dispatched.refine(&l, &r, &at, 40_000);
             // The true 4.3 px is inside the searched 0-10 px except from 7 (4-10): its best
