@@ -166,12 +166,42 @@ impl Default for DisparityConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EkfConfig {
-    /// Measurement noise of the disparity, px (1σ). The SAE matching's errors are about
-    /// 0.2 px, but correlated over tens of milliseconds; a white-noise model needs more.
+    /// The white part of the disparity's measurement noise, px (1σ).
+    ///
+    /// The defaults of this and the next six parameters are the measurement errors' statistics
+    /// on 40 simulated throws at the paper's rig (seeds 1-40; the consistency test uses
+    /// others): after the lags, the disparity's errors have σ 0.165 px, of which 44 % of the
+    /// variance is gone from one measurement to the next (2 ms; white) and the rest decays
+    /// over about 30 ms (persistent); the image position's have σ 0.54 px, 6 % white, the rest
+    /// persisting for 100 ms and more. The lags were regressed on the true rates: 3.5 ms
+    /// (disparity) and 3.1-4.6 ms (position; a third of `centroid_dt_us` is 3.3 ms). On the
+    /// dvs128-4mm rig the disparity's errors are twice as large, which these defaults
+    /// understate.
     pub sigma_d_px: f64,
-    /// Measurement noise of the image position, px (1σ): the recent-event centroid's errors
-    /// are 0.3-0.7 px and correlated in time as well.
+    /// The white part of the image position's measurement noise, px (1σ).
     pub sigma_uv_px: f64,
+    /// The part of the disparity's error that persists, px (1σ, stationary): a first-order
+    /// Gauss-Markov process of time constant `bias_tau_d_us`, estimated as a state of the
+    /// filter beside eq. 9's (0: none). The SAE matching's errors are correlated over tens of
+    /// milliseconds, so a white model either claims too much from many measurements or, with
+    /// its noise inflated to cover them, too little from each.
+    pub bias_d_px: f64,
+    /// Time constant of `bias_d_px`, µs.
+    pub bias_tau_d_us: f64,
+    /// The part of the image position's error that persists, px (1σ, stationary; see
+    /// `bias_d_px`): the centroid of a ball's recent events sits off its centre by a fraction
+    /// of its radius for as long as its outline's events are lopsided.
+    pub bias_uv_px: f64,
+    /// Time constant of `bias_uv_px`, µs.
+    pub bias_tau_uv_us: f64,
+    /// How far the disparity measurement lags its time stamp, µs: eq. 7 weights the last
+    /// `delta_t_us` of events, so a changing disparity is measured as of a little earlier. The
+    /// measurement model is `h(x(t − lag))`, to first order `h(x) − lag · dh/dt`.
+    pub lag_d_us: f64,
+    /// How far the image position lags its time stamp, µs: the centroid's ramp weights over the
+    /// last `centroid_dt_us` give the events a mean age of a third of it, for events arriving
+    /// evenly.
+    pub lag_uv_us: f64,
     /// Unmodelled acceleration across the optical axis (spin, wind), m/s² (1σ, white): a
     /// thrown ball's sideways accelerations are small next to gravity, which is modelled.
     pub accel_noise_mps2: f64,
@@ -208,8 +238,14 @@ pub struct EkfConfig {
 impl Default for EkfConfig {
     fn default() -> Self {
         EkfConfig {
-            sigma_d_px: 0.5,
-            sigma_uv_px: 1.0,
+            sigma_d_px: 0.12,
+            sigma_uv_px: 0.2,
+            bias_d_px: 0.15,
+            bias_tau_d_us: 30_000.0,
+            bias_uv_px: 0.45,
+            bias_tau_uv_us: 100_000.0,
+            lag_d_us: 3_500.0,
+            lag_uv_us: 3_333.0,
             accel_noise_mps2: 0.5,
             accel_noise_z_mps2: 4.0,
             init_measurements: 4,
@@ -591,6 +627,12 @@ impl EkfConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         positive("ekf.sigma_d_px", self.sigma_d_px, MAX_PX)?;
         positive("ekf.sigma_uv_px", self.sigma_uv_px, MAX_PX)?;
+        non_negative("ekf.bias_d_px", self.bias_d_px, MAX_PX)?;
+        non_negative("ekf.bias_uv_px", self.bias_uv_px, MAX_PX)?;
+        positive("ekf.bias_tau_d_us", self.bias_tau_d_us, 1e8)?;
+        positive("ekf.bias_tau_uv_us", self.bias_tau_uv_us, 1e8)?;
+        non_negative("ekf.lag_d_us", self.lag_d_us, 1e6)?;
+        non_negative("ekf.lag_uv_us", self.lag_uv_us, 1e6)?;
         non_negative("ekf.accel_noise_mps2", self.accel_noise_mps2, 1e4)?;
         non_negative("ekf.accel_noise_z_mps2", self.accel_noise_z_mps2, 1e4)?;
         count("ekf.init_measurements", self.init_measurements, 2, 1000)?;
@@ -665,7 +707,7 @@ mod tests {
         )
         .expect("parses");
         assert_eq!(y.ekf.sigma_d_px, 0.2);
-        assert_eq!(y.ekf.sigma_uv_px, 1.0);
+        assert_eq!(y.ekf.sigma_uv_px, EkfConfig::default().sigma_uv_px);
         assert_eq!(y.decision.confidence, 0.9973);
         assert!(
             PredictorConfig::from_yaml("decision:\n  confidence: 1.0\n")

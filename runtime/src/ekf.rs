@@ -19,6 +19,15 @@
 //!     filter learns the velocity from the measurements that follow. The position at the last
 //!     measurement is the line's value there with the fused velocity, and its covariance (with
 //!     the position-velocity cross terms) follows from the fit.
+//! - Measurement errors that persist: beside eq. 9's six states the filter carries three
+//!   more, the persistent parts `b = [b_d, b_x, b_y]` of the measurement errors, each a
+//!   first-order Gauss-Markov process (`ḃ = −b/τ + w`, stationary σ `bias_d_px`,
+//!   `bias_uv_px`; discretised exactly, `b ← e^{−Δt/τ} b`, variance added `σ²(1 − e^{−2Δt/τ})`),
+//!   and the measurement model is eq. 12 of the state a lag earlier plus them:
+//!   `z = H x(t − ℓ) + b + v ≈ H x − ℓ H ẋ + b + v` (`ℓ` = `lag_d_us`, `lag_uv_us` per row; `v`
+//!   white, `sigma_d_px`, `sigma_uv_px`). With both at 0 it is the paper's filter. The
+//!   initialisation's estimate contains the persistent error of its measurements, so the
+//!   first state starts correlated with `b` (`cov(x, b) = −σ_b²` on the measured rows).
 //! - Each update is gated by the normalised innovation squared (χ², 3 dof, `gate_chi2`); a
 //!   rejected measurement leaves the prediction as it is.
 //! - Joseph-form covariance update, symmetrised, checked positive definite by Cholesky.
@@ -26,7 +35,7 @@
 //!   a covariance that is not positive definite) resets the track: it reinitialises from new
 //!   measurements.
 
-use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
 use crate::config::EkfConfig;
 
@@ -42,6 +51,14 @@ pub const VX: usize = 3;
 pub const Y: usize = 4;
 /// `Ydot`.
 pub const VY: usize = 5;
+/// The persistent errors of the measured disparity, column and row (private states).
+const BD: usize = 6;
+const BX: usize = 7;
+const BY: usize = 8;
+/// Eq. 9's states and the three persistent measurement errors.
+const N: usize = 9;
+type State = SVector<f64, N>;
+type Cov = SMatrix<f64, N, N>;
 
 /// A measurement at a time, eq. 12: `z = h(x) = [x₁, x₃, x₅]ᵀ = [d, x, y]ᵀ`; `x`, `y`
 /// relative to the principal point.
@@ -79,8 +96,8 @@ pub struct Ekf {
     f_px: f64,
     b_m: f64,
     g: Vector3<f64>,
-    x: Vector6<f64>,
-    p: Matrix6<f64>,
+    x: State,
+    p: Cov,
     t_us: i64,
     initialised: bool,
     pending: Vec<Measurement>,
@@ -91,15 +108,11 @@ pub struct Ekf {
     bias_n: u64,
 }
 
-type H = SMatrix<f64, 3, 6>;
+type H = SMatrix<f64, 3, N>;
 
-fn h() -> H {
-    let mut h = H::zeros();
-    h[(0, D)] = 1.0;
-    h[(1, X)] = 1.0;
-    h[(2, Y)] = 1.0;
-    h
-}
+/// The rows of eq. 9's state that are measured (eq. 12), in measurement order, and the
+/// persistent error state of each.
+const MEASURED: [(usize, usize); 3] = [(D, BD), (X, BX), (Y, BY)];
 
 impl Ekf {
     /// A filter for a rectified pair with focal length `f_px`, baseline `b_m` and gravity `g`
@@ -110,8 +123,8 @@ impl Ekf {
             f_px,
             b_m,
             g,
-            x: Vector6::zeros(),
-            p: Matrix6::identity(),
+            x: State::zeros(),
+            p: Cov::identity(),
             t_us: 0,
             initialised: false,
             pending: Vec::with_capacity(config.init_measurements),
@@ -126,14 +139,14 @@ impl Ekf {
         self.initialised
     }
 
-    /// The state and its time.
-    pub fn state(&self) -> (&Vector6<f64>, i64) {
-        (&self.x, self.t_us)
+    /// The state of eq. 9 and its time.
+    pub fn state(&self) -> (Vector6<f64>, i64) {
+        (self.x.fixed_rows::<6>(0).into_owned(), self.t_us)
     }
 
-    /// The covariance.
-    pub fn covariance(&self) -> &Matrix6<f64> {
-        &self.p
+    /// The covariance of eq. 9's state.
+    pub fn covariance(&self) -> Matrix6<f64> {
+        self.p.fixed_view::<6, 6>(0, 0).into_owned()
     }
 
     /// The exponentially weighted mean (over about `bias_window` updates) of the accepted
@@ -159,7 +172,7 @@ impl Ekf {
     /// Continuous dynamics, eq. 11 with gravity a vector `g`: `ẋ = q(x)` with
     /// `ḋ = −d² Ż/(f b)`, `ẍ_com = (Ẋ/b − Ż x_com/(f b)) d`, `ẏ_com = (Ẏ/b − Ż y_com/(f b)) d`,
     /// `Z̈ = g_z`, `Ẍ = g_x`, `Ÿ = g_y`.
-    fn q(&self, s: &Vector6<f64>) -> Vector6<f64> {
+    fn q(&self, s: &State) -> Vector6<f64> {
         let fb = self.f_px * self.b_m;
         let (d, vz, x, vx, y, vy) = (s[D], s[VZ], s[X], s[VX], s[Y], s[VY]);
         Vector6::new(
@@ -173,7 +186,7 @@ impl Ekf {
     }
 
     /// The Jacobian of eq. 11.
-    fn jacobian(&self, s: &Vector6<f64>) -> Matrix6<f64> {
+    fn jacobian(&self, s: &State) -> Matrix6<f64> {
         let fb = self.f_px * self.b_m;
         let b = self.b_m;
         let (d, vz, x, vx, y, vy) = (s[D], s[VZ], s[X], s[VX], s[Y], s[VY]);
@@ -201,13 +214,36 @@ impl Ekf {
         let dt = total / n as f64;
         let qa = self.config.accel_noise_mps2.powi(2) * dt;
         let qz = self.config.accel_noise_z_mps2.powi(2) * dt;
+        let c = &self.config;
+        let decay = [
+            (BD, c.bias_d_px, c.bias_tau_d_us),
+            (BX, c.bias_uv_px, c.bias_tau_uv_us),
+            (BY, c.bias_uv_px, c.bias_tau_uv_us),
+        ]
+        .map(|(i, sigma, tau_us)| {
+            let phi = (-dt * 1e6 / tau_us).exp();
+            (i, phi, sigma * sigma * (1.0 - phi * phi))
+        });
         for _ in 0..n {
-            let f = Matrix6::identity() + self.jacobian(&self.x) * dt;
-            self.x += self.q(&self.x) * dt;
+            let mut f = Cov::identity();
+            f.fixed_view_mut::<6, 6>(0, 0)
+                .copy_from(&(Matrix6::identity() + self.jacobian(&self.x) * dt));
+            for (i, phi, _) in decay {
+                f[(i, i)] = phi;
+            }
+            let dx = self.q(&self.x) * dt;
+            let mut eq9 = self.x.fixed_rows_mut::<6>(0);
+            eq9 += dx;
+            for (i, phi, _) in decay {
+                self.x[i] *= phi;
+            }
             self.p = f * self.p * f.transpose();
             self.p[(VZ, VZ)] += qz;
             self.p[(VX, VX)] += qa;
             self.p[(VY, VY)] += qa;
+            for (i, _, added) in decay {
+                self.p[(i, i)] += added;
+            }
         }
         self.t_us = t_us;
     }
@@ -231,6 +267,11 @@ impl Ekf {
                 return Update::Collecting(self.pending.len());
             }
             if let Some(i) = self.init_outlier() {
+                // The newest measurement disagreeing with the older ones is either a wrong
+                // match or a sign that the disparity has moved on since they were taken (the
+                // consensus assumes it did not): the oldest goes, so the window slides; a
+                // wrong newest measurement is then an older one and goes at the next check.
+                let i = if i + 1 == self.pending.len() { 0 } else { i };
                 self.pending.remove(i);
                 return Update::Collecting(self.pending.len());
             }
@@ -251,9 +292,9 @@ impl Ekf {
             return Update::Rejected(f64::INFINITY);
         }
         self.predict(m.t_us);
-        let hm = h();
+        let (zhat, hm) = self.measurement_model();
         let z = Vector3::new(m.d, m.x, m.y);
-        let nu = z - hm * self.x;
+        let nu = z - zhat;
         let s = hm * self.p * hm.transpose() + self.r();
         let Some(chol) = s.cholesky() else {
             self.reset();
@@ -276,18 +317,43 @@ impl Ekf {
         let pht = self.p * hm.transpose();
         let k = chol.solve(&pht.transpose()).transpose();
         self.x += k * nu;
-        let ikh = Matrix6::identity() - k * hm;
+        let ikh = Cov::identity() - k * hm;
         self.p = ikh * self.p * ikh.transpose() + k * self.r() * k.transpose();
         self.p = (self.p + self.p.transpose()) * 0.5;
         if self.x[D] <= 0.0 || !self.x.iter().all(|v| v.is_finite()) {
             self.reset();
             return Update::Reset("non-positive disparity or non-finite state");
         }
-        if self.p.cholesky().is_none() {
+        if self.covariance().cholesky().is_none() {
             self.reset();
             return Update::Reset("covariance not positive definite");
         }
         Update::Accepted(nis)
+    }
+
+    /// The predicted measurement and its Jacobian: eq. 12 of the state `lag` earlier, to first
+    /// order, plus the persistent errors, `ẑᵢ = xᵢ − ℓᵢ ẋᵢ + bᵢ` for the measured rows `i` (see
+    /// the module docs).
+    fn measurement_model(&self) -> (Vector3<f64>, H) {
+        let rate = self.q(&self.x);
+        let a = self.jacobian(&self.x);
+        let lags = [
+            self.config.lag_d_us,
+            self.config.lag_uv_us,
+            self.config.lag_uv_us,
+        ]
+        .map(|l| l * 1e-6);
+        let mut zhat = Vector3::zeros();
+        let mut hm = H::zeros();
+        for (row, ((i, b), lag)) in MEASURED.into_iter().zip(lags).enumerate() {
+            zhat[row] = self.x[i] - lag * rate[i] + self.x[b];
+            for j in 0..6 {
+                hm[(row, j)] = -lag * a[(i, j)];
+            }
+            hm[(row, i)] += 1.0;
+            hm[(row, b)] = 1.0;
+        }
+        (zhat, hm)
     }
 
     /// The collected measurement whose disparity lies furthest outside the consensus gate
@@ -311,7 +377,10 @@ impl Ekf {
                 below <= n / 2 && above <= n / 2
             })
             .unwrap_or(self.pending[0].d);
-        let var = self.config.sigma_d_px.powi(2) * (1.0 + std::f64::consts::PI / (2.0 * n as f64));
+        // A measurement's whole error, white and persistent: over an initialisation's few
+        // milliseconds the persistent part is only partly common to the measurements.
+        let sigma2 = self.config.sigma_d_px.powi(2) + self.config.bias_d_px.powi(2);
+        let var = sigma2 * (1.0 + std::f64::consts::PI / (2.0 * n as f64));
         let mut worst: Option<(usize, f64)> = None;
         for i in 0..n {
             let chi2 = (d_at(i) - median).powi(2) / var;
@@ -375,9 +444,12 @@ impl Ekf {
         let d = f * b / z;
         let x = f * p0.x / z;
         let y = f * p0.y / z;
-        self.x = Vector6::new(d, v.z, x, v.x, y, v.y);
+        self.x = State::zeros();
+        self.x
+            .fixed_rows_mut::<6>(0)
+            .copy_from(&Vector6::new(d, v.z, x, v.x, y, v.y));
         // Eq. 10 to first order: d = f b / Z, x = f X / Z, y = f Y / Z.
-        let mut p = Matrix6::zeros();
+        let mut p = Cov::zeros();
         p[(D, D)] = (d / z).powi(2) * var_p0.z;
         p[(D, VZ)] = -(d / z) * cov_pv.z;
         p[(X, X)] = (f / z).powi(2) * var_p0.x + (x / z).powi(2) * var_p0.z;
@@ -389,6 +461,16 @@ impl Ekf {
         p[(VY, VY)] = var_v.y;
         for (i, j) in [(VZ, D), (VX, X), (VY, Y)] {
             p[(i, j)] = p[(j, i)];
+        }
+        // The measurements' persistent error is in the fitted position too: the state starts
+        // off by the (unknown) current `b`, whose prior is zero with the stationary variance.
+        let (sb_d, sb_uv) = (self.config.bias_d_px, self.config.bias_uv_px);
+        for ((i, b), sigma) in MEASURED.into_iter().zip([sb_d, sb_uv, sb_uv]) {
+            let var = sigma * sigma;
+            p[(i, i)] += var;
+            p[(b, b)] = var;
+            p[(i, b)] = -var;
+            p[(b, i)] = -var;
         }
         self.p = p;
         self.t_us = last.t_us;
@@ -424,6 +506,20 @@ mod tests {
             d: F * B / p.z + noise[0],
             x: F * p.x / p.z + noise[1],
             y: F * p.y / p.z + noise[2],
+        }
+    }
+
+    /// The filter for measurements with white noise only, of `sigma_d` and `sigma_uv` px (as
+    /// the tests that use it make them): no persistent errors, no lags.
+    fn white_noise(sigma_d: f64, sigma_uv: f64) -> EkfConfig {
+        EkfConfig {
+            sigma_d_px: sigma_d,
+            sigma_uv_px: sigma_uv,
+            bias_d_px: 0.0,
+            bias_uv_px: 0.0,
+            lag_d_us: 0.0,
+            lag_uv_us: 0.0,
+            ..EkfConfig::default()
         }
     }
 
@@ -473,7 +569,7 @@ mod tests {
             Vector3::new(-0.2, -0.3, 6.0),
             Vector3::new(0.3, -1.5, -10.0),
         );
-        let c = EkfConfig::default();
+        let c = white_noise(0.2, 0.4);
         let mut ekf = Ekf::new(&c, F, B, g);
         let mut s = StdRng::seed_from_u64(3);
         let mut rejected = 0;
@@ -575,12 +671,123 @@ mod tests {
         );
     }
 
+    /// Mean NEES (6 dof) over `runs` synthetic throws at updates `at`, for filter `c` fed
+    /// measurements of a ballistic truth taken `lag` earlier, plus persistent errors (first
+    /// order Gauss-Markov, `sigma_b` and `tau_us` per row) and white noise `sigma_w`.
+    fn mean_nees(c: &EkfConfig, runs: u64, at: &[usize]) -> Vec<f64> {
+        let g = Vector3::new(0.0, 9.81, 0.0);
+        let (lag_d, lag_uv) = (0.003, 0.0033);
+        let sigma_w = [0.1, 0.2, 0.2];
+        let sigma_b = [0.15, 0.45, 0.45];
+        let tau = [0.03, 0.1, 0.1];
+        let dt = 0.002;
+        let last = *at.iter().max().expect("updates");
+        let mut sums = vec![0.0; at.len()];
+        for seed in 0..runs {
+            let mut rng = StdRng::seed_from_u64(seed);
+            let p0 = Vector3::new(
+                0.6 * (rng.random::<f64>() - 0.5),
+                -0.4 + 0.4 * rng.random::<f64>(),
+                5.0 + 2.0 * rng.random::<f64>(),
+            );
+            let v = Vector3::new(
+                -0.5 + rng.random::<f64>(),
+                -1.5,
+                -9.0 - 2.0 * rng.random::<f64>(),
+            );
+            let mut b: [f64; 3] = std::array::from_fn(|i| sigma_b[i] * gauss(&mut rng));
+            let mut ekf = Ekf::new(c, F, B, g);
+            let mut updates = 0;
+            let mut k = 0;
+            while updates <= last && k < 2_000 {
+                let t = k as f64 * dt;
+                for i in 0..3 {
+                    let phi = (-dt / tau[i]).exp();
+                    b[i] = phi * b[i] + sigma_b[i] * (1.0 - phi * phi).sqrt() * gauss(&mut rng);
+                }
+                let (md, muv) = (
+                    measure(p0, v, g, t - lag_d, [0.0; 3]),
+                    measure(p0, v, g, t - lag_uv, [0.0; 3]),
+                );
+                let m = Measurement {
+                    t_us: (t * 1e6).round() as i64,
+                    d: md.d + b[0] + sigma_w[0] * gauss(&mut rng),
+                    x: muv.x + b[1] + sigma_w[1] * gauss(&mut rng),
+                    y: muv.y + b[2] + sigma_w[2] * gauss(&mut rng),
+                };
+                k += 1;
+                match ekf.update(m) {
+                    Update::Accepted(_) => updates += 1,
+                    Update::Initialised => updates = 0,
+                    _ => continue,
+                }
+                let Some(slot) = at.iter().position(|&a| a == updates) else {
+                    continue;
+                };
+                let (x, _) = ekf.state();
+                let truth = measure(p0, v, g, t, [0.0; 3]);
+                let vt = v + g * t;
+                let e = Vector6::new(
+                    x[D] - truth.d,
+                    x[VZ] - vt.z,
+                    x[X] - truth.x,
+                    x[VX] - vt.x,
+                    x[Y] - truth.y,
+                    x[VY] - vt.y,
+                );
+                sums[slot] += e.dot(&ekf.covariance().cholesky().expect("pd").solve(&e));
+            }
+            assert!(updates > last, "seed {seed}: {updates} updates");
+        }
+        sums.iter().map(|s| s / runs as f64).collect()
+    }
+
+    #[test]
+    fn persistent_errors_and_lags_are_estimated_consistently() {
+        // The filter that models the measurements' persistent errors and lags: its mean NEES
+        // over 200 throws stays inside the two-sided 95 % band of χ²(6 · 200) / 200
+        // ([5.53, 6.50]) at the first update, after 30 and after 80; the same measurements
+        // through a white-noise filter with the same total noise (0.18 px, 0.49 px) leave the
+        // band as the updates accumulate (the error the white model averages away persists).
+        let modelled = EkfConfig {
+            sigma_d_px: 0.1,
+            sigma_uv_px: 0.2,
+            bias_d_px: 0.15,
+            bias_uv_px: 0.45,
+            bias_tau_d_us: 30_000.0,
+            bias_tau_uv_us: 100_000.0,
+            lag_d_us: 3_000.0,
+            lag_uv_us: 3_300.0,
+            accel_noise_mps2: 0.01,
+            accel_noise_z_mps2: 0.01,
+            ..EkfConfig::default()
+        };
+        let white = EkfConfig {
+            sigma_d_px: 0.1f64.hypot(0.15),
+            sigma_uv_px: 0.2f64.hypot(0.45),
+            bias_d_px: 0.0,
+            bias_uv_px: 0.0,
+            lag_d_us: 0.0,
+            lag_uv_us: 0.0,
+            ..modelled.clone()
+        };
+        let at = [1, 30, 80];
+        let (lo, hi) = (5.53, 6.50);
+        let good = mean_nees(&modelled, 200, &at);
+        assert!(
+            good.iter().all(|n| (lo..=hi).contains(n)),
+            "modelled: {good:?}"
+        );
+        let bad = mean_nees(&white, 200, &at);
+        assert!(bad[2] > hi, "white: {bad:?}");
+    }
+
     #[test]
     fn the_first_state_contains_the_truth_within_its_covariance() {
         // A throw at 10 m/s from 6 m: after the four-measurement start, the truth lies within
         // the covariance (NEES of 6 dof below its 99.9 % bound of 22.46) for every seed.
         let g = Vector3::new(0.0, 9.81, 0.0);
-        let c = EkfConfig::default();
+        let c = white_noise(0.2, 0.4);
         let (p0, v) = (
             Vector3::new(0.3, -0.2, 6.0),
             Vector3::new(-0.4, -1.0, -10.0),
@@ -620,10 +827,12 @@ mod tests {
     #[test]
     fn jacobian_matches_finite_differences() {
         let ekf = Ekf::new(&EkfConfig::default(), F, B, Vector3::new(0.1, 9.8, 0.2));
-        let s = Vector6::new(4.0, -9.0, 10.0, 0.4, -7.0, -1.2);
+        let mut s = State::zeros();
+        s.fixed_rows_mut::<6>(0)
+            .copy_from(&Vector6::new(4.0, -9.0, 10.0, 0.4, -7.0, -1.2));
         let a = ekf.jacobian(&s);
         for j in 0..6 {
-            let mut e = Vector6::zeros();
+            let mut e = State::zeros();
             e[j] = 1e-6;
             let num = (ekf.q(&(s + e)) - ekf.q(&(s - e))) / 2e-6;
             for i in 0..6 {

@@ -413,8 +413,8 @@ impl Predictor {
     fn judge(&mut self, t_us: i64, out: &mut dyn FnMut(Output)) {
         let (x, _) = self.ekf.state();
         let k_rect = kinematics_from_state(
-            x,
-            self.ekf.covariance(),
+            &x,
+            &self.ekf.covariance(),
             self.geom.f_px(),
             self.geom.baseline_m(),
         );
@@ -426,7 +426,7 @@ impl Predictor {
             p_m: [k.p.x, k.p.y, k.p.z],
             v_mps: [k.v.x, k.v.y, k.v.z],
         });
-        let plausible = self.plausible(x);
+        let plausible = self.plausible(&x);
         if !plausible {
             self.stats.implausible += 1;
         }

@@ -10,15 +10,18 @@
 //! Tracks that did not start on the ball (their first state outside the 99.9 % bound of the
 //! truth: 1 of 41 on the paper's rig) are data-association failures, counted apart.
 //!
-//! Known to fail (run with `--ignored`): on the paper's rig the mean NEES of the tracks on the
-//! ball is 1.7 at the first state after the initialisation (the start is conservative, as it
-//! should be), passes 6 after 10 updates and grows to about 11 after 25 and 13 after 40, while
-//! the mean NIS stays near 0.2 (against 3). A random walk on the disparity (tried at 1-2 px/√s,
-//! with smaller measurement noise) slows the growth but does not stop it. The innovations are small for the measurement noise the
-//! filter assumes (`sigma_d_px` 0.5, `sigma_uv_px` 1.0, inflated to cover errors correlated
-//! over tens of milliseconds), but those correlated errors and the refined disparity's bias
-//! (-0.155 px, see `measurements.rs`) are not white: the covariance shrinks as if each
-//! measurement were independent, faster than the error does.
+//! Known to fail (run with `--ignored`), on the conservative side. The filter models the
+//! measurements' lags and their persistent errors (states beside eq. 9's; see `ekf.rs`), with
+//! a noise model measured on other throws (`EkfConfig`'s documentation). On these throws:
+//! - paper's rig: mean NEES 5.7 at the first state, 4.1-5.7 over the first 40 updates (band
+//!   about [4.96, 7.13]); mean NIS 1.4-3.8 (band about [2.28, 3.82]); 60 of the 80 means are
+//!   below their bands, none above: the covariance is up to 1.5 times too large;
+//! - dvs128-4mm: NEES 5.2-8.4 and NIS 1.7-3.8, 9 of 80 means outside.
+//!
+//! One noise model cannot fit both rigs: dvs128-4mm's disparity errors are twice the paper
+//! rig's. Before the persistent errors were modelled (white noise of 0.5 and 1.0 px), the mean
+//! NEES on the paper's rig grew from 1.7 to 13 over 40 updates and the mean NIS stayed at 0.2:
+//! every one of the 80 means was outside.
 
 // The evaluation lives in the CLI (it needs the simulator); the tests include its file.
 #[path = "../../src/eval/throws.rs"]

@@ -1,8 +1,14 @@
 //! Stereo measurements against the simulator's truth: the image position and disparity of
 //! the ball, over eight throws (hits and misses), median absolute errors and bias, asserted
-//! against the noise model the EKF assumes (`sigma_uv_px`, `sigma_d_px`): a bias within half
-//! a standard deviation, and a median absolute deviation within a Gaussian's (0.6745 σ).
-//! Measured: u 0.02 / 0.21 px, v 0.05 / 0.47 px, d -0.155 / 0.11 px (bias / median |dev|).
+//! against the noise model the EKF assumes. The truth is taken as of the model's lags
+//! (`lag_uv_us`, `lag_d_us`); a measurement's error is its white part (`sigma_uv_px`,
+//! `sigma_d_px`) plus its persistent part (`bias_uv_px`, `bias_d_px`), which the filter
+//! carries as states. Asserted: the mean error within the persistent part's σ (an offset the
+//! filter's persistent-error state covers), and a median absolute deviation within a
+//! Gaussian's (0.6745 σ) of the whole error.
+//! Measured: u −0.016 / 0.14 px, v −0.068 / 0.19 px, d −0.109 / 0.11 px (bias / median
+//! |dev|). The disparity's bias (−0.11 px, 0.7 of `bias_d_px`) is the same sign on every
+//! throw: the SAE matching's, not yet explained.
 
 // The evaluation lives in the CLI (it needs the simulator); the tests include its file.
 #[path = "../../src/eval/throws.rs"]
@@ -22,6 +28,7 @@ use throws::simulate_throw;
 #[test]
 fn measurements_sit_on_the_true_ball() {
     let rig = catalog::load_rig("paper").expect("ok");
+    let ekf = PredictorConfig::default().ekf;
     let mut all = vec![[0.0f64; 3]; 0];
     for seed in 1..9u64 {
         let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
@@ -44,20 +51,30 @@ fn measurements_sit_on_the_true_ball() {
                 d_px,
             } = o
             {
-                let Some(s) = truth.trajectory.iter().find(|s| s.t_us >= t_us) else {
+                // The truth as of the measurement model's lags (see `ekf.rs`).
+                let at = |lag_us: f64| {
+                    let t = t_us - lag_us.round() as i64;
+                    let s = truth.trajectory.iter().find(|s| s.t_us >= t)?;
+                    g2.project(&Vector3::from(s.p_m))
+                };
+                let (Some(q_uv), Some(q_d)) = (at(ekf.lag_uv_us), at(ekf.lag_d_us)) else {
                     return;
                 };
-                let q = g2.project(&Vector3::from(s.p_m)).expect("ok");
-                if q.z < 12.0 {
-                    all.push([u_px - q.x, v_px - q.y, d_px - q.z]);
+                if q_d.z < 12.0 {
+                    all.push([u_px - q_uv.x, v_px - q_uv.y, d_px - q_d.z]);
                 }
             }
         });
     }
     assert!(all.len() > 500, "only {} measurements", all.len());
-    // (bias, median absolute deviation) bounds per axis u, v, d, from the EKF's noise model.
-    let ekf = PredictorConfig::default().ekf;
-    let bounds = [ekf.sigma_uv_px, ekf.sigma_uv_px, ekf.sigma_d_px].map(|s| (0.5 * s, 0.6745 * s));
+    // (bias, median absolute deviation) bounds per axis u, v, d, from the EKF's noise model:
+    // a measurement's whole error, white and persistent.
+    let whole = |white: f64, persistent: f64| (persistent, 0.6745 * white.hypot(persistent));
+    let bounds = [
+        whole(ekf.sigma_uv_px, ekf.bias_uv_px),
+        whole(ekf.sigma_uv_px, ekf.bias_uv_px),
+        whole(ekf.sigma_d_px, ekf.bias_d_px),
+    ];
     for k in 0..3 {
         let n = all.len() as f64;
         let m = all.iter().map(|a| a[k]).sum::<f64>() / n;
