@@ -477,7 +477,24 @@ impl<R: Read + Send> EventReader for Reader<R> {
 
     fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
         batch.clear();
-        while batch.events.len() < EventBatch::DEFAULT_CAPACITY {
+        self.fill(batch, EventBatch::DEFAULT_CAPACITY)?;
+        Ok(!batch.is_empty())
+    }
+
+    fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
+        self.fill(out, usize::MAX)
+    }
+
+    fn position(&self) -> u64 {
+        self.offset
+    }
+}
+
+impl<R: Read + Send> Reader<R> {
+    /// Appends the events of the next packets to `batch` until it holds `max` events or the
+    /// packets end.
+    fn fill(&mut self, batch: &mut EventBatch, max: usize) -> Result<()> {
+        while batch.events.len() < max {
             let Some((id, size, at)) = self.next_packet()? else {
                 break;
             };
@@ -499,11 +516,7 @@ impl<R: Read + Send> EventReader for Reader<R> {
                 _ => {}
             }
         }
-        Ok(!batch.is_empty())
-    }
-
-    fn position(&self) -> u64 {
-        self.offset
+        Ok(())
     }
 }
 

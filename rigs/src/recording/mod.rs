@@ -187,6 +187,19 @@ pub trait EventReader: Send {
     /// is empty).
     fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool>;
 
+    /// Appends every remaining event to `out` (pixel events to `out.events`, special events to
+    /// `out.specials`) without clearing it: the whole recording decoded into memory. The byte
+    /// readers decode straight into `out` rather than batch by batch; memory beyond `out` stays
+    /// bounded as in [`EventReader::read_batch`], which this gives the same events as.
+    fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
+        let mut batch = EventBatch::default();
+        while self.read_batch(&mut batch)? {
+            out.events.extend_from_slice(&batch.events);
+            out.specials.extend_from_slice(&batch.specials);
+        }
+        Ok(())
+    }
+
     /// Bytes consumed so far, for progress reporting.
     fn position(&self) -> u64;
 }

@@ -96,7 +96,22 @@ impl<R: Read + Send> EventReader for Reader<R> {
 
     fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
         batch.clear();
-        let max = EventBatch::DEFAULT_CAPACITY;
+        self.fill(batch, EventBatch::DEFAULT_CAPACITY)?;
+        Ok(!batch.is_empty())
+    }
+
+    fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
+        self.fill(out, usize::MAX)
+    }
+
+    fn position(&self) -> u64 {
+        self.src.offset()
+    }
+}
+
+impl<R: Read + Send> Reader<R> {
+    /// Appends words' events to `batch` until it holds `max` events or the stream ends.
+    fn fill(&mut self, batch: &mut EventBatch, max: usize) -> Result<()> {
         let wl = self.word_len();
         while batch.events.len() < max {
             if self.src.window().len() < wl {
@@ -129,10 +144,6 @@ impl<R: Read + Send> EventReader for Reader<R> {
                 }
             }
         }
-        Ok(!batch.is_empty())
-    }
-
-    fn position(&self) -> u64 {
-        self.src.offset()
+        Ok(())
     }
 }
