@@ -78,16 +78,9 @@ impl<R: Read + Send> Reader<R> {
     pub fn header(&self) -> &Header {
         &self.header
     }
-}
 
-impl<R: Read + Send> EventReader for Reader<R> {
-    fn info(&self) -> &StreamInfo {
-        &self.info
-    }
-
-    fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
-        batch.clear();
-        let max = EventBatch::DEFAULT_CAPACITY;
+    /// Appends records to `batch` until it holds `max` events or the stream ends.
+    fn fill(&mut self, batch: &mut EventBatch, max: usize) -> Result<()> {
         while batch.events.len() < max {
             if self.src.window().len() < RECORD {
                 if self.src.fill().map_err(|e| Error::io(&self.path, e))? == 0 {
@@ -105,36 +98,116 @@ impl<R: Read + Send> EventReader for Reader<R> {
             }
             let window = self.src.window();
             let n = (window.len() / RECORD).min(max - batch.events.len());
-            batch.events.reserve(n);
-            for (i, r) in window[..n * RECORD].chunks_exact(RECORD).enumerate() {
-                let ts = u32::from_le_bytes([r[0], r[1], r[2], r[3]]);
-                let a = u32::from_le_bytes([r[4], r[5], r[6], r[7]]);
-                let p = a >> 28;
-                if p > 1 {
-                    let at = self.src.offset() + (i * RECORD) as u64 + 4;
-                    return Err(Error::corrupt(
-                        &self.path,
-                        at,
-                        format!("polarity {p} in a CD record (0 or 1 expected)"),
-                    ));
-                }
-                if let Some(prev) = self.last_ts
-                    && ts < prev
-                    && prev - ts > 1 << 31
-                {
-                    self.epoch_us += 1 << 32;
-                }
-                self.last_ts = Some(ts);
-                batch.events.push(Event::new(
-                    self.epoch_us + ts as i64,
-                    (a & 0x3FFF) as u16,
-                    ((a >> 14) & 0x3FFF) as u16,
-                    Polarity::from_on(p == 1),
+            let mut clock = Clock {
+                last_ts: self.last_ts,
+                epoch_us: self.epoch_us,
+            };
+            let r = decode(&window[..n * RECORD], &mut clock, &mut batch.events);
+            self.last_ts = clock.last_ts;
+            self.epoch_us = clock.epoch_us;
+            if let Err((i, p)) = r {
+                let at = self.src.offset() + (i * RECORD) as u64 + 4;
+                return Err(Error::corrupt(
+                    &self.path,
+                    at,
+                    format!("polarity {p} in a CD record (0 or 1 expected)"),
                 ));
             }
             self.src.consume(n * RECORD);
         }
+        Ok(())
+    }
+}
+
+/// The DAT timestamp's unwrapping state.
+#[derive(Clone, Copy, Debug)]
+struct Clock {
+    last_ts: Option<u32>,
+    epoch_us: i64,
+}
+
+/// Records per block of the fast path: 8 KiB, which stays in L1 if it is decoded again.
+const BLOCK: usize = 1024;
+
+/// Decodes the 8-byte records of `bytes` into `out`. A block of records is written in one pass
+/// without per-record branches, capacity checks or error paths, on the assumption that it is
+/// clean (every polarity 0 or 1, no wrap-around, a time already known), which the same pass
+/// checks; a block that is not (nearly none) is taken back and decoded by [`decode_plain`].
+/// Returns the index of a record with a bad polarity, and the polarity.
+fn decode(bytes: &[u8], clock: &mut Clock, out: &mut Vec<Event>) -> Result<(), (usize, u32)> {
+    out.reserve(bytes.len() / RECORD);
+    for (b, block) in bytes.chunks(BLOCK * RECORD).enumerate() {
+        let start = out.len();
+        let clean = match clock.last_ts {
+            Some(first) => {
+                let (epoch, mut prev, mut bad) = (clock.epoch_us, first, false);
+                out.extend(block.chunks_exact(RECORD).map(|r| {
+                    let ts = u32::from_le_bytes([r[0], r[1], r[2], r[3]]);
+                    let a = u32::from_le_bytes([r[4], r[5], r[6], r[7]]);
+                    bad |= ((ts < prev) & (prev.wrapping_sub(ts) > 1 << 31)) | (a >> 28 > 1);
+                    prev = ts;
+                    Event::new(
+                        epoch + ts as i64,
+                        (a & 0x3FFF) as u16,
+                        ((a >> 14) & 0x3FFF) as u16,
+                        Polarity::from_on(a >> 28 != 0),
+                    )
+                }));
+                if !bad {
+                    clock.last_ts = Some(prev);
+                }
+                !bad
+            }
+            None => false,
+        };
+        if !clean {
+            out.truncate(start);
+            decode_plain(block, clock, out).map_err(|(i, p)| (b * BLOCK + i, p))?;
+        }
+    }
+    Ok(())
+}
+
+/// The plain decoding of DAT records, one record at a time: the reference [`decode`] is
+/// checked against.
+fn decode_plain(bytes: &[u8], clock: &mut Clock, out: &mut Vec<Event>) -> Result<(), (usize, u32)> {
+    for (i, r) in bytes.chunks_exact(RECORD).enumerate() {
+        let ts = u32::from_le_bytes([r[0], r[1], r[2], r[3]]);
+        let a = u32::from_le_bytes([r[4], r[5], r[6], r[7]]);
+        let p = a >> 28;
+        if p > 1 {
+            return Err((i, p));
+        }
+        if let Some(prev) = clock.last_ts
+            && ts < prev
+            && prev - ts > 1 << 31
+        {
+            clock.epoch_us += 1 << 32;
+        }
+        clock.last_ts = Some(ts);
+        out.push(Event::new(
+            clock.epoch_us + ts as i64,
+            (a & 0x3FFF) as u16,
+            ((a >> 14) & 0x3FFF) as u16,
+            Polarity::from_on(p == 1),
+        ));
+    }
+    Ok(())
+}
+
+impl<R: Read + Send> EventReader for Reader<R> {
+    fn info(&self) -> &StreamInfo {
+        &self.info
+    }
+
+    fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
+        batch.clear();
+        self.fill(batch, EventBatch::DEFAULT_CAPACITY)?;
         Ok(!batch.is_empty())
+    }
+
+    fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
+        self.fill(out, usize::MAX)
     }
 
     fn position(&self) -> u64 {
@@ -213,5 +286,69 @@ impl<W: Sink> EventWriter for Writer<W> {
 
     fn finish(self: Box<Self>) -> Result<()> {
         finish_writer(self.out, &self.path, self.dropped, "DAT")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn records(rs: &[(u32, u32)]) -> Vec<u8> {
+        rs.iter()
+            .flat_map(|&(t, a)| t.to_le_bytes().into_iter().chain(a.to_le_bytes()))
+            .collect()
+    }
+
+    #[test]
+    fn wraps_and_bad_polarity() {
+        let b = records(&[(u32::MAX - 1, 1 << 28 | 3 << 14 | 5), (2, 7)]);
+        let mut clock = Clock {
+            last_ts: None,
+            epoch_us: 0,
+        };
+        let mut out = Vec::new();
+        decode(&b, &mut clock, &mut out).expect("decodes");
+        assert_eq!(
+            out,
+            vec![
+                Event::new(u32::MAX as i64 - 1, 5, 3, Polarity::On),
+                Event::new((1 << 32) + 2, 7, 0, Polarity::Off)
+            ]
+        );
+        let b = records(&[(1, 0), (2, 2 << 28)]);
+        assert_eq!(decode(&b, &mut clock, &mut out), Err((1, 2)));
+    }
+
+    proptest! {
+        /// The blocked fast path and the plain loop agree on every stream, wrap-arounds, bad
+        /// polarities and block boundaries included.
+        #[test]
+        fn fast_decoder_agrees_with_the_plain_one(
+            start in proptest::option::of(any::<u32>()),
+            steps in proptest::collection::vec(
+                (prop_oneof![8 => 0u32..5, 1 => any::<u32>()], any::<u32>(),
+                 prop_oneof![50 => 0u32..2, 1 => 2u32..16]),
+                0..3000,
+            ),
+        ) {
+            let mut t = start.unwrap_or(0);
+            let rs: Vec<(u32, u32)> = steps.iter().map(|&(dt, a, p)| {
+                t = t.wrapping_add(dt);
+                (t, (a & 0x0FFF_FFFF) | p << 28)
+            }).collect();
+            let b = records(&rs);
+            let init = Clock { last_ts: start, epoch_us: 7 };
+            let (mut c1, mut c2) = (init, init);
+            let (mut o1, mut o2) = (Vec::new(), Vec::new());
+            let r1 = decode(&b, &mut c1, &mut o1);
+            let r2 = decode_plain(&b, &mut c2, &mut o2);
+            prop_assert_eq!(r1, r2);
+            prop_assert_eq!(o1, o2);
+            if r2.is_ok() {
+                prop_assert_eq!(c1.last_ts, c2.last_ts);
+                prop_assert_eq!(c1.epoch_us, c2.epoch_us);
+            }
+        }
     }
 }
