@@ -181,7 +181,22 @@ impl<R: Read + Send> EventReader for Reader<R> {
 
     fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
         batch.clear();
-        let max = EventBatch::DEFAULT_CAPACITY;
+        self.fill(batch, EventBatch::DEFAULT_CAPACITY)?;
+        Ok(!batch.is_empty())
+    }
+
+    fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
+        self.fill(out, usize::MAX)
+    }
+
+    fn position(&self) -> u64 {
+        self.src.offset()
+    }
+}
+
+impl<R: Read + Send> Reader<R> {
+    /// Appends records to `batch` until it holds `max` events or the stream ends.
+    fn fill(&mut self, batch: &mut EventBatch, max: usize) -> Result<()> {
         while batch.events.len() + batch.specials.len() < max {
             if self.src.window().len() < self.record_len {
                 let more = self.src.fill().map_err(|e| Error::io(&self.path, e))?;
@@ -203,11 +218,7 @@ impl<R: Read + Send> EventReader for Reader<R> {
             }
             self.decode_window(batch, max)?;
         }
-        Ok(!batch.is_empty())
-    }
-
-    fn position(&self) -> u64 {
-        self.src.offset()
+        Ok(())
     }
 }
 
@@ -222,8 +233,43 @@ fn be_u32(b: &[u8]) -> u32 {
     u32::from_be_bytes([b[0], b[1], b[2], b[3]])
 }
 
+/// Records per block of the fast path: 8 KiB, which stays in L1 if it is decoded again.
+const BLOCK: usize = 1024;
+
+/// Decodes DVS128 records. A block is written in one pass without per-record branches,
+/// capacity checks or error paths, on the assumption that every address in it is a plain pixel
+/// event (bits 15..31 clear), which the same pass checks; a block that is not (a sync event or a
+/// bad address) is taken back and decoded by [`decode_dvs128_plain`].
 fn decode_dvs128(bytes: &[u8], batch: &mut EventBatch) -> Result<(), BadRecord> {
     batch.events.reserve(bytes.len() / 8);
+    for (b, block) in bytes.chunks(BLOCK * 8).enumerate() {
+        let start = batch.events.len();
+        let mut high = 0u32;
+        batch.events.extend(block.chunks_exact(8).map(|r| {
+            let addr = be_u32(&r[0..4]);
+            high |= addr;
+            let addr = addr as u16;
+            Event::new(
+                be_u32(&r[4..8]) as i32 as i64,
+                127 - ((addr >> 1) & 0x7F),
+                127 - ((addr >> 8) & 0x7F),
+                Polarity::from_on(addr & 1 == 0),
+            )
+        }));
+        if high > 0x7FFF {
+            batch.events.truncate(start);
+            decode_dvs128_plain(block, batch).map_err(|mut bad| {
+                bad.record += b * BLOCK;
+                bad
+            })?;
+        }
+    }
+    Ok(())
+}
+
+/// The plain decoding of DVS128 records, one at a time: the reference [`decode_dvs128`] is
+/// checked against.
+fn decode_dvs128_plain(bytes: &[u8], batch: &mut EventBatch) -> Result<(), BadRecord> {
     for (i, rec) in bytes.chunks_exact(8).enumerate() {
         let addr = be_u32(&rec[0..4]);
         let t_us = be_u32(&rec[4..8]) as i32 as i64;
@@ -533,6 +579,27 @@ impl<W: Sink> Writer<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The blocked fast path and the plain loop agree: pixel records, sync events and bad
+        /// addresses anywhere, across block boundaries.
+        #[test]
+        fn fast_dvs128_decoder_agrees_with_the_plain_one(
+            rs in proptest::collection::vec(
+                (prop_oneof![200 => 0u32..0x8000, 2 => 0x8000u32..0x10000, 1 => any::<u32>()],
+                 any::<u32>()),
+                0..2500,
+            ),
+        ) {
+            let b: Vec<u8> = rs.iter().flat_map(|&(a, t)| record(a, t as i32)).collect();
+            let (mut fast, mut plain) = (EventBatch::default(), EventBatch::default());
+            let r1 = decode_dvs128(&b, &mut fast).map_err(|e| (e.record, e.reason));
+            let r2 = decode_dvs128_plain(&b, &mut plain).map_err(|e| (e.record, e.reason));
+            prop_assert_eq!(r1, r2);
+            prop_assert_eq!(fast, plain);
+        }
+    }
 
     fn read_all(bytes: &[u8]) -> Result<EventBatch> {
         let mut r = Reader::new(bytes, Path::new("<mem>"))?;
