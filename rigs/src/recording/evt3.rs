@@ -64,11 +64,13 @@ impl Decoder {
         self.dropped
     }
 
+    #[cfg(test)]
     #[inline(always)]
     fn t_us(&self) -> i64 {
         self.epoch_us + ((self.high << 12) | self.low) as i64
     }
 
+    #[cfg(test)]
     #[inline(always)]
     fn push(&mut self, x: u16, batch: &mut EventBatch) {
         // One compare for both bounds and the time: `bound` is (0, 0) until the time is known.
@@ -84,6 +86,7 @@ impl Decoder {
         }
     }
 
+    #[cfg(test)]
     fn update_bound(&mut self) {
         self.bound = match (self.have_time, self.limit) {
             (false, _) => (0, 0),
@@ -108,13 +111,138 @@ impl Decoder {
             // than one word's worth, so the loop below needs no per-word check.
             let n = ((max - batch.events.len()) / 12).clamp(1, words - done);
             batch.events.reserve(n.min(1 << 16));
-            self.decode_words(&bytes[done * 2..(done + n) * 2], batch)
+            self.decode_words_fast(&bytes[done * 2..(done + n) * 2], batch)
                 .map_err(|(i, r)| ((done + i) * 2, r))?;
             done += n;
         }
         Ok(done * 2)
     }
 
+    /// [`Decoder::decode_words`] with the state in locals (registers) for the whole slice and a
+    /// fast path for the words of one event in a stream without vectors, `[TIME_LOW] ADDR_Y
+    /// ADDR_X`: they are recognised together and decoded in one step, a TIME_LOW taken or not
+    /// by a flag, so the type of each word needs no jump of its own. Every other word takes the
+    /// `match` of the plain version.
+    fn decode_words_fast(
+        &mut self,
+        bytes: &[u8],
+        batch: &mut EventBatch,
+    ) -> Result<(), (usize, String)> {
+        let (mut y, mut base_x, mut on) = (self.y, self.base_x, self.on);
+        let (mut low, mut high, mut epoch) = (self.low, self.high, self.epoch_us);
+        let (mut have_high, mut have_time) = (self.have_high, self.have_time);
+        let (mut bx, mut by) = self.bound;
+        let mut dropped = 0u64;
+        // epoch + TIME_HIGH's part of the time, updated by TIME_HIGH words only.
+        let mut t_high = epoch + ((high as i64) << 12);
+        let events = &mut batch.events;
+        let n = bytes.len() / 2;
+        let mut result = Ok(());
+        let mut i = 0;
+        while i < n {
+            if have_time && let Some(c) = bytes.get(i * 2..i * 2 + 6) {
+                let w0 = u16::from_le_bytes([c[0], c[1]]);
+                let is_low = w0 >> 12 == 0x6;
+                let j = is_low as usize * 2;
+                let wy = u16::from_le_bytes([c[j], c[j + 1]]);
+                let wx = u16::from_le_bytes([c[j + 2], c[j + 3]]);
+                if wy >> 12 == 0x0 && wx >> 12 == 0x2 {
+                    low = if is_low { (w0 & 0xFFF) as u32 } else { low };
+                    y = wy & 0x7FF;
+                    on = wx & 0x800 != 0;
+                    let x = wx & 0x7FF;
+                    if x < bx && y < by {
+                        events.push(Event::new(t_high + low as i64, x, y, Polarity::from_on(on)));
+                    } else {
+                        dropped += 1;
+                    }
+                    i += 2 + is_low as usize;
+                    continue;
+                }
+            }
+            let w = u16::from_le_bytes([bytes[i * 2], bytes[i * 2 + 1]]);
+            let t = t_high + low as i64;
+            match w >> 12 {
+                0x0 => y = w & 0x7FF,
+                0x2 => {
+                    on = w & 0x800 != 0;
+                    let x = w & 0x7FF;
+                    if x < bx && y < by {
+                        events.push(Event::new(t, x, y, Polarity::from_on(on)));
+                    } else {
+                        dropped += 1;
+                    }
+                }
+                0x3 => {
+                    on = w & 0x800 != 0;
+                    base_x = w & 0x7FF;
+                }
+                ty @ (0x4 | 0x5) => {
+                    let (mut bits, n) = if ty == 0x4 {
+                        (w & 0xFFF, 12)
+                    } else {
+                        (w & 0xFF, 8)
+                    };
+                    let pol = Polarity::from_on(on);
+                    while bits != 0 {
+                        let x = base_x.wrapping_add(bits.trailing_zeros() as u16);
+                        if x < bx && y < by {
+                            events.push(Event::new(t, x, y, pol));
+                        } else {
+                            dropped += 1;
+                        }
+                        bits &= bits - 1;
+                    }
+                    base_x = base_x.wrapping_add(n);
+                }
+                0x6 => {
+                    low = (w & 0xFFF) as u32;
+                    if !have_time && have_high {
+                        have_time = true;
+                        (bx, by) = match self.limit {
+                            Some(g) => (g.width, g.height),
+                            None => (u16::MAX, u16::MAX),
+                        };
+                    }
+                }
+                0x8 => {
+                    let h = (w & 0xFFF) as u32;
+                    if have_high && h < high && high - h > HIGH_HALF_RANGE {
+                        epoch += 1 << 24;
+                    }
+                    high = h;
+                    have_high = true;
+                    t_high = epoch + ((high as i64) << 12);
+                }
+                0xA => {
+                    if have_time {
+                        batch.specials.push(SpecialEvent {
+                            t_us: t,
+                            kind: SpecialKind::Trigger {
+                                source: if w & 1 == 1 { 1 } else { 2 },
+                            },
+                        });
+                    }
+                }
+                0x7 | 0xE | 0xF => {}
+                ty => {
+                    result = Err((i, format!("EVT 3.0 word 0x{w:04x} has unknown type {ty}")));
+                    break;
+                }
+            }
+            i += 1;
+        }
+        (self.y, self.base_x, self.on) = (y, base_x, on);
+        (self.low, self.high, self.epoch_us) = (low, high, epoch);
+        (self.have_high, self.have_time) = (have_high, have_time);
+        self.bound = (bx, by);
+        self.dropped += dropped;
+        result
+    }
+
+    /// The plain per-word decoding, the state kept in `self`: the reference
+    /// [`Decoder::decode_words_fast`] is checked against (triggers, drops and errors included).
+    #[cfg(test)]
     fn decode_words(
         &mut self,
         bytes: &[u8],
@@ -573,6 +701,50 @@ mod tests {
                 all.extend(batch.events.iter().map(|e| (e.t_us, e.x, e.y, e.polarity.is_on())));
             }
             prop_assert_eq!(all, decode_reference(&b));
+        }
+
+        /// The branch-light decoder and the plain per-word one agree on everything they
+        /// report: events, triggers, drops, the state carried to the next buffer and the
+        /// index of an unknown word. The streams mix long runs of events (more than the
+        /// stack buffer holds), vector groups, TIME_HIGH steps back and wrap-arounds, triggers,
+        /// skipped and unknown types, with and without a geometry.
+        #[test]
+        fn fast_decoder_agrees_with_the_plain_one(
+            ws in proptest::collection::vec(
+                prop_oneof![
+                    8 => (0u16..0x1000).prop_map(|v| v),
+                    12 => (0u16..0x1000).prop_map(|v| 0x2000 | v),
+                    3 => (0u16..0x1000).prop_map(|v| 0x3000 | v),
+                    3 => (0u16..0x1000).prop_map(|v| 0x4000 | v),
+                    2 => (0u16..0x100).prop_map(|v| 0x5000 | v),
+                    6 => (0u16..0x1000).prop_map(|v| 0x6000 | v),
+                    2 => prop_oneof![0u16..0x1000, 0xFF0u16..0x1000, 0u16..8]
+                        .prop_map(|v| 0x8000 | v),
+                    1 => (0u16..0x1000).prop_map(|v| 0xA000 | v),
+                    1 => prop_oneof![Just(0x7000u16), Just(0xE000), Just(0xF123)],
+                    1 => any::<u16>(),
+                ],
+                0..1500,
+            ),
+            geometry in proptest::option::of((1u16..1400, 1u16..800)),
+        ) {
+            let b = words(&ws);
+            let g = geometry.map(|(width, height)| Geometry { width, height });
+            let (mut fast, mut plain) = (Decoder::new(g), Decoder::new(g));
+            let (mut got, mut want) = (EventBatch::default(), EventBatch::default());
+            let r1 = fast.decode_words_fast(&b, &mut got);
+            let r2 = plain.decode_words(&b, &mut want);
+            prop_assert_eq!(r1, r2);
+            prop_assert_eq!(got, want);
+            prop_assert_eq!(fast.dropped(), plain.dropped());
+            prop_assert_eq!(
+                (fast.y, fast.base_x, fast.on, fast.low, fast.high, fast.epoch_us),
+                (plain.y, plain.base_x, plain.on, plain.low, plain.high, plain.epoch_us)
+            );
+            prop_assert_eq!(
+                (fast.have_high, fast.have_time, fast.bound),
+                (plain.have_high, plain.have_time, plain.bound)
+            );
         }
 
         #[test]
