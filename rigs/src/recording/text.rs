@@ -70,12 +70,34 @@ impl<R: Read + Send> EventReader for Reader<R> {
 
     fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
         batch.clear();
-        let max = EventBatch::DEFAULT_CAPACITY;
+        self.fill(batch, EventBatch::DEFAULT_CAPACITY)?;
+        Ok(!batch.is_empty())
+    }
+
+    fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
+        self.fill(out, usize::MAX)
+    }
+
+    fn position(&self) -> u64 {
+        self.src.offset()
+    }
+}
+
+impl<R: Read + Send> Reader<R> {
+    /// Appends the events of the next lines to `batch` until it holds `max` events or the
+    /// stream ends.
+    fn fill(&mut self, batch: &mut EventBatch, max: usize) -> Result<()> {
         while batch.events.len() < max {
             let window = self.src.window();
             let mut pos = 0;
             let mut failed = None;
             while batch.events.len() < max {
+                if let Some((e, len)) = parse_fast_terminated(&window[pos..]) {
+                    batch.events.push(e);
+                    self.line += 1;
+                    pos += len;
+                    continue;
+                }
                 let Some(nl) = memchr::memchr(b'\n', &window[pos..]) else {
                     break;
                 };
@@ -125,11 +147,7 @@ impl<R: Read + Send> EventReader for Reader<R> {
                 self.src.consume(n);
             }
         }
-        Ok(!batch.is_empty())
-    }
-
-    fn position(&self) -> u64 {
-        self.src.offset()
+        Ok(())
     }
 }
 
@@ -154,9 +172,32 @@ fn parse_into(line: &[u8], batch: &mut EventBatch) -> Result<(), String> {
 /// `None` sends the line to the general parser.
 #[inline]
 fn parse_fast(b: &[u8]) -> Option<Event> {
+    match parse_fast_prefix(b)? {
+        (e, i) if i == b.len() => Some(e),
+        _ => None,
+    }
+}
+
+/// [`parse_fast`] on the line that starts `b` and ends with `\n` or `\r\n` inside `b`: the
+/// event and the line's length with its end, found in the one pass that parses it (no search
+/// for the line end first). `None` sends the line to the general path.
+#[inline]
+fn parse_fast_terminated(b: &[u8]) -> Option<(Event, usize)> {
+    let (e, i) = parse_fast_prefix(b)?;
+    match (b.get(i), b.get(i + 1)) {
+        (Some(b'\n'), _) => Some((e, i + 1)),
+        (Some(b'\r'), Some(b'\n')) => Some((e, i + 2)),
+        _ => None,
+    }
+}
+
+/// The common spelling at the start of `b`: the event and the index after its polarity.
+#[inline(always)]
+fn parse_fast_prefix(b: &[u8]) -> Option<(Event, usize)> {
     let mut i = 0;
     let mut secs: i64 = 0;
-    while i < b.len() && b[i].is_ascii_digit() {
+    // At most 13 digits are read (more is refused below), so `secs` cannot overflow.
+    while i < b.len() && i <= 12 && b[i].is_ascii_digit() {
         secs = secs * 10 + (b[i] - b'0') as i64;
         i += 1;
     }
@@ -198,14 +239,12 @@ fn parse_fast(b: &[u8]) -> Option<Event> {
     let x = u16::try_from(field(&mut i)?).ok()?;
     let y = u16::try_from(field(&mut i)?).ok()?;
     let p = field(&mut i)?;
-    if i != b.len() || p > 1 {
+    if p > 1 {
         return None;
     }
-    Some(Event::new(
-        secs * 1_000_000 + us,
-        x,
-        y,
-        Polarity::from_on(p == 1),
+    Some((
+        Event::new(secs * 1_000_000 + us, x, y, Polarity::from_on(p == 1)),
+        i,
     ))
 }
 
@@ -432,6 +471,8 @@ mod tests {
             b"-1.0 2 3 1",
             b"1.0 2 3 -1",
             b"1.0 70000 3 1",
+            // More than 12 digits of seconds: refused, not overflowed (found by limits.rs).
+            b"99999999999999999999.5 1 2 1",
         ] {
             assert_eq!(
                 parse_fast(line),
@@ -439,6 +480,58 @@ mod tests {
                 "{:?}",
                 String::from_utf8_lossy(line)
             );
+        }
+    }
+
+    proptest::proptest! {
+        /// The reader (fast line path, general fallback, refills of a small window) gives the
+        /// events the plain per-line parser gives, on texts that mix the common spelling with
+        /// CRLF ends, comments, blank lines, tabs, signs and other spellings, with or without a
+        /// last line end; and a bad line is reported by the same line number either way.
+        #[test]
+        fn reader_agrees_with_the_line_parser(
+            lines in proptest::collection::vec(
+                (0u64..2_000_000_000, 0u16..2000, 0u16..2000, 0u8..2, 0usize..12),
+                0..300,
+            ),
+            last_end in proptest::bool::ANY,
+        ) {
+            let mut text = String::new();
+            for (i, &(t, x, y, p, style)) in lines.iter().enumerate() {
+                let (s, f) = (t / 1_000_000_000, t % 1_000_000_000);
+                let line = match style {
+                    0 => format!("{s}.{f:09} {x} {y} {p}\r"),
+                    1 => format!("# comment {x}"),
+                    2 => String::new(),
+                    3 => format!("{s}.{f:06}\t{x}\t{y}\t{}", if p == 1 { "1" } else { "-1" }),
+                    4 => format!("{s}.{:03} {x} {y} {p}", f / 1_000_000),
+                    5 => format!("{s}.{f:09} {x} {y} {p} "),
+                    6 => format!("{s}.{f:09} {x} {y} 2"),
+                    _ => format!("{s}.{f:09} {x} {y} {p}"),
+                };
+                text.push_str(&line);
+                if i + 1 < lines.len() || last_end {
+                    text.push('\n');
+                }
+            }
+            // The plain reading: split into lines, parse each with the general parser.
+            let mut want = EventBatch::default();
+            let mut want_err = None;
+            for (i, line) in text.split_terminator('\n').enumerate() {
+                if let Err(e) = parse_into(line.as_bytes(), &mut want) {
+                    want_err = Some((i as u64 + 1, e));
+                    break;
+                }
+            }
+            let mut r = Reader::new(text.as_bytes(), Path::new("p.txt")).expect("reader");
+            r.src = Chunked::new(text.as_bytes(), 64);
+            let mut got = EventBatch::default();
+            let got_err = r.read_all(&mut got).err().map(|e| match e {
+                Error::BadLine { line, reason, .. } => (line, reason),
+                e => (0, e.to_string()),
+            });
+            proptest::prop_assert_eq!(got_err, want_err);
+            proptest::prop_assert_eq!(got.events, want.events);
         }
     }
 
