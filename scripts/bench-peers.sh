@@ -5,10 +5,19 @@
 #
 #   scripts/bench-peers.sh [N_EVENTS] [REPEATS]     (default 5000000 events, best of 3)
 #
+# evade's side is `read_speed read`: `EventReader::read_all` into one batch, the file opened and
+# read inside the timed span, as each peer's call opens and reads its file.
+#
 # Installs the peers from PyPI into a virtual environment (target/bench-peers/venv), writes the
 # same N synthetic DVS128 events in every format with evade (`read_speed gen`), and prints a
 # markdown table of CPU seconds (user + sys, best of REPEATS; CPU time rather than wall time so
 # that other work on the machine inflates it less). Run it on an idle machine for final figures.
+#
+# Both sides get the same allocator policy: numpy advises transparent huge pages for every
+# array of 4 MiB or more (madvise MADV_HUGEPAGE), and the glibc tunable below gives every large
+# malloc of every process here (evade's output Vec, the peers' buffers) the same. Without it,
+# filling 80 MB of fresh 4 KiB pages (20,000 page faults) costs evade's reader more than decoding
+# does. BENCH_HUGEPAGES=0 measures with glibc's default instead.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 n="${1:-5000000}"
@@ -21,11 +30,22 @@ if [ ! -x "$work/venv/bin/python" ]; then
 fi
 "$work/venv/bin/pip" install -q numpy dv-processing faery expelliarmus rosbags
 cargo build --release -q -p evade-rigs --example read_speed
-cargo build --release -q --bin evade
+# BENCH_BASELINE=path/to/an/older/read_speed also times that build's readers (printed to
+# stderr), for a before/after in the same run.
+# BENCH_INFO=0 leaves out the `evade info` column (and the long release build of the binary).
+evade_bin="-"
+if [ "${BENCH_INFO:-1}" != 0 ]; then
+  cargo build --release -q --bin evade
+  evade_bin="$target/release/evade"
+fi
 example="$target/release/examples/read_speed"
 if [ ! -f "$work/data/events.bag" ] || [ "$(cat "$work/data/n" 2>/dev/null)" != "$n" ]; then
   "$example" gen "$work/data" "$n"
   echo "$n" > "$work/data/n"
 fi
+if [ "${BENCH_HUGEPAGES:-1}" != 0 ]; then
+  export GLIBC_TUNABLES=glibc.malloc.hugetlb=1
+fi
+echo "load: $(uptime)"
 taskset -c 0 "$work/venv/bin/python" scripts/bench_peers.py table "$work/data" "$example" \
-  "$target/release/evade" "$repeats"
+  "$evade_bin" "$repeats"

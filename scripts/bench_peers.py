@@ -2,6 +2,7 @@
 one JSON line per reader: best wall time of REPEATS runs. Used by scripts/bench-peers.sh."""
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -126,13 +127,18 @@ def child_cpu(cmd):
     return (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), w, out
 
 
-def table(bench_dir, example, evade_bin, repeats):
-    """The side-by-side markdown table: evade's reader, `evade info`, and every peer."""
+def table(bench_dir, example, evade_bin, repeats, baseline=None):
+    """The side-by-side markdown table: evade's reader, `evade info`, and every peer; with a
+    `baseline` read_speed binary (an older evade), also its reader's time, measured in the same
+    run on the same files."""
     rows = []
     for fmt, name in FILES.items():
         path = str(Path(bench_dir) / name)
         out = json.loads(child_cpu([example, "read", path, str(repeats)])[2])
         ours = out["best_cpu_s"]
+        if baseline:
+            before = json.loads(child_cpu([baseline, "read", path, str(repeats)])[2])["best_cpu_s"]
+            print(f"{fmt}: evade before {before:.4f} s, now {ours:.4f} s", file=sys.stderr)
         info = min(child_cpu([evade_bin, "info", path])[0] for _ in range(repeats)) if evade_bin else None
         peers = []
         for peer, fn in READERS[fmt]:
@@ -147,7 +153,11 @@ def table(bench_dir, example, evade_bin, repeats):
     print("| format | events | evade reader, CPU s | evade info, CPU s | peers, CPU s | fastest peer / evade reader | fastest peer / evade info |")
     print("|---|---|---|---|---|---|---|")
     for fmt, n, ours, info, peers, fastest in rows:
-        ptxt = "; ".join(f"{p}: {t:.3f}" if t is not None else f"{p}: failed ({c})" for p, t, c in peers)
+        # A peer that decoded another number of events than evade is flagged with its count.
+        ptxt = "; ".join(
+            (f"{p}: {t:.3f}" + ("" if c == n else f" ({c:,} events!)")) if t is not None
+            else f"{p}: failed ({c})"
+            for p, t, c in peers)
         r1 = f"{fastest[1] / ours:.1f}x ({fastest[0]})" if fastest else "-"
         r2 = f"{fastest[1] / info:.2f}x" if fastest and info else "-"
         itxt = f"{info:.3f}" if info else "-"
@@ -157,7 +167,8 @@ def table(bench_dir, example, evade_bin, repeats):
 def main():
     if sys.argv[1] == "table":
         evade_bin = sys.argv[4] if len(sys.argv) > 4 and sys.argv[4] != "-" else None
-        table(sys.argv[2], sys.argv[3], evade_bin, int(sys.argv[5]) if len(sys.argv) > 5 else 3)
+        table(sys.argv[2], sys.argv[3], evade_bin, int(sys.argv[5]) if len(sys.argv) > 5 else 3,
+              os.environ.get("BENCH_BASELINE"))
         return
     fmt, path, repeats = sys.argv[1], sys.argv[2], int(sys.argv[3])
     for name, fn in READERS[fmt]:

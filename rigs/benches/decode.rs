@@ -8,7 +8,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use evade_rigs::dvs128::decode::{Decoder, WRAP_WORD, encode_event_word};
 use evade_rigs::recording::aedat4::{self, Compression};
 use evade_rigs::recording::{AtomicFile, EventReader, EventWriter, Format, WriteOptions};
-use evade_rigs::recording::{aedat2, text};
+use evade_rigs::recording::{aedat2, dat, raw, text};
 use evade_rigs::{Event, EventBatch, Polarity};
 
 const N: usize = 2_000_000;
@@ -101,6 +101,31 @@ fn readers(c: &mut Criterion) {
             b.iter(|| drain(aedat4::Reader::new(&bytes[..], path, None).expect("reader")))
         });
         g.throughput(Throughput::Elements(N as u64));
+    }
+    // Prophesee: EVT 2.0 and 3.0 `.raw`, DAT; batch by batch, and EVT 2.0 also whole into
+    // memory (`read_all`, what a peer's "read the file into an array" does).
+    for (name, format) in [
+        ("evt2", Format::Evt2),
+        ("evt3", Format::Evt3),
+        ("dat", Format::Dat),
+    ] {
+        let bytes = encoded(format, Compression::None);
+        g.bench_function(name, |b| {
+            b.iter(|| match format {
+                Format::Dat => drain(dat::Reader::new(&bytes[..], path).expect("reader")),
+                _ => drain(raw::Reader::new(&bytes[..], path, None).expect("reader")),
+            })
+        });
+        if format == Format::Evt2 {
+            g.bench_function("evt2_read_all", |b| {
+                b.iter(|| {
+                    let mut r = raw::Reader::new(&bytes[..], path, None).expect("reader");
+                    let mut all = EventBatch::with_capacity(N);
+                    r.read_all(&mut all).expect("read");
+                    black_box(all.events.len())
+                })
+            });
+        }
     }
     let txt = encoded(Format::Text, Compression::None);
     g.bench_function("text", |b| {

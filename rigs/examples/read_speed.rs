@@ -2,9 +2,11 @@
 //!
 //! `read_speed gen DIR N` writes the same N synthetic DVS128 events (a moving edge plus
 //! noise) as `events.aedat`, `.aedat4`, `.txt`, `_evt2.raw`, `_evt3.raw`, `.dat` and `.bag`.
-//! `read_speed read FILE [REPEATS]` decodes FILE into memory (a `Vec` of events) on one
-//! thread, REPEATS times (default 5), and prints one JSON line with the event count and the
-//! best CPU and wall times; `--stats` also runs `evade info`'s statistics pass over the batches.
+//! `read_speed read FILE [REPEATS]` decodes FILE into memory (`EventReader::read_all` into one
+//! `EventBatch`) on one thread, REPEATS times (default 5), and prints one JSON line with the
+//! event count and the best CPU and wall times, opening the file included. `--batches` reads
+//! batch by batch (`read_batch`) and copies each into the one `Vec` instead; `--stats` also
+//! runs `evade info`'s statistics pass over the batches.
 
 use std::path::Path;
 use std::time::Instant;
@@ -66,15 +68,18 @@ fn generate(dir: &Path, n: usize) -> evade_rigs::Result<()> {
 }
 
 /// CPU time this thread has run, s (Linux `schedstat`), so that a busy machine inflates the
-/// figure less than wall time; wall time elsewhere.
+/// figure less than wall time; wall time elsewhere. The kernel brings a running thread's figure
+/// up to date only at a scheduler tick (4 ms) or a switch: yielding first makes it exact
+/// (without it, a 12 ms decode reads as 12 or 16 ms).
 fn cpu_s(wall0: Instant) -> f64 {
+    std::thread::yield_now();
     std::fs::read_to_string("/proc/thread-self/schedstat")
         .ok()
         .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
         .map_or_else(|| wall0.elapsed().as_secs_f64(), |ns| ns * 1e-9)
 }
 
-fn read(path: &Path, repeats: usize, stats: bool) -> evade_rigs::Result<()> {
+fn read(path: &Path, repeats: usize, stats: bool, batches: bool) -> evade_rigs::Result<()> {
     let mut best = f64::INFINITY;
     let mut best_wall = f64::INFINITY;
     let mut n = 0;
@@ -84,18 +89,22 @@ fn read(path: &Path, repeats: usize, stats: bool) -> evade_rigs::Result<()> {
         let cpu0 = cpu_s(wall0);
         let mut r = recording::open(path)?;
         // Sized from the previous run, as a reader that knows its count up front would be.
-        let mut all: Vec<Event> = Vec::with_capacity(n);
-        let mut b = EventBatch::default();
+        let mut all = EventBatch::with_capacity(n);
         let mut st = StreamStats::default();
-        while r.read_batch(&mut b)? {
-            all.extend_from_slice(&b.events);
-            if stats {
-                st.add(&b);
+        if stats || batches {
+            let mut b = EventBatch::default();
+            while r.read_batch(&mut b)? {
+                all.events.extend_from_slice(&b.events);
+                if stats {
+                    st.add(&b);
+                }
             }
+        } else {
+            r.read_all(&mut all)?;
         }
         best_wall = best_wall.min(start.elapsed().as_secs_f64());
         best = best.min(cpu_s(wall0) - cpu0);
-        n = all.len();
+        n = all.events.len();
         std::hint::black_box((&all, &st));
     }
     println!(
@@ -119,15 +128,16 @@ fn main() -> std::process::ExitCode {
         },
         Some("read") if args.len() >= 3 => {
             let stats = args.iter().any(|a| a == "--stats");
+            let batches = args.iter().any(|a| a == "--batches");
             let repeats = args
                 .get(3)
                 .and_then(|a| a.parse().ok())
                 .unwrap_or(5usize)
                 .max(1);
-            read(Path::new(&args[2]), repeats, stats)
+            read(Path::new(&args[2]), repeats, stats, batches)
         }
         _ => {
-            eprintln!("usage: read_speed gen DIR N | read FILE [REPEATS] [--stats]");
+            eprintln!("usage: read_speed gen DIR N | read FILE [REPEATS] [--stats] [--batches]");
             return std::process::ExitCode::from(2);
         }
     };
