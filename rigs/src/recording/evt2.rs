@@ -49,11 +49,6 @@ impl Decoder {
 
     /// Decodes the whole words of `bytes` into `batch`, stopping once it holds `max` pixel
     /// events. Returns the bytes consumed, or the byte index of a word of unknown type.
-    ///
-    /// The fast path: after a TIME_HIGH, a run of CD words inside the geometry (some 64 words
-    /// between TIME_HIGHs on a busy sensor) is measured in one pass and written in a second
-    /// without per-word branches or capacity checks; every other word takes
-    /// [`Decoder::decode_plain`]'s path.
     pub fn decode(
         &mut self,
         bytes: &[u8],
@@ -62,57 +57,9 @@ impl Decoder {
     ) -> Result<usize, (usize, String)> {
         let room = max.saturating_sub(batch.events.len()).max(1);
         let n = (bytes.len() / 4).min(room);
-        let words = &bytes[..n * 4];
         batch.events.reserve(n);
-        // x and y have 11 bits: without a geometry every CD word is inside.
-        let (w, h) = self
-            .limit
-            .map_or((0x800, 0x800), |g| (g.width as u32, g.height as u32));
-        let mut i = 0;
-        while i < n {
-            if self.have_high {
-                let rest = &words[i * 4..];
-                let run = rest
-                    .chunks_exact(4)
-                    .map(le32)
-                    .take_while(|&w_| w_ >> 29 == 0 && (w_ >> 11) & 0x7FF < w && w_ & 0x7FF < h)
-                    .count();
-                if run > 0 {
-                    let base = self.epoch_us + ((self.high as i64) << 6);
-                    batch
-                        .events
-                        .extend(rest[..run * 4].chunks_exact(4).map(|c| {
-                            let w_ = le32(c);
-                            Event::new(
-                                base + ((w_ >> 22) & 0x3F) as i64,
-                                ((w_ >> 11) & 0x7FF) as u16,
-                                (w_ & 0x7FF) as u16,
-                                Polarity::from_on(w_ >> 28 != 0),
-                            )
-                        }));
-                    i += run;
-                    if i == n {
-                        break;
-                    }
-                }
-            }
-            self.decode_plain(&words[i * 4..i * 4 + 4], batch)
-                .map_err(|(at, r)| (i * 4 + at, r))?;
-            i += 1;
-        }
-        Ok(n * 4)
-    }
-
-    /// The plain decoding, one word at a time with a `match` on its type: the reference the
-    /// fast path of [`Decoder::decode`] is checked against. Decodes every whole word of `bytes`
-    /// into `batch` (no limit); returns the byte index of a word of unknown type.
-    pub fn decode_plain(
-        &mut self,
-        bytes: &[u8],
-        batch: &mut EventBatch,
-    ) -> Result<(), (usize, String)> {
-        for (i, w) in bytes.chunks_exact(4).enumerate() {
-            let w = le32(w);
+        for (i, w) in bytes[..n * 4].chunks_exact(4).enumerate() {
+            let w = u32::from_le_bytes([w[0], w[1], w[2], w[3]]);
             match w >> 28 {
                 0x0 | 0x1 => {
                     let x = ((w >> 11) & 0x7FF) as u16;
@@ -156,13 +103,8 @@ impl Decoder {
                 }
             }
         }
-        Ok(())
+        Ok(n * 4)
     }
-}
-
-#[inline(always)]
-fn le32(c: &[u8]) -> u32 {
-    u32::from_le_bytes([c[0], c[1], c[2], c[3]])
 }
 
 /// Encodes events as EVT 2.0 words.
@@ -274,57 +216,6 @@ mod tests {
     }
 
     proptest! {
-        /// The run-based fast path and the plain per-word decoder agree on random word streams:
-        /// CD words in and out of the geometry, TIME_HIGHs stepping forward, back and wrapping
-        /// around, triggers, skipped and unknown types, and small and split buffers.
-        #[test]
-        fn fast_decoder_agrees_with_the_plain_one(
-            ws in proptest::collection::vec(
-                prop_oneof![
-                    30 => (0u32..2, 0u32..64, 0u32..700, 0u32..500)
-                        .prop_map(|(k, t, x, y)| k << 28 | t << 22 | x << 11 | y),
-                    3 => prop_oneof![0u32..1 << 28, (1u32 << 28) - 8..1 << 28, 0u32..16]
-                        .prop_map(|h| 0x8000_0000 | h),
-                    1 => any::<u32>().prop_map(|v| 0xA000_0000 | (v & 0x0FFF_FFFF)),
-                    1 => any::<u32>(),
-                ],
-                0..600,
-            ),
-            geometry in proptest::option::of((1u16..700, 1u16..500)),
-            max in 1usize..400,
-            split in 0usize..600,
-        ) {
-            let b: Vec<u8> = ws.iter().flat_map(|w| w.to_le_bytes()).collect();
-            let g = geometry.map(|(width, height)| Geometry { width, height });
-            let mut plain = Decoder::new(g);
-            let mut want = EventBatch::default();
-            let want_err = plain.decode_plain(&b, &mut want).err();
-            // The fast decoder, fed in pieces of at most `max` events and split at a word.
-            let mut fast = Decoder::new(g);
-            let mut got = EventBatch::default();
-            let mut got_err = None;
-            let mut pos = 0;
-            let cut = (split.min(ws.len())) * 4;
-            while pos < b.len() {
-                let end = if pos < cut { cut } else { b.len() };
-                let mut part = EventBatch::default();
-                match fast.decode(&b[pos..end], &mut part, max) {
-                    Ok(k) => pos += k,
-                    Err((at, r)) => {
-                        got_err = Some((pos + at, r));
-                        got.events.extend_from_slice(&part.events);
-                        got.specials.extend_from_slice(&part.specials);
-                        break;
-                    }
-                }
-                got.events.extend_from_slice(&part.events);
-                got.specials.extend_from_slice(&part.specials);
-            }
-            prop_assert_eq!(got_err, want_err);
-            prop_assert_eq!(got, want);
-            prop_assert_eq!(fast.dropped(), plain.dropped());
-        }
-
         #[test]
         fn encoder_round_trips(
             mut ts in proptest::collection::vec(0i64..20_000_000_000, 1..300),
