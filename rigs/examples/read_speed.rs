@@ -6,7 +6,8 @@
 //! `EventBatch`) on one thread, REPEATS times (default 5), and prints one JSON line with the
 //! event count and the best CPU and wall times, opening the file included. `--batches` reads
 //! batch by batch (`read_batch`) and copies each into the one `Vec` instead; `--stats` also
-//! runs `evade info`'s statistics pass over the batches.
+//! runs `evade info`'s statistics pass over the batches. `read_speed floor N [REPEATS]` times
+//! only filling fresh memory with N events, the floor under every reader that materialises them.
 
 use std::path::Path;
 use std::time::Instant;
@@ -116,6 +117,24 @@ fn read(path: &Path, repeats: usize, stats: bool, batches: bool) -> evade_rigs::
     Ok(())
 }
 
+/// The floor under any reader that materialises `n` events: filling fresh memory with them
+/// (page faults, the kernel's zeroing and the stores), no decoding; best CPU of `repeats`.
+fn floor(n: usize, repeats: usize) {
+    let mut best = f64::INFINITY;
+    let wall0 = Instant::now();
+    for r in 0..repeats {
+        let cpu0 = cpu_s(wall0);
+        let mut all: Vec<Event> = Vec::with_capacity(n);
+        all.extend((0..n).map(|i| Event::new(i as i64, r as u16, 0, Polarity::On)));
+        best = best.min(cpu_s(wall0) - cpu0);
+        std::hint::black_box(&all);
+    }
+    println!(
+        "{{\"floor_events\": {n}, \"best_cpu_s\": {best:.6}, \"ns_per_event\": {:.2}}}",
+        best * 1e9 / n.max(1) as f64
+    );
+}
+
 fn main() -> std::process::ExitCode {
     let args: Vec<String> = std::env::args().collect();
     let r = match args.get(1).map(String::as_str) {
@@ -126,6 +145,11 @@ fn main() -> std::process::ExitCode {
                 return std::process::ExitCode::from(2);
             }
         },
+        Some("floor") if args.len() >= 3 => {
+            let n = args[2].parse().unwrap_or(5_000_000);
+            floor(n, args.get(3).and_then(|a| a.parse().ok()).unwrap_or(5));
+            Ok(())
+        }
         Some("read") if args.len() >= 3 => {
             let stats = args.iter().any(|a| a == "--stats");
             let batches = args.iter().any(|a| a == "--batches");
@@ -137,7 +161,7 @@ fn main() -> std::process::ExitCode {
             read(Path::new(&args[2]), repeats, stats, batches)
         }
         _ => {
-            eprintln!("usage: read_speed gen DIR N | read FILE [REPEATS] [--stats] [--batches]");
+            eprintln!("usage: read_speed gen DIR N | read FILE [REPEATS] [--stats] [--batches] | floor N [REPEATS]");
             return std::process::ExitCode::from(2);
         }
     };
