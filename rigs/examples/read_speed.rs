@@ -5,7 +5,8 @@
 //! `read_speed read FILE [REPEATS]` decodes FILE into memory (`EventReader::read_all` into one
 //! `EventBatch`) on one thread, REPEATS times (default 5), and prints one JSON line with the
 //! event count and the best CPU and wall times, opening the file included. `--batches` reads
-//! batch by batch (`read_batch`) and copies each into the one `Vec` instead; `--stats` also
+//! batch by batch (`read_batch`) and copies each into the one `Vec` instead, `--drain` reads
+//! batch by batch and keeps nothing (the decode alone, its batch in cache); `--stats` also
 //! runs `evade info`'s statistics pass over the batches. `read_speed floor N [REPEATS]` times
 //! only filling fresh memory with N events, the floor under every reader that materialises them.
 
@@ -80,7 +81,13 @@ fn cpu_s(wall0: Instant) -> f64 {
         .map_or_else(|| wall0.elapsed().as_secs_f64(), |ns| ns * 1e-9)
 }
 
-fn read(path: &Path, repeats: usize, stats: bool, batches: bool) -> evade_rigs::Result<()> {
+fn read(
+    path: &Path,
+    repeats: usize,
+    stats: bool,
+    batches: bool,
+    drain: bool,
+) -> evade_rigs::Result<()> {
     let mut best = f64::INFINITY;
     let mut best_wall = f64::INFINITY;
     let mut n = 0;
@@ -90,9 +97,18 @@ fn read(path: &Path, repeats: usize, stats: bool, batches: bool) -> evade_rigs::
         let cpu0 = cpu_s(wall0);
         let mut r = recording::open(path)?;
         // Sized from the previous run, as a reader that knows its count up front would be.
-        let mut all = EventBatch::with_capacity(n);
+        let mut all = EventBatch::with_capacity(if drain { 0 } else { n });
         let mut st = StreamStats::default();
-        if stats || batches {
+        if drain {
+            // Batch by batch, nothing kept: the decode alone, on a batch that stays in cache.
+            let mut b = EventBatch::default();
+            let mut k = 0;
+            while r.read_batch(&mut b)? {
+                k += b.events.len();
+                std::hint::black_box(&b);
+            }
+            n = k;
+        } else if stats || batches {
             let mut b = EventBatch::default();
             while r.read_batch(&mut b)? {
                 all.events.extend_from_slice(&b.events);
@@ -105,7 +121,9 @@ fn read(path: &Path, repeats: usize, stats: bool, batches: bool) -> evade_rigs::
         }
         best_wall = best_wall.min(start.elapsed().as_secs_f64());
         best = best.min(cpu_s(wall0) - cpu0);
-        n = all.events.len();
+        if !drain {
+            n = all.events.len();
+        }
         std::hint::black_box((&all, &st));
     }
     println!(
@@ -153,15 +171,16 @@ fn main() -> std::process::ExitCode {
         Some("read") if args.len() >= 3 => {
             let stats = args.iter().any(|a| a == "--stats");
             let batches = args.iter().any(|a| a == "--batches");
+            let drain = args.iter().any(|a| a == "--drain");
             let repeats = args
                 .get(3)
                 .and_then(|a| a.parse().ok())
                 .unwrap_or(5usize)
                 .max(1);
-            read(Path::new(&args[2]), repeats, stats, batches)
+            read(Path::new(&args[2]), repeats, stats, batches, drain)
         }
         _ => {
-            eprintln!("usage: read_speed gen DIR N | read FILE [REPEATS] [--stats] [--batches] | floor N [REPEATS]");
+            eprintln!("usage: read_speed gen DIR N | read FILE [REPEATS] [--stats] [--batches] [--drain] | floor N [REPEATS]");
             return std::process::ExitCode::from(2);
         }
     };
