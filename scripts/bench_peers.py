@@ -134,9 +134,14 @@ def table(bench_dir, example, evade_bin, repeats, baseline=None):
     rows = []
     for fmt, name in FILES.items():
         path = str(Path(bench_dir) / name)
+        # One untimed run first: the first process after the previous format's peers (which
+        # free hundreds of MB) sometimes ran at 4 KiB-page speed in every repeat; the peers'
+        # own first call (imports, first allocations) is within their best-of-N likewise.
+        child_cpu([example, "read", path, "1"])
         out = json.loads(child_cpu([example, "read", path, str(repeats)])[2])
         ours = out["best_cpu_s"]
         if baseline:
+            child_cpu([baseline, "read", path, "1"])
             before = json.loads(child_cpu([baseline, "read", path, str(repeats)])[2])["best_cpu_s"]
             print(f"{fmt}: evade before {before:.4f} s, now {ours:.4f} s", file=sys.stderr)
         info = min(child_cpu([evade_bin, "info", path])[0] for _ in range(repeats)) if evade_bin else None
