@@ -180,7 +180,9 @@ fn main() -> std::process::ExitCode {
             read(Path::new(&args[2]), repeats, stats, batches, drain)
         }
         _ => {
-            eprintln!("usage: read_speed gen DIR N | read FILE [REPEATS] [--stats] [--batches] [--drain] | floor N [REPEATS]");
+            eprintln!(
+                "usage: read_speed gen DIR N | read FILE [REPEATS] [--stats] [--batches] [--drain] | floor N [REPEATS]"
+            );
             return std::process::ExitCode::from(2);
         }
     };
