@@ -66,8 +66,33 @@ fn recording_bytes(format: Format, compression: Compression) -> Vec<u8> {
 
 /// Reads `bytes` as `format` to the end; the events read, or an error. Never panics.
 fn read_all(format: Format, bytes: &[u8]) -> usize {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let Ok(mut r) = open_reader(format, bytes, dir.path()) else {
+        return 0;
+    };
+    let mut b = EventBatch::default();
+    let mut n = 0;
+    while let Ok(true) = r.read_batch(&mut b) {
+        n += b.events.len();
+        // Bounded: no reader yields more events than its input could hold (EVT 3.0's
+        // VECT_12 word holds 12 events in 2 bytes).
+        assert!(
+            n <= 8 * bytes.len() + 64,
+            "{n} events from {} bytes",
+            bytes.len()
+        );
+    }
+    n
+}
+
+/// A reader of `format` over `bytes` (a bag through a file in `dir`, as bags are indexed).
+fn open_reader<'a>(
+    format: Format,
+    bytes: &'a [u8],
+    dir: &Path,
+) -> evade_rigs::Result<Box<dyn EventReader + 'a>> {
     let path = Path::new("fuzz.bin");
-    let r: Result<Box<dyn EventReader>, _> = match format {
+    match format {
         Format::Aedat2 => recording::aedat2::Reader::new(bytes, path).map(|r| Box::new(r) as _),
         Format::Aedat4 => {
             recording::aedat4::Reader::new(bytes, path, None).map(|r| Box::new(r) as _)
@@ -84,28 +109,36 @@ fn read_all(format: Format, bytes: &[u8]) -> usize {
         Format::Dat => recording::dat::Reader::new(bytes, path).map(|r| Box::new(r) as _),
         Format::Bag => {
             // A bag is indexed: it is read from a file.
-            let dir = tempfile::tempdir().expect("tempdir");
-            let file = dir.path().join("fuzz.bag");
+            let file = dir.join("fuzz.bag");
             std::fs::write(&file, bytes).expect("write");
             recording::bag::Reader::open(&file, None).map(|r| Box::new(r) as _)
         }
-    };
-    let Ok(mut r) = r else {
-        return 0;
-    };
-    let mut b = EventBatch::default();
-    let mut n = 0;
-    while let Ok(true) = r.read_batch(&mut b) {
-        n += b.events.len();
-        // Bounded: no reader yields more events than its input could hold (EVT 3.0's
-        // VECT_12 word holds 12 events in 2 bytes).
-        assert!(
-            n <= 8 * bytes.len() + 64,
-            "{n} events from {} bytes",
-            bytes.len()
-        );
     }
-    n
+}
+
+/// Every event and special event of `bytes` read batch by batch, or the first error's message.
+fn batches(format: Format, bytes: &[u8], dir: &Path) -> Result<EventBatch, String> {
+    let mut r = open_reader(format, bytes, dir).map_err(|e| e.to_string())?;
+    let (mut all, mut b) = (EventBatch::default(), EventBatch::default());
+    while r.read_batch(&mut b).map_err(|e| e.to_string())? {
+        all.events.extend_from_slice(&b.events);
+        all.specials.extend_from_slice(&b.specials);
+    }
+    Ok(all)
+}
+
+/// The same through `EventReader::read_all`.
+fn whole(format: Format, bytes: &[u8], dir: &Path) -> Result<EventBatch, String> {
+    let mut r = open_reader(format, bytes, dir).map_err(|e| e.to_string())?;
+    let mut all = EventBatch::default();
+    r.read_all(&mut all).map_err(|e| e.to_string())?;
+    assert!(
+        all.events.len() <= 8 * bytes.len() + 64,
+        "{} events from {} bytes",
+        all.events.len(),
+        bytes.len()
+    );
+    Ok(all)
 }
 
 fn calibration_texts() -> Vec<String> {
@@ -178,6 +211,19 @@ proptest! {
         read_all(f, &bytes);
         // Detection on the same bytes never panics either.
         let _ = recording::detect_bytes(&bytes);
+    }
+
+    /// `read_all` (which the byte readers implement apart, decoding straight into the caller's
+    /// batch) gives the events and special events `read_batch` gives, and on a damaged file
+    /// the same error, naming the same file and byte offset.
+    #[test]
+    fn read_all_agrees_with_read_batch(which in 0..READERS.len(), e in edits(),
+                                       damage in any::<bool>()) {
+        let (f, c) = READERS[which];
+        let base = recording_bytes(f, c);
+        let bytes = if damage { mutate(&base, &e) } else { base };
+        let dir = tempfile::tempdir().expect("tempdir");
+        prop_assert_eq!(whole(f, &bytes, dir.path()), batches(f, &bytes, dir.path()));
     }
 
     #[test]
