@@ -48,6 +48,7 @@ def dv_aedat4(path):
 
 
 def faery_text(path):
+    """faery decodes every event, chunk by chunk, and keeps no chunk (as the docs use it)."""
     import faery
 
     props = faery.file_decoder.CsvProperties(
@@ -140,6 +141,10 @@ def table(bench_dir, example, evade_bin, repeats, baseline=None):
         child_cpu([example, "read", path, "1"])
         out = json.loads(child_cpu([example, "read", path, str(repeats)])[2])
         ours = out["best_cpu_s"]
+        # faery streams chunks and keeps none: evade's like for like is batch by batch.
+        drain = json.loads(child_cpu([example, "read", path, str(repeats), "--drain"])[2])
+        print(f"{fmt}: evade batch by batch, nothing kept {drain['best_cpu_s']:.4f} s",
+              file=sys.stderr)
         if baseline:
             child_cpu([baseline, "read", path, "1"])
             before = json.loads(child_cpu([baseline, "read", path, str(repeats)])[2])["best_cpu_s"]
