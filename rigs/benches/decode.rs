@@ -103,7 +103,8 @@ fn readers(c: &mut Criterion) {
         g.throughput(Throughput::Elements(N as u64));
     }
     // Prophesee: EVT 2.0 and 3.0 `.raw`, DAT; batch by batch, and EVT 2.0 also whole into
-    // memory (`read_all`, what a peer's "read the file into an array" does).
+    // memory (`read_all`, what a peer's "read the file into an array" does: fresh memory each
+    // iteration, so this one measures page faults as much as decoding).
     for (name, format) in [
         ("evt2", Format::Evt2),
         ("evt3", Format::Evt3),

@@ -703,11 +703,11 @@ mod tests {
             prop_assert_eq!(all, decode_reference(&b));
         }
 
-        /// The branch-light decoder and the plain per-word one agree on everything they
-        /// report: events, triggers, drops, the state carried to the next buffer and the
-        /// index of an unknown word. The streams mix long runs of events (more than the
-        /// stack buffer holds), vector groups, TIME_HIGH steps back and wrap-arounds, triggers,
-        /// skipped and unknown types, with and without a geometry.
+        /// The fast decoder and the plain per-word one agree on everything they report:
+        /// events, triggers, drops, the state carried to the next buffer and the index of an
+        /// unknown word. The streams mix `[TIME_LOW] ADDR_Y ADDR_X` runs (the fast path) with
+        /// vector groups, TIME_HIGH steps back and wrap-arounds, triggers, skipped and unknown
+        /// types, with and without a geometry.
         #[test]
         fn fast_decoder_agrees_with_the_plain_one(
             ws in proptest::collection::vec(
