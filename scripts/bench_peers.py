@@ -2,6 +2,7 @@
 one JSON line per reader: best wall time of REPEATS runs. Used by scripts/bench-peers.sh."""
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -47,6 +48,7 @@ def dv_aedat4(path):
 
 
 def faery_text(path):
+    """faery decodes every event, chunk by chunk, and keeps no chunk (as the docs use it)."""
     import faery
 
     props = faery.file_decoder.CsvProperties(
@@ -126,13 +128,27 @@ def child_cpu(cmd):
     return (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime), w, out
 
 
-def table(bench_dir, example, evade_bin, repeats):
-    """The side-by-side markdown table: evade's reader, `evade info`, and every peer."""
+def table(bench_dir, example, evade_bin, repeats, baseline=None):
+    """The side-by-side markdown table: evade's reader, `evade info`, and every peer; with a
+    `baseline` read_speed binary (an older evade), also its reader's time, measured in the same
+    run on the same files."""
     rows = []
     for fmt, name in FILES.items():
         path = str(Path(bench_dir) / name)
+        # One untimed run first: the first process after the previous format's peers (which
+        # free hundreds of MB) sometimes ran at 4 KiB-page speed in every repeat; the peers'
+        # own first call (imports, first allocations) is within their best-of-N likewise.
+        child_cpu([example, "read", path, "1"])
         out = json.loads(child_cpu([example, "read", path, str(repeats)])[2])
         ours = out["best_cpu_s"]
+        # faery streams chunks and keeps none: evade's like for like is batch by batch.
+        drain = json.loads(child_cpu([example, "read", path, str(repeats), "--drain"])[2])
+        print(f"{fmt}: evade batch by batch, nothing kept {drain['best_cpu_s']:.4f} s",
+              file=sys.stderr)
+        if baseline:
+            child_cpu([baseline, "read", path, "1"])
+            before = json.loads(child_cpu([baseline, "read", path, str(repeats)])[2])["best_cpu_s"]
+            print(f"{fmt}: evade before {before:.4f} s, now {ours:.4f} s", file=sys.stderr)
         info = min(child_cpu([evade_bin, "info", path])[0] for _ in range(repeats)) if evade_bin else None
         peers = []
         for peer, fn in READERS[fmt]:
@@ -147,7 +163,11 @@ def table(bench_dir, example, evade_bin, repeats):
     print("| format | events | evade reader, CPU s | evade info, CPU s | peers, CPU s | fastest peer / evade reader | fastest peer / evade info |")
     print("|---|---|---|---|---|---|---|")
     for fmt, n, ours, info, peers, fastest in rows:
-        ptxt = "; ".join(f"{p}: {t:.3f}" if t is not None else f"{p}: failed ({c})" for p, t, c in peers)
+        # A peer that decoded another number of events than evade is flagged with its count.
+        ptxt = "; ".join(
+            (f"{p}: {t:.3f}" + ("" if c == n else f" ({c:,} events!)")) if t is not None
+            else f"{p}: failed ({c})"
+            for p, t, c in peers)
         r1 = f"{fastest[1] / ours:.1f}x ({fastest[0]})" if fastest else "-"
         r2 = f"{fastest[1] / info:.2f}x" if fastest and info else "-"
         itxt = f"{info:.3f}" if info else "-"
@@ -157,7 +177,8 @@ def table(bench_dir, example, evade_bin, repeats):
 def main():
     if sys.argv[1] == "table":
         evade_bin = sys.argv[4] if len(sys.argv) > 4 and sys.argv[4] != "-" else None
-        table(sys.argv[2], sys.argv[3], evade_bin, int(sys.argv[5]) if len(sys.argv) > 5 else 3)
+        table(sys.argv[2], sys.argv[3], evade_bin, int(sys.argv[5]) if len(sys.argv) > 5 else 3,
+              os.environ.get("BENCH_BASELINE"))
         return
     fmt, path, repeats = sys.argv[1], sys.argv[2], int(sys.argv[3])
     for name, fn in READERS[fmt]:

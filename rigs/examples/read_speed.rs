@@ -2,9 +2,13 @@
 //!
 //! `read_speed gen DIR N` writes the same N synthetic DVS128 events (a moving edge plus
 //! noise) as `events.aedat`, `.aedat4`, `.txt`, `_evt2.raw`, `_evt3.raw`, `.dat` and `.bag`.
-//! `read_speed read FILE [REPEATS]` decodes FILE into memory (a `Vec` of events) on one
-//! thread, REPEATS times (default 5), and prints one JSON line with the event count and the
-//! best CPU and wall times; `--stats` also runs `evade info`'s statistics pass over the batches.
+//! `read_speed read FILE [REPEATS]` decodes FILE into memory (`EventReader::read_all` into one
+//! `EventBatch`) on one thread, REPEATS times (default 5), and prints one JSON line with the
+//! event count and the best CPU and wall times, opening the file included. `--batches` reads
+//! batch by batch (`read_batch`) and copies each into the one `Vec` instead, `--drain` reads
+//! batch by batch and keeps nothing (the decode alone, its batch in cache); `--stats` also
+//! runs `evade info`'s statistics pass over the batches. `read_speed floor N [REPEATS]` times
+//! only filling fresh memory with N events, the floor under every reader that materialises them.
 
 use std::path::Path;
 use std::time::Instant;
@@ -66,15 +70,24 @@ fn generate(dir: &Path, n: usize) -> evade_rigs::Result<()> {
 }
 
 /// CPU time this thread has run, s (Linux `schedstat`), so that a busy machine inflates the
-/// figure less than wall time; wall time elsewhere.
+/// figure less than wall time; wall time elsewhere. The kernel brings a running thread's figure
+/// up to date only at a scheduler tick (4 ms) or a switch: yielding first makes it exact
+/// (without it, a 12 ms decode reads as 12 or 16 ms).
 fn cpu_s(wall0: Instant) -> f64 {
+    std::thread::yield_now();
     std::fs::read_to_string("/proc/thread-self/schedstat")
         .ok()
         .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
         .map_or_else(|| wall0.elapsed().as_secs_f64(), |ns| ns * 1e-9)
 }
 
-fn read(path: &Path, repeats: usize, stats: bool) -> evade_rigs::Result<()> {
+fn read(
+    path: &Path,
+    repeats: usize,
+    stats: bool,
+    batches: bool,
+    drain: bool,
+) -> evade_rigs::Result<()> {
     let mut best = f64::INFINITY;
     let mut best_wall = f64::INFINITY;
     let mut n = 0;
@@ -84,18 +97,33 @@ fn read(path: &Path, repeats: usize, stats: bool) -> evade_rigs::Result<()> {
         let cpu0 = cpu_s(wall0);
         let mut r = recording::open(path)?;
         // Sized from the previous run, as a reader that knows its count up front would be.
-        let mut all: Vec<Event> = Vec::with_capacity(n);
-        let mut b = EventBatch::default();
+        let mut all = EventBatch::with_capacity(if drain { 0 } else { n });
         let mut st = StreamStats::default();
-        while r.read_batch(&mut b)? {
-            all.extend_from_slice(&b.events);
-            if stats {
-                st.add(&b);
+        if drain {
+            // Batch by batch, nothing kept: the decode alone, on a batch that stays in cache.
+            let mut b = EventBatch::default();
+            let mut k = 0;
+            while r.read_batch(&mut b)? {
+                k += b.events.len();
+                std::hint::black_box(&b);
             }
+            n = k;
+        } else if stats || batches {
+            let mut b = EventBatch::default();
+            while r.read_batch(&mut b)? {
+                all.events.extend_from_slice(&b.events);
+                if stats {
+                    st.add(&b);
+                }
+            }
+        } else {
+            r.read_all(&mut all)?;
         }
         best_wall = best_wall.min(start.elapsed().as_secs_f64());
         best = best.min(cpu_s(wall0) - cpu0);
-        n = all.len();
+        if !drain {
+            n = all.events.len();
+        }
         std::hint::black_box((&all, &st));
     }
     println!(
@@ -105,6 +133,24 @@ fn read(path: &Path, repeats: usize, stats: bool) -> evade_rigs::Result<()> {
         best * 1e9 / n.max(1) as f64
     );
     Ok(())
+}
+
+/// The floor under any reader that materialises `n` events: filling fresh memory with them
+/// (page faults, the kernel's zeroing and the stores), no decoding; best CPU of `repeats`.
+fn floor(n: usize, repeats: usize) {
+    let mut best = f64::INFINITY;
+    let wall0 = Instant::now();
+    for r in 0..repeats {
+        let cpu0 = cpu_s(wall0);
+        let mut all: Vec<Event> = Vec::with_capacity(n);
+        all.extend((0..n).map(|i| Event::new(i as i64, r as u16, 0, Polarity::On)));
+        best = best.min(cpu_s(wall0) - cpu0);
+        std::hint::black_box(&all);
+    }
+    println!(
+        "{{\"floor_events\": {n}, \"best_cpu_s\": {best:.6}, \"ns_per_event\": {:.2}}}",
+        best * 1e9 / n.max(1) as f64
+    );
 }
 
 fn main() -> std::process::ExitCode {
@@ -117,17 +163,26 @@ fn main() -> std::process::ExitCode {
                 return std::process::ExitCode::from(2);
             }
         },
+        Some("floor") if args.len() >= 3 => {
+            let n = args[2].parse().unwrap_or(5_000_000);
+            floor(n, args.get(3).and_then(|a| a.parse().ok()).unwrap_or(5));
+            Ok(())
+        }
         Some("read") if args.len() >= 3 => {
             let stats = args.iter().any(|a| a == "--stats");
+            let batches = args.iter().any(|a| a == "--batches");
+            let drain = args.iter().any(|a| a == "--drain");
             let repeats = args
                 .get(3)
                 .and_then(|a| a.parse().ok())
                 .unwrap_or(5usize)
                 .max(1);
-            read(Path::new(&args[2]), repeats, stats)
+            read(Path::new(&args[2]), repeats, stats, batches, drain)
         }
         _ => {
-            eprintln!("usage: read_speed gen DIR N | read FILE [REPEATS] [--stats]");
+            eprintln!(
+                "usage: read_speed gen DIR N | read FILE [REPEATS] [--stats] [--batches] [--drain] | floor N [REPEATS]"
+            );
             return std::process::ExitCode::from(2);
         }
     };
