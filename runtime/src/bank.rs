@@ -360,39 +360,7 @@ impl TrackerBank {
         });
         self.trackers
             .retain(|tr| tr.x >= -1.0 && tr.y >= -1.0 && tr.x <= w && tr.y <= h);
-        // Each tracker, oldest first, meets the younger ones; of two that overlap, the more
-        // active one stays (and meets the rest). The survivors keep their order of age.
-        let n = self.trackers.len().min(MAX_TRACKERS);
-        let mut gone = 0u64;
-        for i in 0..n {
-            if gone >> i & 1 == 1 {
-                continue;
-            }
-            let mut h = i;
-            for j in i + 1..n {
-                if gone >> j & 1 == 1 {
-                    continue;
-                }
-                let (a, b) = (&self.trackers[h], &self.trackers[j]);
-                let dist = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
-                let old_enough = t_us - a.born_us >= c.merge_min_age_us
-                    && t_us - b.born_us >= c.merge_min_age_us;
-                if old_enough && dist < c.merge_fraction * a.radius.max(b.radius) + 1.0 {
-                    let (ai, bj) = (a.activity_at(t_us, c.tau_us), b.activity_at(t_us, c.tau_us));
-                    if bj > ai {
-                        gone |= 1 << h;
-                        h = j;
-                    } else {
-                        gone |= 1 << j;
-                    }
-                }
-            }
-        }
-        let mut k = 0;
-        self.trackers.retain(|_| {
-            k += 1;
-            gone >> (k - 1) & 1 == 0
-        });
+        merge_overlapping(&mut self.trackers, t_us, c);
     }
 
     /// The trackers that count at `t_us` (section V-A's conditions).
@@ -401,6 +369,46 @@ impl TrackerBank {
             .iter()
             .filter(move |t| t.is_active(t_us, &self.config))
     }
+}
+
+/// The life cycle's merge (at each maintenance, see the module docs): each tracker, oldest
+/// first, meets the younger ones; of two closer than `merge_fraction` of the larger radius
+/// plus 1 px, both at least `merge_min_age_us` old, the more active at `t_us` stays. The
+/// survivors keep their order of age. Shared by the fast bank and the reference bank.
+pub(crate) fn merge_overlapping(trackers: &mut Vec<Tracker>, t_us: i64, c: &TrackerConfig) {
+    // Each tracker, oldest first, meets the younger ones; of two that overlap, the more
+    // active one stays (and meets the rest). The survivors keep their order of age.
+    let n = trackers.len().min(MAX_TRACKERS);
+    let mut gone = 0u64;
+    for i in 0..n {
+        if gone >> i & 1 == 1 {
+            continue;
+        }
+        let mut h = i;
+        for j in i + 1..n {
+            if gone >> j & 1 == 1 {
+                continue;
+            }
+            let (a, b) = (&trackers[h], &trackers[j]);
+            let dist = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
+            let old_enough =
+                t_us - a.born_us >= c.merge_min_age_us && t_us - b.born_us >= c.merge_min_age_us;
+            if old_enough && dist < c.merge_fraction * a.radius.max(b.radius) + 1.0 {
+                let (ai, bj) = (a.activity_at(t_us, c.tau_us), b.activity_at(t_us, c.tau_us));
+                if bj > ai {
+                    gone |= 1 << h;
+                    h = j;
+                } else {
+                    gone |= 1 << j;
+                }
+            }
+        }
+    }
+    let mut k = 0;
+    trackers.retain(|_| {
+        k += 1;
+        gone >> (k - 1) & 1 == 0
+    });
 }
 
 #[cfg(test)]

@@ -9,7 +9,69 @@ use crate::config::PredictorConfig;
 use crate::geometry::{RectifiedRig, Side};
 use crate::noise::NoiseFilter;
 use crate::predictor::Stats;
+use crate::reference::PlainBank;
 use crate::sae::Sae;
+use crate::tracker::Tracker;
+
+/// A camera's trackers: the fast bank ([`TrackerBank`]: blocks, `f32` lanes, lazy decays) or
+/// the paper-literal one of the reference predictor ([`PlainBank`]).
+#[derive(Clone, Debug)]
+// The fast bank's lane snapshot is large; a camera holds one bank for its life.
+#[allow(clippy::large_enum_variant)]
+pub(crate) enum Bank {
+    /// The fast bank.
+    Fast(TrackerBank),
+    /// The reference bank.
+    Plain(PlainBank),
+}
+
+impl Bank {
+    /// The live trackers, oldest first.
+    pub(crate) fn trackers(&self) -> &[Tracker] {
+        match self {
+            Bank::Fast(b) => b.trackers(),
+            Bank::Plain(b) => b.trackers(),
+        }
+    }
+
+    /// One event (eqs. 1-3, or seeding).
+    pub(crate) fn push(&mut self, u: f64, v: f64, t_us: i64) {
+        match self {
+            Bank::Fast(b) => b.push(u, v, t_us),
+            Bank::Plain(b) => b.push(u, v, t_us),
+        }
+    }
+
+    /// The life cycle (every millisecond).
+    pub(crate) fn maintain(&mut self, t_us: i64) {
+        match self {
+            Bank::Fast(b) => b.maintain(t_us),
+            Bank::Plain(b) => b.maintain(t_us),
+        }
+    }
+
+    /// The trackers that count at `t_us` (section V-A), appended to `out`.
+    pub(crate) fn active_into(&mut self, t_us: i64, out: &mut Vec<Tracker>) {
+        match self {
+            Bank::Fast(b) => out.extend(b.active(t_us).copied()),
+            Bank::Plain(b) => b.active_into(t_us, out),
+        }
+    }
+
+    /// The first `n` events of a block, in order (the fast bank's vectorised assignment; the
+    /// plain bank, which [`CameraPath::run`] feeds event by event, takes them one by one).
+    #[inline(always)]
+    fn push_columns(&mut self, block: &Block, n: usize) {
+        match self {
+            Bank::Fast(b) => b.push_columns(block, n),
+            Bank::Plain(b) => {
+                for l in 0..n.min(BLOCK) {
+                    b.push(block.u[l], block.v[l], block.t_us[l]);
+                }
+            }
+        }
+    }
+}
 
 /// What the table holds for a raw pixel: its rectified position (NaN when it has none) and
 /// its SAE cell.
@@ -43,7 +105,7 @@ pub(crate) struct CameraPath {
     /// The camera's Surface of Active Events.
     pub(crate) sae: Sae,
     /// The camera's trackers.
-    pub(crate) bank: TrackerBank,
+    pub(crate) bank: Bank,
     last_us: i64,
     /// The processor has AVX2 (see [`CameraPath::run`]).
     #[cfg(target_arch = "x86_64")]
@@ -51,8 +113,14 @@ pub(crate) struct CameraPath {
 }
 
 impl CameraPath {
-    /// The `side` camera's path of `geom`.
-    pub(crate) fn new(geom: &RectifiedRig, side: Side, config: &PredictorConfig) -> Self {
+    /// The `side` camera's path of `geom`, with the fast tracker bank or (`reference`) the
+    /// paper-literal one.
+    pub(crate) fn new(
+        geom: &RectifiedRig,
+        side: Side,
+        config: &PredictorConfig,
+        reference: bool,
+    ) -> Self {
         let (w, h) = geom.size();
         let sae = Sae::new(w, h);
         let mut pixels = Vec::with_capacity(w as usize * h as usize);
@@ -78,7 +146,11 @@ impl CameraPath {
             pixels,
             filter: NoiseFilter::new(w, h, config.filter.background_window_us),
             sae,
-            bank: TrackerBank::new(&config.tracker, w, h),
+            bank: if reference {
+                Bank::Plain(PlainBank::new(&config.tracker, w, h))
+            } else {
+                Bank::Fast(TrackerBank::new(&config.tracker, w, h))
+            },
             last_us: i64::MIN,
             #[cfg(target_arch = "x86_64")]
             avx2: std::arch::is_x86_feature_detected!("avx2"),
@@ -115,6 +187,9 @@ impl CameraPath {
     /// lanes per instruction, three-operand forms): chosen at run time, so the binary still
     /// runs on any x86-64. The results are bit-identical (no fused multiply-adds).
     pub(crate) fn run(&mut self, events: &[Event], until_us: i64, stats: &mut Stats) -> usize {
+        if let Bank::Plain(_) = self.bank {
+            return self.run_plain(events, until_us, stats);
+        }
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: `run_avx2` needs AVX2 only, and `avx2` is set by run-time detection.
@@ -122,6 +197,27 @@ impl CameraPath {
             return unsafe { self.run_avx2(events, until_us, stats) };
         }
         self.run_any(events, until_us, stats)
+    }
+
+    /// [`CameraPath::run`] for the reference bank: each event through the whole path and
+    /// into the bank at once, no blocks.
+    fn run_plain(&mut self, events: &[Event], until_us: i64, stats: &mut Stats) -> usize {
+        let k = self.side.index();
+        let mut taken = events.len();
+        for (i, e) in events.iter().enumerate() {
+            if e.t_us >= until_us {
+                taken = i;
+                break;
+            }
+            match self.accept(e) {
+                Fate::Kept(b) => self.bank.push(b.u, b.v, b.t_us),
+                Fate::Backwards => stats.backwards[k] += 1,
+                Fate::Filtered => stats.filtered += 1,
+                Fate::Outside => stats.outside += 1,
+            }
+        }
+        stats.events[k] += taken as u64;
+        taken
     }
 
     /// [`CameraPath::run`] compiled for AVX2.
@@ -192,12 +288,12 @@ mod tests {
             Ok(())
         })
         .expect("sim");
-        let mut dispatched = CameraPath::new(&geom, Side::Left, &config);
+        let mut dispatched = CameraPath::new(&geom, Side::Left, &config, false);
         assert!(
             dispatched.avx2,
             "this test compares the AVX2 path and needs a processor with AVX2"
         );
-        let mut generic = CameraPath::new(&geom, Side::Left, &config);
+        let mut generic = CameraPath::new(&geom, Side::Left, &config, false);
         let (mut sa, mut sb) = (Stats::default(), Stats::default());
         let mut trackers_seen = 0;
         // In runs of 1 ms, as between ticks, comparing the banks after each.

@@ -203,7 +203,6 @@ fn slot_of_best(best: f32) -> u32 {
 /// against): the slot of the tracker with the highest score
 /// `pᵢ = 1/(√(2π) σᵢ) · exp(−½ zᵢ²)`, `zᵢ = (‖p − μ_p,ᵢ‖ − μ_r,ᵢ)/σᵢ`, among those with
 /// `|zᵢ| ≤ z_max`, ties to the lowest slot; `None` if there is none.
-#[cfg_attr(not(test), allow(dead_code))]
 pub(crate) fn best_plain(trackers: &[Tracker], u: f64, v: f64, z_max: f64) -> Option<usize> {
     let mut best: Option<(usize, f64)> = None;
     for (i, tr) in trackers.iter().enumerate().take(MAX_TRACKERS) {

@@ -6,6 +6,10 @@
 //! - [`Predictor`] (with its [`PredictorConfig`]): raw events of both cameras in
 //!   ([`Predictor::push_streams`], [`Predictor::push_all`], [`Predictor::push`], or
 //!   [`replay`]), [`Output`]s out — measurements, EKF states and warnings — and [`Stats`].
+//! - [`Predictor::reference`]: the same interface with each camera's trackers computed the
+//!   paper-literal way (per event, eq. 1's argmax over all trackers in `f64`, exact decays,
+//!   std `exp` and `sqrt`; module `reference`), for tests that compare the fast path with it
+//!   (`runtime/tests/reference.rs`). Everything after the tracker banks is shared.
 //! - [`RectifiedRig`]: the calibrated rig, rectified, that the predictor works in; [`Side`]
 //!   names a camera.
 //! - [`replay_files`]: two recordings through the predictor (as `evade run` replays them),
@@ -35,6 +39,8 @@
 //! - `tracker`: one circle tracker, eqs. 1-4; `bank`: a camera's trackers, the assignment of
 //!   events to them and their life cycle; `seeding`: spawning from unexplained events;
 //!   `lanes`: the vectorised choice of tracker (eq. 1) beside its plain form.
+//! - `reference`: the paper-literal tracker bank of [`Predictor::reference`] (no blocks, lanes
+//!   or lazy reference times).
 //! - `stereo`: matching trackers across cameras (section V-B).
 //! - `sae`: Surfaces of Active Events and the sub-pixel disparity, eqs. 5-7.
 //! - `ekf`: the mixed-state EKF, eqs. 9-12.
@@ -57,6 +63,7 @@ mod geometry;
 mod lanes;
 mod noise;
 mod predictor;
+mod reference;
 mod replay;
 mod sae;
 mod seeding;

@@ -134,6 +134,26 @@ pub struct Predictor {
 impl Predictor {
     /// A predictor for a rectified rig.
     pub fn new(geom: RectifiedRig, config: &PredictorConfig) -> Result<Self, PredictorError> {
+        Self::build(geom, config, false)
+    }
+
+    /// The reference predictor: the same interface and the same pipeline after the tracker
+    /// banks (stereo matching, the SAE disparity of eqs. 5-7, the EKF of eqs. 9-12, the
+    /// decision of eqs. 13-19), but each camera's trackers computed the paper-literal way:
+    /// per event and at once (no blocks), eq. 1's argmax over all live trackers in `f64` with
+    /// `exp` and `sqrt` from std (no `f32` lanes), eqs. 2-3 with `1/σ` exact, and every
+    /// exponential decay (eq. 3's activities, the seeding counts) computed exactly from the
+    /// true elapsed time (no lazy reference times, no fast `exp`). Slow: for tests that
+    /// compare the fast predictor with it (`runtime/tests/reference.rs`).
+    pub fn reference(geom: RectifiedRig, config: &PredictorConfig) -> Result<Self, PredictorError> {
+        Self::build(geom, config, true)
+    }
+
+    fn build(
+        geom: RectifiedRig,
+        config: &PredictorConfig,
+        reference: bool,
+    ) -> Result<Self, PredictorError> {
         config.validate()?;
         let rig = geom.rig();
         let r_safe = config
@@ -152,7 +172,7 @@ impl Predictor {
         );
         let n = config.tracker.max_trackers;
         Ok(Predictor {
-            cams: Side::BOTH.map(|side| CameraPath::new(&geom, side, config)),
+            cams: Side::BOTH.map(|side| CameraPath::new(&geom, side, config, reference)),
             refiner: Refiner::new(&config.disparity),
             ekf,
             next_maintain_us: i64::MIN,
@@ -308,7 +328,7 @@ impl Predictor {
         for k in 0..2 {
             let mut list = std::mem::take(&mut self.active[k]);
             list.clear();
-            list.extend(self.cams[k].bank.active(t_us).copied());
+            self.cams[k].bank.active_into(t_us, &mut list);
             self.active[k] = list;
         }
         let offset = self.geom.principal_offset_px();

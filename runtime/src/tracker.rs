@@ -189,6 +189,20 @@ impl Tracker {
         }
     }
 
+    /// Eq. 3's decay computed exactly, for the reference bank ([`crate::reference`]):
+    /// `A ← A exp(−(t − t_ref)/τ)` and the same for each `aⱼ`, with `exp` from std, then `t`
+    /// is the time the activities are as of (not backwards).
+    pub(crate) fn decay_exact(&mut self, t_us: i64, tau_us: f64) {
+        if t_us > self.ref_us {
+            let f = (-((t_us - self.ref_us) as f64) / tau_us).exp();
+            self.activity *= f;
+            for a in &mut self.sectors {
+                *a *= f;
+            }
+            self.ref_us = t_us;
+        }
+    }
+
     /// Activity `A` (eq. 3) decayed to `t_us`, `A(t_ref) exp(−(t − t_ref)/τ)` (not after the
     /// last event: an older time gives the activity at the reference time).
     pub fn activity_at(&self, t_us: i64, tau_us: f64) -> f64 {
