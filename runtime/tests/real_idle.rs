@@ -15,86 +15,13 @@ mod idle;
 #[allow(dead_code)]
 mod throws;
 
-use std::path::{Path, PathBuf};
+#[allow(dead_code)]
+mod realdata;
 
-use evade_rigs::recording::{self, Geometry};
-use evade_rigs::{Event, EventBatch, Rig, catalog};
+use evade_rigs::{Event, Rig, catalog};
 use evade_runtime::PredictorConfig;
 use idle::{IdleRun, Shift, run_pair, shifted_pair};
-
-fn realdata() -> PathBuf {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/realdata");
-    assert!(
-        p.is_dir(),
-        "{} is missing: this test needs the shared real recordings",
-        p.display()
-    );
-    p
-}
-
-/// Every event of a recording, time-ordered (a reader's backwards steps dropped).
-fn read_all(path: &Path) -> (Vec<Event>, Option<Geometry>) {
-    let mut r = recording::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let geometry = r.info().geometry;
-    let mut batch = EventBatch::default();
-    let mut out: Vec<Event> = Vec::new();
-    while r
-        .read_batch(&mut batch)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-    {
-        for e in &batch.events {
-            if out.last().is_none_or(|l| e.t_us >= l.t_us) {
-                out.push(*e);
-            }
-        }
-    }
-    (out, geometry)
-}
-
-/// The DVS-sized recordings: the top-level AEDAT files whose array is 128 x 128, and each
-/// camera of the stereo eDVS pendulum alone (text, 128 x 128 by its SOURCES.md).
-fn recordings() -> Vec<(String, Vec<Event>)> {
-    let dir = realdata();
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .expect("realdata")
-        .map(|e| e.expect("entry").path())
-        .filter(|p| {
-            p.extension()
-                .and_then(|e| e.to_str())
-                .is_some_and(|e| e.starts_with("aedat"))
-        })
-        .collect();
-    files.sort();
-    let mut out = Vec::new();
-    for f in files {
-        let (ev, g) = read_all(&f);
-        let fits = match g {
-            Some(g) => (g.width, g.height) == (128, 128),
-            None => ev.iter().all(|e| e.x < 128 && e.y < 128),
-        };
-        if fits {
-            out.push((file_name(&f), ev));
-        }
-    }
-    for cam in ["left.txt", "right.txt"] {
-        let f = dir.join("stereo-edvs-pendulum").join(cam);
-        let (ev, _) = read_all(&f);
-        assert!(ev.iter().all(|e| e.x < 128 && e.y < 128), "{}", f.display());
-        out.push((format!("stereo-edvs-pendulum/{cam}"), ev));
-    }
-    assert!(
-        out.len() >= 6,
-        "expected 4 DVS128 files and 2 pendulum cameras"
-    );
-    out
-}
-
-fn file_name(p: &Path) -> String {
-    p.file_name()
-        .and_then(|n| n.to_str())
-        .unwrap_or("?")
-        .to_string()
-}
+use realdata::recordings;
 
 /// The shifts of the sweep: every integer 1-8 and eight fractional ones; with `cycle`, each
 /// with a vertical offset of 0, +1 or -1 px and a speed-up of 1, 2 or 4 (cycled so that every
