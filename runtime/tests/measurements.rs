@@ -1,8 +1,24 @@
-//! Stereo measurements against the simulator's truth: the image position and disparity of
-//! the ball, over eight throws (hits and misses), median absolute errors and bias, asserted
-//! against the noise model the EKF assumes (`sigma_uv_px`, `sigma_d_px`): a bias within half
-//! a standard deviation, and a median absolute deviation within a Gaussian's (0.6745 σ).
-//! Measured: u 0.02 / 0.21 px, v 0.05 / 0.47 px, d -0.155 / 0.11 px (bias / median |dev|).
+//! Stereo measurements against the simulator's truth, over eight throws (hits and misses) on
+//! the paper's rig: every measurement, at every depth, compared with the ball's true centre at
+//! the measurement's time (interpolated between the truth's 1 ms samples, taken from the body
+//! frame into the rectified one and projected with eq. 10).
+//!
+//! Asserted, per axis `u`, `v`, `d`, against the noise model the EKF assumes (`sigma_uv_px`,
+//! `sigma_d_px`): a bias within half a standard deviation and a median absolute error within
+//! a Gaussian's (0.6745 σ); and for every single measurement, bounds from the geometry of what
+//! is measured (see [`Bounds`]): the disparity within 3 `sigma_d_px` of the truth, the image
+//! position on the ball's image as swept over the centroid's window. The same checks are shown
+//! to fail against a truth displaced by one standard deviation in each axis, and against a
+//! truth 10 ms late, so they discriminate.
+//!
+//! The test this replaces asserted the bias and the spread about the mean (not the error),
+//! against a truth taken up to 1 ms after the measurement, projected from the body frame as
+//! if it were the rectified one (the same on this rig only), and silently dropped every
+//! measurement nearer than 12 px of disparity.
+//!
+//! Measured when written (1 305 measurements): bias u 0.075, v 0.012, d -0.147 px; median
+//! absolute error u 0.200, v 0.413, d 0.163 px; largest disparity error 0.88 px; largest
+//! position beyond the swept ball 0.77 px (bound 1.5 px).
 
 // The evaluation lives in the CLI (it needs the simulator); the tests include its file.
 #[path = "../../src/eval/throws.rs"]
@@ -12,17 +28,48 @@ mod throws;
 use evade_rigs::catalog;
 use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::throw::{Aim, ThrowConfig};
-use evade_runtime::PredictorConfig;
-use evade_runtime::RectifiedRig;
-use evade_runtime::replay;
-use evade_runtime::{Output, Predictor};
+use evade_rigs::sim::truth::ThrowTruth;
+use evade_runtime::{Output, Predictor, PredictorConfig, RectifiedRig, replay};
 use nalgebra::Vector3;
 use throws::simulate_throw;
 
-#[test]
-fn measurements_sit_on_the_true_ball() {
-    let rig = catalog::load_rig("paper").expect("ok");
-    let mut all = vec![[0.0f64; 3]; 0];
+/// One measurement against the truth.
+#[derive(Clone, Copy, Debug)]
+struct Error {
+    /// Measured minus true `(u, v, d)`, px.
+    e: [f64; 3],
+    /// How far the measured image position may lie from the true centre on the ball's
+    /// image, px (see [`Bounds::on_ball`]).
+    reach_px: f64,
+}
+
+/// The truth's ball centre at `t_us` in the rectified frame, linearly interpolated between
+/// its 1 ms samples (`None` outside the flight).
+fn true_centre(truth: &ThrowTruth, geom: &RectifiedRig, t_us: i64) -> Option<Vector3<f64>> {
+    let tr = &truth.trajectory;
+    let i = tr.iter().position(|s| s.t_us >= t_us)?;
+    let b = &tr[i];
+    let p = if i == 0 || b.t_us == t_us {
+        Vector3::from(b.p_m)
+    } else {
+        let a = &tr[i - 1];
+        let f = (t_us - a.t_us) as f64 / (b.t_us - a.t_us) as f64;
+        Vector3::from(a.p_m) * (1.0 - f) + Vector3::from(b.p_m) * f
+    };
+    // Body to rectified: the inverse of `rect_to_body`.
+    let r = geom.rect_to_body_rotation();
+    let t = geom.rect_to_body(&Vector3::zeros());
+    Some(r.transpose() * (p - t))
+}
+
+/// The measurements of throws `1..9` against the truth `late_us` after each measurement's
+/// time (0: the measurement's own time).
+fn errors(late_us: i64) -> Vec<Error> {
+    let rig = catalog::load_rig("paper").expect("rig");
+    let geom = RectifiedRig::new(&rig).expect("geometry");
+    let config = PredictorConfig::default();
+    let centroid_dt_us = config.disparity.centroid_dt_us as i64;
+    let mut out = Vec::new();
     for seed in 1..9u64 {
         let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
         let (truth, ev) = simulate_throw(
@@ -33,9 +80,8 @@ fn measurements_sit_on_the_true_ball() {
             &PixelParams::default(),
         )
         .expect("sim");
-        let g = RectifiedRig::new(&rig).expect("ok");
-        let g2 = g.clone();
-        let mut p = Predictor::new(g, &PredictorConfig::default()).expect("ok");
+        let mut p = Predictor::new(geom.clone(), &config).expect("predictor");
+        let mut measured = Vec::new();
         replay(&mut p, &ev[0], &ev[1], &mut |o| {
             if let Output::Measurement {
                 t_us,
@@ -44,38 +90,146 @@ fn measurements_sit_on_the_true_ball() {
                 d_px,
             } = o
             {
-                let Some(s) = truth.trajectory.iter().find(|s| s.t_us >= t_us) else {
-                    return;
-                };
-                let q = g2.project(&Vector3::from(s.p_m)).expect("ok");
-                if q.z < 12.0 {
-                    all.push([u_px - q.x, v_px - q.y, d_px - q.z]);
-                }
+                measured.push((t_us, [u_px, v_px, d_px]));
             }
         });
+        for (t_us, m) in measured {
+            let now = true_centre(&truth, &geom, t_us + late_us).expect("in flight");
+            let q = geom.project(&now).expect("in front");
+            // The centroid averages the outline's events of the last `centroid_dt_us`: they
+            // lie on the ball's image (radius f r / Z) anywhere along its path over that time.
+            let then = true_centre(&truth, &geom, t_us + late_us - centroid_dt_us).unwrap_or(now);
+            let before = geom.project(&then).expect("in front");
+            let swept_px = (q.x - before.x).hypot(q.y - before.y);
+            let radius_px = geom.f_px() * truth.ball_radius_m / now.z.min(then.z);
+            out.push(Error {
+                e: [m[0] - q.x, m[1] - q.y, m[2] - q.z],
+                reach_px: radius_px + swept_px,
+            });
+        }
     }
-    assert!(all.len() > 500, "only {} measurements", all.len());
-    // (bias, median absolute deviation) bounds per axis u, v, d, from the EKF's noise model.
-    let ekf = PredictorConfig::default().ekf;
-    let bounds = [ekf.sigma_uv_px, ekf.sigma_uv_px, ekf.sigma_d_px].map(|s| (0.5 * s, 0.6745 * s));
+    out
+}
+
+/// The bounds, from the EKF's noise model and the geometry of what is measured.
+struct Bounds {
+    /// `(sigma_uv_px, sigma_uv_px, sigma_d_px)`.
+    sigma: [f64; 3],
+}
+
+impl Bounds {
+    /// Least number of measurements: eight throws of 80-200 ticks each that measure.
+    const MIN_MEASUREMENTS: usize = 500;
+    /// A bias within half a standard deviation: the EKF assumes none, and half a σ is what
+    /// its gate and NIS tolerate without inconsistency.
+    const BIAS: f64 = 0.5;
+    /// A median absolute error within a Gaussian's (0.6745 σ).
+    const MEDIAN: f64 = 0.6745;
+    /// Every disparity within 3 `sigma_d_px` of the truth (a gross error beyond).
+    const D_MAX: f64 = 3.0;
+    /// Every image position within the ball's swept image plus this, px: half a pixel of
+    /// rounding to the SAE's grid and the DVS's one pixel of edge width on each side.
+    const ON_BALL_PX: f64 = 1.5;
+
+    fn new(config: &PredictorConfig) -> Self {
+        let e = &config.ekf;
+        Bounds {
+            sigma: [e.sigma_uv_px, e.sigma_uv_px, e.sigma_d_px],
+        }
+    }
+
+    /// Whether `errors` meet the bounds; the first that fails if not.
+    fn check(&self, errors: &[Error]) -> Result<(), String> {
+        if errors.len() < Self::MIN_MEASUREMENTS {
+            return Err(format!("only {} measurements", errors.len()));
+        }
+        let n = errors.len() as f64;
+        for (k, &s) in self.sigma.iter().enumerate() {
+            let bias = errors.iter().map(|x| x.e[k]).sum::<f64>() / n;
+            let mut abs: Vec<f64> = errors.iter().map(|x| x.e[k].abs()).collect();
+            abs.sort_by(f64::total_cmp);
+            let median = abs[abs.len() / 2];
+            if bias.abs() > Self::BIAS * s {
+                return Err(format!("axis {k}: bias {bias:.3} px"));
+            }
+            if median > Self::MEDIAN * s {
+                return Err(format!("axis {k}: median |error| {median:.3} px"));
+            }
+        }
+        let d_max = Self::D_MAX * self.sigma[2];
+        if let Some(x) = errors.iter().find(|x| x.e[2].abs() > d_max) {
+            return Err(format!("a disparity {:.3} px off", x.e[2]));
+        }
+        if let Some(x) = errors
+            .iter()
+            .find(|x| x.e[0].hypot(x.e[1]) > x.reach_px + Self::ON_BALL_PX)
+        {
+            return Err(format!(
+                "a position {:.2} px off, the ball's swept image reaching {:.2} px",
+                x.e[0].hypot(x.e[1]),
+                x.reach_px
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn report(errors: &[Error]) {
+    let n = errors.len() as f64;
     for k in 0..3 {
-        let n = all.len() as f64;
-        let m = all.iter().map(|a| a[k]).sum::<f64>() / n;
-        let sd = (all.iter().map(|a| (a[k] - m).powi(2)).sum::<f64>() / n).sqrt();
-        let mut v: Vec<f64> = all.iter().map(|a| (a[k] - m).abs()).collect();
-        v.sort_by(f64::total_cmp);
+        let bias = errors.iter().map(|x| x.e[k]).sum::<f64>() / n;
+        let mut abs: Vec<f64> = errors.iter().map(|x| x.e[k].abs()).collect();
+        abs.sort_by(f64::total_cmp);
         eprintln!(
-            "axis {k}: n {} mean {m:.3} sd {sd:.3} median|dev| {:.3} p95 {:.3}",
-            all.len(),
-            v[v.len() / 2],
-            v[v.len() * 95 / 100]
-        );
-        let (bias, mad) = bounds[k];
-        assert!(m.abs() <= bias, "axis {k}: bias {m}");
-        assert!(
-            v[v.len() / 2] <= mad,
-            "axis {k}: median |dev| {}",
-            v[v.len() / 2]
+            "axis {k}: n {} bias {bias:.3} median|e| {:.3} p95 {:.3} max {:.3}",
+            abs.len(),
+            abs[abs.len() / 2],
+            abs[abs.len() * 95 / 100],
+            abs[abs.len() - 1]
         );
     }
+    let excess = errors
+        .iter()
+        .map(|x| x.e[0].hypot(x.e[1]) - x.reach_px)
+        .fold(f64::NEG_INFINITY, f64::max);
+    eprintln!("largest position excess over the swept ball {excess:.3} px");
+}
+
+#[test]
+fn measurements_sit_on_the_true_ball() {
+    let config = PredictorConfig::default();
+    let bounds = Bounds::new(&config);
+    let errors = errors(0);
+    report(&errors);
+    bounds.check(&errors).unwrap_or_else(|e| panic!("{e}"));
+    // The checks discriminate: against a truth displaced by one standard deviation in any
+    // axis they fail.
+    for k in 0..3 {
+        let moved: Vec<Error> = errors
+            .iter()
+            .map(|x| {
+                let mut y = *x;
+                y.e[k] -= bounds.sigma[k];
+                y
+            })
+            .collect();
+        assert!(
+            bounds.check(&moved).is_err(),
+            "axis {k}: a truth one sigma off passes"
+        );
+    }
+}
+
+/// A truth as late as the centroid's window (`centroid_dt_us`, 10 ms): the ball moves by
+/// several pixels in the image and by up to a pixel in disparity near the end in that time,
+/// and the checks must notice. (A truth one measurement interval, 2 ms, late still passes:
+/// the bounds are of the order of the noise model's σ, and the ball moves about half a pixel
+/// in 2 ms at mid-range.)
+#[test]
+fn a_late_truth_does_not_pass() {
+    let config = PredictorConfig::default();
+    let late = errors(config.disparity.centroid_dt_us as i64);
+    report(&late);
+    let checked = Bounds::new(&config).check(&late);
+    assert!(checked.is_err(), "a truth 10 ms late passes");
 }
