@@ -59,17 +59,23 @@ impl Bank {
     }
 
     /// The first `n` events of a block, in order (the fast bank's vectorised assignment; the
-    /// plain bank, which [`CameraPath::run`] feeds event by event, takes them one by one).
+    /// plain bank, which [`CameraPath::run`] feeds event by event and so never meets a block,
+    /// would take them one by one, out of the fast path's line).
     #[inline(always)]
     fn push_columns(&mut self, block: &Block, n: usize) {
         match self {
             Bank::Fast(b) => b.push_columns(block, n),
-            Bank::Plain(b) => {
-                for l in 0..n.min(BLOCK) {
-                    b.push(block.u[l], block.v[l], block.t_us[l]);
-                }
-            }
+            Bank::Plain(b) => push_plain_columns(b, block, n),
         }
+    }
+}
+
+/// A block's first `n` events into the plain bank, one by one (not on the fast path).
+#[cold]
+#[inline(never)]
+fn push_plain_columns(bank: &mut PlainBank, block: &Block, n: usize) {
+    for l in 0..n.min(BLOCK) {
+        bank.push(block.u[l], block.v[l], block.t_us[l]);
     }
 }
 
@@ -201,6 +207,7 @@ impl CameraPath {
 
     /// [`CameraPath::run`] for the reference bank: each event through the whole path and
     /// into the bank at once, no blocks.
+    #[inline(never)]
     fn run_plain(&mut self, events: &[Event], until_us: i64, stats: &mut Stats) -> usize {
         let k = self.side.index();
         let mut taken = events.len();
