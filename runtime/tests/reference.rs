@@ -22,10 +22,13 @@
 //! thousand from one camera changes the fast path's own measurement count by up to a factor
 //! 1.6 (and the reference's by as much). So there the comparison is of what is not chaotic:
 //! the disparity at the ticks where both measure, the disparities' accuracy against the known
-//! shift, the number of measurements within a factor, and the (absent) warnings. Measured on
-//! the 12 shifted pairs and the stereo pendulum: |Δd| at most 0.1 px at the 95th percentile,
-//! counts within a factor 1.46 (pendulum left camera, 4380 fast against 3005), 99.6 % or more
-//! of each run's disparities within `sigma_d_px` of the shift in both, no warnings.
+//! shift, the EKF depth's accuracy against the scene's known depth, the number of
+//! measurements within a factor, and the (absent) warnings. Measured on the 12 shifted pairs
+//! and the stereo pendulum: |Δd| at most 0.1 px at the 95th percentile, counts within a
+//! factor 1.46 (pendulum left camera, 4380 fast against 3005), 99.6 % or more of each run's
+//! disparities within `sigma_d_px` of the shift in both, 70-100 % of the states within one
+//! measurement's depth error of the true depth (the two runs' shares at most 0.11 apart),
+//! no warnings.
 
 #[path = "../../src/eval/idle.rs"]
 #[allow(dead_code)]
@@ -346,6 +349,19 @@ fn noisy_throws_fast_and_reference_agree() {
     );
 }
 
+/// The share of `run`'s EKF states whose depth (in the rectified frame) is within one
+/// measurement's depth error (`Z sigma_d / d`) of the idle scene's true `f b / shift`.
+fn depth_share(run: &Run, geom: &RectifiedRig, shift_px: f64, sigma_d_px: f64) -> f64 {
+    let z_true = geom.f_px() * geom.baseline_m() / shift_px;
+    let r = geom.rect_to_body_rotation();
+    let t = geom.rect_to_body(&nalgebra::Vector3::zeros());
+    let near = run.states.iter().filter(|(_, p, _)| {
+        let rect = r.transpose() * (nalgebra::Vector3::from(*p) - t);
+        (rect.z - z_true).abs() <= z_true * sigma_d_px / shift_px
+    });
+    near.count() as f64 / run.states.len().max(1) as f64
+}
+
 /// The tolerances on a real idle pair (a recording and its copy shifted by `shift_px`), with
 /// their reasons (see the module docs for why there is no per-tick comparison of the
 /// matched pair's position or of the track).
@@ -364,6 +380,14 @@ struct RealTolerance {
     /// The two runs' shares within this of each other (0.02): the reference makes no more
     /// than two gross errors per hundred measurements more or fewer than the fast path.
     share_diff: f64,
+    /// Least share of each run's EKF states whose depth is within one measurement's depth
+    /// error (`Z sigma_d / d`) of the scene's `f b / shift` (0.5): fed disparities within
+    /// `sigma_d_px` of the shift, the track leaves that band only by its ballistic model's
+    /// extrapolation of an object that moves sideways (measured 0.70-1.0).
+    min_depth_share: f64,
+    /// The two runs' depth shares within this of each other (0.2; measured up to 0.11, on
+    /// the pendulum's right camera at 3 px, where the tracks differ most).
+    depth_share_diff: f64,
 }
 
 impl RealTolerance {
@@ -373,15 +397,18 @@ impl RealTolerance {
             count_factor: 2.0,
             min_share: 0.95,
             share_diff: 0.02,
+            min_depth_share: 0.5,
+            depth_share_diff: 0.2,
         }
     }
 
-    /// Whether `fast` and `reference` agree on a pair whose true disparity is `shift_px`
-    /// (`None`: unknown); the first disagreement if not.
+    /// Whether `fast` and `reference` agree on a pair seen with `geom` whose true disparity
+    /// is `shift_px` (`None`: unknown); the first disagreement if not.
     fn check(
         &self,
         fast: &Run,
         reference: &Run,
+        geom: &RectifiedRig,
         shift_px: Option<f64>,
         sigma_d_px: f64,
     ) -> Result<(), String> {
@@ -414,6 +441,15 @@ impl RealTolerance {
                 && (x.min(y) < self.min_share || (x - y).abs() > self.share_diff)
             {
                 return Err(format!("shares within sigma_d of the shift: {x} vs {y}"));
+            }
+            let (x, y) = (
+                depth_share(fast, geom, s, sigma_d_px),
+                depth_share(reference, geom, s, sigma_d_px),
+            );
+            if !fast.states.is_empty()
+                && (x.min(y) < self.min_depth_share || (x - y).abs() > self.depth_share_diff)
+            {
+                return Err(format!("depth shares {x} vs {y}"));
             }
         }
         Ok(())
@@ -449,24 +485,32 @@ fn real_recordings_fast_and_reference_agree() {
                     .filter(|m| (m.1[2] - shift_px).abs() <= sigma_d);
                 near.count() as f64 / r.meas.len().max(1) as f64
             };
+            let geom = RectifiedRig::new(&rig).expect("geometry");
+            let depth = |r: &Run| depth_share(r, &geom, shift_px, sigma_d);
             eprintln!(
                 "{name} {shift_px} px: measurements {:?}, {} common, |Δd| p95 {:.2} max {:.2} \
-                 px; within sigma_d of the shift {:.3} / {:.3}",
+                 px; within sigma_d of the shift {:.3} / {:.3}; states {} / {}, depth within \
+                 sigma {:.3} / {:.3}",
                 d.counts,
                 d.common,
                 quantile(&d.d_px, 0.95),
                 quantile(&d.d_px, 1.0),
                 share(&fast),
                 share(&reference),
+                fast.states.len(),
+                reference.states.len(),
+                depth(&fast),
+                depth(&reference),
             );
-            tol.check(&fast, &reference, Some(shift_px), sigma_d)
+            tol.check(&fast, &reference, &geom, Some(shift_px), sigma_d)
                 .unwrap_or_else(|e| panic!("{name} {shift_px} px: {e}"));
             if d.common > 100 {
                 measured += 1;
                 // The comparison can fail: a reference one pixel off.
                 let off = run(&rig, &config, true, &l, &shifted_right(&r));
                 assert!(
-                    tol.check(&fast, &off, Some(shift_px), sigma_d).is_err(),
+                    tol.check(&fast, &off, &geom, Some(shift_px), sigma_d)
+                        .is_err(),
                     "{name} {shift_px} px: a reference one pixel off passes"
                 );
             }
@@ -485,7 +529,8 @@ fn real_recordings_fast_and_reference_agree() {
         quantile(&d.d_px, 0.95),
         quantile(&d.d_px, 1.0),
     );
-    tol.check(&fast, &reference, None, sigma_d)
+    let geom = RectifiedRig::new(&rig).expect("geometry");
+    tol.check(&fast, &reference, &geom, None, sigma_d)
         .unwrap_or_else(|e| panic!("stereo pendulum: {e}"));
     // The pairs exercised the comparison.
     assert!(measured >= 8, "only {measured} pairs measured");
