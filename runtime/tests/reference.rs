@@ -144,6 +144,10 @@ struct ThrowTolerance {
     /// moves by a fraction of τ. Elsewhere a refused or gated measurement may differ at a
     /// few of a track's 80-200 ticks.
     stray: f64,
+    /// Least share of each run's measurements at common ticks (0.5): the excused window at
+    /// a track's end (τ, 50 ticks) is at most half of a track of 100 ticks or more; so a run
+    /// that measures nothing (or another track) where the other measures does not pass.
+    min_common: f64,
     /// `tracker.tau_us`, µs.
     tau_us: i64,
     /// 95th percentile of `|Δd|` at common ticks: one fine step of the refinement (0.1 px,
@@ -174,6 +178,7 @@ impl ThrowTolerance {
     fn new(config: &PredictorConfig) -> Self {
         ThrowTolerance {
             stray: 0.05,
+            min_common: 0.5,
             tau_us: config.tracker.tau_us as i64,
             d_p95_px: config.disparity.fine_step_px,
             d_max_px: config.disparity.coarse_step_px,
@@ -191,7 +196,12 @@ impl ThrowTolerance {
         const EPS: f64 = 1e-9;
         let d = differences(fast, reference);
         let last = |r: &Run| r.meas.last().map_or(i64::MIN, |m| m.0);
-        let end_us = last(fast).min(last(reference)) - self.tau_us;
+        let end_us = last(fast).min(last(reference)).saturating_sub(self.tau_us);
+        for (k, &n) in d.counts.iter().enumerate() {
+            if (d.common as f64) < self.min_common * n as f64 {
+                return Err(format!("run {k}: {} of {n} measurements common", d.common));
+            }
+        }
         for (k, (a, b)) in [(fast, reference), (reference, fast)]
             .into_iter()
             .enumerate()
