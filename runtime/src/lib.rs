@@ -9,7 +9,8 @@
 //! - [`Predictor::reference`]: the same interface with each camera's trackers computed the
 //!   paper-literal way (per event, eq. 1's argmax over all trackers in `f64`, exact decays,
 //!   std `exp` and `sqrt`; module `reference`), for tests that compare the fast path with it
-//!   (`runtime/tests/reference.rs`). Everything after the tracker banks is shared.
+//!   (`runtime/tests/reference.rs`); its disparity refinement (eqs. 6-7) is summed directly
+//!   over the SAEs (`sae::refine_plain`). Stereo matching, the EKF and the decision are shared.
 //! - [`RectifiedRig`]: the calibrated rig, rectified, that the predictor works in; [`Side`]
 //!   names a camera.
 //! - [`replay_files`]: two recordings through the predictor (as `evade run` replays them),

@@ -115,6 +115,8 @@ pub struct Predictor {
     config: PredictorConfig,
     cams: [CameraPath; 2],
     refiner: Refiner,
+    /// The reference predictor ([`Predictor::reference`]): plain banks and refinement.
+    reference: bool,
     ekf: Ekf,
     next_maintain_us: i64,
     next_measure_us: i64,
@@ -137,14 +139,16 @@ impl Predictor {
         Self::build(geom, config, false)
     }
 
-    /// The reference predictor: the same interface and the same pipeline after the tracker
-    /// banks (stereo matching, the SAE disparity of eqs. 5-7, the EKF of eqs. 9-12, the
-    /// decision of eqs. 13-19), but each camera's trackers computed the paper-literal way:
-    /// per event and at once (no blocks), eq. 1's argmax over all live trackers in `f64` with
-    /// `exp` and `sqrt` from std (no `f32` lanes), eqs. 2-3 with `1/σ` exact, and every
-    /// exponential decay (eq. 3's activities, the seeding counts) computed exactly from the
-    /// true elapsed time (no lazy reference times, no fast `exp`). Slow: for tests that
-    /// compare the fast predictor with it (`runtime/tests/reference.rs`).
+    /// The reference predictor: the same interface and pipeline, with each camera's trackers
+    /// computed the paper-literal way: per event and at once (no blocks), eq. 1's argmax
+    /// over all live trackers in `f64` with `exp` and `sqrt` from std (no `f32` lanes), eqs.
+    /// 2-3 with `1/σ` exact, and every exponential decay (eq. 3's activities, the seeding
+    /// counts) computed exactly from the true elapsed time (no lazy reference times, no fast
+    /// `exp`); and the disparity of eqs. 6-7 summed directly over the SAEs (no buffers,
+    /// skipped columns or quadratic shortcut). The front (filter, rectification table, SAE of
+    /// eq. 5), stereo matching, the EKF (eqs. 9-12) and the decision (eqs. 13-19) are
+    /// shared. Slow: for tests that compare the fast predictor with it
+    /// (`runtime/tests/reference.rs`).
     pub fn reference(geom: RectifiedRig, config: &PredictorConfig) -> Result<Self, PredictorError> {
         Self::build(geom, config, true)
     }
@@ -174,6 +178,7 @@ impl Predictor {
         Ok(Predictor {
             cams: Side::BOTH.map(|side| CameraPath::new(&geom, side, config, reference)),
             refiner: Refiner::new(&config.disparity),
+            reference,
             ekf,
             next_maintain_us: i64::MIN,
             next_measure_us: i64::MIN,
@@ -350,10 +355,13 @@ impl Predictor {
             radius: m.left.radius,
             disparity: m.disparity,
         };
-        let Some(r) = self
-            .refiner
-            .refine(&self.cams[0].sae, &self.cams[1].sae, &at, t_us)
-        else {
+        let (l, r) = (&self.cams[0].sae, &self.cams[1].sae);
+        let refined = if self.reference {
+            crate::sae::refine_plain(l, r, &at, t_us, &self.config.disparity)
+        } else {
+            self.refiner.refine(l, r, &at, t_us)
+        };
+        let Some(r) = refined else {
             return;
         };
         if (r.d - m.disparity).abs() > self.config.disparity.max_refinement_px {

@@ -23,7 +23,8 @@
 //! sectors, the predictive step ([`Tracker::advance`]) and section V-A's activity test
 //! ([`Tracker::is_active`], evaluated on activities decayed exactly to the time asked).
 //!
-//! It is slow (every tracker decayed per event) and allocates only at construction.
+//! It is slow (every tracker decayed per event) and allocates only at construction. The
+//! reference predictor's disparity refinement is `crate::sae::refine_plain`.
 
 use crate::bank::merge_overlapping;
 use crate::config::TrackerConfig;

@@ -72,8 +72,7 @@ impl Sae {
     }
 
     /// The last event time of polarity `p` at integer pixel `(x, y)`; `i64::MIN` for never and
-    /// outside the image.
-    #[cfg(test)]
+    /// outside the image (the plain refinement's read, [`refine_plain`]).
     fn at(&self, p: usize, x: i64, y: i64) -> i64 {
         if x < 0 || y < 0 || x as usize >= self.width || y as usize >= self.height {
             return i64::MIN;
@@ -100,13 +99,11 @@ impl Sae {
     }
 
     /// Eq. 7, `Σ̃(p) = max(Σ(p) − t_curr + ΔT, 0)`, at integer pixel `(x, y)`.
-    #[cfg(test)]
     fn shifted(&self, p: usize, x: i64, y: i64, now: i64, dt: f64) -> f64 {
         ramp(self.at(p, x, y), now, dt)
     }
 
     /// Eq. 7 at sub-pixel column `x` (linear interpolation along the row).
-    #[cfg(test)]
     fn shifted_at(&self, p: usize, x: f64, y: i64, now: i64, dt: f64) -> f64 {
         let x0 = x.floor();
         let w = x - x0;
@@ -129,7 +126,6 @@ pub struct Refined {
     pub peak: f64,
 }
 
-#[cfg(test)]
 fn correlation(
     left: &Sae,
     right: &Sae,
@@ -157,8 +153,7 @@ fn correlation(
 
 /// The squared difference of the shifted surfaces (eq. 7) over `win` with the right surface
 /// read `d` columns left and `dy` rows down (whole pixels): the score of a row-offset match.
-/// A plain reference for [`Patch::row_offset_ssd`].
-#[cfg(test)]
+/// A plain reference for [`Patch::row_offset_ssd`] (and [`refine_plain`]'s row check).
 fn row_offset_ssd(
     left: &Sae,
     right: &Sae,
@@ -653,6 +648,96 @@ impl Refiner {
     }
 }
 
+/// Eqs. 6-7 computed the plain way, for the reference predictor: the same steps and rules as
+/// [`Refiner::refine`] (window, centroid, 1 px then 0.1 px shifts, the row check), each score
+/// summed directly over the surfaces ([`correlation`], [`row_offset_ssd`]: no buffers, no
+/// skipped columns, no quadratic in the interpolation weight, no AVX2). Slow (allocation-free,
+/// but every shift reads the whole window again).
+pub(crate) fn refine_plain(
+    left: &Sae,
+    right: &Sae,
+    at: &Around,
+    now: i64,
+    c: &DisparityConfig,
+) -> Option<Refined> {
+    let (u, v, r, d0) = (at.u, at.v, at.radius, at.disparity);
+    if !(u.is_finite() && v.is_finite() && r.is_finite() && d0.is_finite()) {
+        return None;
+    }
+    let reach = (c.window_radii * r + 2.0)
+        .ceil()
+        .clamp(0.0, MAX_REACH as f64) as i64;
+    let (cx, cy) = (u.round() as i64, v.round() as i64);
+    let win = (cx - reach, cx + reach, cy - reach, cy + reach);
+    let (x0, x1, y0, y1) = win;
+    // The centre of mass of the left window's events of the last `centroid_dt_us`.
+    let (mut sw, mut su, mut sv) = (0.0, 0.0, 0.0);
+    for p in 0..2 {
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let w = ramp(left.at(p, x, y), now, c.centroid_dt_us);
+                sw += w;
+                su += w * x as f64;
+                sv += w * y as f64;
+            }
+        }
+    }
+    if sw <= 0.0 {
+        return None;
+    }
+    let score = |d: f64| correlation(left, right, win, d, now, c.delta_t_us);
+    let steps = (c.search_px / c.coarse_step_px).round() as i64;
+    let centre0 = d0.round();
+    let shift = |k: i64| centre0 + k as f64 * c.coarse_step_px;
+    let mut best = (f64::NEG_INFINITY, d0);
+    let mut best_k = 0;
+    for k in -steps..=steps {
+        let s = score(shift(k));
+        if s > best.0 {
+            best = (s, shift(k));
+            best_k = k;
+        }
+    }
+    if steps > 0 && best_k.abs() == steps {
+        return None;
+    }
+    if c.max_row_offset_px > 0.0 && c.coarse_step_px == 1.0 {
+        let m0 = -best.0;
+        let [m_up, m_down] = [-1, 1].map(|dy| {
+            (best_k - 1..=best_k + 1)
+                .map(|k| row_offset_ssd(left, right, win, shift(k) as i64, dy, now, c.delta_t_us))
+                .fold(f64::INFINITY, f64::min)
+        });
+        let curvature = m_up - 2.0 * m0 + m_down;
+        if curvature.is_nan() || curvature <= 0.0 {
+            return None;
+        }
+        if ((m_up - m_down) / (2.0 * curvature)).abs() > c.max_row_offset_px {
+            return None;
+        }
+    }
+    let centre = best.1;
+    let towards = if score(shift(best_k + 1)) > score(shift(best_k - 1)) {
+        1.0
+    } else {
+        -1.0
+    };
+    let fine = (c.coarse_step_px / c.fine_step_px).round() as i64;
+    for k in (-1..fine).filter(|&k| k != 0) {
+        let d = centre + towards * k as f64 * c.fine_step_px;
+        let s = score(d);
+        if s > best.0 {
+            best = (s, d);
+        }
+    }
+    (best.1 > 0.0 && best.0.is_finite()).then_some(Refined {
+        u: su / sw,
+        v: sv / sw,
+        d: best.1,
+        peak: best.0,
+    })
+}
+
 /// [`Refiner::refine`] with a refiner made for the call (allocates: tests only).
 #[cfg(test)]
 fn refine(left: &Sae, right: &Sae, at: &Around, now: i64, c: &DisparityConfig) -> Option<Refined> {
@@ -907,6 +992,42 @@ mod tests {
                 assert!((m.d - 4.3).abs() < 0.15, "{m:?}");
             }
         }
+    }
+
+    #[test]
+    fn the_plain_refinement_equals_the_buffered_one() {
+        let c = DisparityConfig::default();
+        let mut fast = Refiner::new(&c);
+        let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
+        moving(&mut l, 60.0, 50.0, 0.2, 0.1, 3.0);
+        moving(&mut r, 55.7, 50.0, 0.2, 0.1, 3.0);
+        let mut measured = 0;
+        for d in [2.0, 3.0, 4.0, 4.6, 5.0, 6.0, 7.0] {
+            for (u, v) in [(68.0, 54.0), (66.5, 53.2), (20.0, 20.0)] {
+                let at = Around {
+                    u,
+                    v,
+                    radius: 3.0,
+                    disparity: d,
+                };
+                let (a, b) = (
+                    fast.refine(&l, &r, &at, 40_000),
+                    refine_plain(&l, &r, &at, 40_000, &c),
+                );
+                assert_eq!(a.is_some(), b.is_some(), "{at:?}: {a:?} {b:?}");
+                if let (Some(a), Some(b)) = (a, b) {
+                    measured += 1;
+                    // The same shift; the scores and the centroid to rounding.
+                    assert_eq!(a.d, b.d, "{at:?}");
+                    assert!(
+                        (a.u - b.u).abs() < 1e-9 && (a.v - b.v).abs() < 1e-9,
+                        "{a:?} {b:?}"
+                    );
+                    assert!((a.peak - b.peak).abs() <= 1e-9 * a.peak.abs().max(1.0));
+                }
+            }
+        }
+        assert!(measured >= 8, "{measured} measured");
     }
 
     #[test]
