@@ -1,7 +1,7 @@
 //! The fast predictor ([`Predictor::new`]) against the paper-literal reference
 //! ([`Predictor::reference`]: per event, eq. 1's argmax over all trackers in `f64`, exact
-//! decays, std `exp` and `sqrt`, no lanes, blocks or lazy reference times) on the same
-//! streams: simulated throws and the shared real recordings (`../shared/realdata`, which must
+//! decays, std `exp` and `sqrt`, no lanes, blocks or lazy reference times; the disparity of
+//! eqs. 6-7 summed directly over the SAEs) on the same streams: simulated throws and the shared real recordings (`../shared/realdata`, which must
 //! be there: a missing copy fails the test, naming the path). The tolerances, and why, are on
 //! [`ThrowTolerance`] and [`RealTolerance`]; every comparison is shown to be able to fail on
 //! a deliberately perturbed reference (the right camera one pixel further left, i.e. one
