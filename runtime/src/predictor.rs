@@ -115,6 +115,8 @@ pub struct Predictor {
     config: PredictorConfig,
     cams: [CameraPath; 2],
     refiner: Refiner,
+    /// The reference predictor ([`Predictor::reference`]): plain banks and refinement.
+    reference: bool,
     ekf: Ekf,
     next_maintain_us: i64,
     next_measure_us: i64,
@@ -134,6 +136,28 @@ pub struct Predictor {
 impl Predictor {
     /// A predictor for a rectified rig.
     pub fn new(geom: RectifiedRig, config: &PredictorConfig) -> Result<Self, PredictorError> {
+        Self::build(geom, config, false)
+    }
+
+    /// The reference predictor: the same interface and pipeline, with each camera's trackers
+    /// computed the paper-literal way: per event and at once (no blocks), eq. 1's argmax
+    /// over all live trackers in `f64` with `exp` and `sqrt` from std (no `f32` lanes), eqs.
+    /// 2-3 with `1/σ` exact, and every exponential decay (eq. 3's activities, the seeding
+    /// counts) computed exactly from the true elapsed time (no lazy reference times, no fast
+    /// `exp`); and the disparity of eqs. 6-7 summed directly over the SAEs (no buffers,
+    /// skipped columns or quadratic shortcut). The front (filter, rectification table, SAE of
+    /// eq. 5), stereo matching, the EKF (eqs. 9-12) and the decision (eqs. 13-19) are
+    /// shared. Slow: for tests that compare the fast predictor with it
+    /// (`runtime/tests/reference.rs`).
+    pub fn reference(geom: RectifiedRig, config: &PredictorConfig) -> Result<Self, PredictorError> {
+        Self::build(geom, config, true)
+    }
+
+    fn build(
+        geom: RectifiedRig,
+        config: &PredictorConfig,
+        reference: bool,
+    ) -> Result<Self, PredictorError> {
         config.validate()?;
         let rig = geom.rig();
         let r_safe = config
@@ -152,8 +176,9 @@ impl Predictor {
         );
         let n = config.tracker.max_trackers;
         Ok(Predictor {
-            cams: Side::BOTH.map(|side| CameraPath::new(&geom, side, config)),
+            cams: Side::BOTH.map(|side| CameraPath::new(&geom, side, config, reference)),
             refiner: Refiner::new(&config.disparity),
+            reference,
             ekf,
             next_maintain_us: i64::MIN,
             next_measure_us: i64::MIN,
@@ -308,7 +333,7 @@ impl Predictor {
         for k in 0..2 {
             let mut list = std::mem::take(&mut self.active[k]);
             list.clear();
-            list.extend(self.cams[k].bank.active(t_us).copied());
+            self.cams[k].bank.active_into(t_us, &mut list);
             self.active[k] = list;
         }
         let offset = self.geom.principal_offset_px();
@@ -337,10 +362,13 @@ impl Predictor {
             disparity: m.disparity,
             row_offset_px: lv - rv,
         };
-        let Some(cells) = self
-            .refiner
-            .refine(&self.cams[0].sae, &self.cams[1].sae, &at, t_us)
-        else {
+        let (l, r) = (&self.cams[0].sae, &self.cams[1].sae);
+        let refined = if self.reference {
+            crate::sae::refine_plain(l, r, &at, t_us, &self.config.disparity)
+        } else {
+            self.refiner.refine(l, r, &at, t_us)
+        };
+        let Some(cells) = refined else {
             return;
         };
         // Eq. 6 matched cells: from cell to rectified coordinates (see `cells`).
