@@ -18,7 +18,7 @@
 //! [`crate::lanes`]). The per-event path allocates nothing.
 
 use crate::config::TrackerConfig;
-use crate::lanes::Lanes;
+use crate::lanes::{Lanes, best_plain};
 use crate::seeding::{HalfFull, Seeds};
 use crate::tracker::{GaussTable, MAX_TRACKERS, Tracker};
 
@@ -288,6 +288,17 @@ impl TrackerBank {
                 tr.update(u, v, d, p, w, self.max_inv_sigma, &self.config);
                 return false;
             }
+        }
+        // Unexplained by the block's snapshot: a tracker that an earlier event of the block
+        // has moved may explain it now, as it would event by event (without this, a moving
+        // ball's leading events seed stray trackers and its track is lost on noisy throws:
+        // `runtime/tests/reference.rs`). Eq. 1's argmax over the trackers as they are.
+        if let Some(i) = best_plain(&self.trackers, u, v, self.z_max) {
+            let tr = &mut self.trackers[i];
+            let (z, d) = tr.residual(u, v);
+            let p = tr.peak() * self.gauss.at(z);
+            tr.update(u, v, d, p, w, self.max_inv_sigma, &self.config);
+            return false;
         }
         self.seed(u, v, t_us)
     }

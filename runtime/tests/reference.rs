@@ -14,8 +14,8 @@
 //! |Δp| 0.019 m and |Δv| 0.45 m/s at most, the same 8 throws warned, each first warning at
 //! the same microsecond.
 //!
-//! **Noisy throws** (`noisy_throws_fast_and_reference_agree`, ignored): they do not agree,
-//! and the difference is the fast bank's block assignment, see that test.
+//! **Noisy throws** (`noisy_throws_fast_and_reference_agree`): they agree since the bug this
+//! test found in the fast bank's block assignment was fixed, see that test.
 //!
 //! **Real recordings** (many objects, noise): which tracker an event feeds, and so which
 //! trackers exist and which pair is measured, is chaotic there: dropping one event in a
@@ -291,10 +291,17 @@ fn report_throws(d: &[Differences]) {
 /// through both predictors and asserts that they agree within [`ThrowTolerance`] (which
 /// includes warning on the same throws); on the first two, that a perturbed reference does
 /// not pass. Returns the hits and how many throws warned.
-fn throws_agree(seeds: std::ops::Range<u64>, pixel: &PixelParams) -> (usize, usize) {
+fn throws_agree(
+    seeds: std::ops::Range<u64>,
+    pixel: &PixelParams,
+    uv_max_px: f64,
+) -> (usize, usize) {
     let rig = catalog::load_rig("paper").expect("rig");
     let config = PredictorConfig::default();
-    let tol = ThrowTolerance::new(&config);
+    let tol = ThrowTolerance {
+        uv_max_px,
+        ..ThrowTolerance::new(&config)
+    };
     let mut diffs = Vec::new();
     let (mut warned, mut hits) = (0, 0);
     let first = seeds.start;
@@ -339,7 +346,7 @@ fn throws_agree(seeds: std::ops::Range<u64>, pixel: &PixelParams) -> (usize, usi
 /// throws (all hits), and a perturbed reference does not pass.
 #[test]
 fn throws_fast_and_reference_agree() {
-    let (hits, warned) = throws_agree(1..17, &PixelParams::default());
+    let (hits, warned) = throws_agree(1..17, &PixelParams::default(), 2.0 * UV_SCALE_PX);
     assert!(
         hits >= 6 && warned >= hits,
         "{warned} warned of {hits} hits"
@@ -347,23 +354,23 @@ fn throws_fast_and_reference_agree() {
 }
 
 /// The same with background noise of 1 Hz per pixel and a 5 % contrast-threshold mismatch
-/// (the acceptance's noisy case). Fails with the fast path as it is: its block assignment
-/// seeds an event that no tracker explained at the block's start even when a predecessor in
-/// the block has since moved or widened a tracker to explain it, where the reference (and
-/// the fast bank's own one-event `push`) assign it. In noise the ball's track then ends
-/// earlier: seed 24 gives 168 fast measurements against 266, seed 23 130 against 184 (27 of
-/// them mid-track). With that event assigned against the current trackers before seeding,
-/// the two agree on every one of these throws (measured, not committed: it costs a scalar
-/// argmax per unexplained event on the fast path, to be weighed against the bench).
+/// (the acceptance's noisy case), the largest position difference allowed 3 px (a stray
+/// tracker near the ball, which noise makes, can hold the measured pair for a tick: the
+/// ball's image radius at 2 m). This found a bug: the fast bank's block assignment seeded an
+/// event that no tracker explained at the block's start even when a predecessor in the block
+/// had since moved or widened a tracker to explain it, where the reference (and the one-event
+/// `push`) assign it; in noise the ball's track then ended early (seed 24: 168 fast
+/// measurements against 266; seed 23: 130 against 184). The bank now tries the trackers as
+/// they are before seeding; measured since: coverage at least 0.914, every p95 difference 0,
+/// |Δuv| 2.63 px at most, |Δv| 0.54 m/s at most.
 #[test]
-#[ignore = "fails: the fast bank's block assignment seeds events a predecessor made explainable (see doc)"]
 fn noisy_throws_fast_and_reference_agree() {
     let noisy = PixelParams {
         noise_hz: 1.0,
         c_sigma: 0.05,
         ..PixelParams::default()
     };
-    let (hits, warned) = throws_agree(13..25, &noisy);
+    let (hits, warned) = throws_agree(13..25, &noisy, 3.0 * UV_SCALE_PX);
     assert!(
         hits >= 4 && warned >= hits,
         "{warned} warned of {hits} hits"
