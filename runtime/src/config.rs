@@ -173,7 +173,7 @@ pub struct EkfConfig {
     /// others): after the lags, the disparity's errors have σ 0.165 px, of which 44 % of the
     /// variance is gone from one measurement to the next (2 ms; white) and the rest decays
     /// over about 30 ms (persistent); the image position's have σ 0.54 px, 6 % white, the rest
-    /// persisting for 100 ms and more. The lags were regressed on the true rates: 3.5 ms
+    /// persisting for 100 ms and more and growing with the ball's image (`bias_uv_radii`). The lags were regressed on the true rates: 3.5 ms
     /// (disparity) and 3.1-4.6 ms (position; a third of `centroid_dt_us` is 3.3 ms). On the
     /// dvs128-4mm rig the disparity's errors are twice as large, which these defaults
     /// understate.
@@ -188,10 +188,14 @@ pub struct EkfConfig {
     pub bias_d_px: f64,
     /// Time constant of `bias_d_px`, µs.
     pub bias_tau_d_us: f64,
-    /// The part of the image position's error that persists, px (1σ, stationary; see
-    /// `bias_d_px`): the centroid of a ball's recent events sits off its centre by a fraction
-    /// of its radius for as long as its outline's events are lopsided.
-    pub bias_uv_px: f64,
+    /// The part of the image position's error that persists, in radii of the measured
+    /// object's image (1σ, stationary; see `bias_d_px`): the centroid of a ball's recent
+    /// events sits off its centre by a fraction of its image's radius for as long as its
+    /// outline's events are lopsided. Measured at 0.2-0.5 radii on the paper's rig, on
+    /// dvs128-4mm and on a 640x480 rig with f = 500 px, at every depth, where in pixels the
+    /// error grows fourfold from the paper's rig to the 640x480 one and tenfold as the ball
+    /// approaches.
+    pub bias_uv_radii: f64,
     /// Time constant of `bias_uv_px`, µs.
     pub bias_tau_uv_us: f64,
     /// How far the disparity measurement lags its time stamp, µs: eq. 7 weights the last
@@ -242,7 +246,7 @@ impl Default for EkfConfig {
             sigma_uv_px: 0.2,
             bias_d_px: 0.15,
             bias_tau_d_us: 30_000.0,
-            bias_uv_px: 0.45,
+            bias_uv_radii: 0.3,
             bias_tau_uv_us: 100_000.0,
             lag_d_us: 3_500.0,
             lag_uv_us: 3_333.0,
@@ -628,7 +632,7 @@ impl EkfConfig {
         positive("ekf.sigma_d_px", self.sigma_d_px, MAX_PX)?;
         positive("ekf.sigma_uv_px", self.sigma_uv_px, MAX_PX)?;
         non_negative("ekf.bias_d_px", self.bias_d_px, MAX_PX)?;
-        non_negative("ekf.bias_uv_px", self.bias_uv_px, MAX_PX)?;
+        non_negative("ekf.bias_uv_radii", self.bias_uv_radii, 100.0)?;
         positive("ekf.bias_tau_d_us", self.bias_tau_d_us, 1e8)?;
         positive("ekf.bias_tau_uv_us", self.bias_tau_uv_us, 1e8)?;
         non_negative("ekf.lag_d_us", self.lag_d_us, 1e6)?;

@@ -22,7 +22,7 @@
 //! - Measurement errors that persist: beside eq. 9's six states the filter carries three
 //!   more, the persistent parts `b = [b_d, b_x, b_y]` of the measurement errors, each a
 //!   first-order Gauss-Markov process (`ḃ = −b/τ + w`, stationary σ `bias_d_px`,
-//!   `bias_uv_px`; discretised exactly, `b ← e^{−Δt/τ} b`, variance added `σ²(1 − e^{−2Δt/τ})`),
+//!   `bias_uv_radii` of the last measured image radius; discretised exactly, `b ← e^{−Δt/τ} b`, variance added `σ²(1 − e^{−2Δt/τ})`),
 //!   and the measurement model is eq. 12 of the state a lag earlier plus them:
 //!   `z = H x(t − ℓ) + b + v ≈ H x − ℓ H ẋ + b + v` (`ℓ` = `lag_d_us`, `lag_uv_us` per row; `v`
 //!   white, `sigma_d_px`, `sigma_uv_px`). With both at 0 it is the paper's filter. The
@@ -72,6 +72,9 @@ pub struct Measurement {
     pub x: f64,
     /// Row relative to the principal point, px.
     pub y: f64,
+    /// The measured object's image radius, px: the persistent part of the position's error
+    /// is a fraction of it (`bias_uv_radii`).
+    pub radius_px: f64,
 }
 
 /// What an update did.
@@ -99,6 +102,8 @@ pub struct Ekf {
     x: State,
     p: Cov,
     t_us: i64,
+    /// The last measurement's image radius, px (sets the position's persistent error).
+    radius_px: f64,
     initialised: bool,
     pending: Vec<Measurement>,
     rejections: usize,
@@ -126,6 +131,7 @@ impl Ekf {
             x: State::zeros(),
             p: Cov::identity(),
             t_us: 0,
+            radius_px: 0.0,
             initialised: false,
             pending: Vec::with_capacity(config.init_measurements),
             rejections: 0,
@@ -217,8 +223,8 @@ impl Ekf {
         let c = &self.config;
         let decay = [
             (BD, c.bias_d_px, c.bias_tau_d_us),
-            (BX, c.bias_uv_px, c.bias_tau_uv_us),
-            (BY, c.bias_uv_px, c.bias_tau_uv_us),
+            (BX, c.bias_uv_radii * self.radius_px, c.bias_tau_uv_us),
+            (BY, c.bias_uv_radii * self.radius_px, c.bias_tau_uv_us),
         ]
         .map(|(i, sigma, tau_us)| {
             let phi = (-dt * 1e6 / tau_us).exp();
@@ -258,7 +264,13 @@ impl Ekf {
 
     /// Feeds a measurement (time-ordered).
     pub fn update(&mut self, m: Measurement) -> Update {
-        if !(m.d > 0.0 && m.d.is_finite() && m.x.is_finite() && m.y.is_finite()) {
+        if !(m.d > 0.0
+            && m.d.is_finite()
+            && m.x.is_finite()
+            && m.y.is_finite()
+            && m.radius_px >= 0.0
+            && m.radius_px.is_finite())
+        {
             return Update::Rejected(f64::INFINITY);
         }
         if !self.initialised {
@@ -292,6 +304,7 @@ impl Ekf {
             return Update::Rejected(f64::INFINITY);
         }
         self.predict(m.t_us);
+        self.radius_px = m.radius_px;
         let (zhat, hm) = self.measurement_model();
         let z = Vector3::new(m.d, m.x, m.y);
         let nu = z - zhat;
@@ -464,7 +477,11 @@ impl Ekf {
         }
         // The measurements' persistent error is in the fitted position too: the state starts
         // off by the (unknown) current `b`, whose prior is zero with the stationary variance.
-        let (sb_d, sb_uv) = (self.config.bias_d_px, self.config.bias_uv_px);
+        self.radius_px = last.radius_px;
+        let (sb_d, sb_uv) = (
+            self.config.bias_d_px,
+            self.config.bias_uv_radii * last.radius_px,
+        );
         for ((i, b), sigma) in MEASURED.into_iter().zip([sb_d, sb_uv, sb_uv]) {
             let var = sigma * sigma;
             p[(i, i)] += var;
@@ -491,6 +508,8 @@ mod tests {
 
     const F: f64 = 129.0;
     const B: f64 = 0.12;
+    /// The measured object's image radius in the synthetic measurements, px.
+    const RADIUS_PX: f64 = 1.5;
 
     /// The measurement of a ballistic point at `t` s, with noise from `noise`.
     fn measure(
@@ -506,6 +525,7 @@ mod tests {
             d: F * B / p.z + noise[0],
             x: F * p.x / p.z + noise[1],
             y: F * p.y / p.z + noise[2],
+            radius_px: RADIUS_PX,
         }
     }
 
@@ -516,7 +536,7 @@ mod tests {
             sigma_d_px: sigma_d,
             sigma_uv_px: sigma_uv,
             bias_d_px: 0.0,
-            bias_uv_px: 0.0,
+            bias_uv_radii: 0.0,
             lag_d_us: 0.0,
             lag_uv_us: 0.0,
             ..EkfConfig::default()
@@ -650,6 +670,7 @@ mod tests {
                 d,
                 x: 10.0 + 0.2 * k as f64,
                 y: -5.0,
+                radius_px: RADIUS_PX,
             };
             match ekf.update(m) {
                 Update::Collecting(n) if k >= c.init_measurements - 1 && n < k + 1 => dropped += 1,
@@ -714,6 +735,7 @@ mod tests {
                     d: md.d + b[0] + sigma_w[0] * gauss(&mut rng),
                     x: muv.x + b[1] + sigma_w[1] * gauss(&mut rng),
                     y: muv.y + b[2] + sigma_w[2] * gauss(&mut rng),
+                    radius_px: RADIUS_PX,
                 };
                 k += 1;
                 match ekf.update(m) {
@@ -747,13 +769,14 @@ mod tests {
         // The filter that models the measurements' persistent errors and lags: its mean NEES
         // over 200 throws stays inside the two-sided 95 % band of χ²(6 · 200) / 200
         // ([5.53, 6.50]) at the first update, after 30 and after 80; the same measurements
-        // through a white-noise filter with the same total noise (0.18 px, 0.49 px) leave the
+        // through a white-noise filter with the same total noise (0.18 px, 0.49 px: the
+        // position's persistent 0.45 px is 0.3 of the 1.5 px radius) leave the
         // band as the updates accumulate (the error the white model averages away persists).
         let modelled = EkfConfig {
             sigma_d_px: 0.1,
             sigma_uv_px: 0.2,
             bias_d_px: 0.15,
-            bias_uv_px: 0.45,
+            bias_uv_radii: 0.3,
             bias_tau_d_us: 30_000.0,
             bias_tau_uv_us: 100_000.0,
             lag_d_us: 3_000.0,
@@ -766,7 +789,7 @@ mod tests {
             sigma_d_px: 0.1f64.hypot(0.15),
             sigma_uv_px: 0.2f64.hypot(0.45),
             bias_d_px: 0.0,
-            bias_uv_px: 0.0,
+            bias_uv_radii: 0.0,
             lag_d_us: 0.0,
             lag_uv_us: 0.0,
             ..modelled.clone()

@@ -34,6 +34,8 @@ pub enum Output {
         v_px: f64,
         /// Disparity, px.
         d_px: f64,
+        /// The measured object's image radius (the left tracker's), px.
+        r_px: f64,
     },
     /// The EKF's estimate after an update, in the body frame.
     State {
@@ -390,6 +392,7 @@ impl Predictor {
             u_px: r.u,
             v_px: r.v,
             d_px: r.d,
+            r_px: m.left.radius,
         });
         let c = self.geom.centre();
         let update = self.ekf.update(Measurement {
@@ -397,6 +400,7 @@ impl Predictor {
             d: r.d,
             x: r.u - c.x,
             y: r.v - c.y,
+            radius_px: m.left.radius,
         });
         match update {
             Update::Accepted(_) => {

@@ -4,7 +4,7 @@
 //!
 //! Asserted on the paper's rig (the runtime issue's acceptance): at least 95 % of the hits
 //! predicted before they enter the safety sphere, a median margin of at least 0.30 s, and at
-//! most 5 % of the misses warned (measured: 45 of 47 hits, median 0.334 s, 0 of 53 misses).
+//! most 5 % of the misses warned (measured: 46 of 47 hits, median 0.332 s, 0 of 53 misses).
 //! Other conditions on the paper's rig (noise, a hovering vehicle, drag), 30 throws each, are
 //! asserted at 90 % of the hits (measured: 100 % in each) and, as issue 14 asks, at most 5 %
 //! of the misses warned (measured: 0 of 19, 17 and 16).

@@ -13,10 +13,10 @@
 //! Known to fail (run with `--ignored`), on the conservative side. The filter models the
 //! measurements' lags and their persistent errors (states beside eq. 9's; see `ekf.rs`), with
 //! a noise model measured on other throws (`EkfConfig`'s documentation). On these throws:
-//! - paper's rig: mean NEES 5.7 at the first state, 4.1-5.7 over the first 40 updates (band
-//!   about [4.96, 7.13]); mean NIS 1.4-3.8 (band about [2.28, 3.82]); 60 of the 80 means are
+//! - paper's rig: mean NEES 5.7 at the first state, 4.0-5.7 over the first 40 updates (band
+//!   about [4.96, 7.13]); mean NIS 1.4-3.7 (band about [2.28, 3.82]); 64 of the 80 means are
 //!   below their bands, none above: the covariance is up to 1.5 times too large;
-//! - dvs128-4mm: NEES 5.2-8.4 and NIS 1.7-3.8, 9 of 80 means outside.
+//! - dvs128-4mm: NEES 5.0-7.4 and NIS 1.6-3.3, 8 of 80 means outside.
 //!
 //! One noise model cannot fit both rigs: dvs128-4mm's disparity errors are twice the paper
 //! rig's. Before the persistent errors were modelled (white noise of 0.5 and 1.0 px), the mean
@@ -76,9 +76,10 @@ fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<Track>, usize) {
             u_px,
             v_px,
             d_px,
+            r_px,
         } = o
         {
-            ms.push((t_us, u_px, v_px, d_px));
+            ms.push((t_us, u_px, v_px, d_px, r_px));
         }
     });
     let c = geom.centre();
@@ -100,12 +101,13 @@ fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<Track>, usize) {
         nees.clear();
         nis.clear();
     };
-    for (t_us, u, v, d) in ms {
+    for (t_us, u, v, d, r_px) in ms {
         let up = ekf.update(Measurement {
             t_us,
             d,
             x: u - c.x,
             y: v - c.y,
+            radius_px: r_px,
         });
         match up {
             Update::Initialised => close(&mut nees, &mut nis, &mut tracks),

@@ -5,7 +5,7 @@
 //! the rectified one and projected with eq. 10).
 //!
 //! Asserted, per axis `u`, `v`, `d`, against the noise model the EKF assumes, whose error is a
-//! white part (`sigma_uv_px`, `sigma_d_px`) plus a persistent part (`bias_uv_px`, `bias_d_px`)
+//! white part (`sigma_uv_px`, `sigma_d_px`) plus a persistent part (`bias_uv_radii` of the measured radius, `bias_d_px`)
 //! that it carries as states: a bias within the persistent part's σ (an offset that state
 //! covers) and a median absolute error within a Gaussian's (0.6745 σ) of the whole error; and
 //! for every single measurement, bounds from the geometry of what is measured (see [`Bounds`]):
@@ -46,6 +46,10 @@ struct Error {
     /// How far the measured image position may lie from the true centre on the ball's
     /// image, px (see [`Bounds::on_ball`]).
     reach_px: f64,
+    /// The EKF's whole error σ per axis for this measurement, white and persistent, px.
+    sigma: [f64; 3],
+    /// Its persistent part, px (the position's is a fraction of the measured radius).
+    persistent: [f64; 3],
 }
 
 /// The truth's ball centre at `t_us` in the rectified frame, linearly interpolated between
@@ -97,12 +101,19 @@ fn errors(late_us: i64) -> Vec<Error> {
                 u_px,
                 v_px,
                 d_px,
+                r_px,
             } = o
             {
-                measured.push((t_us, [u_px, v_px, d_px]));
+                measured.push((t_us, [u_px, v_px, d_px], r_px));
             }
         });
-        for (t_us, m) in measured {
+        let e = &config.ekf;
+        for (t_us, m, r_px) in measured {
+            let persistent_uv = e.bias_uv_radii * r_px;
+            let (uv, d) = (
+                e.sigma_uv_px.hypot(persistent_uv),
+                e.sigma_d_px.hypot(e.bias_d_px),
+            );
             let at = |lag_us: i64| true_centre(&truth, &geom, t_us + late_us - lag_us);
             let (Some(now), Some(now_d)) = (at(lag_uv_us), at(lag_d_us)) else {
                 continue;
@@ -118,19 +129,17 @@ fn errors(late_us: i64) -> Vec<Error> {
             out.push(Error {
                 e: [m[0] - q.x, m[1] - q.y, m[2] - q_d.z],
                 reach_px: radius_px + swept_px,
+                sigma: [uv, uv, d],
+                persistent: [persistent_uv, persistent_uv, e.bias_d_px],
             });
         }
     }
     out
 }
 
-/// The bounds, from the EKF's noise model and the geometry of what is measured.
-struct Bounds {
-    /// A measurement's whole error per axis, white and persistent, px (1σ).
-    sigma: [f64; 3],
-    /// Its persistent part, `(bias_uv_px, bias_uv_px, bias_d_px)`.
-    persistent: [f64; 3],
-}
+/// The bounds, from the EKF's noise model (each measurement's σ, [`Error::sigma`]) and the
+/// geometry of what is measured.
+struct Bounds;
 
 impl Bounds {
     /// Least number of measurements: eight throws of 80-200 ticks each that measure.
@@ -147,38 +156,30 @@ impl Bounds {
     /// rounding to the SAE's grid and the DVS's one pixel of edge width on each side.
     const ON_BALL_PX: f64 = 1.5;
 
-    fn new(config: &PredictorConfig) -> Self {
-        let e = &config.ekf;
-        let (uv, d) = (
-            e.sigma_uv_px.hypot(e.bias_uv_px),
-            e.sigma_d_px.hypot(e.bias_d_px),
-        );
-        Bounds {
-            sigma: [uv, uv, d],
-            persistent: [e.bias_uv_px, e.bias_uv_px, e.bias_d_px],
-        }
-    }
-
     /// Whether `errors` meet the bounds; the first that fails if not.
     fn check(&self, errors: &[Error]) -> Result<(), String> {
         if errors.len() < Self::MIN_MEASUREMENTS {
             return Err(format!("only {} measurements", errors.len()));
         }
         let n = errors.len() as f64;
-        for (k, &s) in self.sigma.iter().enumerate() {
+        for k in 0..3 {
             let bias = errors.iter().map(|x| x.e[k]).sum::<f64>() / n;
-            let mut abs: Vec<f64> = errors.iter().map(|x| x.e[k].abs()).collect();
-            abs.sort_by(f64::total_cmp);
-            let median = abs[abs.len() / 2];
-            if bias.abs() > Self::BIAS * self.persistent[k] {
+            let persistent = errors.iter().map(|x| x.persistent[k]).sum::<f64>() / n;
+            // The median of the errors in units of their σ.
+            let mut z: Vec<f64> = errors.iter().map(|x| (x.e[k] / x.sigma[k]).abs()).collect();
+            z.sort_by(f64::total_cmp);
+            let median = z[z.len() / 2];
+            if bias.abs() > Self::BIAS * persistent {
                 return Err(format!("axis {k}: bias {bias:.3} px"));
             }
-            if median > Self::MEDIAN * s {
-                return Err(format!("axis {k}: median |error| {median:.3} px"));
+            if median > Self::MEDIAN {
+                return Err(format!("axis {k}: median |error| {median:.3} σ"));
             }
         }
-        let d_max = Self::D_MAX * self.sigma[2];
-        if let Some(x) = errors.iter().find(|x| x.e[2].abs() > d_max) {
+        if let Some(x) = errors
+            .iter()
+            .find(|x| x.e[2].abs() > Self::D_MAX * x.sigma[2])
+        {
             return Err(format!("a disparity {:.3} px off", x.e[2]));
         }
         if let Some(x) = errors
@@ -218,8 +219,7 @@ fn report(errors: &[Error]) {
 
 #[test]
 fn measurements_sit_on_the_true_ball() {
-    let config = PredictorConfig::default();
-    let bounds = Bounds::new(&config);
+    let bounds = Bounds;
     let errors = errors(0);
     report(&errors);
     bounds.check(&errors).unwrap_or_else(|e| panic!("{e}"));
@@ -230,7 +230,7 @@ fn measurements_sit_on_the_true_ball() {
             .iter()
             .map(|x| {
                 let mut y = *x;
-                y.e[k] -= bounds.sigma[k];
+                y.e[k] -= y.sigma[k];
                 y
             })
             .collect();
@@ -251,6 +251,6 @@ fn a_late_truth_does_not_pass() {
     let config = PredictorConfig::default();
     let late = errors(config.disparity.centroid_dt_us as i64);
     report(&late);
-    let checked = Bounds::new(&config).check(&late);
+    let checked = Bounds.check(&late);
     assert!(checked.is_err(), "a truth 10 ms late passes");
 }

@@ -71,6 +71,7 @@ fn run(rig: &Rig, config: &PredictorConfig, reference: bool, l: &[Event], r: &[E
             u_px,
             v_px,
             d_px,
+            ..
         } => out.meas.push((t_us, [u_px, v_px, d_px])),
         Output::State { t_us, p_m, v_mps } => out.states.push((t_us, p_m, v_mps)),
         Output::Warning { t_us, .. } => out.warnings.push(t_us),

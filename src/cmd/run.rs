@@ -151,8 +151,9 @@ impl Sinks<'_> {
                 u_px,
                 v_px,
                 d_px,
+                r_px,
             } => {
-                json!({"type": "measurement", "t_us": t_us, "u_px": u_px, "v_px": v_px, "d_px": d_px})
+                json!({"type": "measurement", "t_us": t_us, "u_px": u_px, "v_px": v_px, "d_px": d_px, "r_px": r_px})
             }
             Output::State { t_us, p_m, v_mps } => {
                 if let Some(c) = &mut self.trigger {

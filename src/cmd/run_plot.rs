@@ -44,6 +44,7 @@ impl History {
                 u_px,
                 v_px,
                 d_px,
+                ..
             } => self
                 .measurements
                 .push((t_us as f64 * 1e-6, u_px, v_px, d_px)),
