@@ -71,15 +71,18 @@ fn dense() -> [Vec<Event>; 2] {
 
 /// A real DVS128 recording (`shared/realdata/eber_pendulo2.aedat`: a pendulum, 160 k events
 /// in 12 s) as the left stream and the same events 6 px to the left as the right: recorded
-/// event statistics (sensor noise, bursts, polarities) through the whole pipeline. `None`,
-/// with a message, when the shared data is absent.
+/// event statistics (sensor noise, bursts, polarities) through the whole pipeline. Panics,
+/// naming the file, when the shared data is absent: a bench that quietly measured less would
+/// report figures that look whole.
 fn recorded() -> Option<[Vec<Event>; 2]> {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../shared/realdata/eber_pendulo2.aedat");
-    let Ok(mut reader) = evade_rigs::recording::open(&path) else {
-        eprintln!("skipped the recorded stream: {} not found", path.display());
-        return None;
-    };
+    let mut reader = evade_rigs::recording::open(&path).unwrap_or_else(|e| {
+        panic!(
+            "{}: {e} (the bench needs the shared real recordings)",
+            path.display()
+        )
+    });
     let mut left = Vec::new();
     let mut batch = evade_rigs::EventBatch::default();
     while reader.read_batch(&mut batch).expect("read") {
