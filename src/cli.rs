@@ -88,7 +88,9 @@ pub struct CalibArgs {
     #[arg(long)]
     pub k3: bool,
     /// Tangential distortion p1, p2: `auto` fits them only when they reduce the residuals
-    /// significantly (an F-test at p < 0.001), `fit` always, `zero` never
+    /// significantly (an F-test at p < 1e-6; when a stereo fit leaves them out, its σ count
+    /// what p1, p2 of real lenses' size would move), `fit` always, `prior` (stereo) under a
+    /// prior of σ 0.001 (real DVS128 lenses' ±0.002 as 2σ), `zero` never
     /// (CALIB_ZERO_TANGENT_DIST).
     #[arg(long, value_enum, default_value_t = TangentialArg::Auto)]
     pub tangential: TangentialArg,
@@ -113,6 +115,8 @@ pub enum TangentialArg {
     Auto,
     /// Always fit p1, p2.
     Fit,
+    /// Stereo: fit p1, p2 in the joint fit under a prior of σ 0.001 (mono: as `fit`).
+    Prior,
     /// Keep p1, p2 at zero.
     Zero,
 }

@@ -631,6 +631,7 @@ fn sim_board_then_calib_recovers_the_rig() {
     // calibration files carry zeros.
     let tangential = &report["tangential"];
     assert_eq!(tangential["fitted"], false, "{tangential}");
+    assert!(tangential["prior_sd"].is_null(), "{tangential}");
     let p = tangential["test"]["p_value"].as_f64().expect("p value");
     assert!((1e-6..=1.0).contains(&p), "{tangential}");
     assert_eq!(tangential["test"]["coefficients"], 4);

@@ -56,11 +56,18 @@ pub enum Tangential {
     /// fitted too, and an F-test decides at `p <` [`TANGENTIAL_P_VALUE`] (for a stereo rig on
     /// the joint fit of both cameras, for one camera on its own fit). On a small sensor the
     /// decentering terms trade off against the principal point (a pair the data do not need
-    /// moves it by tenths of a pixel or more), so an unneeded pair costs accuracy.
+    /// moves it by tenths of a pixel or more), so an unneeded pair costs accuracy. When the
+    /// joint fit leaves them out, its standard deviations include what p1, p2 of real lenses'
+    /// size ([`TANGENTIAL_PRIOR_SD`]) would move: the test cannot tell such terms from none,
+    /// and leaving them out biases the principal points and the rotation by that much.
     #[default]
     Auto,
     /// Always fitted (OpenCV's default).
     Fit,
+    /// For a stereo rig with the joint refinement, fitted with a zero-mean Gaussian prior of
+    /// σ [`TANGENTIAL_PRIOR_SD`] (the joint problem's maximum a posteriori estimate); for one
+    /// camera, as [`Tangential::Fit`].
+    Prior,
     /// Always zero (`CALIB_ZERO_TANGENT_DIST`).
     Zero,
 }
@@ -71,6 +78,15 @@ pub enum Tangential {
 /// joint F-statistic reached 6.2 (nominal p = 6e-5) in one sweep of five, while a lens with a
 /// typical decentering of 1e-3 gives 39-71 (p < 1e-30).
 pub const TANGENTIAL_P_VALUE: f64 = 1e-6;
+
+/// The size of `p1`, `p2` of real DVS128 lenses, as a standard deviation: they lie within
+/// ±0.002 (issue 15), taken as ±2σ. On a 128-pixel sensor with f = 110-160 px the data hardly
+/// separate decentering of that size from the principal point (on random rigs the joint
+/// F-statistic of |p| = 0.001-0.0016 was 0.5-9, of none up to 6.2), so the F-test drops them,
+/// and dropping them moves the principal points by up to a pixel and the rotation by up to
+/// half a degree: [`Tangential::Auto`] counts that in its standard deviations, and
+/// [`Tangential::Prior`] fits them under this prior.
+pub const TANGENTIAL_PRIOR_SD: f64 = 0.001;
 
 /// The lens model fitted: OpenCV's calibration flags and the choice of the tangential terms.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -471,6 +487,8 @@ pub struct StereoCalibration {
     /// [`Tangential::Auto`]'s test on the joint fit, when it ran (the joint fit's choice
     /// replaces the cameras' own).
     pub tangential_test: Option<TangentialTest>,
+    /// The prior standard deviation p1, p2 were fitted under in the joint fit, if any.
+    pub tangential_prior_sd: Option<f64>,
     /// Standard deviations from the joint fit's covariance (with the joint refinement; the
     /// cameras' `sigma` are then the joint fit's too).
     pub sigma: Option<crate::covariance::StereoSigma>,
@@ -484,6 +502,26 @@ fn mat3(m: &Mat) -> Matrix3<f64> {
     })
 }
 
+/// `E = [T]ₓ R` and `F = K_r⁻ᵀ E K_l⁻¹` of a rig (OpenCV's convention, `X_r = R X_l + T`).
+fn essential_fundamental(
+    left: &CameraModel,
+    right: &CameraModel,
+    extrinsics: &StereoExtrinsics,
+) -> (Matrix3<f64>, Matrix3<f64>) {
+    let t = extrinsics.t;
+    let tx = Matrix3::new(0.0, -t.z, t.y, t.z, 0.0, -t.x, -t.y, t.x, 0.0);
+    let e = tx * extrinsics.r.matrix();
+    let k = |c: &CameraModel| {
+        let i = c.intrinsics;
+        Matrix3::new(i.fx, 0.0, i.cx, 0.0, i.fy, i.cy, 0.0, 0.0, 1.0)
+    };
+    let f = match (k(left).try_inverse(), k(right).try_inverse()) {
+        (Some(kl), Some(kr)) => kr.transpose() * e * kl,
+        _ => Matrix3::from_element(f64::NAN),
+    };
+    (e, f)
+}
+
 fn k_mat(c: &CameraModel) -> Result<Mat, CalibError> {
     let i = c.intrinsics;
     Mat::from_slice_2d(&[[i.fx, 0.0, i.cx], [0.0, i.fy, i.cy], [0.0, 0.0, 1.0]]).map_err(cv("Mat"))
@@ -495,7 +533,10 @@ fn d_mat(c: &CameraModel) -> Result<Mat, CalibError> {
 
 /// Calibrates both cameras, then their extrinsics from the paired views with the intrinsics
 /// fixed; with `refine_jointly`, a second `stereoCalibrate` then refines intrinsics and
-/// extrinsics together from that start (each board pose then constrains both cameras).
+/// extrinsics together from that start (each board pose then constrains both cameras), and
+/// [`crate::covariance::joint_refine`] gives the standard deviations at the optimum of the
+/// joint problem (with [`Tangential::Prior`], it also gives the estimates: p1 and p2 under
+/// the prior [`TANGENTIAL_PRIOR_SD`]).
 pub fn calibrate_stereo(
     left_views: &[Vec<Vector2<f64>>],
     right_views: &[Vec<Vector2<f64>>],
@@ -603,6 +644,9 @@ pub fn calibrate_stereo(
                     (without, zero)
                 }
             }
+            // Fitted, the lens prior (below) keeping them near zero where the data hardly
+            // constrain them.
+            Tangential::Prior => (joint_fit(free)?, free),
         };
         (rms, k1, d1, k2, d2, r, t, e, f) = chosen;
         for (mono, k, d) in [(&mut left, &k1, &d1), (&mut right, &k2, &d2)] {
@@ -629,22 +673,10 @@ pub fn calibrate_stereo(
             message: "degenerate translation".into(),
         });
     }
-    let extrinsics = StereoExtrinsics { r: rotation, t: tv };
-    // Per pair: the left pose from the left fit, the right pose through the extrinsics.
-    let per_pair_px = pairs
-        .iter()
-        .map(|&(i, j)| {
-            let Some(k) = left.per_view_px.iter().position(|p| p.0 == i) else {
-                return f64::NAN;
-            };
-            let (rl, tl) = left.poses[k];
-            let pr = (extrinsics.r * rl, extrinsics.r * tl + extrinsics.t);
-            let el = view_rms(&left.camera, board, &(rl, tl), &left_views[i]);
-            let er = view_rms(&right.camera, board, &pr, &right_views[j]);
-            ((el * el + er * er) / 2.0).sqrt()
-        })
-        .collect();
+    let mut extrinsics = StereoExtrinsics { r: rotation, t: tv };
+    let (mut e, mut f) = (mat3(&e), mat3(&f));
     let mut sigma = None;
+    let mut tangential_prior_sd = None;
     if refine_jointly {
         let object: Vec<Vector3<f64>> = board.leds().map(|(_, _, p, _)| p).collect();
         let mut views = Vec::new();
@@ -674,28 +706,75 @@ pub fn calibrate_stereo(
             object: &object,
             views,
         };
-        sigma = crate::covariance::joint_sigma(
+        // With the prior, p1 and p2 are fitted under it; when the F-test dropped them, the
+        // covariance counts what p1, p2 of real lenses' size would move (joint_refine).
+        let prior = model.tangential == Tangential::Prior;
+        let dropped = tangential_test.is_some_and(|t| !t.significant());
+        let mut priors = crate::covariance::NO_PRIORS;
+        if prior || dropped {
+            for p in &mut priors {
+                p[6] = TANGENTIAL_PRIOR_SD;
+                p[7] = TANGENTIAL_PRIOR_SD;
+            }
+        }
+        if prior {
+            tangential_prior_sd = Some(TANGENTIAL_PRIOR_SD);
+        }
+        let fit = crate::covariance::joint_refine(
             &problem,
             [&left.camera, &right.camera],
             &extrinsics,
             &poses,
             [free_of(&left), free_of(&right)],
+            &priors,
         );
-        if let Some(sg) = sigma {
-            left.sigma = sg.left;
-            right.sigma = sg.right;
+        if let Some(fit) = &fit {
+            sigma = Some(fit.sigma);
+            left.sigma = fit.sigma.left;
+            right.sigma = fit.sigma.right;
+        }
+        // Without a prior the refinement only converges OpenCV's optimum further: its
+        // estimates stay.
+        if let Some(fit) = fit.filter(|_| prior) {
+            for (mono, c) in [(&mut left, &fit.cameras[0]), (&mut right, &fit.cameras[1])] {
+                c.validate().map_err(|m| CalibError::OpenCv {
+                    call: "joint refinement",
+                    message: m,
+                })?;
+                mono.camera = *c;
+            }
+            if fit.extrinsics.t.iter().all(|v| v.is_finite()) && fit.extrinsics.t.norm() >= 1e-6 {
+                extrinsics = fit.extrinsics;
+            }
+            rms = fit.rms_px;
+            (e, f) = essential_fundamental(&left.camera, &right.camera, &extrinsics);
         }
     }
+    // Per pair: the left pose from the left fit, the right pose through the extrinsics.
+    let per_pair_px = pairs
+        .iter()
+        .map(|&(i, j)| {
+            let Some(k) = left.per_view_px.iter().position(|p| p.0 == i) else {
+                return f64::NAN;
+            };
+            let (rl, tl) = left.poses[k];
+            let pr = (extrinsics.r * rl, extrinsics.r * tl + extrinsics.t);
+            let el = view_rms(&left.camera, board, &(rl, tl), &left_views[i]);
+            let er = view_rms(&right.camera, board, &pr, &right_views[j]);
+            ((el * el + er * er) / 2.0).sqrt()
+        })
+        .collect();
     Ok(StereoCalibration {
         sigma,
         left,
         right,
         extrinsics,
         rms_px: rms,
-        e: mat3(&e),
-        f: mat3(&f),
+        e,
+        f,
         pairs: pairs.to_vec(),
         per_pair_px,
         tangential_test,
+        tangential_prior_sd,
     })
 }

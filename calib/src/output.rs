@@ -76,10 +76,12 @@ fn sigma_json(s: &crate::calibrate::IntrinsicSigma) -> Value {
     })
 }
 
-/// Whether the tangential terms are in the final model, and the test that chose (if one ran).
-fn tangential_json(fitted: bool, test: Option<TangentialTest>) -> Value {
+/// Whether the tangential terms are in the final model, the prior they were fitted under (if
+/// any) and the test that chose or, with a prior, was only run (if one ran).
+fn tangential_json(fitted: bool, test: Option<TangentialTest>, prior_sd: Option<f64>) -> Value {
     json!({
         "fitted": fitted,
+        "prior_sd": prior_sd,
         "test": test.map(|t| json!({
             "coefficients": t.coefficients,
             "f_statistic": t.f_statistic,
@@ -103,6 +105,7 @@ fn camera_report(views: &CameraViews, mono: &MonoCalibration) -> Value {
         "tangential": tangential_json(
             mono.flags & crate::calibrate::flags::ZERO_TANGENT_DIST == 0,
             mono.tangential_test,
+            None,
         ),
         "per_view": per_view(views, mono),
     })
@@ -132,6 +135,7 @@ pub fn stereo_report(outcome: &StereoOutcome, board_name: &str) -> Value {
         "tangential": tangential_json(
             c.left.flags & crate::calibrate::flags::ZERO_TANGENT_DIST == 0,
             c.tangential_test,
+            c.tangential_prior_sd,
         ),
         "pairs": c.pairs,
         "per_view": {

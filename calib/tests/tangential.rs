@@ -109,3 +109,104 @@ fn f_survival_matches_tabulated_values() {
     assert_eq!(f_survival(2, 0.0, 10), 1.0);
     assert_eq!(f_survival(2, -1.0, 10), 1.0);
 }
+
+/// 30 stereo views of the 5x5 board by `rig`, Gaussian detection noise `sigma_px`.
+fn stereo_views(rig: &evade_rigs::Rig, seed: u64, sigma_px: f64) -> [Vec<Vec<Vector2<f64>>>; 2] {
+    let board = catalog::load_board("led-board-5x5-marker").expect("board");
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let config = BoardSweepConfig {
+        poses: 30,
+        ..BoardSweepConfig::default()
+    };
+    let poses = sample_poses(rig, &board, &config, &mut rng).expect("poses");
+    let noise = Normal::new(0.0, sigma_px).expect("normal");
+    let mut out = [Vec::new(), Vec::new()];
+    for p in &poses {
+        for (k, cam) in [(0, &rig.left), (1, &rig.right)] {
+            out[k].push(
+                board
+                    .leds()
+                    .map(|(_, _, x, _)| {
+                        let mut pc = p.r * x + p.t;
+                        if k == 1 {
+                            pc = rig.left_to_right(&pc);
+                        }
+                        let uv = cam.project(&pc).expect("in front");
+                        uv + Vector2::new(noise.sample(&mut rng), noise.sample(&mut rng))
+                    })
+                    .collect(),
+            );
+        }
+    }
+    out
+}
+
+/// The stereo joint fit with `Tangential::Prior` (p1, p2 fitted under the lens prior): on a rig without decentering the
+/// fitted p1, p2 lie within 3σ of zero (none invented), on a rig with decentering of real
+/// lenses' size within 3σ of the truth (none dropped), and the principal points' errors
+/// within 3σ on both.
+#[test]
+fn prior_joint_fit_neither_invents_nor_drops_tangential_terms() {
+    use evade_calib::calibrate::calibrate_stereo;
+    let board = catalog::load_board("led-board-5x5-marker").expect("board");
+    let plain = catalog::load_rig("paper").expect("rig");
+    let mut decentred = plain.clone();
+    decentred.left.distortion.k1 = -0.3;
+    decentred.left.distortion.p1 = 0.002;
+    decentred.left.distortion.p2 = -0.0015;
+    decentred.right.distortion.k1 = -0.25;
+    decentred.right.distortion.p1 = -0.0015;
+    decentred.right.distortion.p2 = 0.002;
+    for seed in 1..=3 {
+        for (name, rig) in [("plain", &plain), ("decentred", &decentred)] {
+            let [l, r] = stereo_views(rig, seed, 0.1);
+            let pairs: Vec<(usize, usize)> = (0..l.len()).map(|i| (i, i)).collect();
+            let c = calibrate_stereo(
+                &l,
+                &r,
+                &pairs,
+                &board,
+                [(128, 128), (128, 128)],
+                LensModel {
+                    tangential: Tangential::Prior,
+                    ..LensModel::default()
+                },
+                true,
+            )
+            .expect("calibrates");
+            assert_eq!(c.tangential_prior_sd, Some(0.001));
+            assert!(c.sigma.is_some(), "{name} seed {seed}: no joint fit sigma");
+            for (t, g) in [(&rig.left, &c.left), (&rig.right, &c.right)] {
+                let (td, gd, sd) = (t.distortion, g.camera.distortion, g.sigma.distortion);
+                eprintln!(
+                    "{name} seed {seed}: p1 {:+.5} ± {:.5} (true {:+.4}), p2 {:+.5} ± {:.5} (true {:+.4}), cx error {:+.3} ± {:.3} px, cy error {:+.3} ± {:.3} px",
+                    gd.p1,
+                    sd[2],
+                    td.p1,
+                    gd.p2,
+                    sd[3],
+                    td.p2,
+                    g.camera.intrinsics.cx - t.intrinsics.cx,
+                    g.sigma.cx,
+                    g.camera.intrinsics.cy - t.intrinsics.cy,
+                    g.sigma.cy
+                );
+                for (e, s) in [
+                    (gd.p1 - td.p1, sd[2]),
+                    (gd.p2 - td.p2, sd[3]),
+                    (g.camera.intrinsics.cx - t.intrinsics.cx, g.sigma.cx),
+                    (g.camera.intrinsics.cy - t.intrinsics.cy, g.sigma.cy),
+                ] {
+                    assert!(
+                        s > 0.0 && e.abs() <= 3.0 * s,
+                        "{name} seed {seed}: {e} vs σ {s}"
+                    );
+                }
+                assert!(
+                    g.flags & flags::ZERO_TANGENT_DIST == 0,
+                    "{name} seed {seed}: p1, p2 dropped"
+                );
+            }
+        }
+    }
+}

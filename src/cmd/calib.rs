@@ -38,6 +38,7 @@ fn options(args: &CalibArgs) -> anyhow::Result<Options> {
     let tangential = match args.tangential {
         crate::cli::TangentialArg::Auto => Tangential::Auto,
         crate::cli::TangentialArg::Fit => Tangential::Fit,
+        crate::cli::TangentialArg::Prior => Tangential::Prior,
         crate::cli::TangentialArg::Zero => Tangential::Zero,
     };
     Ok(Options {
@@ -293,7 +294,6 @@ fn print_files(files: &[PathBuf]) {
 
 fn summary(o: &StereoOutcome, secs: f64) {
     let c = &o.calibration;
-    let (li, ri) = (c.left.camera.intrinsics, c.right.camera.intrinsics);
     println!(
         "stereo: {} views found (left {}, right {}), {} used, {} rejected",
         o.pairs_found,
@@ -306,10 +306,18 @@ fn summary(o: &StereoOutcome, secs: f64) {
         "RMS left {:.3} px, right {:.3} px, stereo {:.3} px",
         c.left.rms_px, c.right.rms_px, c.rms_px
     );
-    for (name, i, s) in [("left ", li, c.left.sigma), ("right", ri, c.right.sigma)] {
+    for (name, cam, s) in [
+        ("left ", &c.left.camera, c.left.sigma),
+        ("right", &c.right.camera, c.right.sigma),
+    ] {
+        let (i, d, sd) = (cam.intrinsics, cam.distortion, s.distortion);
         println!(
             "{name} fx {:.2} ± {:.2}  fy {:.2} ± {:.2}  cx {:.2} ± {:.2}  cy {:.2} ± {:.2} px (±1σ)",
             i.fx, s.fx, i.fy, s.fy, i.cx, s.cx, i.cy, s.cy
+        );
+        println!(
+            "{name} k1 {:.4} ± {:.4}  k2 {:.4} ± {:.4}  p1 {:.5} ± {:.5}  p2 {:.5} ± {:.5}  k3 {:.4} ± {:.4}",
+            d.k1, sd[0], d.k2, sd[1], d.p1, sd[2], d.p2, sd[3], d.k3, sd[4]
         );
     }
     if let Some(s) = c.sigma {
