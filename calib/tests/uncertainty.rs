@@ -1,8 +1,8 @@
 //! Honest uncertainty: on random rigs (issue 15's ranges) the joint stereo fit's standard
 //! deviations cover the true errors. Printed: the fraction of parameters (both cameras'
 //! fx, fy, cx, cy, k1, k2, the rotation vector and T) whose true error lies within 3σ.
-//! Asserted: at least 90 % over the runs here (the issue's target is 95 % over 40 runs,
-//! which this bounded test does not run).
+//! Asserted: at least 90 % over the runs here (the issue's target, 95 % over its 40-rig
+//! sweep, is asserted by `random_rigs.rs`).
 
 mod common;
 
