@@ -281,26 +281,36 @@ impl TrackerBank {
     #[inline(always)]
     fn apply(&mut self, slot: u32, u: f64, v: f64, t_us: i64, w: f64) -> bool {
         // No tracker (`u32::MAX`) is no index.
-        if let Some(tr) = self.trackers.get_mut(slot as usize) {
-            let (z, d) = tr.residual(u, v);
-            if z.abs() <= self.z_max {
-                let p = tr.peak() * self.gauss.at(z);
-                tr.update(u, v, d, p, w, self.max_inv_sigma, &self.config);
-                return false;
-            }
+        if self.feed(slot as usize, u, v, w) {
+            return false;
         }
         // Unexplained by the block's snapshot: a tracker that an earlier event of the block
         // has moved may explain it now, as it would event by event (without this, a moving
         // ball's leading events seed stray trackers and its track is lost on noisy throws:
         // `runtime/tests/reference.rs`). Eq. 1's argmax over the trackers as they are.
-        if let Some(i) = best_plain(&self.trackers, u, v, self.z_max) {
-            let tr = &mut self.trackers[i];
-            let (z, d) = tr.residual(u, v);
-            let p = tr.peak() * self.gauss.at(z);
-            tr.update(u, v, d, p, w, self.max_inv_sigma, &self.config);
+        if let Some(i) = best_plain(&self.trackers, u, v, self.z_max)
+            && self.feed(i, u, v, w)
+        {
             return false;
         }
         self.seed(u, v, t_us)
+    }
+
+    /// Eqs. 2-3 for the tracker in `slot` and an event at `(u, v)` with activity weight `w`,
+    /// if there is such a tracker and the event's residual is within `z_max` of it; whether
+    /// it took the event.
+    #[inline(always)]
+    fn feed(&mut self, slot: usize, u: f64, v: f64, w: f64) -> bool {
+        let Some(tr) = self.trackers.get_mut(slot) else {
+            return false;
+        };
+        let (z, d) = tr.residual(u, v);
+        if z.abs() > self.z_max {
+            return false;
+        }
+        let p = tr.peak() * self.gauss.at(z);
+        tr.update(u, v, d, p, w, self.max_inv_sigma, &self.config);
+        true
     }
 
     /// Counts an unexplained event in its seeding cell and spawns a tracker when the cell's
@@ -365,13 +375,7 @@ impl TrackerBank {
             tr.settle_spread(c.sigma_floor_px);
         }
         self.rebase(t_us);
-        let c = &self.config;
-        self.trackers.retain(|tr| {
-            tr.activity_at(t_us, c.tau_us) >= c.kill_activity || t_us - tr.born_us < c.tau_us as i64
-        });
-        self.trackers
-            .retain(|tr| tr.x >= -1.0 && tr.y >= -1.0 && tr.x <= w && tr.y <= h);
-        merge_overlapping(&mut self.trackers, t_us, c);
+        retire(&mut self.trackers, t_us, &self.config, (w, h));
     }
 
     /// The trackers that count at `t_us` (section V-A's conditions).
@@ -382,11 +386,27 @@ impl TrackerBank {
     }
 }
 
+/// The life cycle's kills and merges at `t_us` (shared by the fast bank and the reference
+/// bank): trackers whose activity fell below `kill_activity` (once older than `tau`) and those
+/// outside the `(w, h)` image die, and overlapping ones merge ([`merge_overlapping`]).
+pub(crate) fn retire(
+    trackers: &mut Vec<Tracker>,
+    t_us: i64,
+    c: &TrackerConfig,
+    (w, h): (f64, f64),
+) {
+    trackers.retain(|tr| {
+        tr.activity_at(t_us, c.tau_us) >= c.kill_activity || t_us - tr.born_us < c.tau_us as i64
+    });
+    trackers.retain(|tr| tr.x >= -1.0 && tr.y >= -1.0 && tr.x <= w && tr.y <= h);
+    merge_overlapping(trackers, t_us, c);
+}
+
 /// The life cycle's merge (at each maintenance, see the module docs): each tracker, oldest
 /// first, meets the younger ones; of two closer than `merge_fraction` of the larger radius
 /// plus 1 px, both at least `merge_min_age_us` old, the more active at `t_us` stays. The
-/// survivors keep their order of age. Shared by the fast bank and the reference bank.
-pub(crate) fn merge_overlapping(trackers: &mut Vec<Tracker>, t_us: i64, c: &TrackerConfig) {
+/// survivors keep their order of age.
+fn merge_overlapping(trackers: &mut Vec<Tracker>, t_us: i64, c: &TrackerConfig) {
     // Each tracker, oldest first, meets the younger ones; of two that overlap, the more
     // active one stays (and meets the rest). The survivors keep their order of age.
     let n = trackers.len().min(MAX_TRACKERS);

@@ -543,6 +543,23 @@ mod tests {
         }
     }
 
+    /// The filter's NEES (eq. 9's 6 dof) against the ballistic truth `p0 + v t + g t²/2` at
+    /// `t` s.
+    fn nees(ekf: &Ekf, p0: Vector3<f64>, v: Vector3<f64>, g: Vector3<f64>, t: f64) -> f64 {
+        let (x, _) = ekf.state();
+        let truth = measure(p0, v, g, t, [0.0; 3]);
+        let vt = v + g * t;
+        let e = Vector6::new(
+            x[D] - truth.d,
+            x[VZ] - vt.z,
+            x[X] - truth.x,
+            x[VX] - vt.x,
+            x[Y] - truth.y,
+            x[VY] - vt.y,
+        );
+        e.dot(&ekf.covariance().cholesky().expect("pd").solve(&e))
+    }
+
     /// A unit normal sample (Irwin-Hall: twelve uniforms, minus six).
     fn gauss(rng: &mut StdRng) -> f64 {
         (0..12).map(|_| rng.random::<f64>()).sum::<f64>() - 6.0
@@ -746,18 +763,7 @@ mod tests {
                 let Some(slot) = at.iter().position(|&a| a == updates) else {
                     continue;
                 };
-                let (x, _) = ekf.state();
-                let truth = measure(p0, v, g, t, [0.0; 3]);
-                let vt = v + g * t;
-                let e = Vector6::new(
-                    x[D] - truth.d,
-                    x[VZ] - vt.z,
-                    x[X] - truth.x,
-                    x[VX] - vt.x,
-                    x[Y] - truth.y,
-                    x[VY] - vt.y,
-                );
-                sums[slot] += e.dot(&ekf.covariance().cholesky().expect("pd").solve(&e));
+                sums[slot] += nees(&ekf, p0, v, g, t);
             }
             assert!(updates > last, "seed {seed}: {updates} updates");
         }
@@ -829,20 +835,8 @@ mod tests {
                 ekf.update(measure(p0, v, g, k as f64 * 0.002, noise));
                 k += 1;
             }
-            let (x, t_us) = ekf.state();
-            let t = t_us as f64 * 1e-6;
-            let truth = measure(p0, v, g, t, [0.0; 3]);
-            let vt = v + g * t;
-            let e = Vector6::new(
-                x[D] - truth.d,
-                x[VZ] - vt.z,
-                x[X] - truth.x,
-                x[VX] - vt.x,
-                x[Y] - truth.y,
-                x[VY] - vt.y,
-            );
-            let nees = e.dot(&ekf.covariance().cholesky().expect("pd").solve(&e));
-            worst = worst.max(nees);
+            let (_, t_us) = ekf.state();
+            worst = worst.max(nees(&ekf, p0, v, g, t_us as f64 * 1e-6));
         }
         assert!(worst < 22.46, "worst NEES {worst}");
     }

@@ -26,7 +26,7 @@
 //! It is slow (every tracker decayed per event) and allocates only at construction. The
 //! reference predictor's disparity refinement is `crate::sae::refine_plain`.
 
-use crate::bank::merge_overlapping;
+use crate::bank::retire;
 use crate::config::TrackerConfig;
 use crate::lanes::best_plain;
 use crate::tracker::{MAX_TRACKERS, Tracker};
@@ -240,12 +240,7 @@ impl PlainBank {
             tr.advance(t_us, c.velocity_tau_us);
             tr.settle_spread(c.sigma_floor_px);
         }
-        self.trackers.retain(|tr| {
-            tr.activity_at(t_us, c.tau_us) >= c.kill_activity || t_us - tr.born_us < c.tau_us as i64
-        });
-        self.trackers
-            .retain(|tr| tr.x >= -1.0 && tr.y >= -1.0 && tr.x <= w && tr.y <= h);
-        merge_overlapping(&mut self.trackers, t_us, c);
+        retire(&mut self.trackers, t_us, c, (w, h));
     }
 
     /// The trackers that count at `t_us` (section V-A), their activities decayed exactly to

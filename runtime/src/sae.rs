@@ -468,6 +468,14 @@ fn row_sums(l: &[f64], a: &[f64], b: &[f64]) -> [f64; 3] {
     [0, 1, 2].map(|i| acc[i][0] + acc[i][1] + acc[i][2] + acc[i][3] + tail[i])
 }
 
+/// How far the correlated window reaches either side of a tracker of `radius` px under `c`
+/// (see [`Refiner::reach`]).
+fn window_reach(c: &DisparityConfig, radius: f64) -> i64 {
+    (c.window_radii * radius + 2.0)
+        .ceil()
+        .clamp(0.0, MAX_REACH as f64) as i64
+}
+
 /// Where to look: a left tracker's centre `(u, v)` and radius, and the disparity its match
 /// suggests.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -514,9 +522,7 @@ impl Refiner {
     /// `window_radii` radii plus 2 px, bounded, so one measurement's cost is bounded however
     /// large the object looks.
     pub fn reach(&self, radius: f64) -> i64 {
-        (self.config.window_radii * radius + 2.0)
-            .ceil()
-            .clamp(0.0, MAX_REACH as f64) as i64
+        window_reach(&self.config, radius)
     }
 
     /// Eqs. 6-7: refines the disparity around `at`; `None` when the window holds no recent
@@ -675,9 +681,7 @@ pub(crate) fn refine_plain(
     if !(u.is_finite() && v.is_finite() && r.is_finite() && d0.is_finite()) {
         return None;
     }
-    let reach = (c.window_radii * r + 2.0)
-        .ceil()
-        .clamp(0.0, MAX_REACH as f64) as i64;
+    let reach = window_reach(c, r);
     let (cx, cy) = (u.round() as i64, v.round() as i64);
     let win = (cx - reach, cx + reach, cy - reach, cy + reach);
     let (x0, x1, y0, y1) = win;
