@@ -775,6 +775,13 @@ fn sim_board_calib_then_throws_warn_for_a_hit_only() {
             let kinds = |k: &str| lines.iter().filter(|l| l["type"] == k).count();
             assert!(kinds("measurement") > 10 && kinds("state") > 5, "{aim}");
             assert_eq!(kinds("summary"), 1);
+            // Every measurement line carries its keys, the tracker's radius among them.
+            for m in lines.iter().filter(|l| l["type"] == "measurement") {
+                for key in ["t_us", "u_px", "v_px", "d_px", "r_px"] {
+                    assert!(m[key].is_number(), "{key} in {m}");
+                }
+                assert!(m["r_px"].as_f64().expect("radius") > 0.0, "{m}");
+            }
             if want {
                 // The first warning comes before the ball enters the safety sphere.
                 let truth: serde_yaml::Value = serde_yaml::from_str(

@@ -804,6 +804,12 @@ mod tests {
             ("ekf:\n  velocity_prior_mps: -1\n", "ekf.velocity_prior_mps"),
             ("ekf:\n  init_gate_chi2: .inf\n", "ekf.init_gate_chi2"),
             ("ekf:\n  bias_window: 1\n", "ekf.bias_window"),
+            ("ekf:\n  bias_d_px: .nan\n", "ekf.bias_d_px"),
+            ("ekf:\n  bias_uv_radii: -0.1\n", "ekf.bias_uv_radii"),
+            ("ekf:\n  bias_tau_d_us: 0\n", "ekf.bias_tau_d_us"),
+            ("ekf:\n  bias_tau_uv_us: .inf\n", "ekf.bias_tau_uv_us"),
+            ("ekf:\n  lag_d_us: -1\n", "ekf.lag_d_us"),
+            ("ekf:\n  lag_uv_us: 1e9\n", "ekf.lag_uv_us"),
             (
                 "disparity:\n  max_refinement_px: .nan\n",
                 "disparity.max_refinement_px",
