@@ -9,7 +9,14 @@ use evade_rigs::{Event, EventBatch};
 
 /// `../shared/realdata` (relative to the repository root); panics naming it when it is absent.
 pub fn realdata() -> PathBuf {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/realdata");
+    // The crate including this file is the runtime or the workspace root (the CLI's tests).
+    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let root = if manifest.join("Cargo.lock").exists() {
+        manifest
+    } else {
+        manifest.parent().expect("workspace root")
+    };
+    let p = root.join("../shared/realdata");
     assert!(
         p.is_dir(),
         "{} is missing: this test needs the shared real recordings",
