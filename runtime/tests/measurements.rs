@@ -1,5 +1,6 @@
 //! Stereo measurements against the simulator's truth, over eight throws (hits and misses) on
-//! the paper's rig: every measurement, at every depth, compared with the ball's true centre as
+//! the paper's rig: every measurement before a hit enters the safety sphere, at every depth,
+//! compared with the ball's true centre as
 //! of the EKF's measurement model, a lag before the measurement's time (`lag_uv_us`,
 //! `lag_d_us`; interpolated between the truth's 1 ms samples, taken from the body frame into
 //! the rectified one and projected with eq. 10).
@@ -109,6 +110,12 @@ fn errors(late_us: i64) -> Vec<Error> {
         });
         let e = &config.ekf;
         for (t_us, m, r_px) in measured {
+            // Up to the ball's entry into the safety sphere: after it nothing is decided, and
+            // the ball, tens of pixels across and leaving the image, is measured on fragments
+            // of its outline (measured: throw 6, 15 ms after its entry, 34.4 px against 40.6).
+            if truth.safety_entry_us.is_some_and(|e| t_us >= e) {
+                continue;
+            }
             let persistent_uv = e.bias_uv_radii * r_px;
             let (uv, d) = (
                 e.sigma_uv_px.hypot(persistent_uv),

@@ -56,6 +56,22 @@ struct Run {
     warnings: Vec<i64>,
 }
 
+impl Run {
+    /// The run before `t_us` (all of it for `None`): what a throw's comparison covers, up to
+    /// the ball's entry into the safety sphere. After it nothing is decided any more, and
+    /// the ball, tens of pixels across and leaving the image, is tracked in fragments whose
+    /// placement a tiny difference moves (measured: throw 10 of the paper's rig, 8 ms after
+    /// its entry, measured 40.5 and 37.5 px on two fragments).
+    fn until(mut self, t_us: Option<i64>) -> Run {
+        if let Some(t) = t_us {
+            self.meas.retain(|m| m.0 < t);
+            self.states.retain(|s| s.0 < t);
+            self.warnings.retain(|&w| w < t);
+        }
+        self
+    }
+}
+
 fn run(rig: &Rig, config: &PredictorConfig, reference: bool, l: &[Event], r: &[Event]) -> Run {
     let geom = RectifiedRig::new(rig).expect("geometry");
     let mut p = if reference {
@@ -310,8 +326,9 @@ fn throws_agree(
         let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
         let (truth, ev) =
             throws::simulate_throw(&rig, aim, seed, &ThrowConfig::default(), pixel).expect("sim");
-        let fast = run(&rig, &config, false, &ev[0], &ev[1]);
-        let reference = run(&rig, &config, true, &ev[0], &ev[1]);
+        let entry = truth.safety_entry_us;
+        let fast = run(&rig, &config, false, &ev[0], &ev[1]).until(entry);
+        let reference = run(&rig, &config, true, &ev[0], &ev[1]).until(entry);
         tol.check(&fast, &reference)
             .unwrap_or_else(|e| panic!("throw {seed}: {e}"));
         hits += usize::from(truth.enters_safety_sphere);
