@@ -99,8 +99,16 @@ pub struct StereoConfig {
     pub max_row_difference_px: f64,
     /// Radii differ by at most this factor.
     pub max_radius_ratio: f64,
-    /// Largest disparity considered, px.
-    pub max_disparity_px: f64,
+    /// Largest disparity considered, px: trackers further apart are not paired, and states
+    /// nearer than it never warn (see `decision.min_disparity_px`). `None` (the default): the
+    /// disparity of the nearest point in view that is still outside the safety sphere, i.e.
+    /// at the safety radius `r` from the left camera on the ray through the rectified image's
+    /// farthest corner (half-angle `θ`): `f b / (r cos θ)` (see
+    /// [`crate::RectifiedRig::disparity_at_radius`]). So every object the decision can still
+    /// warn about is searched, whatever the rig: the paper's rig (f = 129 px, b = 0.12 m,
+    /// r = 0.5 m) searches up to 37.8 px (0.41 m on the optical axis), a rig guarding a desk
+    /// with r = 0.1 m proportionally nearer. A number sets the range itself.
+    pub max_disparity_px: Option<f64>,
 }
 
 impl Default for StereoConfig {
@@ -108,7 +116,7 @@ impl Default for StereoConfig {
         StereoConfig {
             max_row_difference_px: 3.0,
             max_radius_ratio: 2.0,
-            max_disparity_px: 60.0,
+            max_disparity_px: None,
         }
     }
 }
@@ -565,7 +573,10 @@ impl StereoConfig {
             1e6,
             false,
         )?;
-        positive("stereo.max_disparity_px", self.max_disparity_px, MAX_PX)
+        match self.max_disparity_px {
+            Some(d) => positive("stereo.max_disparity_px", d, MAX_PX),
+            None => Ok(()),
+        }
     }
 }
 

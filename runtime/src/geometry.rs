@@ -147,6 +147,18 @@ impl RectifiedRig {
         })
     }
 
+    /// The largest disparity of a point in view at least `r_m` from the left camera: the
+    /// disparity `f b / Z` of the point at distance `r_m` on the ray through the rectified
+    /// image's corner pixel farthest from the principal point (half-angle `θ`), whose depth
+    /// `Z = r_m cos θ` is the least of any visible point at that distance.
+    pub fn disparity_at_radius(&self, r_m: f64) -> f64 {
+        let (w, h) = self.size();
+        let c = self.rect.c1;
+        let far = |n: u16, c: f64| c.abs().max((f64::from(n) - 1.0 - c).abs());
+        let tan = far(w, c.x).hypot(far(h, c.y)) / self.rect.f_px;
+        self.rect.f_px * self.rect.baseline_m * (1.0 + tan * tan).sqrt() / r_m
+    }
+
     /// Disparity of a left point `ul` and a right point `ur` on the same rectified row.
     pub fn disparity(&self, ul: f64, ur: f64) -> f64 {
         ul - ur - self.principal_offset_px()
@@ -268,6 +280,52 @@ mod tests {
             RectifiedRig::new(&rig),
             Err(GeometryError::SizeMismatch(..))
         ));
+    }
+
+    /// The default stereo search (`stereo.max_disparity_px` unset) reaches the disparity of
+    /// every point in view at the safety radius: the largest is the corner ray's, 37.7 px on
+    /// the paper's rig (f = 129 px, b = 0.12 m, r = 0.5 m), and the predictor uses it unless
+    /// the key is set.
+    #[test]
+    fn the_default_search_reaches_every_point_in_view_at_the_safety_radius() {
+        let rig = Rig::paper();
+        let g = RectifiedRig::new(&rig).expect("rectifies");
+        let r = rig.safety_radius_m;
+        let reach = g.disparity_at_radius(r);
+        assert!((reach - 37.7).abs() < 0.05, "{reach}");
+        let mut most = 0.0f64;
+        for (x, y) in [
+            (0.0, 0.0),
+            (127.0, 127.0),
+            (63.5, 63.5),
+            (0.0, 63.5),
+            (100.0, 20.0),
+        ] {
+            let c = g.centre();
+            let ray = Vector3::new((x - c.x) / g.f_px(), (y - c.y) / g.f_px(), 1.0);
+            let d = g.project(&(ray.normalize() * r)).expect("in front").z;
+            assert!(d <= reach + 1e-9, "({x}, {y}): {d} > {reach}");
+            most = most.max(d);
+        }
+        assert!(
+            (most - reach).abs() < 1e-9,
+            "the corner's {most} vs {reach}"
+        );
+        // Beyond the optical axis's `f b / r` (31.0 px): the corner ray's depth is less.
+        assert!(reach > g.f_px() * g.baseline_m() / r + 6.0, "{reach}");
+        let config = crate::PredictorConfig::default();
+        assert_eq!(config.stereo.max_disparity_px, None);
+        let p = crate::Predictor::new(g.clone(), &config).expect("predictor");
+        assert_eq!(p.max_disparity_px(), reach);
+        let set =
+            crate::PredictorConfig::from_yaml("stereo:\n  max_disparity_px: 60\n").expect("loads");
+        let p = crate::Predictor::new(g.clone(), &set).expect("predictor");
+        assert_eq!(p.max_disparity_px(), 60.0);
+        // A smaller safety radius searches nearer, in proportion.
+        let near = crate::PredictorConfig::from_yaml("decision:\n  safety_radius_m: 0.25\n")
+            .expect("loads");
+        let p = crate::Predictor::new(g, &near).expect("predictor");
+        assert!((p.max_disparity_px() - 2.0 * reach).abs() < 1e-9);
     }
 
     #[test]

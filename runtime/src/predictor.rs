@@ -108,6 +108,12 @@ pub enum PredictorError {
     /// set) is not a positive number.
     #[error("the rig's safety_radius_m must be a positive number, got {0}")]
     SafetyRadius(f64),
+    /// The default of `stereo.max_disparity_px` (the disparity at the safety radius) is not a
+    /// positive number.
+    #[error(
+        "stereo.max_disparity_px: the default from the rig and the safety radius is {0}, not a positive number; set it"
+    )]
+    MaxDisparity(f64),
 }
 
 /// The collision predictor.
@@ -127,6 +133,8 @@ pub struct Predictor {
     candidates: crate::stereo::Candidates,
     g_body: Vector3<f64>,
     r_safe: f64,
+    /// `stereo.max_disparity_px`, or its default for the rig and `r_safe`.
+    max_disparity_px: f64,
     stats: Stats,
     last_decision: Option<Decision>,
     /// Consecutive collision decisions so far.
@@ -169,6 +177,13 @@ impl Predictor {
         if !(r_safe.is_finite() && r_safe > 0.0) {
             return Err(PredictorError::SafetyRadius(r_safe));
         }
+        let max_disparity_px = match config.stereo.max_disparity_px {
+            Some(d) => d,
+            None => geom.disparity_at_radius(r_safe),
+        };
+        if !(max_disparity_px.is_finite() && max_disparity_px > 0.0) {
+            return Err(PredictorError::MaxDisparity(max_disparity_px));
+        }
         let g_body = rig.body_in_left.0.inverse() * rig.gravity_left_mps2;
         let ekf = Ekf::new(
             &config.ekf,
@@ -189,6 +204,7 @@ impl Predictor {
             candidates: Vec::with_capacity(n * n),
             g_body,
             r_safe,
+            max_disparity_px,
             stats: Stats::default(),
             last_decision: None,
             streak: 0,
@@ -206,6 +222,12 @@ impl Predictor {
     /// The safety radius in use, m.
     pub fn safety_radius_m(&self) -> f64 {
         self.r_safe
+    }
+
+    /// The stereo search's reach in use, px: `stereo.max_disparity_px`, or by default the
+    /// disparity at the safety radius ([`RectifiedRig::disparity_at_radius`]).
+    pub fn max_disparity_px(&self) -> f64 {
+        self.max_disparity_px
     }
 
     /// The most recent decision.
@@ -310,18 +332,36 @@ impl Predictor {
     }
 
     fn choose(&self, t_us: i64) -> Option<Match> {
-        let best = if self.ekf.is_initialised() {
-            // The pair nearest the track's prediction (first order: the state as it is).
+        if self.ekf.is_initialised() {
+            // The pair nearest the track's prediction (first order: the state as it is), of
+            // every pair the stereo constraints admit: the one-to-one assignment of the
+            // matches pairs trackers by their rows and radii alone, and may have given the
+            // tracked object's right tracker to another left one (a tracker on the
+            // background of similar size, at a disparity far from the track's).
             let (x, _) = self.ekf.state();
             let c = self.geom.centre();
             let (pd, px, py) = (x[D], x[X] + c.x, x[Y] + c.y);
-            self.matches.iter().min_by(|a, b| {
-                let cost = |m: &Match| {
-                    (m.disparity - pd).powi(2) + (m.left.x - px).powi(2) + (m.left.y - py).powi(2)
-                };
-                cost(a).total_cmp(&cost(b))
-            })
-        } else {
+            let offset = self.geom.principal_offset_px();
+            let cost =
+                |l: &Tracker, d: f64| (d - pd).powi(2) + (l.x - px).powi(2) + (l.y - py).powi(2);
+            return self
+                .candidates
+                .iter()
+                .map(|&(_, i, j)| {
+                    let (l, r) = (&self.active[0][i], &self.active[1][j]);
+                    (cost(l, (l.x - r.x) - offset), i, j)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|(_, i, j)| {
+                    let (l, r) = (self.active[0][i], self.active[1][j]);
+                    Match {
+                        left: l,
+                        right: r,
+                        disparity: (l.x - r.x) - offset,
+                    }
+                });
+        }
+        let best = {
             let tau = self.config.tracker.tau_us;
             self.matches.iter().max_by(|a, b| {
                 (a.left.activity_at(t_us, tau) + a.right.activity_at(t_us, tau))
@@ -344,6 +384,7 @@ impl Predictor {
             &self.active[1],
             offset,
             &self.config.stereo,
+            self.max_disparity_px,
             &mut self.candidates,
             &mut self.matches,
         );
@@ -425,7 +466,7 @@ impl Predictor {
 
     /// Whether the EKF state `x` (eq. 9) can be a thrown object: no faster than
     /// `max_speed_mps`, its disparity within the rig's measurable range
-    /// (`[min_disparity_px, stereo.max_disparity_px]`), and approaching the cameras
+    /// (`[min_disparity_px, max_disparity_px]`, the latter [`Predictor::max_disparity_px`]), and approaching the cameras
     /// (`Zdot < 0`; a ball moving away came from behind them).
     fn plausible(&self, x: &nalgebra::Vector6<f64>) -> bool {
         let c = &self.config.decision;
@@ -438,7 +479,7 @@ impl Predictor {
         consistent
             && speed <= c.max_speed_mps
             && x[D] >= c.min_disparity_px
-            && x[D] <= self.config.stereo.max_disparity_px
+            && x[D] <= self.max_disparity_px
             && x[crate::ekf::VZ] < 0.0
     }
 

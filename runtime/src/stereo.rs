@@ -23,12 +23,14 @@ pub struct Match {
 pub type Candidates = Vec<(f64, usize, usize)>;
 
 /// Matches `left` and `right` trackers into `out` (cleared first); `offset` is
-/// `c_left.x - c_right.x` of the rectification (zero with OpenCV's zero-disparity flag).
+/// `c_left.x - c_right.x` of the rectification (zero with OpenCV's zero-disparity flag),
+/// `max_disparity_px` the search's reach (`c.max_disparity_px`, or its default for the rig).
 pub fn match_trackers(
     left: &[Tracker],
     right: &[Tracker],
     offset: f64,
     c: &StereoConfig,
+    max_disparity_px: f64,
     cands: &mut Candidates,
     out: &mut Vec<Match>,
 ) {
@@ -40,7 +42,7 @@ pub fn match_trackers(
             let dy = (l.y - r.y).abs();
             let ratio = l.radius.max(r.radius) / l.radius.min(r.radius).max(1e-6);
             if d > 0.0
-                && d <= c.max_disparity_px
+                && d <= max_disparity_px
                 && dy <= c.max_row_difference_px
                 && ratio <= c.max_radius_ratio
             {
@@ -84,7 +86,7 @@ mod tests {
             tracker_at(57.0, 41.0, 3.0),  // a second candidate for l[0], worse
         ];
         let mut out = Vec::new();
-        match_trackers(&l, &r, 0.0, &c, &mut Vec::new(), &mut out);
+        match_trackers(&l, &r, 0.0, &c, 60.0, &mut Vec::new(), &mut out);
         assert_eq!(out.len(), 1, "{out:?}");
         assert!((out[0].disparity - 4.0).abs() < 1e-12, "{out:?}");
         assert_eq!(out[0].right.x, 56.0);
