@@ -95,7 +95,10 @@ impl Default for TrackerConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StereoConfig {
-    /// Rows of matched trackers differ by at most this, px (rectified).
+    /// Rows of matched trackers differ by at most this, px (rectified); for a pair whose
+    /// smaller tracker is larger than `disparity.search_px`, this times their ratio (at most
+    /// the ratio of the window's 12 px to `search_px`): a near object's trackers sit anywhere
+    /// on its outline, in each camera somewhere else.
     pub max_row_difference_px: f64,
     /// Radii differ by at most this factor.
     pub max_radius_ratio: f64,
@@ -129,7 +132,11 @@ pub struct DisparityConfig {
     pub delta_t_us: f64,
     /// The correlated window reaches this many tracker radii (plus 2 px) around the tracker.
     pub window_radii: f64,
-    /// Search this many pixels either side of the trackers' disparity.
+    /// Search this many pixels either side of the trackers' disparity; around a left tracker
+    /// whose radius is larger, its radius (at most the window's 12 px), and
+    /// `max_refinement_px` widens in the same ratio (`sae::search_scale`): a near object's
+    /// trackers sit anywhere on its outline, so their disparity is off by up to its image's
+    /// radius.
     pub search_px: f64,
     /// A refined disparity further than this from the matched trackers' own disparity is
     /// refused, px: the refinement sharpens the trackers' match (section V-B), it does not

@@ -384,6 +384,7 @@ impl Predictor {
             &self.active[1],
             offset,
             &self.config.stereo,
+            &self.config.disparity,
             self.max_disparity_px,
             &mut self.candidates,
             &mut self.matches,
@@ -423,7 +424,8 @@ impl Predictor {
             d: cells.d + lu - ru,
             ..cells
         };
-        if (r.d - m.disparity).abs() > self.config.disparity.max_refinement_px {
+        let scale = crate::sae::search_scale(&self.config.disparity, m.left.radius);
+        if (r.d - m.disparity).abs() > self.config.disparity.max_refinement_px * scale {
             self.stats.refused += 1;
             return;
         }

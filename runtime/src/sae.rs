@@ -476,6 +476,20 @@ fn window_reach(c: &DisparityConfig, radius: f64) -> i64 {
         .clamp(0.0, MAX_REACH as f64) as i64
 }
 
+/// How much wider than configured the disparity search and its tolerance are around a
+/// tracker of `radius` px: 1 while the radius is at most `search_px`, else `radius /
+/// search_px`, the search capped at the window's reach (12 px). A near object's trackers sit
+/// anywhere on its outline, in each camera somewhere else, so their disparity is off by up to
+/// its image's radius: a search of a few pixels around it misses the object's disparity.
+pub fn search_scale(c: &DisparityConfig, radius: f64) -> f64 {
+    let cap = (MAX_REACH as f64 / c.search_px).max(1.0);
+    if radius.is_finite() {
+        (radius / c.search_px).clamp(1.0, cap)
+    } else {
+        1.0
+    }
+}
+
 /// Where to look: a left tracker's centre `(u, v)` and radius, and the disparity its match
 /// suggests.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -508,7 +522,9 @@ pub struct Refiner {
 impl Refiner {
     /// A refiner for `config`.
     pub fn new(config: &DisparityConfig) -> Self {
-        let steps = (config.search_px / config.coarse_step_px).round();
+        // The widest search: `search_px` scaled by `search_scale` at most.
+        let search = config.search_px.max(MAX_REACH as f64);
+        let steps = (search / config.coarse_step_px).round();
         let reach = (steps + 1.0) * config.coarse_step_px + 1.0;
         Refiner {
             config: config.clone(),
@@ -562,7 +578,7 @@ impl Refiner {
         let reach = self.reach(r);
         let (cx, cy) = (u.round() as i64, v.round() as i64);
         let win = (cx - reach, cx + reach, cy - reach, cy + reach);
-        let steps = (c.search_px / c.coarse_step_px).round() as i64;
+        let steps = (c.search_px * search_scale(c, r) / c.coarse_step_px).round() as i64;
         let reach_d = (steps + 1) as f64 * c.coarse_step_px;
         let centre0 = d0.round();
         if !self.patch.fill(
@@ -701,7 +717,7 @@ pub(crate) fn refine_plain(
         return None;
     }
     let score = |d: f64| correlation(left, right, win, d, now, c.delta_t_us);
-    let steps = (c.search_px / c.coarse_step_px).round() as i64;
+    let steps = (c.search_px * search_scale(c, r) / c.coarse_step_px).round() as i64;
     let centre0 = d0.round();
     let shift = |k: i64| centre0 + k as f64 * c.coarse_step_px;
     let mut best = (f64::NEG_INFINITY, d0);
@@ -957,6 +973,26 @@ mod tests {
         // 60 ms later, everything is older than Delta T = 50 ms (and than the centroid window).
         assert_eq!(refine(&l, &r, &AT, 60_000, &c), None);
         assert!(refine(&l, &r, &AT, 5_000, &c).is_some());
+    }
+
+    /// The search widens for trackers larger than it, up to the window's reach.
+    #[test]
+    fn the_search_scales_with_the_radius_up_to_the_window() {
+        let c = DisparityConfig::default();
+        assert_eq!(c.search_px, 3.0);
+        for (r, want) in [(0.5, 1.0), (3.0, 1.0), (6.0, 2.0), (12.0, 4.0), (40.0, 4.0)] {
+            assert_eq!(search_scale(&c, r), want, "radius {r}");
+        }
+        assert_eq!(search_scale(&c, f64::NAN), 1.0);
+        let wide = DisparityConfig {
+            search_px: 20.0,
+            ..c
+        };
+        assert_eq!(
+            search_scale(&wide, 40.0),
+            1.0,
+            "a search wider than the window"
+        );
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! Stereo matching of active trackers (section V-B): positive disparity, close rows, similar
 //! radii, and each tracker in at most one pair (greedy on the row and radius differences).
 
-use crate::config::StereoConfig;
+use crate::config::{DisparityConfig, StereoConfig};
+use crate::sae::search_scale;
 use crate::tracker::{MAX_TRACKERS, Tracker};
 
 // The used-tracker sets are bits of a `u64`.
@@ -25,11 +26,17 @@ pub type Candidates = Vec<(f64, usize, usize)>;
 /// Matches `left` and `right` trackers into `out` (cleared first); `offset` is
 /// `c_left.x - c_right.x` of the rectification (zero with OpenCV's zero-disparity flag),
 /// `max_disparity_px` the search's reach (`c.max_disparity_px`, or its default for the rig).
+/// The rows may differ by `c.max_row_difference_px` scaled as the disparity search is for the
+/// pair's smaller tracker ([`crate::sae::search_scale`]): a near object's trackers sit
+/// anywhere on its outline, in each camera somewhere else (a moving ball's leading and
+/// trailing edges may each hold one, within its own radius of the ball's centre).
+#[allow(clippy::too_many_arguments)]
 pub fn match_trackers(
     left: &[Tracker],
     right: &[Tracker],
     offset: f64,
     c: &StereoConfig,
+    disparity: &DisparityConfig,
     max_disparity_px: f64,
     cands: &mut Candidates,
     out: &mut Vec<Match>,
@@ -41,11 +48,8 @@ pub fn match_trackers(
             let d = (l.x - r.x) - offset;
             let dy = (l.y - r.y).abs();
             let ratio = l.radius.max(r.radius) / l.radius.min(r.radius).max(1e-6);
-            if d > 0.0
-                && d <= max_disparity_px
-                && dy <= c.max_row_difference_px
-                && ratio <= c.max_radius_ratio
-            {
+            let rows = c.max_row_difference_px * search_scale(disparity, l.radius.min(r.radius));
+            if d > 0.0 && d <= max_disparity_px && dy <= rows && ratio <= c.max_radius_ratio {
                 cands.push((dy + (l.radius - r.radius).abs(), i, j));
             }
         }
@@ -75,6 +79,27 @@ mod tests {
         Tracker::new(1, x, y, r, 0)
     }
 
+    /// Rows of near objects' trackers may differ by the smaller tracker's radius (beyond
+    /// `max_row_difference_px`, 3 px), far ones' not.
+    #[test]
+    fn the_row_check_widens_with_the_trackers_radii() {
+        let c = StereoConfig::default();
+        let dc = DisparityConfig::default();
+        let mut out = Vec::new();
+        let pair = |r: f64, dy: f64, out: &mut Vec<Match>| {
+            let l = [tracker_at(60.0, 40.0, r)];
+            let rr = [tracker_at(40.0, 40.0 + dy, r)];
+            match_trackers(&l, &rr, 0.0, &c, &dc, 60.0, &mut Vec::new(), out);
+            out.len()
+        };
+        assert_eq!(pair(2.0, 3.0, &mut out), 1);
+        assert_eq!(pair(2.0, 3.5, &mut out), 0, "a far object's rows");
+        assert_eq!(pair(5.0, 4.8, &mut out), 1, "a near object's rows");
+        assert_eq!(pair(5.0, 5.2, &mut out), 0);
+        // Capped where the disparity search is (12 px).
+        assert_eq!(pair(30.0, 12.5, &mut out), 0);
+    }
+
     #[test]
     fn constraints_and_one_to_one() {
         let c = StereoConfig::default();
@@ -86,7 +111,16 @@ mod tests {
             tracker_at(57.0, 41.0, 3.0),  // a second candidate for l[0], worse
         ];
         let mut out = Vec::new();
-        match_trackers(&l, &r, 0.0, &c, 60.0, &mut Vec::new(), &mut out);
+        match_trackers(
+            &l,
+            &r,
+            0.0,
+            &c,
+            &DisparityConfig::default(),
+            60.0,
+            &mut Vec::new(),
+            &mut out,
+        );
         assert_eq!(out.len(), 1, "{out:?}");
         assert!((out[0].disparity - 4.0).abs() < 1e-12, "{out:?}");
         assert_eq!(out[0].right.x, 56.0);
