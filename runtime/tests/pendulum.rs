@@ -32,27 +32,34 @@
 //! - the default search reaches the nearest independent disparity (86.0 px against 45.5);
 //! - in at least 90 % of the measured bins, the median measured disparity is within
 //!   [`D_TOL_PX`] of the independent one and the measured column within [`U_TOL_PX`] of the
-//!   left ball's (93.1 %), and the same measurements 4 px off do not pass;
+//!   left ball's (94.7 %), and the same measurements 4 px off do not pass (24.1 %);
 //! - the measured disparities' swing (5th and 95th percentiles over the measured bins) within
 //!   [`SWING_TOL_PX`] of the independent swing (16.5-40.5 px), their period within 5 % of the
-//!   independent period (1.755 s);
+//!   independent period (1.765 s);
 //! - no warning (none), the ball never coming within the safety radius by the independent
 //!   estimate (nearest 0.155 m);
 //! - the coverage, the ball measured in at least 90 % of the bins where it moves,
-//!   does **not** hold yet (73.7 %; with the rows unaligned, the right camera's principal point
-//!   at the left's, 48 %): that
-//!   test is ignored, and a floor of 70 % guards against regressions. The bins missed are at
-//!   mid-swing (disparity 20-32 px: 49 of 98 measured, against 85 of 96 at the far end), where
-//!   the ball crosses the right camera fastest: there the right camera's bank splits the ball
-//!   (radius 5-7 px) into two trackers of radius 3-4 px on its leading and trailing edges,
-//!   more than `tracker.merge_fraction` of a radius apart, while the left camera has one on the
-//!   whole ball; the pairs' rows then differ by more than `stereo.max_row_difference_px` and
-//!   their disparities by several px from the ball's, so the refinement's search
-//!   (`disparity.search_px` either side) ends at its edge or strays beyond
-//!   `disparity.max_refinement_px`. The coverage is also sensitive to the rows' offset (the
-//!   stereo row checks: `stereo.max_row_difference_px`, `disparity.max_row_offset_px`): with
-//!   the calibration's offset half a pixel off the data's 1.0 px, 175 bins are measured at
-//!   0.5 px and 69 at 1.5 px.
+//!   does **not** hold yet (89.4 %, 245 of 274 bins): that test is ignored, and a floor of
+//!   85 % guards against regressions.
+//!
+//! **Why bins were missed**, and what changed (coverage in brackets): with the rows unaligned
+//! (the right camera's principal point at the left's) the stereo row checks refuse most pairs
+//! (48 %, before the widening below); with this calibration (73.7 %) the bins missed were at mid-swing (disparity
+//! 20-32 px: 49 of 98 measured, against 85 of 96 at the far end), where the ball crosses the
+//! right camera fastest: there the right camera's bank splits the ball (radius 5-7 px) into
+//! two trackers of radius 3-4 px on its leading and trailing edges, more than
+//! `tracker.merge_fraction` of a radius apart, while the left camera has one on the whole
+//! ball; the pairs' rows then differ by more than `stereo.max_row_difference_px` and their
+//! disparities by several px from the ball's, so the refinement's search (3 px either side)
+//! ended at its edge or strayed beyond `disparity.max_refinement_px`. The runtime now widens
+//! the search and its tolerance for trackers larger than the search, and the row check for
+//! pairs whose smaller tracker is (`sae::search_scale`: radius / `search_px`, up to the
+//! window's 12 px), which measures 89.4 %; the split itself remains. Widening the row check
+//! by the larger tracker's radius instead measures 90.5 % but makes the fast predictor and the
+//! reference differ by 2.8 px in position at the end of a simulated throw
+//! (`runtime/tests/reference.rs`, 2 px allowed), so it was not kept. The coverage is also
+//! sensitive to the rows' offset: with the calibration's offset half a pixel off the data's
+//! 1.0 px, 175 of the bins were measured at 0.5 px and 69 at 1.5 px (before the widening).
 
 #[allow(dead_code)]
 mod realdata;
@@ -452,7 +459,7 @@ fn stereo_measurements_follow_the_real_pendulum() {
     // What the coverage is today (the 90 % is the ignored test below): a floor
     // against regressions, not the requirement.
     assert!(
-        f.coverage() >= 0.7,
+        f.coverage() >= 0.85,
         "coverage {:.1} %",
         100.0 * f.coverage()
     );
@@ -460,7 +467,7 @@ fn stereo_measurements_follow_the_real_pendulum() {
 
 /// The requirement: the ball measured in at least 90 % of the bins where it moves.
 #[test]
-#[ignore = "known not to hold yet: 73.7 % of the bins, see the module's documentation"]
+#[ignore = "known not to hold yet: 89.4 % of the bins, see the module's documentation"]
 fn the_ball_is_measured_in_nine_bins_of_ten() {
     let f = evaluate();
     assert!(
