@@ -589,7 +589,9 @@ impl StereoConfig {
 
 impl DisparityConfig {
     /// Range checks of [`DisparityConfig`]: the search of eq. 7 takes at most 1000 coarse
-    /// and 1000 fine steps, so one measurement's time and memory are bounded.
+    /// and 1000 fine steps, so one measurement's time and memory are bounded (the coarse
+    /// steps counted over the widest search, which a large tracker's widens to 12 px,
+    /// `sae::search_scale`).
     pub fn validate(&self) -> Result<(), ConfigError> {
         positive("disparity.delta_t_us", self.delta_t_us, MAX_TIME_US)?;
         positive("disparity.window_radii", self.window_radii, 100.0)?;
@@ -601,14 +603,17 @@ impl DisparityConfig {
             self.coarse_step_px,
         )
         .map_err(|e| e.with_note("at most disparity.coarse_step_px"))?;
-        if self.search_px / self.coarse_step_px > MAX_STEPS {
+        let widest = self.search_px.max(crate::sae::MAX_SEARCH_PX);
+        if widest / self.coarse_step_px > MAX_STEPS {
             return Err(ConfigError::invalid(
                 "disparity.coarse_step_px",
                 format!(
-                    "{} px makes {:.0} steps over search_px {} (at most {MAX_STEPS})",
+                    "{} px makes {:.0} steps over the widest search, {widest} px (search_px {}, \
+                     widened to {} px for large trackers; at most {MAX_STEPS})",
                     self.coarse_step_px,
-                    self.search_px / self.coarse_step_px,
-                    self.search_px
+                    widest / self.coarse_step_px,
+                    self.search_px,
+                    crate::sae::MAX_SEARCH_PX,
                 ),
             ));
         }
@@ -858,6 +863,19 @@ mod tests {
         ] {
             PredictorConfig::from_yaml(yaml).expect(yaml);
         }
+    }
+
+    /// A coarse step too fine for the widest search (12 px, a large tracker's) is refused,
+    /// naming the key, although fine enough for `search_px` alone.
+    #[test]
+    fn the_coarse_steps_are_counted_over_the_widest_search() {
+        let err = PredictorConfig::from_yaml(
+            "disparity:\n  coarse_step_px: 0.01\n  fine_step_px: 0.001\n",
+        )
+        .expect_err("1200 steps over 12 px");
+        assert_eq!(err.key(), Some("disparity.coarse_step_px"), "{err}");
+        PredictorConfig::from_yaml("disparity:\n  coarse_step_px: 0.012\n  fine_step_px: 0.001\n")
+            .expect("1000 steps");
     }
 
     /// Regression: `max_row_offset_px: 0` is documented as switching the row check off, but

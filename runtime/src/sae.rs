@@ -476,13 +476,17 @@ fn window_reach(c: &DisparityConfig, radius: f64) -> i64 {
         .clamp(0.0, MAX_REACH as f64) as i64
 }
 
+/// The widest disparity search either side of the trackers' (`search_px` is widened up to
+/// it, [`search_scale`]), px: the correlated window's reach.
+pub const MAX_SEARCH_PX: f64 = MAX_REACH as f64;
+
 /// How much wider than configured the disparity search and its tolerance are around a
 /// tracker of `radius` px: 1 while the radius is at most `search_px`, else `radius /
 /// search_px`, the search capped at the window's reach (12 px). A near object's trackers sit
 /// anywhere on its outline, in each camera somewhere else, so their disparity is off by up to
 /// its image's radius: a search of a few pixels around it misses the object's disparity.
 pub fn search_scale(c: &DisparityConfig, radius: f64) -> f64 {
-    let cap = (MAX_REACH as f64 / c.search_px).max(1.0);
+    let cap = (MAX_SEARCH_PX / c.search_px).max(1.0);
     if radius.is_finite() {
         (radius / c.search_px).clamp(1.0, cap)
     } else {
@@ -523,7 +527,7 @@ impl Refiner {
     /// A refiner for `config`.
     pub fn new(config: &DisparityConfig) -> Self {
         // The widest search: `search_px` scaled by `search_scale` at most.
-        let search = config.search_px.max(MAX_REACH as f64);
+        let search = config.search_px.max(MAX_SEARCH_PX);
         let steps = (search / config.coarse_step_px).round();
         let reach = (steps + 1.0) * config.coarse_step_px + 1.0;
         Refiner {
