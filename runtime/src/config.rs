@@ -102,12 +102,23 @@ impl Default for TrackerConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StereoConfig {
-    /// Rows of matched trackers differ by at most this, px (rectified).
+    /// Rows of matched trackers differ by at most this, px (rectified); for a pair whose
+    /// smaller tracker is larger than `disparity.search_px`, this times their ratio (at most
+    /// the ratio of the window's 12 px to `search_px`): a near object's trackers sit anywhere
+    /// on its outline, in each camera somewhere else.
     pub max_row_difference_px: f64,
     /// Radii differ by at most this factor.
     pub max_radius_ratio: f64,
-    /// Largest disparity considered, px.
-    pub max_disparity_px: f64,
+    /// Largest disparity considered, px: trackers further apart are not paired, and states
+    /// nearer than it never warn (see `decision.min_disparity_px`). `None` (the default): the
+    /// disparity of the nearest point in view that is still outside the safety sphere, i.e.
+    /// at the safety radius `r` from the left camera on the ray through the rectified image's
+    /// farthest corner (half-angle `θ`): `f b / (r cos θ)` (see
+    /// [`crate::RectifiedRig::disparity_at_radius`]). So every object the decision can still
+    /// warn about is searched, whatever the rig: the paper's rig (f = 129 px, b = 0.12 m,
+    /// r = 0.5 m) searches up to 37.8 px (0.41 m on the optical axis), a rig guarding a desk
+    /// with r = 0.1 m proportionally nearer. A number sets the range itself.
+    pub max_disparity_px: Option<f64>,
 }
 
 impl Default for StereoConfig {
@@ -115,7 +126,7 @@ impl Default for StereoConfig {
         StereoConfig {
             max_row_difference_px: 3.0,
             max_radius_ratio: 2.0,
-            max_disparity_px: 60.0,
+            max_disparity_px: None,
         }
     }
 }
@@ -128,7 +139,11 @@ pub struct DisparityConfig {
     pub delta_t_us: f64,
     /// The correlated window reaches this many tracker radii (plus 2 px) around the tracker.
     pub window_radii: f64,
-    /// Search this many pixels either side of the trackers' disparity.
+    /// Search this many pixels either side of the trackers' disparity; around a left tracker
+    /// whose radius is larger, its radius (at most the window's 12 px), and
+    /// `max_refinement_px` widens in the same ratio (`sae::search_scale`): a near object's
+    /// trackers sit anywhere on its outline, so their disparity is off by up to its image's
+    /// radius.
     pub search_px: f64,
     /// A refined disparity further than this from the matched trackers' own disparity is
     /// refused, px: the refinement sharpens the trackers' match (section V-B), it does not
@@ -572,13 +587,18 @@ impl StereoConfig {
             1e6,
             false,
         )?;
-        positive("stereo.max_disparity_px", self.max_disparity_px, MAX_PX)
+        match self.max_disparity_px {
+            Some(d) => positive("stereo.max_disparity_px", d, MAX_PX),
+            None => Ok(()),
+        }
     }
 }
 
 impl DisparityConfig {
     /// Range checks of [`DisparityConfig`]: the search of eq. 7 takes at most 1000 coarse
-    /// and 1000 fine steps, so one measurement's time and memory are bounded.
+    /// and 1000 fine steps, so one measurement's time and memory are bounded (the coarse
+    /// steps counted over the widest search, which a large tracker's widens to 12 px,
+    /// `sae::search_scale`).
     pub fn validate(&self) -> Result<(), ConfigError> {
         positive("disparity.delta_t_us", self.delta_t_us, MAX_TIME_US)?;
         positive("disparity.window_radii", self.window_radii, 100.0)?;
@@ -590,14 +610,17 @@ impl DisparityConfig {
             self.coarse_step_px,
         )
         .map_err(|e| e.with_note("at most disparity.coarse_step_px"))?;
-        if self.search_px / self.coarse_step_px > MAX_STEPS {
+        let widest = self.search_px.max(crate::sae::MAX_SEARCH_PX);
+        if widest / self.coarse_step_px > MAX_STEPS {
             return Err(ConfigError::invalid(
                 "disparity.coarse_step_px",
                 format!(
-                    "{} px makes {:.0} steps over search_px {} (at most {MAX_STEPS})",
+                    "{} px makes {:.0} steps over the widest search, {widest} px (search_px {}, \
+                     widened to {} px for large trackers; at most {MAX_STEPS})",
                     self.coarse_step_px,
-                    self.search_px / self.coarse_step_px,
-                    self.search_px
+                    widest / self.coarse_step_px,
+                    self.search_px,
+                    crate::sae::MAX_SEARCH_PX,
                 ),
             ));
         }
@@ -847,6 +870,19 @@ mod tests {
         ] {
             PredictorConfig::from_yaml(yaml).expect(yaml);
         }
+    }
+
+    /// A coarse step too fine for the widest search (12 px, a large tracker's) is refused,
+    /// naming the key, although fine enough for `search_px` alone.
+    #[test]
+    fn the_coarse_steps_are_counted_over_the_widest_search() {
+        let err = PredictorConfig::from_yaml(
+            "disparity:\n  coarse_step_px: 0.01\n  fine_step_px: 0.001\n",
+        )
+        .expect_err("1200 steps over 12 px");
+        assert_eq!(err.key(), Some("disparity.coarse_step_px"), "{err}");
+        PredictorConfig::from_yaml("disparity:\n  coarse_step_px: 0.012\n  fine_step_px: 0.001\n")
+            .expect("1000 steps");
     }
 
     /// Regression: `max_row_offset_px: 0` is documented as switching the row check off, but
