@@ -481,31 +481,6 @@ mod tests {
     }
 
     #[test]
-    fn a_far_balls_sparse_events_spawn_a_tracker() {
-        // A ball 5 m away on a DVS128: radius 1.2 px, one event per ms. The seeding count of a
-        // regular train of rate λ = 1/ms decays with τ: it climbs towards λτ / (1 − e^(−1/τ))
-        // ≈ λτ + 0.5, which at τ = 20 ms (the default) passes the 8 events of `seed_events`
-        // after about τ ln(20.5 / 12.5) ≈ 10 ms, and at τ = 5 ms (5.5) never does.
-        let c = TrackerConfig::default();
-        assert_eq!((c.seed_tau_us, c.seed_events), (20_000.0, 8.0));
-        let mut bank = TrackerBank::new(&c, 128, 128);
-        circle(&mut bank, 70.4, 30.6, 1.2, 1, 40, 0);
-        let near = |b: &TrackerBank| {
-            b.trackers()
-                .iter()
-                .any(|t| (t.x - 70.4).hypot(t.y - 30.6) < 1.0)
-        };
-        assert!(near(&bank), "{:?}", bank.trackers());
-        let short = TrackerConfig {
-            seed_tau_us: 5_000.0,
-            ..c.clone()
-        };
-        let mut bank = TrackerBank::new(&short, 128, 128);
-        circle(&mut bank, 70.4, 30.6, 1.2, 1, 400, 0);
-        assert!(bank.trackers().is_empty(), "{:?}", bank.trackers());
-    }
-
-    #[test]
     fn an_arc_is_not_uniform_and_noise_spawns_nothing() {
         let c = TrackerConfig::default();
         let mut bank = TrackerBank::new(&c, 128, 128);

@@ -44,15 +44,13 @@ pub struct TrackerConfig {
     pub seed_cell_px: f64,
     /// A cell with this many unexplained events within `seed_tau_us` spawns a tracker.
     pub seed_events: f64,
-    /// Decay time of the unexplained-event counts, µs. A cell spawns when the decayed count
-    /// of an object's events, `λ τ` on average for events at rate `λ`, reaches
-    /// `seed_events`: so `τ` must exceed `seed_events / λ` for the rates of the objects to
-    /// be seen. A ball 4-6 m from a DVS128 (f 100-130 px, radius about 1-1.5 px) gives
-    /// λ ≈ 0.4-1.3 events/ms (measured on simulated throws), so the default 20 ms spawns on
-    /// it at its mean rate (at 5 ms, evade's earlier value, only on a fluctuation: the 4 mm
-    /// rig's far balls went unseen until 1.6 m). The spawn's centroid and radius come from a
-    /// quarter of this memory (`SPREAD_MEMORY_RATIO` of the seeding module), so a moving object's
-    /// trail and the noise pooled over `τ` do not inflate them.
+    /// Decay time of the unexplained-event counts, µs: short, so a moving object's trail
+    /// does not inflate the spawned tracker's radius. A cell spawns when the decayed count of
+    /// an object's events, `λ τ` at rate `λ`, reaches `seed_events`: a far ball on a DVS128
+    /// (about 1 event/ms at 4-6 m) reaches 8 at 5 ms only on a fluctuation. Measured with
+    /// 20 ms: 100 throws at the 4 mm rig (f = 100 px) 44 of 47 hits warned instead of 26, but
+    /// the real stereo pendulum's near ball, split into more trackers, measured in 77 % of
+    /// its 50 ms bins instead of 89 % (`runtime/tests/pendulum.rs`); so the default stays.
     pub seed_tau_us: f64,
     /// Initial radius of a spawned tracker, px.
     pub seed_radius_px: f64,
@@ -88,7 +86,7 @@ impl Default for TrackerConfig {
             max_trackers: 8,
             seed_cell_px: 8.0,
             seed_events: 8.0,
-            seed_tau_us: 20_000.0,
+            seed_tau_us: 5_000.0,
             seed_radius_px: 1.5,
             velocity_tau_us: 20_000.0,
             kill_activity: 0.5,

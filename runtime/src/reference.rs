@@ -29,7 +29,6 @@
 use crate::bank::retire;
 use crate::config::TrackerConfig;
 use crate::lanes::best_plain;
-use crate::seeding::SPREAD_MEMORY_RATIO;
 use crate::tracker::{MAX_TRACKERS, Tracker};
 
 /// A seeding cell of the plain bank: its unexplained events' decayed count and sums, as of
@@ -37,9 +36,6 @@ use crate::tracker::{MAX_TRACKERS, Tracker};
 #[derive(Clone, Copy, Debug, Default)]
 struct PlainCell {
     count: f64,
-    /// The sums for the centroid and spread, over the shorter memory
-    /// (`seed_tau_us / SPREAD_MEMORY_RATIO`).
-    weight: f64,
     sum_u: f64,
     sum_v: f64,
     sum_uu: f64,
@@ -50,10 +46,8 @@ impl PlainCell {
     /// Decays the cell's sums exactly to `t_us` (not backwards).
     fn decay_to(&mut self, t_us: i64, seed_tau_us: f64) {
         if t_us > self.t_us {
-            let dt = (t_us - self.t_us) as f64;
-            self.count *= (-dt / seed_tau_us).exp();
-            let f = (-dt * SPREAD_MEMORY_RATIO / seed_tau_us).exp();
-            self.weight *= f;
+            let f = (-((t_us - self.t_us) as f64) / seed_tau_us).exp();
+            self.count *= f;
             self.sum_u *= f;
             self.sum_v *= f;
             self.sum_uu *= f;
@@ -98,7 +92,6 @@ impl PlainSeeds {
         let cell = &mut self.cells[cy * self.cols + cx];
         cell.decay_to(t_us, self.seed_tau_us);
         cell.count += 1.0;
-        cell.weight += 1.0;
         cell.sum_u += u;
         cell.sum_v += v;
         cell.sum_uu += u * u + v * v;
@@ -120,13 +113,12 @@ impl PlainSeeds {
     /// The neighbourhood's centroid and RMS spread if it holds `seed_events` at `t_us`
     /// (every cell decayed exactly to `t_us`).
     fn pool(&mut self, at: (usize, usize), t_us: i64) -> Option<((f64, f64), f64)> {
-        let (mut n, mut w, mut su, mut sv, mut suu) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut n, mut su, mut sv, mut suu) = (0.0, 0.0, 0.0, 0.0);
         let (cells, k) = self.neighbourhood(at);
         for &i in &cells[..k] {
             let cell = &mut self.cells[i];
             cell.decay_to(t_us, self.seed_tau_us);
             n += cell.count;
-            w += cell.weight;
             su += cell.sum_u;
             sv += cell.sum_v;
             suu += cell.sum_uu;
@@ -134,8 +126,8 @@ impl PlainSeeds {
         if n < self.seed_events {
             return None;
         }
-        let (mu, mv) = (su / w, sv / w);
-        let spread = (suu / w - mu * mu - mv * mv).max(0.0).sqrt();
+        let (mu, mv) = (su / n, sv / n);
+        let spread = (suu / n - mu * mu - mv * mv).max(0.0).sqrt();
         Some(((mu, mv), spread))
     }
 

@@ -19,44 +19,24 @@ use crate::decay::exp_neg;
 /// (growth factors up to `e^16`, 9e6).
 const SEED_GROWTH_MAX: f64 = 16.0;
 
-/// How much shorter the memory of the spawn's centroid and spread is than the count's: the
-/// count decays with `τ_seed` (so a faint object's events add up), the centroid and spread
-/// with `τ_seed / 4` (so the trail of a moving object, noise and a moving background pooled
-/// over `τ_seed` do not inflate the spawned radius: measured, 4.8-5.6 px for balls of
-/// 0.8-1.1 px with the long memory alone, under 1 Hz/px noise or a hovering vehicle). Four,
-/// so the short growth factor is the long one squared twice.
-pub(crate) const SPREAD_MEMORY_RATIO: f64 = 4.0;
-
-/// A seeding cell's unexplained events, each weighted by its growth factor: their count
-/// (weights `g`), and the sums for their centroid and spread (weights `g⁴`, the growth of
-/// the shorter memory, see [`SPREAD_MEMORY_RATIO`]).
+/// A seeding cell's unexplained events, each weighted by its growth factor: their count and
+/// the sums for their centroid and spread.
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct SeedCell {
     count: f64,
-    weight: f64,
     sum_u: f64,
     sum_v: f64,
     sum_uu: f64,
 }
 
 impl SeedCell {
-    /// The centroid `(ū, v̄)` of the cell's events and their RMS distance from it (both
-    /// over the shorter memory).
+    /// The centroid `(ū, v̄)` of the cell's events and their RMS distance from it.
     pub(crate) fn centroid_and_spread(&self) -> ((f64, f64), f64) {
-        let (mu, mv) = (self.sum_u / self.weight, self.sum_v / self.weight);
-        let spread = (self.sum_uu / self.weight - mu * mu - mv * mv)
+        let (mu, mv) = (self.sum_u / self.count, self.sum_v / self.count);
+        let spread = (self.sum_uu / self.count - mu * mu - mv * mv)
             .max(0.0)
             .sqrt();
         ((mu, mv), spread)
-    }
-
-    fn scale(&mut self, f: f64) {
-        let f4 = (f * f) * (f * f);
-        self.count *= f;
-        self.weight *= f4;
-        self.sum_u *= f4;
-        self.sum_v *= f4;
-        self.sum_uu *= f4;
     }
 }
 
@@ -114,13 +94,11 @@ impl Seeds {
         }
         let g = self.growth(t_us);
         let half = 0.5 * self.seed_events * g;
-        let g4 = (g * g) * (g * g);
         let cell = &mut self.cells[at];
         cell.count += g;
-        cell.weight += g4;
-        cell.sum_u += g4 * u;
-        cell.sum_v += g4 * v;
-        cell.sum_uu += g4 * (u * u + v * v);
+        cell.sum_u += g * u;
+        cell.sum_v += g * v;
+        cell.sum_uu += g * (u * u + v * v);
         (cell.count >= half).then_some(HalfFull { cx, cy, g })
     }
 
@@ -136,7 +114,10 @@ impl Seeds {
         }
         let f = exp_neg(x);
         for cell in &mut self.cells {
-            cell.scale(f);
+            cell.count *= f;
+            cell.sum_u *= f;
+            cell.sum_v *= f;
+            cell.sum_uu *= f;
         }
         self.ref_us = Some(t_us);
         1.0
@@ -148,7 +129,6 @@ impl Seeds {
         let mut pool = SeedCell::default();
         for n in self.neighbourhood(at).map(|i| &self.cells[i]) {
             pool.count += n.count;
-            pool.weight += n.weight;
             pool.sum_u += n.sum_u;
             pool.sum_v += n.sum_v;
             pool.sum_uu += n.sum_uu;
@@ -181,12 +161,11 @@ mod tests {
         let c = TrackerConfig::default();
         let mut seeds = Seeds::new(&c, 128, 128);
         let inv_tau = 1.0 / c.seed_tau_us;
-        // One event per 12 ms in one cell (the count stays below 1 / (1 − e^(−12/20)) ≈ 2.2,
-        // never half a seed), with a gap beyond the growth range (16 τ: the reference moves)
-        // in between.
+        // One event per 4 ms in one cell (never half a seed), with a gap beyond the growth
+        // range (the reference moves) in between.
         let times: Vec<i64> = (0..40)
-            .map(|k| 7_000 + k * 12_000)
-            .chain((0..40).map(|k| 1_000_000 + k * 12_000))
+            .map(|k| 7_000 + k * 4_000)
+            .chain((0..40).map(|k| 400_000 + k * 4_000))
             .collect();
         let count_at = |seeds: &Seeds, t: i64| {
             let r = seeds.ref_us.expect("seeded");
@@ -228,55 +207,5 @@ mod tests {
         assert!((spread - 1.0).abs() < 1e-9, "{spread}");
         seeds.clear(&at);
         assert!(seeds.pool(&at).is_none());
-    }
-
-    #[test]
-    fn the_spawns_centre_and_spread_forget_four_times_faster_than_its_count() {
-        let c = TrackerConfig::default();
-        let mut seeds = Seeds::new(&c, 128, 128);
-        // Four old events 6 px to the right (noise, or a trail), then eight on a ring of
-        // radius 1 around (20, 20) 16 ms later: a full seed together.
-        let old: Vec<(f64, f64, i64)> = (0..4).map(|k| (26.0, 20.0, 1_000 * k)).collect();
-        let ring: Vec<(f64, f64, i64)> = (0..8)
-            .map(|k| {
-                let a = k as f64 * std::f64::consts::FRAC_PI_4;
-                (20.0 + a.cos(), 20.0 + a.sin(), 19_000)
-            })
-            .collect();
-        let mut at = None;
-        for &(u, v, t) in old.iter().chain(&ring) {
-            at = seeds.add(u, v, t).or(at);
-        }
-        let t_now = 19_000;
-        // The expected centroid and spread, weighting each event by exp(-(t_now - t) / τ')
-        // for a memory τ'.
-        let expected = |tau: f64| {
-            let w = |t: i64| (-((t_now - t) as f64) / tau).exp();
-            let all = || old.iter().chain(&ring);
-            let n: f64 = all().map(|e| w(e.2)).sum();
-            let mu = all().map(|e| w(e.2) * e.0).sum::<f64>() / n;
-            let mv = all().map(|e| w(e.2) * e.1).sum::<f64>() / n;
-            let ms = all()
-                .map(|e| w(e.2) * ((e.0 - mu).powi(2) + (e.1 - mv).powi(2)))
-                .sum::<f64>()
-                / n;
-            ((mu, mv), ms.sqrt())
-        };
-        let pool = seeds.pool(&at.expect("half a seed")).expect("a seed");
-        let ((mu, mv), spread) = pool.centroid_and_spread();
-        let ((eu, ev), es) = expected(c.seed_tau_us / SPREAD_MEMORY_RATIO);
-        assert!(
-            (mu - eu).abs() < 1e-6 && (mv - ev).abs() < 1e-6,
-            "{mu} {mv}"
-        );
-        assert!((spread - es).abs() < 1e-6, "{spread} vs {es}");
-        // The ring's radius, nearly: the old events weigh e^(-16/5) ≈ 0.04 each; over the
-        // count's memory (e^(-16/20) ≈ 0.45 each) they would pull the spread to 2.4 px.
-        assert!(spread < 1.5, "{spread}");
-        assert!(
-            expected(c.seed_tau_us).1 > 2.0,
-            "{:?}",
-            expected(c.seed_tau_us)
-        );
     }
 }
