@@ -11,7 +11,7 @@ pub struct Cli {
     /// More log output (-v info, -vv debug); RUST_LOG overrides.
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     pub verbose: u8,
-    /// The largest decompressed AEDAT 4 packet or ROS bag chunk a recording may hold, MiB
+    /// The largest decompressed AEDAT 4 packet, ROS bag chunk or MCAP chunk a recording may hold, MiB
     /// (1-4096): more is refused as a decompression bomb. Raise it for a file written with
     /// unusually large packets or chunks; memory grows with it.
     #[arg(long, global = true, value_name = "MIB", default_value_t = 64,
@@ -275,8 +275,9 @@ pub struct EvalThrowsArgs {
 /// `evade info`.
 #[derive(Args, Debug)]
 pub struct InfoArgs {
-    /// The recording (AEDAT 2.0/4.0, text, Prophesee .raw/.dat, ROS bag; recognised by
-    /// content; `-` reads standard input; `rec.bag#/topic` names a bag topic).
+    /// The recording (AEDAT 2.0/4.0, text, Prophesee .raw/.dat, ROS bag, ROS 2 MCAP;
+    /// recognised by content; `-` reads standard input; `rec.bag#/topic` or
+    /// `rec.mcap#/topic` names a topic).
     pub file: PathBuf,
     /// Print one JSON object instead of text.
     #[arg(long)]
@@ -284,7 +285,8 @@ pub struct InfoArgs {
     /// AEDAT 4: the event stream's id (default: the first EVTS stream).
     #[arg(long)]
     pub stream: Option<i32>,
-    /// ROS bag: the event topic (default: from `FILE#/topic`, or the bag's only event topic).
+    /// ROS bag or MCAP: the event topic (default: from `FILE#/topic`, or the file's only
+    /// event topic).
     #[arg(long)]
     pub topic: Option<String>,
 }
@@ -292,19 +294,20 @@ pub struct InfoArgs {
 /// `evade convert`.
 #[derive(Args, Debug)]
 pub struct ConvertArgs {
-    /// Input recording (any readable format; `-` for standard input; `rec.bag#/topic`).
+    /// Input recording (any readable format; `-` for standard input; `rec.bag#/topic`,
+    /// `rec.mcap#/topic`).
     pub input: PathBuf,
-    /// Output file; replaced atomically when the conversion succeeds (`out.bag#/topic` sets
-    /// a bag's topic, default /dvs/events).
+    /// Output file; replaced atomically when the conversion succeeds (`out.bag#/topic` or
+    /// `out.mcap#/topic` sets the topic, default /dvs/events).
     pub output: PathBuf,
-    /// Output format: aedat2, aedat4, txt, evt2, evt3, dat or bag (default: from OUT's
+    /// Output format: aedat2, aedat4, txt, evt2, evt3, dat, bag or mcap (default: from OUT's
     /// extension; .raw is EVT 3.0).
     #[arg(long = "to", value_name = "FORMAT")]
     pub to: Option<String>,
     /// AEDAT 4 input: the event stream's id.
     #[arg(long)]
     pub stream: Option<i32>,
-    /// ROS bag input: the event topic.
+    /// ROS bag or MCAP input: the event topic.
     #[arg(long)]
     pub topic: Option<String>,
     /// Shift all timestamps so that the first event is at 0 (for DV's Unix-time timestamps,

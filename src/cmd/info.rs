@@ -3,7 +3,7 @@
 use std::io::Write;
 use std::process::ExitCode;
 
-use evade_rigs::recording::{self, Format, OpenOptions, bag};
+use evade_rigs::recording::{self, Format, OpenOptions, bag, mcap};
 use evade_rigs::{EventBatch, StreamStats};
 use serde_json::json;
 
@@ -23,7 +23,7 @@ pub struct Summary {
     pub size_inferred: bool,
     /// The statistics.
     pub stats: StreamStats,
-    /// For a ROS bag: every topic in its index.
+    /// For a ROS bag or MCAP file: every topic in it.
     pub topics: Vec<bag::Topic>,
 }
 
@@ -65,10 +65,10 @@ pub fn summarise(
         Some(g) => (g.width, g.height, false),
         None => (stats.max_x_plus_one, stats.max_y_plus_one, true),
     };
-    let topics = if info.format == Format::Bag {
-        bag::topics(&recording::split_topic(path).0)?
-    } else {
-        Vec::new()
+    let topics = match info.format {
+        Format::Bag => bag::topics(&recording::split_topic(path).0)?,
+        Format::Mcap => mcap::topics(&recording::split_topic(path).0)?,
+        _ => Vec::new(),
     };
     Ok(Summary {
         topics,

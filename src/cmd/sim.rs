@@ -65,7 +65,7 @@ impl StereoOut {
         geometry: [Geometry; 2],
     ) -> anyhow::Result<Self> {
         let format = Format::from_name(format).with_context(|| {
-            format!("unknown --format '{format}' (use aedat2, aedat4, txt, evt2, evt3, dat or bag)")
+            format!("unknown --format '{format}' (use aedat2, aedat4, txt, evt2, evt3, dat, bag or mcap)")
         })?;
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let ext = format.extension();

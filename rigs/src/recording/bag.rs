@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 
 use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
 
+use super::pending::Pending;
 use super::rosmsg::{self, EventMsgType, MessageDecoder};
 use super::{EventReader, EventWriter, Format, Geometry, Sink, StreamInfo, WriteOptions};
 use crate::error::{Error, Result};
@@ -356,6 +357,66 @@ fn check_chunk(file: &mut File, len: u64, pos: u64, limit: usize, path: &Path) -
     }
 }
 
+/// The topic to read among `topics` of the `container` (`bag`, `MCAP file`) at `path`: the
+/// one named, or the only event topic; an error names the topics otherwise.
+pub(crate) fn choose_topic(
+    path: &Path,
+    topics: &[Topic],
+    topic: Option<&str>,
+    container: &str,
+) -> Result<Topic> {
+    let events: Vec<&Topic> = topics.iter().filter(|t| t.is_events()).collect();
+    match topic {
+        Some(name) => {
+            let t = topics
+                .iter()
+                .find(|t| t.name == name)
+                .ok_or_else(|| Error::Config {
+                    path: path.into(),
+                    reason: format!(
+                        "no topic '{name}' in the {container}; its topics: {}",
+                        topic_list(topics)
+                    ),
+                })?;
+            if !t.is_events() {
+                return Err(Error::Unsupported {
+                    path: path.into(),
+                    what: format!(
+                        "reading events from topic '{name}' of type {} (dvs_msgs/EventArray \
+                         and event_camera_msgs/EventPacket are read)",
+                        t.msg_type
+                    ),
+                });
+            }
+            Ok(t.clone())
+        }
+        None => match events.as_slice() {
+            [one] => Ok((*one).clone()),
+            [] => Err(Error::Config {
+                path: path.into(),
+                reason: format!(
+                    "the {container} has no event topic (dvs_msgs/EventArray or \
+                         event_camera_msgs/EventPacket); its topics: {}",
+                    topic_list(topics)
+                ),
+            }),
+            many => Err(Error::Config {
+                path: path.into(),
+                reason: format!(
+                    "the {container} has {} event topics; choose one with --topic or \
+                         '{}#TOPIC': {}",
+                    many.len(),
+                    path.display(),
+                    many.iter()
+                        .map(|t| t.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            }),
+        },
+    }
+}
+
 /// Streaming reader of one event topic of a bag.
 pub struct Reader {
     bag: RosBag,
@@ -373,9 +434,7 @@ pub struct Reader {
     chunks: Vec<u64>,
     next_chunk: usize,
     decoder: MessageDecoder,
-    pending: EventBatch,
-    pending_at: usize,
-    specials_at: usize,
+    pending: Pending,
     message: u64,
     position: u64,
 }
@@ -394,61 +453,7 @@ impl Reader {
         let file = File::open(path).map_err(|e| Error::io(path, e))?;
         let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
         let index = read_index(&bag, path)?;
-        let events: Vec<&Topic> = index.topics.iter().filter(|t| t.is_events()).collect();
-        let chosen = match topic {
-            Some(name) => {
-                let t = index
-                    .topics
-                    .iter()
-                    .find(|t| t.name == name)
-                    .ok_or_else(|| Error::Config {
-                        path: path.into(),
-                        reason: format!(
-                            "no topic '{name}' in the bag; its topics: {}",
-                            topic_list(&index.topics)
-                        ),
-                    })?;
-                if !t.is_events() {
-                    return Err(Error::Unsupported {
-                        path: path.into(),
-                        what: format!(
-                            "reading events from topic '{name}' of type {} (dvs_msgs/EventArray \
-                             and event_camera_msgs/EventPacket are read)",
-                            t.msg_type
-                        ),
-                    });
-                }
-                t.clone()
-            }
-            None => match events.as_slice() {
-                [one] => (*one).clone(),
-                [] => {
-                    return Err(Error::Config {
-                        path: path.into(),
-                        reason: format!(
-                            "the bag has no event topic (dvs_msgs/EventArray or \
-                             event_camera_msgs/EventPacket); its topics: {}",
-                            topic_list(&index.topics)
-                        ),
-                    });
-                }
-                many => {
-                    return Err(Error::Config {
-                        path: path.into(),
-                        reason: format!(
-                            "the bag has {} event topics; choose one with --topic or \
-                             '{}#TOPIC': {}",
-                            many.len(),
-                            path.display(),
-                            many.iter()
-                                .map(|t| t.name.as_str())
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        ),
-                    });
-                }
-            },
-        };
+        let chosen = choose_topic(path, &index.topics, topic, "bag")?;
         let kind =
             EventMsgType::from_ros_type(&chosen.msg_type).ok_or_else(|| Error::Unsupported {
                 path: path.into(),
@@ -487,9 +492,7 @@ impl Reader {
             chunks,
             next_chunk: 0,
             decoder: MessageDecoder::new(kind),
-            pending: EventBatch::default(),
-            pending_at: 0,
-            specials_at: 0,
+            pending: Pending::default(),
             message: 0,
             position: 0,
         };
@@ -507,8 +510,6 @@ impl Reader {
     /// Decodes the next chunk holding the topic into `pending`; false when none is left.
     fn refill(&mut self) -> Result<bool> {
         self.pending.clear();
-        self.pending_at = 0;
-        self.specials_at = 0;
         let Some(&pos) = self.chunks.get(self.next_chunk) else {
             return Ok(false);
         };
@@ -540,7 +541,7 @@ impl Reader {
             let index = self.message;
             self.message += 1;
             self.decoder
-                .decode(d.data, &mut self.pending)
+                .decode(d.data, &mut self.pending.batch)
                 .map_err(|reason| Error::Corrupt {
                     path: path.clone(),
                     offset: pos,
@@ -564,31 +565,10 @@ impl EventReader for Reader {
         batch.clear();
         let max = EventBatch::DEFAULT_CAPACITY;
         while batch.events.len() < max {
-            if self.pending_at >= self.pending.events.len()
-                && self.specials_at >= self.pending.specials.len()
-                && !self.refill()?
-            {
+            if self.pending.is_drained() && !self.refill()? {
                 break;
             }
-            let take = (max - batch.events.len()).min(self.pending.events.len() - self.pending_at);
-            let end = self.pending_at + take;
-            batch
-                .events
-                .extend_from_slice(&self.pending.events[self.pending_at..end]);
-            self.pending_at = end;
-            // Specials up to the last pixel event handed out (all of them once the chunk's
-            // events are gone).
-            let until = if self.pending_at >= self.pending.events.len() {
-                i64::MAX
-            } else {
-                self.pending.events[self.pending_at - 1].t_us
-            };
-            while let Some(s) = self.pending.specials.get(self.specials_at)
-                && s.t_us <= until
-            {
-                batch.specials.push(*s);
-                self.specials_at += 1;
-            }
+            self.pending.drain_into(batch, max);
         }
         Ok(!batch.is_empty())
     }

@@ -1,13 +1,14 @@
 //! Recording readers and writers: AEDAT 2.0 (jAER), AEDAT 4.0 (DV), the Event Camera
-//! Dataset's text format, Prophesee `.raw` (EVT 2.0, EVT 3.0) and `.dat` (DAT v2), and ROS 1
-//! bags (`dvs_msgs/EventArray`, `event_camera_msgs/EventPacket`).
+//! Dataset's text format, Prophesee `.raw` (EVT 2.0, EVT 3.0) and `.dat` (DAT v2), ROS 1
+//! bags and ROS 2 MCAP files (`dvs_msgs/EventArray`, `event_camera_msgs/EventPacket`).
 //!
 //! Readers stream: they hold one chunk of the file at a time, so memory stays constant on
 //! arbitrarily long recordings, and they fill a caller's [`EventBatch`] in place. [`open`]
 //! recognises a file by its magic bytes (the extension is only a fallback) and returns a boxed
 //! [`EventReader`]. It reads its input once, peeking at the first bytes in its own buffer, so
-//! pipes, FIFOs and `-` (standard input) work for every format but bags (which are indexed). A
-//! path `rec.bag#/dvs/left/events` names one topic of a bag. [`create`] makes a writer that replaces its output atomically when
+//! pipes, FIFOs and `-` (standard input) work for every format but ROS bags and MCAP files
+//! (which list their topics first). A path `rec.bag#/dvs/left/events` (or
+//! `rec.mcap#/dvs/left/events`) names one topic. [`create`] makes a writer that replaces its output atomically when
 //! [`EventWriter::finish`] is called.
 
 pub mod aedat2;
@@ -19,6 +20,8 @@ mod chunked;
 pub mod dat;
 pub mod evt2;
 pub mod evt3;
+pub mod mcap;
+mod pending;
 pub mod prophesee;
 pub mod raw;
 pub mod rosmsg;
@@ -35,15 +38,16 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 
-/// The default limit on one decompressed unit of a recording: an AEDAT 4 packet or a ROS bag
-/// chunk. DV writes packets of tens of KiB and rosbag chunks of 768 KiB; 64 MiB holds four
+/// The default limit on one decompressed unit of a recording: an AEDAT 4 packet, a ROS bag
+/// chunk, or an MCAP chunk or record. DV writes packets of tens of KiB and rosbag chunks of 768 KiB; 64 MiB holds four
 /// million events, so only a decompression bomb (or an unusual writer) exceeds it.
 pub const DEFAULT_MAX_UNPACKED: usize = 64 << 20;
 
 /// The process-wide limit readers start with (see [`set_max_unpacked`]).
 static MAX_UNPACKED: AtomicUsize = AtomicUsize::new(DEFAULT_MAX_UNPACKED);
 
-/// Sets the limit, in bytes, on one decompressed AEDAT 4 packet or ROS bag chunk for every
+/// Sets the limit, in bytes, on one decompressed AEDAT 4 packet, ROS bag chunk or MCAP chunk
+/// or record, for every
 /// reader opened afterwards in this process (default [`DEFAULT_MAX_UNPACKED`]). A unit that
 /// declares or unpacks to more is an error naming the file and byte offset; memory stays
 /// proportional to this limit whatever the file says. evade's `--max-unpacked-mib` sets it.
@@ -73,6 +77,9 @@ pub enum Format {
     Dat,
     /// A ROS 1 bag with `dvs_msgs/EventArray` or `event_camera_msgs/EventPacket` messages.
     Bag,
+    /// An MCAP file (a ROS 2 bag) with `dvs_msgs/msg/EventArray` or
+    /// `event_camera_msgs/msg/EventPacket` messages.
+    Mcap,
 }
 
 impl Format {
@@ -86,6 +93,7 @@ impl Format {
             Format::Evt3 => "evt3",
             Format::Dat => "dat",
             Format::Bag => "bag",
+            Format::Mcap => "mcap",
         }
     }
 
@@ -98,11 +106,12 @@ impl Format {
             Format::Evt2 | Format::Evt3 => "raw",
             Format::Dat => "dat",
             Format::Bag => "bag",
+            Format::Mcap => "mcap",
         }
     }
 
     /// Every format, in the order the CLI lists them.
-    pub const ALL: [Format; 7] = [
+    pub const ALL: [Format; 8] = [
         Format::Aedat2,
         Format::Aedat4,
         Format::Text,
@@ -110,10 +119,11 @@ impl Format {
         Format::Evt3,
         Format::Dat,
         Format::Bag,
+        Format::Mcap,
     ];
 
     /// Parses a CLI name (`aedat2`, `aedat`, `aedat4`, `txt`, `text`, `evt2`, `evt3`, `raw`
-    /// (EVT 3.0), `dat`, `bag`).
+    /// (EVT 3.0), `dat`, `bag`, `mcap`).
     pub fn from_name(name: &str) -> Option<Self> {
         match name.to_ascii_lowercase().as_str() {
             "aedat2" | "aedat" | "aedat2.0" => Some(Format::Aedat2),
@@ -123,12 +133,13 @@ impl Format {
             "evt3" | "evt3.0" | "raw" => Some(Format::Evt3),
             "dat" => Some(Format::Dat),
             "bag" | "rosbag" => Some(Format::Bag),
+            "mcap" => Some(Format::Mcap),
             _ => None,
         }
     }
 
     /// The format an extension suggests (`.aedat`, `.aedat2`, `.aedat4`, `.txt`, `.raw`
-    /// (EVT 3.0, for writing), `.dat`, `.bag`).
+    /// (EVT 3.0, for writing), `.dat`, `.bag`, `.mcap`).
     pub fn from_extension(path: &Path) -> Option<Self> {
         let ext = path.extension()?.to_str()?.to_ascii_lowercase();
         match ext.as_str() {
@@ -138,6 +149,7 @@ impl Format {
             "raw" => Some(Format::Evt3),
             "dat" => Some(Format::Dat),
             "bag" => Some(Format::Bag),
+            "mcap" => Some(Format::Mcap),
             _ => None,
         }
     }
@@ -234,6 +246,9 @@ pub fn detect_bytes(head: &[u8]) -> Option<Format> {
     if head.starts_with(b"#ROSBAG V2.0\n") {
         return Some(Format::Bag);
     }
+    if head.starts_with(mcap::MAGIC) {
+        return Some(Format::Mcap);
+    }
     match prophesee::sniff(head) {
         Some(Some(prophesee::Encoding::Evt2)) => return Some(Format::Evt2),
         Some(Some(prophesee::Encoding::Evt3)) => return Some(Format::Evt3),
@@ -291,7 +306,7 @@ fn detect_head(head: &[u8], path: &Path) -> Result<Format> {
             reason: if head.is_empty() {
                 "the file is empty".into()
             } else {
-                "no AEDAT, ROS bag or Prophesee '%' header, not 't x y p' text, and no known \
+                "no AEDAT, ROS bag, MCAP or Prophesee '%' header, not 't x y p' text, and no known \
                  extension"
                     .into()
             },
@@ -300,7 +315,7 @@ fn detect_head(head: &[u8], path: &Path) -> Result<Format> {
     }
 }
 
-/// Recognises the format of the file at `path` (a bag topic suffix `#/topic` is ignored).
+/// Recognises the format of the file at `path` (a topic suffix `#/topic` is ignored).
 pub fn detect(path: &Path) -> Result<Format> {
     let (file, _) = split_topic(path);
     let mut input = Input::open(&file)?;
@@ -309,7 +324,7 @@ pub fn detect(path: &Path) -> Result<Format> {
     detect_head(&head[..n], &file)
 }
 
-/// Splits `rec.bag#/topic` into the file and the topic. A path that exists as it is is not
+/// Splits `rec.bag#/topic` (or `rec.mcap#/topic`) into the file and the topic. A path that exists as it is is not
 /// split, so a file name may hold a `#`.
 pub fn split_topic(path: &Path) -> (PathBuf, Option<String>) {
     if path.exists() {
@@ -377,15 +392,16 @@ pub struct OpenOptions {
     pub format: Option<Format>,
     /// For AEDAT 4: the event stream's id; `None` takes the first `EVTS` stream.
     pub stream: Option<i32>,
-    /// For a ROS bag: the topic; `None` takes the one in the path (`rec.bag#/topic`) or the
-    /// bag's only event topic.
+    /// For a ROS bag or MCAP file: the topic; `None` takes the one in the path
+    /// (`rec.bag#/topic`) or the file's only event topic.
     pub topic: Option<String>,
-    /// The limit on one decompressed AEDAT 4 packet or bag chunk, bytes; `None` takes the
+    /// The limit on one decompressed AEDAT 4 packet, bag chunk or MCAP chunk, bytes; `None` takes the
     /// process-wide [`max_unpacked`].
     pub max_unpacked: Option<usize>,
 }
 
-/// Opens the recording at `path` (a file, `-` for standard input, or `rec.bag#/topic`) with
+/// Opens the recording at `path` (a file, `-` for standard input, `rec.bag#/topic` or
+/// `rec.mcap#/topic`) with
 /// `options`.
 pub fn open_with(path: &Path, options: &OpenOptions) -> Result<Box<dyn EventReader>> {
     let (file, path_topic) = split_topic(path);
@@ -405,16 +421,26 @@ pub fn open_with(path: &Path, options: &OpenOptions) -> Result<Box<dyn EventRead
             what: format!("choosing a stream in a {format} file (only AEDAT 4 has streams)"),
         });
     }
-    if topic.is_some() && format != Format::Bag {
+    if topic.is_some() && !matches!(format, Format::Bag | Format::Mcap) {
         return Err(Error::Unsupported {
             path: path.into(),
-            what: format!("choosing a topic in a {format} file (only ROS bags have topics)"),
+            what: format!(
+                "choosing a topic in a {format} file (only ROS bags and MCAP files have topics)"
+            ),
         });
     }
     let limit = options.max_unpacked.unwrap_or_else(max_unpacked);
     if format == Format::Bag && matches!(input, Input::File(_)) {
         drop(input);
         return Ok(Box::new(bag::Reader::open_limited(
+            path,
+            topic.as_deref(),
+            limit,
+        )?));
+    }
+    if format == Format::Mcap && matches!(input, Input::File(_)) {
+        drop(input);
+        return Ok(Box::new(mcap::Reader::open_limited(
             path,
             topic.as_deref(),
             limit,
@@ -447,6 +473,13 @@ pub fn open_with(path: &Path, options: &OpenOptions) -> Result<Box<dyn EventRead
                     .into(),
             });
         }
+        Format::Mcap => {
+            return Err(Error::Unsupported {
+                path: path.into(),
+                what: "reading an MCAP file from standard input (its topics are listed first;                        give a file)"
+                    .into(),
+            });
+        }
     })
 }
 
@@ -455,21 +488,29 @@ pub fn open_with(path: &Path, options: &OpenOptions) -> Result<Box<dyn EventRead
 pub struct WriteOptions {
     /// Source name written into the file's header (AEDAT, EVT).
     pub source: Option<String>,
-    /// Array size written into the file's header (AEDAT 4, EVT, DAT, bag messages).
+    /// Array size written into the file's header (AEDAT 4, EVT, DAT, bag and MCAP messages).
     pub geometry: Option<Geometry>,
 }
 
 /// Creates a writer for `format` that replaces `path` atomically on
-/// [`EventWriter::finish`]; dropped unfinished, it leaves `path` untouched. A bag's topic is
-/// given as `out.bag#/dvs/left/events` (default `/dvs/events`).
+/// [`EventWriter::finish`]; dropped unfinished, it leaves `path` untouched. A bag's (or MCAP
+/// file's) topic is given as `out.bag#/dvs/left/events` (default `/dvs/events`).
 pub fn create(path: &Path, format: Format, options: &WriteOptions) -> Result<Box<dyn EventWriter>> {
-    if format == Format::Bag {
+    if matches!(format, Format::Bag | Format::Mcap) {
         let s = path.to_string_lossy();
         let (file, topic) = match s.rsplit_once("#/") {
             Some((file, topic)) if !file.is_empty() => (PathBuf::from(file), format!("/{topic}")),
             _ => (path.to_path_buf(), "/dvs/events".to_string()),
         };
         let out = AtomicFile::create(&file)?;
+        if format == Format::Mcap {
+            return Ok(Box::new(mcap::Writer::new(
+                out,
+                &file,
+                &[topic.as_str()],
+                options,
+            )?));
+        }
         return Ok(Box::new(bag::Writer::new(
             out,
             &file,
@@ -491,6 +532,7 @@ pub fn create(path: &Path, format: Format, options: &WriteOptions) -> Result<Box
         Format::Evt3 => Box::new(evt3::Writer::new(file, path, options)?),
         Format::Dat => Box::new(dat::Writer::new(file, path, options)?),
         Format::Bag => Box::new(bag::Writer::new(file, path, &["/dvs/events"], options)?),
+        Format::Mcap => Box::new(mcap::Writer::new(file, path, &["/dvs/events"], options)?),
     })
 }
 
