@@ -1,5 +1,6 @@
 //! End-to-end: the formats users already have, through the binary. Detection reads a stream
-//! once, so `-` (standard input), pipes and FIFOs work; bags are named by `file.bag#/topic`;
+//! once, so `-` (standard input), pipes and FIFOs work; bags are named by `file.bag#/topic`
+//! (and ROS 2 MCAP files by `file.mcap#/topic`);
 //! `calib` and `run` work on sensors larger than the DVS128 (a simulated DAVIS346 and a
 //! 640x480 Prophesee-sized rig).
 
@@ -303,4 +304,96 @@ fn run_on_a_simulated_640x480_rig_from_bags() {
         assert_eq!(last["warning"], want, "{aim}: {last}");
         assert!(last["measurements"].as_u64().expect("n") > 10, "{last}");
     }
+}
+
+/// ROS 2 MCAP through the binary: the real bag to an MCAP file on a chosen topic and back,
+/// `info`'s topic list, AEDAT to MCAP and back, and MCAP from standard input refused cleanly.
+#[test]
+fn mcap_info_convert_and_topics() {
+    let bag = formats("event_camera_msgs_evt3.bag");
+    let v = info_json(&[s(&bag)]);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("dvs.mcap");
+    let o = evade(&["convert", s(&bag), &format!("{}#/dvs/left/events", s(&out))]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m = info_json(&[s(&out)]);
+    assert_eq!(m["format"], "mcap");
+    assert_eq!(
+        (m["width"].as_u64(), m["height"].as_u64()),
+        (Some(640), Some(480))
+    );
+    let t = &m["topics"][0];
+    assert_eq!(t["topic"], "/dvs/left/events");
+    assert_eq!(t["type"], "dvs_msgs/msg/EventArray");
+    assert!(t["messages"].as_u64().expect("n") > 100, "{t}");
+    assert!(t["duration_s"].as_f64().expect("s") > 2.0, "{t}");
+    same_counts(&with_topic_free(&m), &with_topic_free(&v));
+    let named = info_json(&[&format!("{}#/dvs/left/events", s(&out))]);
+    same_counts(&m, &named);
+    let o = evade(&["info", s(&out), "--topic", "/dvs/right/events"]);
+    assert!(!o.status.success() && stderr(&o).contains("/dvs/left/events"));
+    // AEDAT 4 -> MCAP -> AEDAT 4: the same events.
+    let a = dir.path().join("a.aedat4");
+    let o = evade(&["convert", s(&out), s(&a)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let b = dir.path().join("b.mcap");
+    let o = evade(&["convert", s(&a), s(&b)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c = dir.path().join("c.aedat4");
+    let o = evade(&["convert", s(&b), s(&c), "--to", "aedat4"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    same_counts(&info_json(&[s(&a)]), &info_json(&[s(&c)]));
+    let child = bin()
+        .args(["info", "-"])
+        .stdin(std::fs::File::open(&b).expect("open"))
+        .output()
+        .expect("info");
+    let err = stderr(&child);
+    assert!(
+        !child.status.success() && !err.contains("panicked"),
+        "{err}"
+    );
+    assert!(
+        err.contains("MCAP") && err.contains("standard input"),
+        "{err}"
+    );
+}
+
+/// `run` on a simulated 640x480 rig recorded as MCAP files.
+#[test]
+fn run_on_a_simulated_640x480_rig_from_mcap() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rig = rig_file(dir.path(), 640, 480, 500.0, "Prophesee");
+    let out = dir.path().join("throw3");
+    let o = evade(&[
+        "sim",
+        "throw",
+        "--hit",
+        "--rig",
+        s(&rig),
+        "--seed",
+        "3",
+        "--format",
+        "mcap",
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = evade(&[
+        "run",
+        "--json",
+        "--calibration",
+        s(&rig),
+        "--left",
+        &format!("{}#/dvs/events", s(&out.join("left.mcap"))),
+        "--right",
+        s(&out.join("right.mcap")),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    let last: serde_json::Value =
+        serde_json::from_str(text.lines().last().expect("summary")).expect("json");
+    assert_eq!(last["type"], "summary", "{last}");
+    assert_eq!(last["warning"], true, "{last}");
+    assert!(last["measurements"].as_u64().expect("n") > 10, "{last}");
 }

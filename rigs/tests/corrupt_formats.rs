@@ -1,6 +1,6 @@
-//! Bad input to the Prophesee and ROS bag readers never panics: every truncation and random
-//! mutation of a valid file gives events or an error naming the file and a byte offset (or, in
-//! a bag, the message).
+//! Bad input to the Prophesee, ROS bag and MCAP readers never panics: every truncation and
+//! random mutation of a valid file gives events or an error naming the file and a byte offset
+//! (or, in a bag or MCAP file, the message).
 
 mod common;
 
@@ -85,6 +85,61 @@ fn valid_files_read_fully() {
         assert_eq!(read_stream(f, &bytes), Ok(N), "{f}");
     }
     assert_eq!(read_bag(&valid_file(dir.path(), Format::Bag)), Ok(N));
+    assert_eq!(read_bag(&valid_file(dir.path(), Format::Mcap)), Ok(N));
+}
+
+#[test]
+fn truncated_mcap_files_are_errors() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let bytes = std::fs::read(valid_file(dir.path(), Format::Mcap)).expect("read");
+    let p = dir.path().join("cut.mcap");
+    let step = (bytes.len() / 200).max(1);
+    for cut in (0..bytes.len()).step_by(step).chain([bytes.len() - 1]) {
+        std::fs::write(&p, &bytes[..cut]).expect("write");
+        match read_bag(&p) {
+            Ok(n) => assert!(n < N, "cut {cut} read everything"),
+            Err(msg) => assert!(msg.contains("cut.mcap"), "cut {cut}: {msg}"),
+        }
+    }
+}
+
+#[path = "support/mcap.rs"]
+mod mcap_support;
+
+/// A bad message inside an MCAP chunk is named by its index on the topic, the event and the
+/// chunk's byte offset.
+#[test]
+fn a_bad_mcap_message_is_named() {
+    let b = sample_batch(900);
+    let mut msgs = Vec::new();
+    for part in b.events.chunks(300) {
+        let mut m = Vec::new();
+        recording::rosmsg::encode_event_array_cdr(None, part, &mut m).expect("encodes");
+        msgs.push((1, 0, m));
+    }
+    // The second message's first event gets polarity byte 2 (at byte 44, as the
+    // frame_id is empty).
+    assert_eq!(msgs[1].2[44], 1, "event 0 is ON");
+    msgs[1].2[44] = 2;
+    let ch = [mcap_support::Channel {
+        id: 1,
+        topic: "/dvs/events",
+        schema: "dvs_msgs/msg/EventArray",
+        encoding: "cdr",
+    }];
+    let mut c = mcap_support::chunk(&mcap_support::records(&ch, &msgs), "");
+    c.crc = 0;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = dir.path().join("bad.mcap");
+    std::fs::write(&p, mcap_support::file(&[c])).expect("write");
+    let msg = read_bag(&p).expect_err("bad polarity");
+    assert!(
+        msg.contains("bad.mcap")
+            && msg.contains(&format!("byte {}", mcap_support::first_chunk_at()))
+            && msg.contains("message 1 of /dvs/events")
+            && msg.contains("event 0"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -206,6 +261,23 @@ proptest! {
         }
         if let Err(msg) = read_stream(f, &bytes) {
             prop_assert!(msg.contains("fuzz.raw"), "{}", msg);
+        }
+    }
+
+    #[test]
+    fn mutated_mcap_files_never_panic(
+        flips in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..16),
+    ) {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = valid_file(dir.path(), Format::Mcap);
+        let mut bytes = std::fs::read(&path).expect("read");
+        for (i, v) in flips {
+            let at = i.index(bytes.len());
+            bytes[at] = v;
+        }
+        std::fs::write(&path, &bytes).expect("write");
+        if let Err(msg) = read_bag(&path) {
+            prop_assert!(msg.contains("valid.mcap"), "{}", msg);
         }
     }
 

@@ -1,4 +1,5 @@
-//! The fuzzing harness (issue 18): every reader (the ROS bag one with plain and LZ4 chunks),
+//! The fuzzing harness (issue 18): every reader (the ROS bag one with plain and LZ4 chunks, the
+//! MCAP one with stored, LZ4 and zstd chunks, with and without a summary),
 //! the calibration and board loaders and the bounded YAML check get mutated valid inputs and random bytes, many cases, and must return
 //! (an error or data), never panic, hang or allocate without bound. The case count is bounded
 //! for CI (`EVADE_FUZZ_CASES`, default 1500 per target); proptest keeps each failing input it
@@ -23,7 +24,44 @@ fn cases() -> u32 {
 #[path = "support/bag.rs"]
 mod bag_support;
 
+#[path = "support/mcap.rs"]
+mod mcap_support;
+
+/// An MCAP file of 700 events: evade's own (zstd, with a summary) or, stored or LZ4, one the
+/// tests build (no summary).
+fn mcap_bytes(compression: Compression) -> Vec<u8> {
+    if compression == Compression::Zstd {
+        return mcap_support::evade_mcap(700);
+    }
+    let b = mcap_support::events(700);
+    let msgs: Vec<_> = b
+        .events
+        .chunks(200)
+        .map(|part| {
+            let mut m = Vec::new();
+            recording::rosmsg::encode_event_array_cdr(None, part, &mut m).expect("encodes");
+            (1, part[0].t_us as u64 * 1000, m)
+        })
+        .collect();
+    let ch = [mcap_support::Channel {
+        id: 1,
+        topic: "/dvs/events",
+        schema: "dvs_msgs/msg/EventArray",
+        encoding: "cdr",
+    }];
+    let plain = mcap_support::records(&ch, &msgs);
+    let codec = if compression == Compression::Lz4 {
+        "lz4"
+    } else {
+        ""
+    };
+    mcap_support::file(&[mcap_support::chunk(&plain, codec)])
+}
+
 fn recording_bytes(format: Format, compression: Compression) -> Vec<u8> {
+    if format == Format::Mcap {
+        return mcap_bytes(compression);
+    }
     if format == Format::Bag {
         // evade writes uncompressed chunks; the LZ4 one is rosbag's usual compressed form.
         let plain = bag_support::plain_bag(700);
@@ -113,6 +151,11 @@ fn open_reader<'a>(
             std::fs::write(&file, bytes).expect("write");
             recording::bag::Reader::open(&file, None).map(|r| Box::new(r) as _)
         }
+        Format::Mcap => {
+            let file = dir.join("fuzz.mcap");
+            std::fs::write(&file, bytes).expect("write");
+            recording::mcap::Reader::open(&file, None).map(|r| Box::new(r) as _)
+        }
     }
 }
 
@@ -178,7 +221,7 @@ fn mutate(base: &[u8], edits: &[(prop::sample::Index, u8, u8)]) -> Vec<u8> {
     b
 }
 
-const READERS: [(Format, Compression); 10] = [
+const READERS: [(Format, Compression); 13] = [
     (Format::Aedat2, Compression::None),
     (Format::Text, Compression::None),
     (Format::Evt2, Compression::None),
@@ -189,6 +232,9 @@ const READERS: [(Format, Compression); 10] = [
     (Format::Aedat4, Compression::Zstd),
     (Format::Bag, Compression::None),
     (Format::Bag, Compression::Lz4),
+    (Format::Mcap, Compression::None),
+    (Format::Mcap, Compression::Lz4),
+    (Format::Mcap, Compression::Zstd),
 ];
 
 fn edits() -> impl Strategy<Value = Vec<(prop::sample::Index, u8, u8)>> {
@@ -227,13 +273,17 @@ proptest! {
     }
 
     #[test]
-    fn readers_survive_random_bytes(which in 0..7usize,
+    fn readers_survive_random_bytes(which in 0..8usize,
                                     bytes in prop::collection::vec(any::<u8>(), 0..4096)) {
         let f = [Format::Aedat2, Format::Aedat4, Format::Text, Format::Evt2, Format::Evt3,
-                 Format::Dat, Format::Bag][which];
+                 Format::Dat, Format::Bag, Format::Mcap][which];
         if f == Format::Bag {
             // Past the magic, so that the header and index parsing get the random bytes.
             let mut b = b"#ROSBAG V2.0\n".to_vec();
+            b.extend_from_slice(&bytes);
+            read_all(f, &b);
+        } else if f == Format::Mcap {
+            let mut b = mcap_support::MAGIC.to_vec();
             b.extend_from_slice(&bytes);
             read_all(f, &b);
         } else {

@@ -393,3 +393,163 @@ fn the_process_wide_limit_reaches_bags_and_aedat4_opened_by_path() {
     assert!(recording::open(&path).is_ok());
     assert_eq!(recording::max_unpacked(), recording::DEFAULT_MAX_UNPACKED);
 }
+
+#[path = "support/mcap.rs"]
+mod mcap_support;
+
+/// The records of one chunk: a `/dvs/events` channel and `n` events in CDR EventArrays of 500.
+fn mcap_records(n: u32) -> (Vec<u8>, Vec<Event>) {
+    let b = mcap_support::events(n);
+    let msgs: Vec<_> = b
+        .events
+        .chunks(500)
+        .map(|part| {
+            let mut m = Vec::new();
+            recording::rosmsg::encode_event_array_cdr(Some(Geometry::DVS128), part, &mut m)
+                .expect("encodes");
+            (1, part[0].t_us as u64 * 1000, m)
+        })
+        .collect();
+    let ch = [mcap_support::Channel {
+        id: 1,
+        topic: "/dvs/events",
+        schema: "dvs_msgs/msg/EventArray",
+        encoding: "cdr",
+    }];
+    (mcap_support::records(&ch, &msgs), b.events)
+}
+
+/// Reads the MCAP `bytes` (written to a file) with limit `limit`.
+fn read_mcap(bytes: &[u8], limit: usize) -> Result<Vec<Event>, String> {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("crafted.mcap");
+    std::fs::write(&path, bytes).expect("write");
+    let mut r =
+        recording::mcap::Reader::open_limited(&path, None, limit).map_err(|e| e.to_string())?;
+    drain(&mut r)
+}
+
+#[test]
+fn mcap_chunks_stored_zstd_or_lz4_read_up_to_the_limit() {
+    let (plain, want) = mcap_records(3000);
+    for compression in ["", "zstd", "lz4"] {
+        let f = mcap_support::file(&[mcap_support::chunk(&plain, compression)]);
+        let got = read_mcap(&f, aedat4::DEFAULT_MAX_UNPACKED);
+        assert_eq!(got.as_ref(), Ok(&want), "'{compression}'");
+        // A limit just at the chunk's unpacked size still reads; one byte less refuses it.
+        assert_eq!(
+            read_mcap(&f, plain.len()).as_ref(),
+            Ok(&want),
+            "'{compression}'"
+        );
+        let e = read_mcap(&f, plain.len() - 1).expect_err("over the limit");
+        assert!(
+            e.contains(&format!("over the {}-byte limit", plain.len() - 1))
+                && e.contains("crafted.mcap")
+                && e.contains(&format!("at byte {}", mcap_support::first_chunk_at())),
+            "'{compression}': {e}"
+        );
+    }
+}
+
+#[test]
+fn mcap_bombs_stop_at_the_declared_size() {
+    let (plain, _) = mcap_records(3000);
+    let at = mcap_support::first_chunk_at();
+    for (name, bomb) in [
+        // 512 MiB of zeros in a few KiB of zstd, without a declared content size.
+        ("zstd", mcap_support::zstd_zeros(512)),
+        // 64 MiB of zeros in LZ4.
+        ("LZ4", mcap_support::lz4(&vec![0u8; 64 << 20])),
+    ] {
+        assert!(bomb.len() < 1 << 20, "{name}: {}", bomb.len());
+        let chunk = |declared: u64| mcap_support::Chunk {
+            compression: name.to_ascii_lowercase(),
+            declared,
+            crc: 0,
+            packed: bomb.clone(),
+        };
+        let t = std::time::Instant::now();
+        let e = read_mcap(
+            &mcap_support::file(&[chunk(plain.len() as u64)]),
+            aedat4::DEFAULT_MAX_UNPACKED,
+        )
+        .expect_err("a bomb");
+        // Stopped after the declared size: far quicker than inflating it all into memory.
+        assert!(t.elapsed().as_secs_f64() < 2.0, "{:?}", t.elapsed());
+        assert!(
+            e.contains("crafted.mcap") && e.contains(&format!("at byte {at}")),
+            "{e}"
+        );
+        assert!(
+            e.contains(&format!(
+                "its {name} data inflates to more than the {} bytes it declares",
+                plain.len()
+            )),
+            "{e}"
+        );
+        // The same bytes declaring their true size are over the limit, before unpacking.
+        let e = read_mcap(
+            &mcap_support::file(&[chunk(512 << 20)]),
+            aedat4::DEFAULT_MAX_UNPACKED,
+        )
+        .expect_err("over the limit");
+        assert!(e.contains("over the 67108864-byte limit on a chunk"), "{e}");
+        // Declaring 2^64 - 1 bytes: refused, no overflow.
+        let e = read_mcap(&mcap_support::file(&[chunk(u64::MAX)]), 256 << 20)
+            .expect_err("impossible size");
+        assert!(
+            e.contains(&format!("declares {} bytes unpacked", u64::MAX)),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn mcap_chunks_that_lie_are_named() {
+    let (plain, _) = mcap_records(3000);
+    let read = |c: mcap_support::Chunk| {
+        read_mcap(&mcap_support::file(&[c]), aedat4::DEFAULT_MAX_UNPACKED).expect_err("a lie")
+    };
+    // A stored chunk must hold what it declares.
+    let mut c = mcap_support::chunk(&plain, "");
+    c.declared += 1;
+    let e = read(c);
+    assert!(e.contains("uncompressed, it declares"), "{e}");
+    // LZ4 that inflates to less than declared.
+    let mut c = mcap_support::chunk(&plain, "lz4");
+    c.declared += 7;
+    let e = read(c);
+    assert!(e.contains("inflates to not the"), "{e}");
+    // A wrong CRC.
+    let mut c = mcap_support::chunk(&plain, "zstd");
+    c.crc ^= 1;
+    let e = read(c);
+    assert!(e.contains("CRC"), "{e}");
+    // An unknown codec is named.
+    let mut c = mcap_support::chunk(&plain, "");
+    c.compression = "bz2".into();
+    let e = read(c);
+    assert!(e.contains("the chunk compression 'bz2'"), "{e}");
+}
+
+#[test]
+fn the_process_wide_limit_reaches_mcap_opened_by_path() {
+    let (plain, _) = mcap_records(3000);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("m.mcap");
+    std::fs::write(
+        &path,
+        mcap_support::file(&[mcap_support::chunk(&plain, "zstd")]),
+    )
+    .expect("w");
+    let limited = recording::OpenOptions {
+        max_unpacked: Some(plain.len() - 1),
+        ..recording::OpenOptions::default()
+    };
+    let e = recording::open_with(&path, &limited)
+        .err()
+        .expect("limited");
+    assert!(e.to_string().contains("limit on a chunk"), "{e}");
+    assert!(recording::open(&path).is_ok());
+}

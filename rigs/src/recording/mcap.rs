@@ -39,6 +39,9 @@ use crate::event::{Event, EventBatch};
 /// The magic bytes an MCAP file starts (and ends) with.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
+/// Room for a chunk record's header beyond the limit on its records.
+const CHUNK_HEADER_SLACK: usize = 4 << 10;
+
 /// A channel met in the file.
 struct Chan {
     topic: String,
@@ -106,9 +109,11 @@ impl Walker {
     fn open(path: &Path, limit: usize) -> Result<Self> {
         check_file(path)?;
         let file = File::open(path).map_err(|e| Error::io(path, e))?;
+        // A chunk record holds its header (tens of bytes) besides the unpacked size the limit
+        // is on; unpack checks that size.
         let options = LinearReaderOptions::default()
             .with_emit_chunks(true)
-            .with_record_length_limit(limit);
+            .with_record_length_limit(limit.saturating_add(CHUNK_HEADER_SLACK));
         Ok(Walker {
             file: BufReader::with_capacity(64 << 10, file),
             lin: LinearReader::new_with_options(options),
@@ -248,11 +253,10 @@ fn unpack<'a>(
                     // The window the frame may ask for, no larger than the limit.
                     let window_log = usize::BITS - limit.max(1 << 10).leading_zeros();
                     z.window_log_max(window_log.min(31)).map_err(fail)?;
-                    z.take(size + 1).read_to_end(unpacked)
+                    z.take(size.saturating_add(1)).read_to_end(unpacked)
                 }
-                "LZ4" => {
-                    lz4::Decoder::new(&d[..]).and_then(|z| z.take(size + 1).read_to_end(unpacked))
-                }
+                "LZ4" => lz4::Decoder::new(&d[..])
+                    .and_then(|z| z.take(size.saturating_add(1)).read_to_end(unpacked)),
                 _ => {
                     unpacked.extend_from_slice(&d);
                     Ok(d.len())
