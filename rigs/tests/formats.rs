@@ -549,7 +549,7 @@ fn ros1_encoded_mcap_channels_read() {
             let got = got.expect("reads");
             assert_eq!(got.events, b.events);
         } else {
-            let e = got.err().expect("json").to_string();
+            let e = got.expect_err("json").to_string();
             assert!(e.contains("'json'") && e.contains("json.mcap"), "{e}");
         }
     }

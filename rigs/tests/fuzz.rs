@@ -55,7 +55,12 @@ fn mcap_bytes(compression: Compression) -> Vec<u8> {
     } else {
         ""
     };
-    mcap_support::file(&[mcap_support::chunk(&plain, codec)])
+    let mut chunk = mcap_support::chunk(&plain, codec);
+    if codec.is_empty() {
+        // No CRC, so that mutations reach the records and the CDR decoder.
+        chunk.crc = 0;
+    }
+    mcap_support::file(&[chunk])
 }
 
 fn recording_bytes(format: Format, compression: Compression) -> Vec<u8> {
