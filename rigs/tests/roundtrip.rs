@@ -94,6 +94,22 @@ proptest! {
         prop_assert_eq!(back.events, concat(&bs).events);
     }
 
+    /// ROS 2 time holds int32 seconds, negative ones too; the messages keep the events' order
+    /// whatever their times (special events have no EventArray form).
+    #[test]
+    fn mcap_round_trip(
+        bs in batches(
+            event(i64::from(i32::MIN) * 1_000_000..=i64::from(i32::MAX) * 1_000_000 + 999_999, 346, 260),
+            Just(SpecialEvent { t_us: 0, kind: SpecialKind::ExternalInput }),
+            0,
+        )
+    ) {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let opts = WriteOptions { source: None, geometry: Some(Geometry { width: 346, height: 260 }) };
+        let back = round_trip(&dir.path().join("e.mcap"), Format::Mcap, &opts, &bs);
+        prop_assert_eq!(back.events, concat(&bs).events);
+    }
+
     #[test]
     fn aedat4_round_trip(
         compression in prop_oneof![Just(Compression::None), Just(Compression::Lz4), Just(Compression::Zstd)],
@@ -147,6 +163,7 @@ fn real_recordings_survive_conversion_to_every_format() {
             (Format::Aedat2, "x.aedat"),
             (Format::Aedat4, "x.aedat4"),
             (Format::Text, "x.txt"),
+            (Format::Mcap, "x.mcap"),
         ] {
             let opts = WriteOptions {
                 source: info.source.clone(),
