@@ -1,7 +1,8 @@
 //! Decoding speed of evade's readers, for `scripts/bench-peers.sh`.
 //!
 //! `read_speed gen DIR N` writes the same N synthetic DVS128 events (a moving edge plus
-//! noise) as `events.aedat`, `.aedat4`, `.txt`, `_evt2.raw`, `_evt3.raw`, `.dat` and `.bag`.
+//! noise) as `events.aedat`, `.aedat4`, `.txt`, `_evt2.raw`, `_evt3.raw`, `.dat`, `.bag` and
+//! `.mcap`.
 //! `read_speed read FILE [REPEATS]` decodes FILE into memory (`EventReader::read_all` into one
 //! `EventBatch`) on one thread, REPEATS times (default 5), and prints one JSON line with the
 //! event count and the best CPU and wall times, opening the file included. `--batches` reads
@@ -57,6 +58,7 @@ fn generate(dir: &Path, n: usize) -> evade_rigs::Result<()> {
         ("events_evt3.raw", Format::Evt3),
         ("events.dat", Format::Dat),
         ("events.bag", Format::Bag),
+        ("events.mcap", Format::Mcap),
     ] {
         let mut w = recording::create(&dir.join(name), format, &opts)?;
         for c in batch.events.chunks(EventBatch::DEFAULT_CAPACITY) {

@@ -25,18 +25,19 @@ use super::{EventReader, EventWriter, Format, Geometry, Sink, StreamInfo, WriteO
 use crate::error::{Error, Result};
 use crate::event::{Event, EventBatch};
 
-/// One topic of a bag, from its index.
+/// One topic of a bag, from its index (or of an MCAP file, see [`super::mcap::topics`]).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Topic {
     /// The topic name.
     pub name: String,
-    /// The message type (`dvs_msgs/EventArray`, ...).
+    /// The message type (`dvs_msgs/EventArray`, `dvs_msgs/msg/EventArray`, ...).
     pub msg_type: String,
     /// Messages on the topic.
     pub messages: u64,
-    /// Receive time of the first chunk holding the topic, ns since the epoch.
+    /// Receive time of the first chunk holding the topic, ns since the epoch (MCAP: the
+    /// earliest log time of its chunks or messages).
     pub start_ns: u64,
-    /// Receive time of the last chunk holding the topic, ns.
+    /// Receive time of the last chunk holding the topic, ns (MCAP: the latest log time).
     pub end_ns: u64,
 }
 

@@ -87,6 +87,8 @@ struct Walker {
     limit: usize,
     /// Byte offset of the next top-level record.
     offset: u64,
+    /// Bytes of the file not yet handed to `lin`.
+    unread: u64,
     /// The unpacked records of the current compressed chunk.
     unpacked: Vec<u8>,
     /// Schema id -> name.
@@ -107,7 +109,7 @@ type Visit<'v> = dyn FnMut(Msg<'_>, u64) -> Result<()> + 'v;
 
 impl Walker {
     fn open(path: &Path, limit: usize) -> Result<Self> {
-        check_file(path)?;
+        let len = check_file(path)?;
         let file = File::open(path).map_err(|e| Error::io(path, e))?;
         // A chunk record holds its header (tens of bytes) besides the unpacked size the limit
         // is on; unpack checks that size.
@@ -120,6 +122,7 @@ impl Walker {
             path: path.into(),
             limit,
             offset: MAGIC.len() as u64,
+            unread: len,
             unpacked: Vec::new(),
             schemas: HashMap::new(),
             channels: HashMap::new(),
@@ -135,6 +138,7 @@ impl Walker {
             path,
             limit,
             offset,
+            unread,
             unpacked,
             schemas,
             channels,
@@ -161,6 +165,8 @@ impl Walker {
             })?;
             match event {
                 LinearReadEvent::ReadRequest(n) => {
+                    // No more than the file holds (a cut record asks for what it declares).
+                    let n = n.min(usize::try_from(*unread).unwrap_or(usize::MAX).max(1));
                     let buf = lin.insert(n);
                     let got = loop {
                         match file.read(buf) {
@@ -169,6 +175,7 @@ impl Walker {
                             Err(e) => return Err(Error::io(&**path, e)),
                         }
                     };
+                    *unread = unread.saturating_sub(got as u64);
                     lin.notify_read(got);
                 }
                 LinearReadEvent::Record { opcode, data } => {

@@ -280,23 +280,48 @@ impl MessageDecoder {
                     ));
                 }
                 out.events.reserve(n);
-                for i in 0..n {
-                    let mut one = || -> Result<_, String> {
-                        let x = c.u16("x")?;
-                        let y = c.u16("y")?;
-                        let (sec, nsec) = c.time("ts")?;
+                let mut i = 0;
+                // Once an event's x falls 2 bytes past a 4-byte boundary, every event is 16
+                // bytes (x, y, 2 of padding, sec, nanosec, polarity, 1 of padding; the last
+                // without its padding): little-endian messages take that stride directly.
+                while i < n && !big && (c.at - c.origin + 1) & !1 & 3 != 2 {
+                    i += 1;
+                    self.cdr_event(&mut c, i - 1, out)?;
+                }
+                if i < n && !big {
+                    // The padding that aligns x, then the rest of the events.
+                    c.take((c.at - c.origin) & 1, "events")?;
+                    let body = c.take((n - i) * 16 - 1, "events")?;
+                    for (k, e) in body.chunks(16).enumerate() {
+                        let nsec = u32::from_le_bytes([e[10], e[11], e[12], e[13]]);
                         if nsec >= 1_000_000_000 {
-                            return Err(format!("ts.nanosec {nsec} is not below 1e9"));
+                            return Err(format!(
+                                "event {}: ts.nanosec {nsec} is not below 1e9",
+                                i + k
+                            ));
                         }
-                        Ok((x, y, sec, nsec, c.bool("polarity")?))
-                    };
-                    let (x, y, sec, nsec, on) = one().map_err(|e| format!("event {i}: {e}"))?;
-                    out.events.push(Event::new(
-                        sec * 1_000_000 + nsec as i64 / 1000,
-                        x,
-                        y,
-                        Polarity::from_on(on),
-                    ));
+                        let sec = i32::from_le_bytes([e[6], e[7], e[8], e[9]]) as i64;
+                        let on = match e[14] {
+                            0 => false,
+                            1 => true,
+                            p => {
+                                return Err(format!(
+                                    "event {}: polarity: bool byte {p} is not 0 or 1",
+                                    i + k
+                                ));
+                            }
+                        };
+                        out.events.push(Event::new(
+                            sec * 1_000_000 + nsec as i64 / 1000,
+                            u16::from_le_bytes([e[0], e[1]]),
+                            u16::from_le_bytes([e[2], e[3]]),
+                            Polarity::from_on(on),
+                        ));
+                    }
+                    i = n;
+                }
+                for i in i..n {
+                    self.cdr_event(&mut c, i, out)?;
                 }
             }
             EventMsgType::EventPacket => {
@@ -316,6 +341,27 @@ impl MessageDecoder {
                 msg.len() - c.at
             ));
         }
+        Ok(())
+    }
+
+    /// Decodes CDR event `i` of a `dvs_msgs/msg/EventArray` field by field.
+    fn cdr_event(&self, c: &mut Cur<'_>, i: usize, out: &mut EventBatch) -> Result<(), String> {
+        let mut one = || -> Result<_, String> {
+            let x = c.u16("x")?;
+            let y = c.u16("y")?;
+            let (sec, nsec) = c.time("ts")?;
+            if nsec >= 1_000_000_000 {
+                return Err(format!("ts.nanosec {nsec} is not below 1e9"));
+            }
+            Ok((x, y, sec, nsec, c.bool("polarity")?))
+        };
+        let (x, y, sec, nsec, on) = one().map_err(|e| format!("event {i}: {e}"))?;
+        out.events.push(Event::new(
+            sec * 1_000_000 + nsec as i64 / 1000,
+            x,
+            y,
+            Polarity::from_on(on),
+        ));
         Ok(())
     }
 
@@ -732,5 +778,18 @@ mod tests {
             .decode(&m, &mut EventBatch::default())
             .expect_err("bool 2");
         assert!(e.contains("event 0"), "{e}");
+        // The second event is read at the 16-byte stride: its checks hold there too.
+        let mut m = CDR_ARRAY;
+        m[60] = 2;
+        let e = MessageDecoder::with_wire(EventMsgType::DvsEventArray, Wire::Cdr)
+            .decode(&m, &mut EventBatch::default())
+            .expect_err("bool 2");
+        assert!(e.contains("event 1") && e.contains("bool byte 2"), "{e}");
+        let mut m = CDR_ARRAY;
+        m[56..60].copy_from_slice(&1_000_000_000u32.to_le_bytes());
+        let e = MessageDecoder::with_wire(EventMsgType::DvsEventArray, Wire::Cdr)
+            .decode(&m, &mut EventBatch::default())
+            .expect_err("nanosec 1e9");
+        assert!(e.contains("event 1") && e.contains("nanosec"), "{e}");
     }
 }
