@@ -101,6 +101,10 @@ fn truncated_mcap_files_are_errors() {
             Err(msg) => assert!(msg.contains("cut.mcap"), "cut {cut}: {msg}"),
         }
     }
+    // Cut inside a record (as a recording killed mid-write): named, with the record's offset.
+    std::fs::write(&p, &bytes[..bytes.len() / 2]).expect("write");
+    let msg = read_bag(&p).expect_err("cut");
+    assert!(msg.contains("cut off") && msg.contains("at byte"), "{msg}");
 }
 
 #[path = "support/mcap.rs"]

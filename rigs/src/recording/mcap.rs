@@ -151,7 +151,8 @@ impl Walker {
                 ::mcap::McapError::UnexpectedEof => corrupt(
                     path,
                     *offset,
-                    "the file ends inside this record (was the recording cut off?)",
+                    "the file ends inside this record (was the recording cut off? `mcap recover` \
+                     rewrites what is readable)",
                 ),
                 ::mcap::McapError::RecordTooLarge { opcode, len } => corrupt(
                     path,
