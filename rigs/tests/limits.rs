@@ -452,6 +452,19 @@ fn mcap_chunks_stored_zstd_or_lz4_read_up_to_the_limit() {
     }
 }
 
+/// A zstd chunk of two frames (as a streaming compressor may write) reads whole.
+#[test]
+fn mcap_zstd_chunks_of_several_frames_read() {
+    let (plain, want) = mcap_records(3000);
+    let mut c = mcap_support::chunk(&plain, "zstd");
+    let half = plain.len() / 2;
+    c.packed = mcap_support::zstd(&plain[..half]);
+    c.packed
+        .extend_from_slice(&mcap_support::zstd(&plain[half..]));
+    let got = read_mcap(&mcap_support::file(&[c]), aedat4::DEFAULT_MAX_UNPACKED);
+    assert_eq!(got.as_ref(), Ok(&want));
+}
+
 #[test]
 fn mcap_bombs_stop_at_the_declared_size() {
     let (plain, _) = mcap_records(3000);
@@ -520,7 +533,10 @@ fn mcap_chunks_that_lie_are_named() {
     let mut c = mcap_support::chunk(&plain, "lz4");
     c.declared += 7;
     let e = read(c);
-    assert!(e.contains("inflates to not the"), "{e}");
+    assert!(
+        e.contains(&format!("bytes, not the {}", plain.len() + 7)),
+        "{e}"
+    );
     // A wrong CRC.
     let mut c = mcap_support::chunk(&plain, "zstd");
     c.crc ^= 1;

@@ -255,9 +255,7 @@ fn unpack<'a>(
             // One byte more than declared tells data that inflates to more.
             let got = match name {
                 "zstd" => {
-                    let mut z = zstd::stream::read::Decoder::with_buffer(&d[..])
-                        .map_err(fail)?
-                        .single_frame();
+                    let mut z = zstd::stream::read::Decoder::with_buffer(&d[..]).map_err(fail)?;
                     // The window the frame may ask for, no larger than the limit.
                     let window_log = usize::BITS - limit.max(1 << 10).leading_zeros();
                     z.window_log_max(window_log.min(31)).map_err(fail)?;
@@ -271,20 +269,16 @@ fn unpack<'a>(
                 }
             }
             .map_err(fail)? as u64;
-            if got != size {
-                let more = if got > size { "more than" } else { "not" };
+            let name = if name.is_empty() { "stored" } else { name };
+            if got > size {
                 return Err(bad(format!(
-                    "its {} data inflates to {more} the {size} bytes it declares{}",
-                    if name.is_empty() {
-                        "uncompressed"
-                    } else {
-                        name
-                    },
-                    if got > size {
-                        " (a decompression bomb?)"
-                    } else {
-                        ""
-                    }
+                    "its {name} data inflates to more than the {size} bytes it declares (a \
+                     decompression bomb?)"
+                )));
+            }
+            if got < size {
+                return Err(bad(format!(
+                    "its {name} data inflates to {got} bytes, not the {size} it declares"
                 )));
             }
             unpacked
