@@ -503,6 +503,7 @@ fn scan_topics(path: &Path, limit: usize) -> Result<Vec<Topic>> {
 /// Streaming reader of one event topic of an MCAP file.
 pub struct Reader {
     walker: Walker,
+    path: PathBuf,
     info: StreamInfo,
     topic: Topic,
     kind: EventMsgType,
@@ -534,6 +535,7 @@ impl Reader {
             })?;
         let mut r = Reader {
             walker: Walker::open(path, max_unpacked)?,
+            path: path.into(),
             info: StreamInfo {
                 format: Format::Mcap,
                 source: Some(format!("{} ({})", chosen.name, chosen.msg_type)),
@@ -564,6 +566,7 @@ impl Reader {
         while !self.done && self.pending.batch.is_empty() {
             let Reader {
                 walker,
+                path,
                 topic,
                 kind,
                 decoder,
@@ -571,7 +574,6 @@ impl Reader {
                 message,
                 ..
             } = self;
-            let path = walker.path.clone();
             let mut visit = |m: Msg<'_>, at: u64| -> Result<()> {
                 if m.channel.topic != topic.name {
                     return Ok(());
@@ -579,7 +581,7 @@ impl Reader {
                 let index = *message;
                 *message += 1;
                 let fail = |reason: String| Error::Corrupt {
-                    path: path.clone(),
+                    path: path.to_path_buf(),
                     offset: at,
                     reason: format!(
                         "message {index} of {} (in the record at this byte): {reason}",
