@@ -765,6 +765,43 @@ fn next_edge(t_us: f64, hz: f64, duty: f64) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// How [`simulate_with`] solves the pixels.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Solve {
+    /// While the board holds still, a pixel whose state repeats from one period of the LED
+    /// pattern to the next replays its cached events ([`super::replay`]); otherwise exact.
+    #[default]
+    Replay,
+    /// Every pixel solved in closed form at every call (the plain simulator, the reference the
+    /// replay is tested against).
+    Exact,
+}
+
+/// The period of the whole LED pattern and the sensor's flushes, µs, when the LEDs' periods
+/// are whole microseconds and their common multiple with the flush period is at most a second
+/// (the inputs of a still board then repeat with it); `None` otherwise.
+fn pattern_period_us(freqs: &[f64], flush_us: u64) -> Option<f64> {
+    fn gcd(a: u64, b: u64) -> u64 {
+        if b == 0 { a } else { gcd(b, a % b) }
+    }
+    let mut lcm = flush_us;
+    for &hz in freqs {
+        let p = 1e6 / hz;
+        if !(p.is_finite() && p >= 1.0 && (p - p.round()).abs() < 1e-9) {
+            return None;
+        }
+        let p = p.round() as u64;
+        lcm = lcm / gcd(lcm, p) * p;
+        if lcm > 1_000_000 {
+            return None;
+        }
+    }
+    Some(lcm as f64)
+}
+
+/// The sensors are flushed every this many µs.
+const FLUSH_US: f64 = 1000.0;
+
 /// Runs the sweep, handing each camera's events to `sink(camera_index, events)` as they are
 /// produced (in time order per camera). Returns the truth.
 pub fn simulate(
@@ -773,6 +810,19 @@ pub fn simulate(
     config: &BoardSweepConfig,
     params: &super::PixelParams,
     seed: u64,
+    sink: &mut super::EventSink<'_>,
+) -> Result<BoardTruth, SimError> {
+    simulate_with(rig, board, config, params, seed, Solve::default(), sink)
+}
+
+/// [`simulate`], solving the pixels as `solve` says.
+pub fn simulate_with(
+    rig: &Rig,
+    board: &Board,
+    config: &BoardSweepConfig,
+    params: &super::PixelParams,
+    seed: u64,
+    solve: Solve,
     sink: &mut super::EventSink<'_>,
 ) -> Result<BoardTruth, SimError> {
     params.validate().map_err(SimError::Config)?;
@@ -835,14 +885,22 @@ pub fn simulate(
     let mut distinct: Vec<f64> = freqs.clone();
     distinct.sort_by(f64::total_cmp);
     distinct.dedup();
+    if solve == Solve::Replay {
+        let period = pattern_period_us(&distinct, FLUSH_US as u64);
+        for v in views.iter_mut() {
+            v.sensor.set_replay_period(period);
+        }
+    }
     let mut t = 0.0;
     let mut next_motion = 0.0;
-    let mut next_flush = 1000.0;
+    let mut next_flush = FLUSH_US;
     let mut on = vec![false; freqs.len()];
     while t < end {
         let (pose, moving) = timeline.pose_at(t);
         let motion_due = t >= next_motion;
         for v in views.iter_mut() {
+            // A moving board's inputs do not repeat: solve exactly without the caches.
+            v.sensor.pause_replay(moving);
             changed.clear();
             if moving && motion_due {
                 v.update_base(board, &pose, &board_tex, config, &mut changed);
@@ -870,7 +928,7 @@ pub fn simulate(
                 v.sensor.flush(next_flush, &mut out);
                 sink(k, &out)?;
             }
-            next_flush += 1000.0;
+            next_flush += FLUSH_US;
         }
         t = next;
     }
@@ -898,6 +956,51 @@ pub fn simulate(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::{Event, catalog};
+
+    fn sweep(solve: Solve, seed: u64) -> [Vec<Event>; 2] {
+        let rig = catalog::load_rig("paper").expect("rig");
+        let board = catalog::load_board("led-board-5x5-marker").expect("board");
+        let config = BoardSweepConfig {
+            poses: 2,
+            hold_s: 0.15,
+            move_s: 0.05,
+            lead_in_s: 0.01,
+            ..BoardSweepConfig::default()
+        };
+        let mut ev = [Vec::new(), Vec::new()];
+        let params = crate::sim::PixelParams::default();
+        simulate_with(&rig, &board, &config, &params, seed, solve, &mut |k, e| {
+            ev[k].extend_from_slice(e);
+            Ok(())
+        })
+        .expect("sim");
+        ev
+    }
+
+    /// The replay of still boards' pixels changes no event of a stereo sweep (holds, a move,
+    /// noise, jitter): the fast and the exact simulator agree event for event.
+    #[test]
+    fn the_replayed_sweep_equals_the_exact_one() {
+        for seed in [1, 2] {
+            let exact = sweep(Solve::Exact, seed);
+            let fast = sweep(Solve::Replay, seed);
+            for k in 0..2 {
+                assert!(exact[k].len() > 100_000, "{}", exact[k].len());
+                assert_eq!(exact[k].len(), fast[k].len(), "seed {seed} camera {k}");
+                let differ = exact[k].iter().zip(&fast[k]).position(|(a, b)| a != b);
+                assert_eq!(differ, None, "seed {seed} camera {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_pattern_period_is_the_common_multiple() {
+        assert_eq!(pattern_period_us(&[500.0, 1000.0], 1000), Some(2000.0));
+        assert_eq!(pattern_period_us(&[400.0], 1000), Some(5000.0));
+        assert_eq!(pattern_period_us(&[300.0], 1000), None);
+        assert_eq!(pattern_period_us(&[0.7], 1000), None);
+    }
 
     /// Regression: edge times computed as `k·period` can land a hair below the edge, where the
     /// LED read the old state and skipped a whole half period.

@@ -16,6 +16,7 @@
 pub mod board_sweep;
 pub mod led_toggle;
 pub mod pixel;
+pub mod replay;
 pub mod sensor;
 pub mod texture;
 pub mod throw;

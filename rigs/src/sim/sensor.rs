@@ -11,6 +11,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use super::pixel::{Pixel, PixelParams};
+use super::replay::Replay;
 use crate::camera::CameraModel;
 use crate::event::{Event, Polarity};
 
@@ -39,6 +40,11 @@ pub struct Sensor {
     bus_free_us: f64,
     last_out_us: i64,
     emitted: u64,
+    /// Cached solves replayed under a periodic input (`None`: every call solved exactly).
+    replay: Option<Replay>,
+    /// Whether the replay is paused (the input is known not to repeat: calls solved exactly
+    /// without looking up or filling the caches).
+    replay_paused: bool,
 }
 
 impl Sensor {
@@ -95,6 +101,8 @@ impl Sensor {
             bus_free_us: f64::NEG_INFINITY,
             last_out_us: i64::MIN,
             emitted: 0,
+            replay: None,
+            replay_paused: false,
         };
         s.noise_next_us = t0_us + s.noise_gap_us();
         s
@@ -118,6 +126,28 @@ impl Sensor {
     /// Events handed out so far.
     pub fn emitted(&self) -> u64 {
         self.emitted
+    }
+
+    /// Replays each pixel's cached solve of the same phase of `period_us` when its state
+    /// matches it (see [`super::replay`]): for inputs periodic with `period_us`, such as an LED
+    /// board held still. `None` (the default) solves every call exactly. The events agree with
+    /// the exact solver's within the bound the module states.
+    pub fn set_replay_period(&mut self, period_us: Option<f64>) {
+        self.replay = period_us
+            .filter(|p| p.is_finite() && *p > 0.0)
+            .map(|p| Replay::new(self.pixels.len(), p));
+    }
+
+    /// Pauses the replay (`true`) while the input is known not to repeat, such as while the
+    /// board moves, or resumes it. Only the speed changes: a cached solve is replayed only
+    /// when the pixel's state matches it.
+    pub fn pause_replay(&mut self, paused: bool) {
+        self.replay_paused = paused;
+    }
+
+    /// Pixel calls replayed and solved exactly so far (`None` without replay).
+    pub fn replay_counts(&self) -> Option<(u64, u64)> {
+        self.replay.as_ref().map(Replay::counts)
     }
 
     /// The intensity pixel `index` currently sees.
@@ -163,7 +193,15 @@ impl Sensor {
         let refr = self.params.refractory_us;
         let raw = &mut self.raw;
         let idx = index as u32;
-        self.pixels[index].set_input(t_us, u, tau, refr, |t, on| raw.push((t, idx, on)));
+        let p = &mut self.pixels[index];
+        match self.replay.as_mut().filter(|_| !self.replay_paused) {
+            Some(r) => {
+                r.advance(p, idx, t_us, refr, raw);
+                p.u = u;
+                p.tau_us = tau;
+            }
+            None => p.set_input(t_us, u, tau, refr, |t, on| raw.push((t, idx, on))),
+        }
         self.commit_raw();
         if !self.is_active[index] {
             self.is_active[index] = true;
@@ -179,12 +217,16 @@ impl Sensor {
             return;
         }
         let refr = self.params.refractory_us;
+        let mut replay = self.replay.as_mut().filter(|_| !self.replay_paused);
         let mut i = 0;
         while i < self.active.len() {
             let idx = self.active[i] as usize;
             let raw = &mut self.raw;
             let p = &mut self.pixels[idx];
-            p.advance(t_us, refr, |t, on| raw.push((t, idx as u32, on)));
+            match replay.as_deref_mut() {
+                Some(r) => r.advance(p, idx as u32, t_us, refr, raw),
+                None => p.advance(t_us, refr, |t, on| raw.push((t, idx as u32, on))),
+            }
             if p.settled() {
                 self.is_active[idx] = false;
                 self.active.swap_remove(i);
