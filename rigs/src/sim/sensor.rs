@@ -203,7 +203,9 @@ impl Sensor {
             None => p.set_input(t_us, u, tau, refr, |t, on| raw.push((t, idx, on))),
         }
         self.commit_raw();
-        if !self.is_active[index] {
+        // A settled pixel makes no event before its input changes again: flushes need not
+        // advance it (its next input change relaxes it in one step).
+        if !self.is_active[index] && !self.pixels[index].settled() {
             self.is_active[index] = true;
             self.active.push(idx);
         }
