@@ -1,11 +1,12 @@
-//! Simulator speed: simulated seconds per wall second for a stereo 128 x 128 board sweep and
-//! throws (events discarded, so file I/O is not measured).
+//! Simulator speed: simulated seconds per wall second for a stereo 128 x 128 board sweep (with
+//! the still board's pixels replayed, the default, and solved exactly) and throws (events
+//! discarded, so file I/O is not measured).
 
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use evade_rigs::sim::PixelParams;
-use evade_rigs::sim::board_sweep::{self, BoardSweepConfig};
+use evade_rigs::sim::board_sweep::{self, BoardSweepConfig, Solve};
 use evade_rigs::sim::throw::{self, Aim, ThrowConfig};
 use evade_rigs::{Board, Rig, catalog};
 
@@ -19,17 +20,34 @@ fn scenes(c: &mut Criterion) {
         poses: 3,
         ..BoardSweepConfig::default()
     };
-    g.bench_function("board_sweep_3_poses_2.05s", |b| {
-        b.iter(|| {
-            let mut n = 0usize;
-            board_sweep::simulate(&rig, &board, &config, &params, 7, &mut |_, ev| {
-                n += ev.len();
-                Ok(())
+    let sweep_s = config.lead_in_s
+        + config.poses as f64 * config.hold_s
+        + (config.poses - 1) as f64 * config.move_s;
+    // The default (still boards' pixels replayed) and the exact solver it is tested against.
+    for (name, solve) in [
+        ("board_sweep", Solve::Replay),
+        ("exact_sweep", Solve::Exact),
+    ] {
+        g.bench_function(format!("{name}_3_poses_{sweep_s:.2}s"), |b| {
+            b.iter(|| {
+                let mut n = 0usize;
+                board_sweep::simulate_with(
+                    &rig,
+                    &board,
+                    &config,
+                    &params,
+                    7,
+                    solve,
+                    &mut |_, ev| {
+                        n += ev.len();
+                        Ok(())
+                    },
+                )
+                .expect("sim");
+                black_box(n)
             })
-            .expect("sim");
-            black_box(n)
-        })
-    });
+        });
+    }
     for (name, aim) in [("throw_hit", Aim::Hit), ("throw_miss", Aim::Miss)] {
         let config = ThrowConfig {
             aim,

@@ -6,6 +6,8 @@
 //!   period), so event times fall between simulation steps.
 //! - [`sensor`]: the array, with background-activity noise, timestamp jitter, 1 µs
 //!   quantisation and an optional bus limit.
+//! - [`replay`]: under a periodic input (a still LED board) a pixel whose state repeats from one
+//!   period to the next replays its cached solve instead of solving again.
 //! - Scenes: [`board_sweep`] (an LED board held at N poses), [`throw`] (a ball thrown at the
 //!   vehicle) and [`led_toggle`] (one LED switched at given instants).
 //!
