@@ -958,14 +958,15 @@ mod tests {
     use super::*;
     use crate::{Event, catalog};
 
-    fn sweep(solve: Solve, seed: u64) -> [Vec<Event>; 2] {
-        let rig = catalog::load_rig("paper").expect("rig");
+    fn sweep(solve: Solve, seed: u64, rig: &str, spot: SpotModel) -> [Vec<Event>; 2] {
+        let rig = catalog::load_rig(rig).expect("rig");
         let board = catalog::load_board("led-board-5x5-marker").expect("board");
         let config = BoardSweepConfig {
             poses: 2,
             hold_s: 0.15,
             move_s: 0.05,
             lead_in_s: 0.01,
+            spot,
             ..BoardSweepConfig::default()
         };
         let mut ev = [Vec::new(), Vec::new()];
@@ -982,9 +983,17 @@ mod tests {
     /// noise, jitter): the fast and the exact simulator agree event for event.
     #[test]
     fn the_replayed_sweep_equals_the_exact_one() {
-        for seed in [1, 2] {
-            let exact = sweep(Solve::Exact, seed);
-            let fast = sweep(Solve::Replay, seed);
+        let disc = SpotModel::DiscPsf {
+            psf_sigma_px: [0.5, 0.8],
+            saturation: 20.0,
+        };
+        for (seed, rig, spot) in [
+            (1, "paper", SpotModel::Gaussian),
+            (2, "paper", SpotModel::Gaussian),
+            (3, "dvs128-4mm", disc),
+        ] {
+            let exact = sweep(Solve::Exact, seed, rig, spot);
+            let fast = sweep(Solve::Replay, seed, rig, spot);
             for k in 0..2 {
                 assert!(exact[k].len() > 100_000, "{}", exact[k].len());
                 assert_eq!(exact[k].len(), fast[k].len(), "seed {seed} camera {k}");

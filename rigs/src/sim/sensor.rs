@@ -334,7 +334,49 @@ fn sort_by_time_then_pixel(
 #[cfg(test)]
 mod tests {
     use super::sort_by_time_then_pixel;
+    use super::{PixelParams, Sensor};
+    use crate::camera::CameraModel;
+    use crate::event::Event;
     use proptest::prelude::*;
+
+    /// A 16 x 16 sensor whose 40 first pixels see a 1 kHz square wave of different heights
+    /// (with noise and jitter), flushed every ms; its events and replay counts.
+    fn blinking(period: Option<f64>) -> (Vec<Event>, Option<(u64, u64)>) {
+        let params = PixelParams {
+            noise_hz: 50.0,
+            ..PixelParams::default()
+        };
+        let mut s = Sensor::new(CameraModel::ideal(16, 16, 20.0), params, 9, 0.3, 0.0);
+        s.set_replay_period(period);
+        let (mut all, mut out) = (Vec::new(), Vec::new());
+        for k in 0..400 {
+            let t = k as f64 * 500.0;
+            if k % 2 == 0 && k > 0 {
+                s.flush(t, &mut out);
+                all.extend_from_slice(&out);
+            }
+            for i in 0..40 {
+                let v = if k % 2 == 0 { 0.5 + i as f64 } else { 0.3 };
+                s.set_intensity(i, t, v);
+            }
+        }
+        s.flush(200_000.0, &mut out);
+        all.extend_from_slice(&out);
+        (all, s.replay_counts())
+    }
+
+    /// The sensor with replay hands out the exact sensor's events (pixels, noise, jitter, the
+    /// flush list's order), and replays most calls.
+    #[test]
+    fn a_replaying_sensor_emits_the_exact_sensors_events() {
+        let (exact, none) = blinking(None);
+        let (fast, counts) = blinking(Some(1000.0));
+        assert_eq!(none, None);
+        assert!(exact.len() > 10_000, "{}", exact.len());
+        assert_eq!(exact, fast);
+        let (hits, misses) = counts.expect("replay on");
+        assert!(hits > 10 * misses, "{hits} replayed, {misses} solved");
+    }
 
     proptest! {
         #[test]
