@@ -678,7 +678,7 @@ fn gaussian_spot(
     for y in (cy - reach).max(0)..=(cy + reach).min(cam.height as i64 - 1) {
         for x in (cx - reach).max(0)..=(cx + reach).min(cam.width as i64 - 1) {
             let d2 = (x as f64 - uv.x).powi(2) + (y as f64 - uv.y).powi(2);
-            let w = peak * (-d2 / (2.0 * var)).exp();
+            let w = peak * libm::exp(-d2 / (2.0 * var));
             // Contributions below 1 % of the spot's peak change no pixel's log
             // intensity by more than a fraction of a threshold.
             if w > 1e-2 * peak {

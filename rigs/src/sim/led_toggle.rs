@@ -63,7 +63,7 @@ impl LedToggle {
             for x in (cx - reach).max(0)..=(cx + reach).min(camera.width as i64 - 1) {
                 let d2 = (x as f64 - config.centre_px.x).powi(2)
                     + (y as f64 - config.centre_px.y).powi(2);
-                let w = config.peak * (-d2 / (2.0 * config.sigma_px * config.sigma_px)).exp();
+                let w = config.peak * libm::exp(-d2 / (2.0 * config.sigma_px * config.sigma_px));
                 if w > 1e-3 * config.peak {
                     spot.push(((y * camera.width as i64 + x) as usize, w));
                 }

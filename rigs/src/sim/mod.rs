@@ -13,7 +13,9 @@
 //!
 //! Only pixels whose input changes are touched, which is what makes a stereo 128 x 128 scene
 //! run many times faster than real time. Runs are deterministic for a seed (ChaCha8 streams,
-//! `libm` transcendental functions).
+//! `libm` for the scenes' and pixels' transcendental functions, so a seed gives the same
+//! events on any platform; the poses' rotations are nalgebra's, on the platform's `sin` and
+//! `cos`).
 
 pub mod board_sweep;
 pub mod led_toggle;

@@ -328,7 +328,7 @@ struct Jitter {
 impl Jitter {
     fn pose(&self, t_us: f64) -> (Rotation3<f64>, Vector3<f64>) {
         let t = t_us * 1e-6;
-        let s = |i: usize| (2.0 * std::f64::consts::PI * self.freq[i] * t + self.phase[i]).sin();
+        let s = |i: usize| libm::sin(2.0 * std::f64::consts::PI * self.freq[i] * t + self.phase[i]);
         let tr = Vector3::new(
             self.amp_t.x * s(0),
             self.amp_t.y * s(1),
@@ -423,7 +423,7 @@ pub fn simulate(
     let a = approach.cross(&Vector3::y()).normalize();
     let b = approach.cross(&a).normalize();
     let phi: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-    let dir = a * phi.cos() + b * phi.sin();
+    let dir = a * libm::cos(phi) + b * libm::sin(phi);
     let launch_us = config.lead_in_s * 1e6;
     let mut aim_d = miss;
     // Long enough for the slowest throw to pass the vehicle.
