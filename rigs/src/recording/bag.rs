@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 
 use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
 
-use super::pending::Pending;
+use super::pending::{self, Pending, Units};
 use super::rosmsg::{self, EventMsgType, MessageDecoder};
 use super::{EventReader, EventWriter, Format, Geometry, Sink, StreamInfo, WriteOptions};
 use crate::error::{Error, Result};
@@ -507,6 +507,12 @@ impl Reader {
     pub fn topic(&self) -> &Topic {
         &self.topic
     }
+}
+
+impl Units for Reader {
+    fn pending(&mut self) -> &mut Pending {
+        &mut self.pending
+    }
 
     /// Decodes the next chunk holding the topic into `pending`; false when none is left.
     fn refill(&mut self) -> Result<bool> {
@@ -563,15 +569,7 @@ impl EventReader for Reader {
     }
 
     fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
-        batch.clear();
-        let max = EventBatch::DEFAULT_CAPACITY;
-        while batch.events.len() < max {
-            if self.pending.is_drained() && !self.refill()? {
-                break;
-            }
-            self.pending.drain_into(batch, max);
-        }
-        Ok(!batch.is_empty())
+        pending::read_batch(self, batch)
     }
 
     fn position(&self) -> u64 {

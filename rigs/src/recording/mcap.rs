@@ -30,7 +30,7 @@ use ::mcap::sans_io::{
 };
 
 use super::bag::{Topic, choose_topic};
-use super::pending::Pending;
+use super::pending::{self, Pending, Units};
 use super::rosmsg::{self, EventMsgType, MessageDecoder, Wire};
 use super::{EventReader, EventWriter, Format, Geometry, Sink, StreamInfo, WriteOptions};
 use crate::error::{Error, Result};
@@ -559,6 +559,12 @@ impl Reader {
     pub fn topic(&self) -> &Topic {
         &self.topic
     }
+}
+
+impl Units for Reader {
+    fn pending(&mut self) -> &mut Pending {
+        &mut self.pending
+    }
 
     /// Decodes records into `pending` until it holds events; false at the end of the file.
     fn refill(&mut self) -> Result<bool> {
@@ -625,15 +631,7 @@ impl EventReader for Reader {
     }
 
     fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
-        batch.clear();
-        let max = EventBatch::DEFAULT_CAPACITY;
-        while batch.events.len() < max {
-            if self.pending.is_drained() && !self.refill()? {
-                break;
-            }
-            self.pending.drain_into(batch, max);
-        }
-        Ok(!batch.is_empty())
+        pending::read_batch(self, batch)
     }
 
     fn position(&self) -> u64 {

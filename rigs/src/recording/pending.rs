@@ -1,7 +1,30 @@
 //! The events of one decoded unit (a bag chunk, an MCAP record) handed out batch by batch,
 //! shared by the ROS readers.
 
+use crate::error::Result;
 use crate::event::EventBatch;
+
+/// A reader that decodes its file one unit at a time into a [`Pending`].
+pub(crate) trait Units {
+    /// The decoded unit's events waiting to be handed out.
+    fn pending(&mut self) -> &mut Pending;
+    /// Decodes the next unit into [`Units::pending`]; false at the end of the stream.
+    fn refill(&mut self) -> Result<bool>;
+}
+
+/// [`crate::recording::EventReader::read_batch`] for a [`Units`] reader: fills `batch` with
+/// up to [`EventBatch::DEFAULT_CAPACITY`] events, unit after unit.
+pub(crate) fn read_batch(r: &mut impl Units, batch: &mut EventBatch) -> Result<bool> {
+    batch.clear();
+    let max = EventBatch::DEFAULT_CAPACITY;
+    while batch.events.len() < max {
+        if r.pending().is_drained() && !r.refill()? {
+            break;
+        }
+        r.pending().drain_into(batch, max);
+    }
+    Ok(!batch.is_empty())
+}
 
 /// Decoded events waiting to be handed out, pixel events in order with the special events
 /// merged in by timestamp.
