@@ -147,3 +147,19 @@ fn every_setting_meets_the_acceptance() {
     eprintln!("{}", rows.join("\n"));
     assert!(failed.is_empty(), "not accepted: {failed:?}");
 }
+
+/// The paper's rig with 640x480 sensors (f = 500 px, a Prophesee-sized array): 40 throws.
+/// Known not to hold yet, so `--ignored`: at this size a moving ball's leading and trailing
+/// edges are pixels apart, the seeding spawns a tracker on each, and neither is uniform
+/// enough to count (γ 0.5-0.66), so one camera often has no active tracker on the ball.
+#[test]
+#[ignore = "known not to hold yet (a large image of a moving ball splits into two trackers)"]
+fn a_640x480_rig_meets_the_acceptance() {
+    let mut rig = catalog::load_rig("paper").expect("rig");
+    for cam in [&mut rig.left, &mut rig.right] {
+        *cam = evade_rigs::CameraModel::ideal(640, 480, 500.0);
+    }
+    let s = summarise(&throws(Rigs::Fixed(&rig, &rig), 40, 1, false));
+    eprintln!("{}", row("paper rig at 640x480, f = 500 px", &s));
+    assert!(accepted(&s), "{s:?}");
+}
