@@ -19,7 +19,7 @@ use std::io::{BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use super::chunked::Chunked;
-use super::{EventReader, EventWriter, Format, Geometry, Sink, StreamInfo, WriteOptions};
+use super::{EventWriter, Format, Geometry, Sink, StreamInfo, WriteOptions};
 use crate::error::{Error, Result};
 use crate::event::{Event, EventBatch, Polarity, SpecialEvent, SpecialKind};
 
@@ -174,25 +174,7 @@ impl<R: Read + Send> Reader<R> {
     }
 }
 
-impl<R: Read + Send> EventReader for Reader<R> {
-    fn info(&self) -> &StreamInfo {
-        &self.info
-    }
-
-    fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
-        batch.clear();
-        self.fill(batch, EventBatch::DEFAULT_CAPACITY)?;
-        Ok(!batch.is_empty())
-    }
-
-    fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
-        self.fill(out, usize::MAX)
-    }
-
-    fn position(&self) -> u64 {
-        self.src.offset()
-    }
-}
+filling_reader!(r => r.src.offset());
 
 impl<R: Read + Send> Reader<R> {
     /// Appends records to `batch` until it holds `max` events or the stream ends.
@@ -579,6 +561,7 @@ impl<W: Sink> Writer<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::recording::EventReader;
     use proptest::prelude::*;
 
     proptest! {

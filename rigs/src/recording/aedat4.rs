@@ -20,7 +20,7 @@ use lz4_flex::frame::{BlockSize, FrameDecoder, FrameEncoder, FrameInfo};
 use planus::ReadAsRoot;
 
 use super::aedat4_fb as fb;
-use super::{EventReader, EventWriter, Format, Geometry, Sink, StreamInfo, WriteOptions};
+use super::{EventWriter, Format, Geometry, Sink, StreamInfo, WriteOptions};
 use crate::error::{Error, Result};
 use crate::event::{Event, EventBatch, Polarity, SpecialEvent, SpecialKind};
 
@@ -470,25 +470,7 @@ fn trigger_source(kind: SpecialKind) -> i8 {
     }
 }
 
-impl<R: Read + Send> EventReader for Reader<R> {
-    fn info(&self) -> &StreamInfo {
-        &self.info
-    }
-
-    fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
-        batch.clear();
-        self.fill(batch, EventBatch::DEFAULT_CAPACITY)?;
-        Ok(!batch.is_empty())
-    }
-
-    fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
-        self.fill(out, usize::MAX)
-    }
-
-    fn position(&self) -> u64 {
-        self.offset
-    }
-}
+filling_reader!(r => r.offset);
 
 impl<R: Read + Send> Reader<R> {
     /// Appends the events of the next packets to `batch` until it holds `max` events or the

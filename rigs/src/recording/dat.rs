@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use super::chunked::Chunked;
 use super::evt3::finish_writer;
 use super::prophesee::{self, Header};
-use super::{EventReader, EventWriter, Format, Sink, StreamInfo, WriteOptions};
+use super::{EventWriter, Format, Sink, StreamInfo, WriteOptions};
 use crate::error::{Error, Result};
 use crate::event::{Event, EventBatch, Polarity};
 
@@ -195,25 +195,7 @@ fn decode_plain(bytes: &[u8], clock: &mut Clock, out: &mut Vec<Event>) -> Result
     Ok(())
 }
 
-impl<R: Read + Send> EventReader for Reader<R> {
-    fn info(&self) -> &StreamInfo {
-        &self.info
-    }
-
-    fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
-        batch.clear();
-        self.fill(batch, EventBatch::DEFAULT_CAPACITY)?;
-        Ok(!batch.is_empty())
-    }
-
-    fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
-        self.fill(out, usize::MAX)
-    }
-
-    fn position(&self) -> u64 {
-        self.src.offset()
-    }
-}
+filling_reader!(r => r.src.offset());
 
 /// DAT v2 writer (EventCD records). Timestamps must lie in `0..2^32` µs (71 min; shift them
 /// with `--rebase`); special events have no DAT form and are counted, not written.

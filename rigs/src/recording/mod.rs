@@ -11,6 +11,41 @@
 //! `rec.mcap#/dvs/left/events`) names one topic. [`create`] makes a writer that replaces its output atomically when
 //! [`EventWriter::finish`] is called.
 
+/// [`EventReader`] for a streaming `Reader<R>` that appends events to a batch with
+/// `fn fill(&mut self, batch: &mut EventBatch, max: usize) -> Result<()>` and keeps its
+/// `info: StreamInfo`; `position` is the byte offset the expression gives for `$r` (the
+/// reader). `read_batch` fills up to [`EventBatch::DEFAULT_CAPACITY`], `read_all` to the end.
+macro_rules! filling_reader {
+    ($r:ident => $position:expr) => {
+        impl<R: std::io::Read + Send> $crate::recording::EventReader for Reader<R> {
+            fn info(&self) -> &$crate::recording::StreamInfo {
+                &self.info
+            }
+
+            fn read_batch(
+                &mut self,
+                batch: &mut $crate::event::EventBatch,
+            ) -> $crate::error::Result<bool> {
+                batch.clear();
+                self.fill(batch, $crate::event::EventBatch::DEFAULT_CAPACITY)?;
+                Ok(!batch.is_empty())
+            }
+
+            fn read_all(
+                &mut self,
+                out: &mut $crate::event::EventBatch,
+            ) -> $crate::error::Result<()> {
+                self.fill(out, usize::MAX)
+            }
+
+            fn position(&self) -> u64 {
+                let $r = self;
+                $position
+            }
+        }
+    };
+}
+
 pub mod aedat2;
 pub mod aedat4;
 mod aedat4_fb;

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use super::chunked::Chunked;
 use super::prophesee::{self, Encoding, Header};
-use super::{EventReader, Format, StreamInfo, evt2, evt3};
+use super::{Format, StreamInfo, evt2, evt3};
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
 
@@ -89,25 +89,7 @@ impl<R: Read + Send> Reader<R> {
     }
 }
 
-impl<R: Read + Send> EventReader for Reader<R> {
-    fn info(&self) -> &StreamInfo {
-        &self.info
-    }
-
-    fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
-        batch.clear();
-        self.fill(batch, EventBatch::DEFAULT_CAPACITY)?;
-        Ok(!batch.is_empty())
-    }
-
-    fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
-        self.fill(out, usize::MAX)
-    }
-
-    fn position(&self) -> u64 {
-        self.src.offset()
-    }
-}
+filling_reader!(r => r.src.offset());
 
 impl<R: Read + Send> Reader<R> {
     /// Appends words' events to `batch` until it holds `max` events or the stream ends.

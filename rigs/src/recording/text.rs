@@ -10,7 +10,7 @@ use std::io::{BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use super::chunked::Chunked;
-use super::{EventReader, EventWriter, Format, Sink, StreamInfo};
+use super::{EventWriter, Format, Sink, StreamInfo};
 use crate::error::{Error, Result};
 use crate::event::{Event, EventBatch, Polarity};
 
@@ -63,25 +63,7 @@ impl<R: Read + Send> Reader<R> {
     }
 }
 
-impl<R: Read + Send> EventReader for Reader<R> {
-    fn info(&self) -> &StreamInfo {
-        &self.info
-    }
-
-    fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
-        batch.clear();
-        self.fill(batch, EventBatch::DEFAULT_CAPACITY)?;
-        Ok(!batch.is_empty())
-    }
-
-    fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
-        self.fill(out, usize::MAX)
-    }
-
-    fn position(&self) -> u64 {
-        self.src.offset()
-    }
-}
+filling_reader!(r => r.src.offset());
 
 impl<R: Read + Send> Reader<R> {
     /// Appends the events of the next lines to `batch` until it holds `max` events or the
@@ -425,6 +407,7 @@ impl<W: Sink> EventWriter for Writer<W> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::recording::EventReader;
 
     #[test]
     fn seconds_parse_and_round() {
