@@ -3,8 +3,13 @@
 //! unexplained events to the seeding cells ([`crate::seeding`]), and the trackers' life
 //! cycle. The paper leaves the life cycle to its reference \[22\]; evade's choice:
 //! - **Spawning** from unexplained events, see [`crate::seeding`].
-//! - **Merging**: two trackers whose centres are closer than `merge_fraction` of the larger
-//!   radius (plus 1 px) are one object; the more active one stays.
+//! - **Merging**: two trackers whose circles overlap (centres closer than `merge_fraction` of
+//!   the sum of their radii) are one object, and become one: their union (the activity-
+//!   weighted mean centre, the RMS distance of both trackers' events from it as radius,
+//!   activities added; `Tracker::absorb`). A near ball's image, several pixels across, makes
+//!   events inside its disc too, and the seeding spawns trackers on parts of it; keeping only
+//!   the more active one (as before) left the others' events unexplained, and new fragments
+//!   spawned from them.
 //! - **Killing**: a tracker whose decayed activity falls below `kill_activity`, or whose centre
 //!   leaves the image, is removed; when the bank is full, a new object's tracker replaces the
 //!   least active tracker if that one does not count (background noise keeps weak trackers
@@ -403,9 +408,9 @@ pub(crate) fn retire(
 }
 
 /// The life cycle's merge (at each maintenance, see the module docs): each tracker, oldest
-/// first, meets the younger ones; of two closer than `merge_fraction` of the larger radius
-/// plus 1 px, both at least `merge_min_age_us` old, the more active at `t_us` stays. The
-/// survivors keep their order of age.
+/// first, meets the younger ones; two closer than `merge_fraction` of the sum of their radii,
+/// both at least `merge_min_age_us` old, become one, the more active at `t_us` in its slot
+/// taking the other's events (`Tracker::absorb`). The survivors keep their order of age.
 fn merge_overlapping(trackers: &mut Vec<Tracker>, t_us: i64, c: &TrackerConfig) {
     // Each tracker, oldest first, meets the younger ones; of two that overlap, the more
     // active one stays (and meets the rest). The survivors keep their order of age.
@@ -424,14 +429,13 @@ fn merge_overlapping(trackers: &mut Vec<Tracker>, t_us: i64, c: &TrackerConfig) 
             let dist = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
             let old_enough =
                 t_us - a.born_us >= c.merge_min_age_us && t_us - b.born_us >= c.merge_min_age_us;
-            if old_enough && dist < c.merge_fraction * a.radius.max(b.radius) + 1.0 {
+            if old_enough && dist < c.merge_fraction * (a.radius + b.radius) {
                 let (ai, bj) = (a.activity_at(t_us, c.tau_us), b.activity_at(t_us, c.tau_us));
-                if bj > ai {
-                    gone |= 1 << h;
-                    h = j;
-                } else {
-                    gone |= 1 << j;
-                }
+                let (keep, drop) = if bj > ai { (j, h) } else { (h, j) };
+                let other = trackers[drop];
+                trackers[keep].absorb(&other, t_us, c.tau_us, c.sigma_floor_px);
+                gone |= 1 << drop;
+                h = keep;
             }
         }
     }
@@ -713,18 +717,68 @@ mod tests {
     }
 
     #[test]
-    fn overlapping_trackers_merge() {
-        let c = TrackerConfig::default();
+    fn overlapping_trackers_merge_into_their_union() {
+        let c = TrackerConfig {
+            merge_min_age_us: 10_000,
+            ..TrackerConfig::default()
+        };
         let mut bank = TrackerBank::new(&c, 128, 128);
-        bank.trackers.push(Tracker::new(1, 20.0, 20.0, 4.0, 0));
-        bank.trackers.push(Tracker::new(2, 21.0, 20.5, 4.0, 0));
-        bank.trackers[1].set_activity(5.0);
+        // Two trackers 5.5 px apart (radii 2 and 4: their circles overlap), the second three
+        // times as active.
+        bank.trackers.push(Tracker::new(1, 20.0, 20.0, 2.0, 0));
+        bank.trackers.push(Tracker::new(2, 25.5, 20.0, 4.0, 0));
         bank.trackers[0].set_activity(1.0);
+        bank.trackers[1].set_activity(3.0);
+        bank.trackers[0].set_spread(1.0, c.sigma_floor_px);
+        bank.trackers[1].set_spread(2.0, c.sigma_floor_px);
         bank.maintain(1);
         assert_eq!(bank.trackers().len(), 2, "too young to merge");
         bank.maintain(c.merge_min_age_us);
-        assert_eq!(bank.trackers().len(), 1);
-        assert_eq!(bank.trackers()[0].id, 2);
+        let [m] = bank.trackers() else {
+            panic!("{:?}", bank.trackers())
+        };
+        assert_eq!(m.id, 2, "the more active one's slot");
+        // By hand: centre (1·20 + 3·25.5) / 4 = 24.125; ρ² = 2² + 4.125² = 21.015625 and
+        // 4² + 1.375² = 17.890625, so r² = (21.015625 + 3·17.890625) / 4 = 18.671875;
+        // σ² = (1 + 3·4) / 4 = 3.25; the activities add.
+        let f = (-(c.merge_min_age_us as f64) / c.tau_us).exp();
+        assert!(
+            (m.x - 24.125).abs() < 1e-12 && (m.y - 20.0).abs() < 1e-12,
+            "{m:?}"
+        );
+        assert!((m.radius - 18.671875f64.sqrt()).abs() < 1e-12, "{m:?}");
+        assert!((m.variance() - 3.25).abs() < 1e-12, "{m:?}");
+        let a = m.activity_at(c.merge_min_age_us, c.tau_us);
+        assert!((a - 4.0 * f).abs() < 1e-9, "{a}");
+        // Apart by more than the sum of their radii, two trackers stay two.
+        let mut apart = TrackerBank::new(&c, 128, 128);
+        apart.trackers.push(Tracker::new(1, 20.0, 20.0, 2.0, 0));
+        apart.trackers.push(Tracker::new(2, 26.1, 20.0, 4.0, 0));
+        apart.maintain(c.merge_min_age_us);
+        assert_eq!(apart.trackers().len(), 2);
+    }
+
+    #[test]
+    fn two_halves_of_a_ring_merge_into_the_ring() {
+        // The seeding spawned a tracker on each half of a ring of radius 6 about (60, 60);
+        // each follows its half's events (eq. 2), and their union is the ring.
+        let c = TrackerConfig::default();
+        let mut bank = TrackerBank::new(&c, 128, 128);
+        let (cx, cy, r) = (60.0, 60.0, 6.0);
+        // A half ring's centroid is 2r/π from the centre, its RMS distance from it
+        // r √(1 − 4/π²).
+        let off = 2.0 * r / std::f64::consts::PI;
+        let spread = r * (1.0 - 4.0 / std::f64::consts::PI.powi(2)).sqrt();
+        bank.trackers.push(Tracker::new(1, cx - off, cy, spread, 0));
+        bank.trackers.push(Tracker::new(2, cx + off, cy, spread, 0));
+        bank.trackers[0].set_activity(2.0);
+        bank.trackers[1].set_activity(2.0);
+        bank.maintain(1);
+        let [m] = bank.trackers() else {
+            panic!("{:?}", bank.trackers())
+        };
+        assert!((m.x - cx).abs() < 1e-9 && (m.y - cy).abs() < 1e-9, "{m:?}");
+        assert!((m.radius - r).abs() < 1e-9, "{m:?}");
     }
 
     #[test]

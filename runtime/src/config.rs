@@ -45,12 +45,15 @@ pub struct TrackerConfig {
     /// A cell with this many unexplained events within `seed_tau_us` spawns a tracker.
     pub seed_events: f64,
     /// Decay time of the unexplained-event counts, µs: short, so a moving object's trail
-    /// does not inflate the spawned tracker's radius. A cell spawns when the decayed count of
-    /// an object's events, `λ τ` at rate `λ`, reaches `seed_events`: a far ball on a DVS128
-    /// (about 1 event/ms at 4-6 m) reaches 8 at 5 ms only on a fluctuation. Measured with
-    /// 20 ms: 100 throws at the 4 mm rig (f = 100 px) 44 of 47 hits warned instead of 26, but
-    /// the real stereo pendulum's near ball, split into more trackers, measured in 77 % of
-    /// its 50 ms bins instead of 89 % (`runtime/tests/pendulum.rs`); so the default stays.
+    /// does not inflate the spawned tracker's radius, and background noise does not fill a
+    /// neighbourhood. A cell spawns when the decayed count of an object's events, `λ τ` at
+    /// rate `λ`, reaches `seed_events`: a far ball on a DVS128 (0.4-1.3 events/ms at 4-6 m
+    /// on the 4 mm rig) reaches 8 within 5 ms only on a fluctuation. Measured with 20 ms:
+    /// 100 throws at the 4 mm rig (f = 100 px) 44 of 47 hits warned instead of 27, and the
+    /// real stereo pendulum measured in 89-91 % of its bins with the merges as unions (77 %
+    /// without), but background noise of 1 Hz per pixel (12 events per 24 x 24 px
+    /// neighbourhood in 20 ms) spawns trackers whose unions grow into large, uniform, active
+    /// ones (`bank.rs`'s noise test); so the default stays.
     pub seed_tau_us: f64,
     /// Initial radius of a spawned tracker, px.
     pub seed_radius_px: f64,
@@ -59,11 +62,12 @@ pub struct TrackerConfig {
     pub velocity_tau_us: f64,
     /// Trackers whose activity falls below this die.
     pub kill_activity: f64,
-    /// Two trackers closer than this fraction of the larger radius (plus 1 px) merge (1: one
-    /// centre inside the other's circle).
+    /// Two trackers whose centres are closer than this fraction of the sum of their radii
+    /// (1: their circles overlap) are one object and merge into one, their union
+    /// (both trackers' events on one: see `runtime/src/bank.rs`).
     pub merge_fraction: f64,
-    /// Only trackers at least this old merge, µs (a newly spawned tracker first gathers
-    /// activity, so that one spawned on an object's new position can win over a stale one).
+    /// Only trackers at least this old merge, µs (0: at once; a merge keeps both trackers'
+    /// evidence, so a young tracker loses nothing by merging early).
     pub merge_min_age_us: i64,
 }
 
@@ -91,7 +95,7 @@ impl Default for TrackerConfig {
             velocity_tau_us: 20_000.0,
             kill_activity: 0.5,
             merge_fraction: 1.0,
-            merge_min_age_us: 10_000,
+            merge_min_age_us: 0,
         }
     }
 }

@@ -170,6 +170,49 @@ impl Tracker {
         self.moved_from = (self.x, self.y, t_us);
     }
 
+    /// Takes `other`'s events as its own (a merge of two trackers on one object): the centre
+    /// moves to the activity-weighted mean of the two centres (each centre is the mean of its
+    /// events, eq. 2, so this is the mean of all of them), the radius to the RMS distance of
+    /// both trackers' events from it, `r² = Σ wᵢ ρᵢ² / Σ wᵢ` with `ρᵢ² = rᵢ² + ‖cᵢ − c‖²`,
+    /// the radius variance the weighted mean `Σ wᵢ σᵢ² / Σ wᵢ`, and the activities (eq. 3)
+    /// and sectors add (an approximation: each tracker's sectors are about its own centre).
+    /// The weights `wᵢ` are the activities at `t_us`; with no activity on either, nothing
+    /// changes.
+    pub(crate) fn absorb(&mut self, other: &Tracker, t_us: i64, tau_us: f64, sigma_floor: f64) {
+        let (wa, wb) = (
+            self.activity_at(t_us, tau_us),
+            other.activity_at(t_us, tau_us),
+        );
+        let w = wa + wb;
+        if w.is_nan() || w <= 0.0 {
+            return;
+        }
+        let (x, y) = (
+            (wa * self.x + wb * other.x) / w,
+            (wa * self.y + wb * other.y) / w,
+        );
+        // Each tracker's events' RMS distance from the new centre (its ring's offset added in
+        // quadrature), and their weighted RMS the radius.
+        let rho2 = |t: &Tracker| t.radius.powi(2) + (t.x - x).powi(2) + (t.y - y).powi(2);
+        let radius = ((wa * rho2(self) + wb * rho2(other)) / w).sqrt();
+        // The spread of each ring about its own radius, weighted; the law of total variance
+        // (adding each ring's offset from the new radius) was tried and gave the fast
+        // predictor disparity outliers beyond 4 σ on simulated throws (`measurements.rs`).
+        let variance = (wa * self.spread.variance + wb * other.spread.variance) / w;
+        self.vx = (wa * self.vx + wb * other.vx) / w;
+        self.vy = (wa * self.vy + wb * other.vy) / w;
+        // `other`'s stored activities as of this tracker's reference time.
+        let f = ((other.ref_us - self.ref_us) as f64 / tau_us).exp();
+        self.activity += f * other.activity;
+        for (a, b) in self.sectors.iter_mut().zip(&other.sectors) {
+            *a += f * b;
+        }
+        (self.x, self.y, self.radius) = (x, y, radius);
+        self.moved_from = (x, y, t_us);
+        self.spread = Spread::exact(variance, sigma_floor);
+        self.events += other.events;
+    }
+
     /// Sets `1/σ` exactly (maintenance).
     pub(crate) fn settle_spread(&mut self, sigma_floor: f64) {
         self.spread.set(sigma_floor);

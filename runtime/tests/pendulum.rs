@@ -32,15 +32,14 @@
 //! - the default search reaches the nearest independent disparity (86.0 px against 45.5);
 //! - in at least 90 % of the measured bins, the median measured disparity is within
 //!   [`D_TOL_PX`] of the independent one and the measured column within [`U_TOL_PX`] of the
-//!   left ball's (94.7 %), and the same measurements 4 px off do not pass (24.1 %);
+//!   left ball's (95.2 %), and the same measurements 4 px off do not pass (22.7 %);
 //! - the measured disparities' swing (5th and 95th percentiles over the measured bins) within
 //!   [`SWING_TOL_PX`] of the independent swing (16.5-40.5 px), their period within 5 % of the
-//!   independent period (1.765 s);
+//!   independent period (1.783 s);
 //! - no warning (none), the ball never coming within the safety radius by the independent
 //!   estimate (nearest 0.155 m);
-//! - the issue's coverage, the ball measured in at least 90 % of the bins where it moves,
-//!   does **not** hold yet (89.4 %, 245 of 274 bins): that test is ignored, and a floor of
-//!   85 % guards against regressions.
+//! - the issue's coverage, the ball measured in at least 90 % of the bins where it moves
+//!   (91.6 %, 251 of 274 bins).
 //!
 //! **Why bins were missed**, and what changed (coverage in brackets): with the rows unaligned
 //! (the right camera's principal point at the left's) the stereo row checks refuse most pairs
@@ -54,7 +53,10 @@
 //! ended at its edge or strayed beyond `disparity.max_refinement_px`. The runtime now widens
 //! the search and its tolerance for trackers larger than the search, and the row check for
 //! pairs whose smaller tracker is (`sae::search_scale`: radius / `search_px`, up to the
-//! window's 12 px), which measures 89.4 %; the split itself remains. Widening the row check
+//! window's 12 px), which measures 89.4 %. The pieces were then merged, not dropped: two
+//! trackers whose circles overlap become their union (`tracker.merge_fraction`, see
+//! `runtime/src/bank.rs`), at once (`tracker.merge_min_age_us` 0), which measures 91.6 %
+//! (90.5 % with the merge's former 10 ms minimum age). Widening the row check
 //! by the larger tracker's radius instead measures 90.5 % but makes the fast predictor and the
 //! reference differ by 2.8 px in position at the end of a simulated throw
 //! (`runtime/tests/reference.rs`, 2 px allowed), so it was not kept. The coverage is also
@@ -64,10 +66,8 @@
 #[allow(dead_code)]
 mod realdata;
 
-use evade_rigs::camera::Intrinsics;
-use evade_rigs::{Event, Rig, catalog};
+use evade_rigs::{Event, Rig};
 use evade_runtime::{Output, Predictor, PredictorConfig, RectifiedRig};
-use nalgebra::Vector3;
 
 /// The bins, µs.
 const BIN_US: i64 = 50_000;
@@ -78,12 +78,6 @@ const HALF_PX: i64 = 8;
 const SHIFT_PX: f64 = 12.0;
 /// A camera sees the ball in a bin with at least this many events in its window.
 const MIN_BALL_EVENTS: usize = 20;
-/// The ball's depth at the median disparity (SOURCES.md: about 30 cm from the rig), m.
-const BALL_DEPTH_M: f64 = 0.30;
-/// The test rig's safety radius, m.
-const SAFETY_RADIUS_M: f64 = 0.1;
-/// DVS128 focal length (the paper's rig), px.
-const F_PX: f64 = 129.0;
 /// A measured bin agrees with the independent estimate within this disparity, px...
 const D_TOL_PX: f64 = 3.0;
 /// ... and this column, px.
@@ -226,29 +220,6 @@ fn period_s(series: &[f64]) -> f64 {
     (best as f64 + offset) * dt
 }
 
-/// The rig the test builds (see the module's documentation).
-fn pendulum_rig(row_offset_px: f64, median_disparity_px: f64) -> Rig {
-    let mut rig = catalog::load_rig("paper").expect("paper rig");
-    rig.name = "stereo-edvs-pendulum".into();
-    let i = Intrinsics {
-        fx: F_PX,
-        fy: F_PX,
-        cx: 63.5,
-        cy: 63.5,
-    };
-    rig.left.intrinsics = i;
-    // y_left - y_right = cy_left - cy_right for a point on both rectified rows.
-    rig.right.intrinsics = Intrinsics {
-        cy: i.cy - row_offset_px,
-        ..i
-    };
-    let baseline_m = BALL_DEPTH_M * median_disparity_px / F_PX;
-    rig.extrinsics.t = Vector3::new(-baseline_m, 0.0, 0.0);
-    rig.gravity_left_mps2 = Vector3::new(0.0, 9.81, 0.0);
-    rig.safety_radius_m = SAFETY_RADIUS_M;
-    rig
-}
-
 struct Run {
     /// `(t_us, u_px, d_px)`.
     meas: Vec<(i64, f64, f64)>,
@@ -336,11 +307,17 @@ fn evaluate() -> Figures {
     assert!(swing_ind.1 - swing_ind.0 > 15.0, "swing {swing_ind:?}");
     assert!((1.2..2.2).contains(&period_ind), "period {period_ind}");
 
-    let rig = pendulum_rig(row_offset, d_med);
+    // The figures other tests build this rig from (`reference.rs`).
+    assert!(
+        (row_offset - realdata::PENDULUM_ROW_OFFSET_PX).abs() < 1e-9
+            && (d_med - realdata::PENDULUM_MEDIAN_DISPARITY_PX).abs() < 1e-9,
+        "the independent estimate moved: rows {row_offset}, disparity {d_med}"
+    );
+    let rig = realdata::pendulum_rig(row_offset, d_med);
     let config = PredictorConfig::default();
     assert_eq!(config.stereo.max_disparity_px, None, "the default reach");
     let r = run(&rig, &config, &left, &right);
-    let f_b = F_PX * rig.extrinsics.t.x.abs();
+    let f_b = realdata::DVS128_F_PX * rig.extrinsics.t.x.abs();
     let nearest_m = f_b / nearest_px;
     eprintln!(
         "rig: right cy {:.2}, baseline {:.4} m, search to {:.1} px (depth {:.3} m); the \
@@ -452,22 +429,14 @@ fn stereo_measurements_follow_the_real_pendulum() {
     );
     // The ball never comes within the safety radius: a warning would be false.
     assert!(
-        f.nearest_m > SAFETY_RADIUS_M,
+        f.nearest_m > realdata::PENDULUM_SAFETY_RADIUS_M,
         "the ball comes within the radius"
     );
     assert_eq!(f.warnings, 0, "false warnings");
-    // What the coverage is today (the issue's 90 % is the ignored test below): a floor
-    // against regressions, not the requirement.
-    assert!(
-        f.coverage() >= 0.85,
-        "coverage {:.1} %",
-        100.0 * f.coverage()
-    );
 }
 
 /// The issue's requirement: the ball measured in at least 90 % of the bins where it moves.
 #[test]
-#[ignore = "known not to hold yet: 89.4 % of the bins, see the module's documentation"]
 fn the_ball_is_measured_in_nine_bins_of_ten() {
     let f = evaluate();
     assert!(

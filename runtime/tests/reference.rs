@@ -25,7 +25,8 @@
 //! shift, the EKF depth's accuracy against the scene's known depth, the number of
 //! measurements within a factor, and the (absent) warnings. Measured on the 12 shifted pairs
 //! and the stereo pendulum: |Δd| at most 0.1 px at the 95th percentile, counts within a
-//! factor 1.46 (pendulum left camera, 4380 fast against 3005), 99.6 % or more of each run's
+//! factor 1.47 (`eber_Lapiseira` at 3 px, 2623 fast against 1789; the stereo pendulum, on its
+//! own calibration, 3980 against 3987), 99.6 % or more of each run's
 //! disparities within `D_SCALE_PX` (0.5 px) of the shift in both, 70-100 % of the states within one
 //! measurement's depth error of the true depth (the two runs' shares at most 0.11 apart),
 //! no warnings.
@@ -565,6 +566,12 @@ fn real_recordings_fast_and_reference_agree() {
     let dir = realdata::realdata().join("stereo-edvs-pendulum");
     let (l, _) = realdata::read_all(&dir.join("left.txt"));
     let (r, _) = realdata::read_all(&dir.join("right.txt"));
+    // On its own calibration (`pendulum.rs`): on the paper's rig, 12 cm apart, its ball
+    // would be 0.4-0.9 m away, inside the vehicle's 0.5 m safety radius, and a warning right.
+    let rig = realdata::pendulum_rig(
+        realdata::PENDULUM_ROW_OFFSET_PX,
+        realdata::PENDULUM_MEDIAN_DISPARITY_PX,
+    );
     let fast = run(&rig, &config, false, &l, &r);
     let reference = run(&rig, &config, true, &l, &r);
     let d = differences(&fast, &reference);

@@ -4,8 +4,22 @@
 
 use std::path::{Path, PathBuf};
 
+use evade_rigs::camera::Intrinsics;
 use evade_rigs::recording::{self, Geometry};
-use evade_rigs::{Event, EventBatch};
+use evade_rigs::{Event, EventBatch, Rig, catalog};
+use nalgebra::Vector3;
+
+/// The pendulum ball's depth at the median disparity (SOURCES.md: about 30 cm from the
+/// rig), m.
+pub const PENDULUM_DEPTH_M: f64 = 0.30;
+/// The pendulum rig's safety radius, m (a desk rig's own extent: there is no vehicle).
+pub const PENDULUM_SAFETY_RADIUS_M: f64 = 0.1;
+/// DVS128 focal length (the paper's rig), px.
+pub const DVS128_F_PX: f64 = 129.0;
+/// The pendulum's figures by the independent estimate of `pendulum.rs` (from the raw events
+/// of both cameras): the rows' offset between the cameras and the median disparity, px.
+pub const PENDULUM_ROW_OFFSET_PX: f64 = 1.0;
+pub const PENDULUM_MEDIAN_DISPARITY_PX: f64 = 23.5;
 
 /// `../shared/realdata` (relative to the repository root); panics naming it when it is absent.
 pub fn realdata() -> PathBuf {
@@ -87,4 +101,30 @@ pub fn file_name(p: &Path) -> String {
         .and_then(|n| n.to_str())
         .unwrap_or("?")
         .to_string()
+}
+
+/// The stereo pendulum's calibration as `pendulum.rs` builds it (see its documentation): the
+/// paper's DVS128 intrinsics, the right camera's principal point moved up by the rows'
+/// offset between the cameras, the baseline that puts the ball at [`PENDULUM_DEPTH_M`] at
+/// the median disparity, gravity along +y and a desk rig's safety radius.
+pub fn pendulum_rig(row_offset_px: f64, median_disparity_px: f64) -> Rig {
+    let mut rig = catalog::load_rig("paper").expect("paper rig");
+    rig.name = "stereo-edvs-pendulum".into();
+    let i = Intrinsics {
+        fx: DVS128_F_PX,
+        fy: DVS128_F_PX,
+        cx: 63.5,
+        cy: 63.5,
+    };
+    rig.left.intrinsics = i;
+    // y_left - y_right = cy_left - cy_right for a point on both rectified rows.
+    rig.right.intrinsics = Intrinsics {
+        cy: i.cy - row_offset_px,
+        ..i
+    };
+    let baseline_m = PENDULUM_DEPTH_M * median_disparity_px / DVS128_F_PX;
+    rig.extrinsics.t = Vector3::new(-baseline_m, 0.0, 0.0);
+    rig.gravity_left_mps2 = Vector3::new(0.0, 9.81, 0.0);
+    rig.safety_radius_m = PENDULUM_SAFETY_RADIUS_M;
+    rig
 }
