@@ -431,9 +431,9 @@ struct View {
     wall: Vec<f32>,
     /// Current base intensity (board or wall) per pixel.
     base: Vec<f32>,
-    /// Pixels the board covered at the last base update, with a margin.
-    region: Vec<u32>,
-    in_region: Vec<bool>,
+    /// The rectangle `[x0, y0, x1, y1]` (inclusive) the board covered at the last base
+    /// update, with a margin.
+    region: Option<[u32; 4]>,
     /// LED spots: per LED, the pixels it lights and their weights.
     spots: Vec<Vec<(u32, f32)>>,
     /// Pixels lit by any LED at the last key time.
@@ -481,8 +481,7 @@ impl View {
         View {
             base: wall.clone(),
             wall,
-            region: Vec::new(),
-            in_region: vec![false; n],
+            region: None,
             spots: Vec::new(),
             lit: Vec::new(),
             in_lit: vec![false; n],
@@ -539,49 +538,50 @@ impl View {
         let n = r * Vector3::z();
         let nt = n.dot(&t);
         let rt = r.inverse();
-        let mut next_region = Vec::new();
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                next_region.push(y * cam.width as u32 + x);
+        let next_region = [x0, y0, x1, y1];
+        let inside =
+            |r: &[u32; 4], x: u32, y: u32| x >= r[0] && x <= r[2] && y >= r[1] && y <= r[3];
+        let width = cam.width as u32;
+        // Pixels leaving the region fall back to the wall (in the old region's row order).
+        if let Some(old) = self.region {
+            for y in old[1]..=old[3] {
+                for x in old[0]..=old[2] {
+                    if inside(&next_region, x, y) {
+                        continue;
+                    }
+                    let i = (y * width + x) as usize;
+                    if self.base[i] != self.wall[i] {
+                        self.base[i] = self.wall[i];
+                        changed.push(i as u32);
+                    }
+                }
             }
         }
-        // Pixels leaving the region fall back to the wall.
-        for &idx in &self.region {
-            self.in_region[idx as usize] = false;
-        }
-        for &idx in &next_region {
-            self.in_region[idx as usize] = true;
-        }
-        for &idx in &self.region {
-            if !self.in_region[idx as usize] {
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let idx = y * width + x;
                 let i = idx as usize;
-                if self.base[i] != self.wall[i] {
-                    self.base[i] = self.wall[i];
+                let ray = Vector3::from(self.sensor.rays[i]);
+                let denom = n.dot(&ray);
+                let mut v = self.wall[i];
+                if denom.abs() > 1e-9 {
+                    let lambda = nt / denom;
+                    if lambda > 0.0 {
+                        let b = rt * (ray * lambda - t);
+                        if board_contains(board, &b) {
+                            v = (config.board_albedo
+                                * (1.0 + config.board_texture * tex.at(b.x, b.y)))
+                                as f32;
+                        }
+                    }
+                }
+                if self.base[i] != v {
+                    self.base[i] = v;
                     changed.push(idx);
                 }
             }
         }
-        for &idx in &next_region {
-            let i = idx as usize;
-            let ray = Vector3::from(self.sensor.rays[i]);
-            let denom = n.dot(&ray);
-            let mut v = self.wall[i];
-            if denom.abs() > 1e-9 {
-                let lambda = nt / denom;
-                if lambda > 0.0 {
-                    let b = rt * (ray * lambda - t);
-                    if board_contains(board, &b) {
-                        v = (config.board_albedo * (1.0 + config.board_texture * tex.at(b.x, b.y)))
-                            as f32;
-                    }
-                }
-            }
-            if self.base[i] != v {
-                self.base[i] = v;
-                changed.push(idx);
-            }
-        }
-        self.region = next_region;
+        self.region = Some(next_region);
     }
 
     /// Recomputes the LED spots for `pose`.
@@ -594,15 +594,18 @@ impl View {
     ) {
         let cam = self.sensor.model;
         let (r, t) = self.pose_in_cam(pose);
-        self.spots.clear();
-        for (_, _, p, _) in board.leds() {
+        // The spots' lists are reused (a moving board redraws them at every LED edge).
+        let mut spots = std::mem::take(&mut self.spots);
+        spots.resize_with(board.leds().count(), Vec::new);
+        for ((_, _, p, _), spot) in board.leds().zip(spots.iter_mut()) {
             let pc = r * p + t;
-            let mut spot = Vec::new();
+            spot.clear();
+            let spot = &mut *spot;
             if let Some(uv) = cam.project(&pc) {
                 let rho = cam.intrinsics.fx * board.led_radius_m / pc.z;
                 match config.spot {
                     SpotModel::Gaussian => {
-                        gaussian_spot(&cam, uv, rho, config, &mut spot);
+                        gaussian_spot(&cam, uv, rho, config, spot);
                     }
                     SpotModel::DiscPsf {
                         psf_sigma_px,
@@ -619,12 +622,12 @@ impl View {
                             radiance: config.led_radiance,
                             saturation,
                         };
-                        spot_in.draw(&cam, &self.sensor.rays, profile, &mut spot);
+                        spot_in.draw(&cam, &self.sensor.rays, profile, spot);
                     }
                 }
             }
-            self.spots.push(spot);
         }
+        self.spots = spots;
     }
 
     /// Sets every lit or previously lit pixel's intensity at `t_us` for the LED states `on`.
@@ -675,9 +678,19 @@ fn gaussian_spot(
     let peak = config.led_radiance * rho * rho / (2.0 * var);
     let reach = (3.0 * var.sqrt()).ceil() as i64 + 1;
     let (cx, cy) = (uv.x.round() as i64, uv.y.round() as i64);
+    // Beyond this squared distance the weight is below 1 % of the peak (with a margin far
+    // above the rounding of the test below): the exponential need not be taken.
+    let cut = 2.0 * var * std::f64::consts::LN_10 * 2.0 * (1.0 + 1e-9);
     for y in (cy - reach).max(0)..=(cy + reach).min(cam.height as i64 - 1) {
+        let dy2 = (y as f64 - uv.y).powi(2);
+        if dy2 > cut {
+            continue;
+        }
         for x in (cx - reach).max(0)..=(cx + reach).min(cam.width as i64 - 1) {
-            let d2 = (x as f64 - uv.x).powi(2) + (y as f64 - uv.y).powi(2);
+            let d2 = (x as f64 - uv.x).powi(2) + dy2;
+            if d2 > cut {
+                continue;
+            }
             let w = peak * libm::exp(-d2 / (2.0 * var));
             // Contributions below 1 % of the spot's peak change no pixel's log
             // intensity by more than a fraction of a threshold.

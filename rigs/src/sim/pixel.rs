@@ -113,8 +113,9 @@ impl PixelParams {
     }
 }
 
-/// The state of one pixel.
+/// The state of one pixel (one cache line: the sensor reaches its pixels in scattered order).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(align(64))]
 pub struct Pixel {
     /// Filtered log intensity at `t_us`.
     pub l: f64,

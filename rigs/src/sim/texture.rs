@@ -14,24 +14,35 @@ fn floor_i64(v: f64) -> i64 {
 /// in about `[-1, 1]`.
 #[derive(Clone, Debug)]
 pub struct Texture {
-    size: usize,
     cell: f64,
     octaves: u32,
-    lattice: Vec<f32>,
+    /// The sum of the octaves' amplitudes.
+    norm: f64,
+    lattice: Box<[f32; SIZE * SIZE]>,
 }
+
+/// The lattice's side (a power of two: coordinates wrap with a mask).
+const SIZE: usize = 64;
 
 impl Texture {
     /// A texture from `seed`.
     pub fn new(seed: u64, cell: f64, octaves: u32) -> Self {
-        let size = 64;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let lattice = (0..size * size)
-            .map(|_| rng.random_range(-1.0f32..1.0))
-            .collect();
+        let mut lattice = Box::new([0.0f32; SIZE * SIZE]);
+        for v in lattice.iter_mut() {
+            *v = rng.random_range(-1.0f32..1.0);
+        }
+        let octaves = octaves.max(1);
+        // The amplitudes' sum, added as `at` used to add it (the same bits).
+        let (mut norm, mut amp) = (0.0, 1.0);
+        for _ in 0..octaves {
+            norm += amp;
+            amp *= 0.5;
+        }
         Texture {
-            size,
             cell,
-            octaves: octaves.max(1),
+            octaves,
+            norm,
             lattice,
         }
     }
@@ -39,8 +50,8 @@ impl Texture {
     #[inline]
     fn node(&self, i: i64, j: i64) -> f64 {
         // The lattice side is a power of two: wrap with a mask.
-        let m = self.size as i64 - 1;
-        self.lattice[((i & m) * (m + 1) + (j & m)) as usize] as f64
+        let m = SIZE as i64 - 1;
+        self.lattice[(((i & m) * (m + 1) + (j & m)) as usize) & (SIZE * SIZE - 1)] as f64
     }
 
     #[inline]
@@ -59,17 +70,15 @@ impl Texture {
     pub fn at(&self, x: f64, y: f64) -> f64 {
         let mut sum = 0.0;
         let mut amp = 1.0;
-        let mut norm = 0.0;
         let mut scale = 1.0 / self.cell;
         for k in 0..self.octaves {
             // Offset octaves so they do not share lattice nodes.
             let o = k as f64 * 17.31;
             sum += amp * self.octave(x * scale + o, y * scale - o);
-            norm += amp;
             amp *= 0.5;
             scale *= 2.0;
         }
-        sum / norm
+        sum / self.norm
     }
 }
 
