@@ -23,9 +23,11 @@ fn scenes(c: &mut Criterion) {
     let sweep_s = config.lead_in_s
         + config.poses as f64 * config.hold_s
         + (config.poses - 1) as f64 * config.move_s;
-    // The default (still boards' pixels replayed) and the exact solver it is tested against.
+    // The default (still boards' pixels replayed, fast exp and ln), the replay with libm, and
+    // the exact solver they are tested against.
     for (name, solve) in [
-        ("board_sweep", Solve::Replay),
+        ("board_sweep", Solve::Fast),
+        ("replay_sweep", Solve::Replay),
         ("exact_sweep", Solve::Exact),
     ] {
         g.bench_function(format!("{name}_3_poses_{sweep_s:.2}s"), |b| {

@@ -43,8 +43,14 @@ fn main() {
     let sweep_s = config.lead_in_s
         + config.poses as f64 * config.hold_s
         + (config.poses - 1) as f64 * config.move_s;
-    let exact = std::env::args().any(|a| a == "exact");
-    let solve = if exact { Solve::Exact } else { Solve::Replay };
+    // `exact`, `replay`: those solvers instead of the default (`Solve::Fast`).
+    let solve = if std::env::args().any(|a| a == "exact") {
+        Solve::Exact
+    } else if std::env::args().any(|a| a == "replay") {
+        Solve::Replay
+    } else {
+        Solve::Fast
+    };
     let reps: usize = std::env::args()
         .nth(1)
         .and_then(|a| a.parse().ok())

@@ -781,9 +781,18 @@ fn next_edge(t_us: f64, hz: f64, duty: f64) -> f64 {
 /// How [`simulate_with`] solves the pixels.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Solve {
+    /// [`Solve::Replay`] with the pixels' exponentials and logarithms taken by
+    /// [`super::fastmath`] (division-free, within a few ulp of `libm`'s) instead of `libm`:
+    /// the fastest. Event times move by about `1e-13` µs, which changes an event's
+    /// microsecond only when it falls that close to a rounding boundary, but a few pixels'
+    /// trajectories are that sensitive (about one event in 30,000 of a sweep differs, and with
+    /// jitter the random stream then shifts); the tests check the agreement with
+    /// [`Solve::Exact`].
+    #[default]
+    Fast,
     /// While the board holds still, a pixel whose state repeats from one period of the LED
     /// pattern to the next replays its cached events ([`super::replay`]); otherwise exact.
-    #[default]
+    /// The same events as [`Solve::Exact`].
     Replay,
     /// Every pixel solved in closed form at every call (the plain simulator, the reference the
     /// replay is tested against).
@@ -886,6 +895,7 @@ pub fn simulate_with(
     let mut changed = Vec::new();
     let mut out = Vec::new();
     for v in views.iter_mut() {
+        v.sensor.set_fast_math(solve == Solve::Fast);
         v.update_base(board, &p0, &board_tex, config, &mut changed);
         v.update_spots(board, &p0, config, profile);
         // The initial picture is where the sensor starts: set it without events.
@@ -898,7 +908,7 @@ pub fn simulate_with(
     let mut distinct: Vec<f64> = freqs.clone();
     distinct.sort_by(f64::total_cmp);
     distinct.dedup();
-    if solve == Solve::Replay {
+    if solve != Solve::Exact {
         let period = pattern_period_us(&distinct, FLUSH_US as u64);
         for v in views.iter_mut() {
             v.sensor.set_replay_period(period);
@@ -972,6 +982,16 @@ mod tests {
     use crate::{Event, catalog};
 
     fn sweep(solve: Solve, seed: u64, rig: &str, spot: SpotModel) -> [Vec<Event>; 2] {
+        sweep_with(solve, seed, rig, spot, &crate::sim::PixelParams::default())
+    }
+
+    fn sweep_with(
+        solve: Solve,
+        seed: u64,
+        rig: &str,
+        spot: SpotModel,
+        params: &crate::sim::PixelParams,
+    ) -> [Vec<Event>; 2] {
         let rig = catalog::load_rig(rig).expect("rig");
         let board = catalog::load_board("led-board-5x5-marker").expect("board");
         let config = BoardSweepConfig {
@@ -983,8 +1003,7 @@ mod tests {
             ..BoardSweepConfig::default()
         };
         let mut ev = [Vec::new(), Vec::new()];
-        let params = crate::sim::PixelParams::default();
-        simulate_with(&rig, &board, &config, &params, seed, solve, &mut |k, e| {
+        simulate_with(&rig, &board, &config, params, seed, solve, &mut |k, e| {
             ev[k].extend_from_slice(e);
             Ok(())
         })
@@ -1012,6 +1031,91 @@ mod tests {
                 assert_eq!(exact[k].len(), fast[k].len(), "seed {seed} camera {k}");
                 let differ = exact[k].iter().zip(&fast[k]).position(|(a, b)| a != b);
                 assert_eq!(differ, None, "seed {seed} camera {k}");
+            }
+        }
+    }
+
+    /// Events of `a` not in `b` plus events of `b` not in `a` (as multisets), and the pixels
+    /// whose event counts differ.
+    fn difference(a: &[Event], b: &[Event]) -> (usize, usize) {
+        let key = |e: &Event| (e.y, e.x, e.t_us, e.polarity);
+        let mut sa: Vec<_> = a.iter().map(key).collect();
+        let mut sb: Vec<_> = b.iter().map(key).collect();
+        sa.sort_unstable();
+        sb.sort_unstable();
+        let (mut i, mut j, mut diff) = (0, 0, 0);
+        while i < sa.len() && j < sb.len() {
+            match sa[i].cmp(&sb[j]) {
+                std::cmp::Ordering::Equal => (i, j) = (i + 1, j + 1),
+                std::cmp::Ordering::Less => (i, diff) = (i + 1, diff + 1),
+                std::cmp::Ordering::Greater => (j, diff) = (j + 1, diff + 1),
+            }
+        }
+        diff += sa.len() - i + sb.len() - j;
+        let mut counts = std::collections::HashMap::new();
+        for e in &sa {
+            *counts.entry((e.0, e.1)).or_insert(0i64) += 1;
+        }
+        for e in &sb {
+            *counts.entry((e.0, e.1)).or_insert(0i64) -= 1;
+        }
+        (diff, counts.values().filter(|&&c| c != 0).count())
+    }
+
+    /// The fast solver (replay and [`super::super::fastmath`]) against the exact one on the
+    /// stereo sweeps of the replay's test. Without noise and jitter (the pixels alone) at
+    /// least 99 % of the events are the exact solver's, the counts agree within 0.02 %, and at
+    /// most 8 pixels of a camera (of 16,384) make other counts: measured 0.25-0.6 % of the
+    /// events differ (a few pixels' trajectories, sensitive to an ulp, shifted by 1 µs), in 2-5
+    /// pixels. With noise and jitter, whose random stream shifts at the first difference, the
+    /// counts agree within 0.05 % (measured at most 0.02 %).
+    #[test]
+    fn the_fast_sweep_agrees_with_the_exact_one() {
+        let disc = SpotModel::DiscPsf {
+            psf_sigma_px: [0.5, 0.8],
+            saturation: 20.0,
+        };
+        let quiet = crate::sim::PixelParams {
+            noise_hz: 0.0,
+            jitter_us: 0.0,
+            ..crate::sim::PixelParams::default()
+        };
+        for (seed, rig, spot) in [
+            (1, "paper", SpotModel::Gaussian),
+            (2, "paper", SpotModel::Gaussian),
+            (3, "dvs128-4mm", disc),
+        ] {
+            let exact = sweep_with(Solve::Exact, seed, rig, spot, &quiet);
+            let fast = sweep_with(Solve::Fast, seed, rig, spot, &quiet);
+            for k in 0..2 {
+                let n = exact[k].len();
+                assert!(n > 100_000, "{n}");
+                assert!(exact[k].windows(2).all(|w| w[0].t_us <= w[1].t_us));
+                assert!(fast[k].windows(2).all(|w| w[0].t_us <= w[1].t_us));
+                let (diff, pixels) = difference(&exact[k], &fast[k]);
+                assert!(
+                    diff * 100 <= n,
+                    "seed {seed} camera {k}: {diff} of {n} differ"
+                );
+                assert!(
+                    pixels <= 8,
+                    "seed {seed} camera {k}: {pixels} pixels differ"
+                );
+                assert!(
+                    n.abs_diff(fast[k].len()) * 5000 <= n,
+                    "seed {seed} camera {k}: {n} vs {}",
+                    fast[k].len()
+                );
+            }
+            let exact = sweep(Solve::Exact, seed, rig, spot);
+            let fast = sweep(Solve::Fast, seed, rig, spot);
+            for k in 0..2 {
+                let n = exact[k].len();
+                assert!(
+                    n.abs_diff(fast[k].len()) * 2000 <= n,
+                    "seed {seed} camera {k}: {n} vs {}",
+                    fast[k].len()
+                );
             }
         }
     }

@@ -8,16 +8,19 @@
 //!   quantisation and an optional bus limit.
 //! - [`replay`]: under a periodic input (a still LED board) a pixel whose state repeats from one
 //!   period to the next replays its cached solve instead of solving again.
+//! - [`fastmath`]: division-free `exp` and `ln` (within a few ulp of `libm`'s, the same bits on
+//!   any platform) for the board sweep's default solver.
 //! - Scenes: [`board_sweep`] (an LED board held at N poses), [`throw`] (a ball thrown at the
 //!   vehicle) and [`led_toggle`] (one LED switched at given instants).
 //!
 //! Only pixels whose input changes are touched, which is what makes a stereo 128 x 128 scene
 //! run many times faster than real time. Runs are deterministic for a seed (ChaCha8 streams,
-//! `libm` for the scenes' and pixels' transcendental functions, so a seed gives the same
-//! events on any platform; the poses' rotations are nalgebra's, on the platform's `sin` and
-//! `cos`).
+//! `libm` for the scenes' and pixels' transcendental functions, or [`fastmath`]'s, which use
+//! only IEEE-754 arithmetic, so a seed gives the same events on any platform; the poses'
+//! rotations are nalgebra's, on the platform's `sin` and `cos`).
 
 pub mod board_sweep;
+pub mod fastmath;
 pub mod led_toggle;
 pub mod pixel;
 pub mod replay;

@@ -113,6 +113,44 @@ impl PixelParams {
     }
 }
 
+/// The transcendental functions a pixel is solved with.
+pub trait Kernel {
+    /// `e^x`.
+    fn exp(x: f64) -> f64;
+    /// `ln x`.
+    fn ln(x: f64) -> f64;
+}
+
+/// `libm`'s `exp` and `log`: the exact solver, the reference.
+#[derive(Clone, Copy, Debug)]
+pub struct Libm;
+
+impl Kernel for Libm {
+    #[inline]
+    fn exp(x: f64) -> f64 {
+        libm::exp(x)
+    }
+    #[inline]
+    fn ln(x: f64) -> f64 {
+        libm::log(x)
+    }
+}
+
+/// [`super::fastmath`]'s division-free `exp` and `ln` (within a few ulp of [`Libm`]'s).
+#[derive(Clone, Copy, Debug)]
+pub struct Fast;
+
+impl Kernel for Fast {
+    #[inline]
+    fn exp(x: f64) -> f64 {
+        super::fastmath::exp(x)
+    }
+    #[inline]
+    fn ln(x: f64) -> f64 {
+        super::fastmath::ln(x)
+    }
+}
+
 /// The state of one pixel (one cache line: the sensor reaches its pixels in scattered order).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(align(64))]
@@ -162,21 +200,32 @@ impl Pixel {
     }
 
     #[inline]
-    fn relax(&mut self, to_us: f64) {
+    fn relax<K: Kernel>(&mut self, to_us: f64) {
         let dt = to_us - self.t_us;
         if dt > 0.0 {
-            self.l = self.u + (self.l - self.u) * libm::exp(-dt / self.tau_us);
+            self.l = self.u + (self.l - self.u) * K::exp(-dt / self.tau_us);
             self.t_us = to_us;
         }
     }
 
     /// Advances to `to_us` under the held input, calling `fire(t_us, on)` for each event.
     #[inline]
-    pub fn advance(&mut self, to_us: f64, refractory_us: f64, mut fire: impl FnMut(f64, bool)) {
+    pub fn advance(&mut self, to_us: f64, refractory_us: f64, fire: impl FnMut(f64, bool)) {
+        self.advance_with::<Libm>(to_us, refractory_us, fire);
+    }
+
+    /// [`Pixel::advance`] with the functions of `K`.
+    #[inline]
+    pub fn advance_with<K: Kernel>(
+        &mut self,
+        to_us: f64,
+        refractory_us: f64,
+        mut fire: impl FnMut(f64, bool),
+    ) {
         while self.t_us < to_us {
             if self.refractory_until_us > self.t_us {
                 let release = self.refractory_until_us.min(to_us);
-                self.relax(release);
+                self.relax::<K>(release);
                 if release >= self.refractory_until_us {
                     self.reference = self.l;
                 }
@@ -200,13 +249,13 @@ impl Pixel {
                     self.fire_at(t, level, rising, refractory_us, &mut fire);
                     continue;
                 }
-                self.relax(to_us);
+                self.relax::<K>(to_us);
                 break;
             }
-            let dt = self.tau_us * libm::log((self.u - self.l) / (self.u - level));
+            let dt = self.tau_us * K::ln((self.u - self.l) / (self.u - level));
             let t = self.t_us + dt.max(0.0);
             if t > to_us {
-                self.relax(to_us);
+                self.relax::<K>(to_us);
                 break;
             }
             self.fire_at(t, level, rising, refractory_us, &mut fire);
@@ -239,7 +288,20 @@ impl Pixel {
         refractory_us: f64,
         fire: impl FnMut(f64, bool),
     ) {
-        self.advance(t_us, refractory_us, fire);
+        self.set_input_with::<Libm>(t_us, u, tau_us, refractory_us, fire);
+    }
+
+    /// [`Pixel::set_input`] with the functions of `K`.
+    #[inline]
+    pub fn set_input_with<K: Kernel>(
+        &mut self,
+        t_us: f64,
+        u: f64,
+        tau_us: f64,
+        refractory_us: f64,
+        fire: impl FnMut(f64, bool),
+    ) {
+        self.advance_with::<K>(t_us, refractory_us, fire);
         self.u = u;
         self.tau_us = tau_us;
     }
@@ -299,6 +361,56 @@ mod tests {
         p.set_input(0.0, 0.19, 50.0, 0.0, |_, _| panic!("no event"));
         p.advance(1e5, 0.0, |_, _| panic!("no event"));
         assert!(p.settled());
+    }
+
+    /// A pixel under a square wave between `lo` and `hi` (log inputs), edges every `half_us`,
+    /// solved with `K`: its events.
+    fn square_wave<K: Kernel>(
+        lo: f64,
+        hi: f64,
+        tau: (f64, f64),
+        c: (f64, f64),
+        refractory_us: f64,
+        half_us: f64,
+    ) -> Vec<(f64, bool)> {
+        let mut p = Pixel::at_rest(lo, tau.0, 0.0, c.0, c.1);
+        let mut ev = Vec::new();
+        for k in 0..40 {
+            let (u, t) = if k % 2 == 0 { (hi, tau.1) } else { (lo, tau.0) };
+            p.set_input_with::<K>(k as f64 * half_us, u, t, refractory_us, |t, on| {
+                ev.push((t, on))
+            });
+        }
+        p.advance_with::<K>(40.0 * half_us, refractory_us, |t, on| ev.push((t, on)));
+        ev
+    }
+
+    proptest::proptest! {
+        /// The pixel solved with the fast functions makes the exact solver's events (count,
+        /// polarities) at times within `0.01` µs: the functions' few ulp move a time by about
+        /// `1e-13` µs, but a crossing near the input's asymptote, or an ulp of a reference taken
+        /// at a release carried through later crossings, amplifies them (the largest measured
+        /// over 250,000 cases: `1.0e-3` µs; in some cases 2 % of the events move by over `1e-9`).
+        #[test]
+        fn the_fast_kernel_agrees_with_libm(
+            lo in -3.0f64..1.0,
+            step in 0.05f64..5.0,
+            tau_lo in 20.0f64..400.0,
+            tau_hi in 20.0f64..400.0,
+            c_on in 0.05f64..0.4,
+            c_off in 0.05f64..0.4,
+            refractory_us in proptest::sample::select(vec![0.0, 5.0, 100.0, 333.3]),
+            half_us in proptest::sample::select(vec![250.0, 500.0, 777.7]),
+        ) {
+            let args = (lo, lo + step, (tau_lo, tau_hi), (c_on, c_off), refractory_us, half_us);
+            let exact = square_wave::<Libm>(args.0, args.1, args.2, args.3, args.4, args.5);
+            let fast = square_wave::<Fast>(args.0, args.1, args.2, args.3, args.4, args.5);
+            proptest::prop_assert_eq!(exact.len(), fast.len());
+            for (a, b) in exact.iter().zip(&fast) {
+                proptest::prop_assert_eq!(a.1, b.1);
+                proptest::prop_assert!((a.0 - b.0).abs() <= 1e-2, "{} vs {}", a.0, b.0);
+            }
+        }
     }
 
     #[test]

@@ -25,7 +25,7 @@
 //! also differ, with a chance of the same order. The board sweep's test checks a stereo
 //! sweep's events against the exact solver's, event for event.
 
-use super::pixel::Pixel;
+use super::pixel::{Kernel, Libm, Pixel};
 
 /// Tolerance on `l` and the reference, log units.
 pub const TOL_LOG: f64 = 1e-12;
@@ -118,6 +118,19 @@ impl Replay {
         refractory_us: f64,
         raw: &mut Vec<(f64, u32, bool)>,
     ) {
+        self.advance_with::<Libm>(p, idx, to_us, refractory_us, raw);
+    }
+
+    /// [`Replay::advance`], solving with the functions of `K`.
+    #[inline]
+    pub fn advance_with<K: Kernel>(
+        &mut self,
+        p: &mut Pixel,
+        idx: u32,
+        to_us: f64,
+        refractory_us: f64,
+        raw: &mut Vec<(f64, u32, bool)>,
+    ) {
         let start = p.t_us;
         if start >= to_us {
             return;
@@ -157,7 +170,7 @@ impl Replay {
         let (l0, ref0) = (p.l, p.reference);
         let mut times = [0.0; MAX_EVENTS];
         let (mut n, mut on_bits, mut overflow) = (0usize, 0u8, false);
-        p.advance(to_us, refractory_us, |t, on| {
+        p.advance_with::<K>(to_us, refractory_us, |t, on| {
             raw.push((t, idx, on));
             if n < MAX_EVENTS {
                 times[n] = t - start;

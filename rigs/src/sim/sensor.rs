@@ -10,7 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use super::pixel::{Pixel, PixelParams};
+use super::pixel::{Fast, Kernel, Libm, Pixel, PixelParams};
 use super::replay::Replay;
 use crate::camera::CameraModel;
 use crate::event::{Event, Polarity};
@@ -45,6 +45,8 @@ pub struct Sensor {
     /// Whether the replay is paused (the input is known not to repeat: calls solved exactly
     /// without looking up or filling the caches).
     replay_paused: bool,
+    /// Whether pixels are solved with [`super::fastmath`]'s functions (else `libm`'s).
+    fast_math: bool,
 }
 
 impl Sensor {
@@ -103,6 +105,7 @@ impl Sensor {
             emitted: 0,
             replay: None,
             replay_paused: false,
+            fast_math: false,
         };
         s.noise_next_us = t0_us + s.noise_gap_us();
         s
@@ -145,6 +148,15 @@ impl Sensor {
         self.replay_paused = paused;
     }
 
+    /// Solves the pixels with [`super::fastmath`]'s division-free `exp` and `ln` (`true`) or
+    /// `libm`'s (`false`, the default, the reference). The fast functions lie within a few ulp
+    /// of `libm`'s, so event times move by about `1e-13` µs: an event's microsecond changes
+    /// only when its time falls that close to a rounding boundary. Set it before
+    /// [`Sensor::reset_intensity`], which takes the log input with the chosen function.
+    pub fn set_fast_math(&mut self, fast: bool) {
+        self.fast_math = fast;
+    }
+
     /// Pixel calls replayed and solved exactly so far (`None` without replay).
     pub fn replay_counts(&self) -> Option<(u64, u64)> {
         self.replay.as_ref().map(Replay::counts)
@@ -169,7 +181,12 @@ impl Sensor {
     pub fn reset_intensity(&mut self, index: usize, value: f64, t_us: f64) {
         let v = value.max(0.0) as f32;
         self.intensity[index] = v;
-        let u = libm::log(v as f64 + self.params.dark_offset);
+        let x = v as f64 + self.params.dark_offset;
+        let u = if self.fast_math {
+            Fast::ln(x)
+        } else {
+            Libm::ln(x)
+        };
         let p = &mut self.pixels[index];
         *p = Pixel::at_rest(u, self.params.tau_us(v as f64), t_us, p.c_on, p.c_off);
     }
@@ -177,6 +194,15 @@ impl Sensor {
     /// Pixel `index` sees linear intensity `value` from `t_us` on.
     #[inline]
     pub fn set_intensity(&mut self, index: usize, t_us: f64, value: f64) {
+        if self.fast_math {
+            self.set_intensity_with::<Fast>(index, t_us, value);
+        } else {
+            self.set_intensity_with::<Libm>(index, t_us, value);
+        }
+    }
+
+    #[inline]
+    fn set_intensity_with<K: Kernel>(&mut self, index: usize, t_us: f64, value: f64) {
         let v = value.max(0.0) as f32;
         if self.intensity[index] == v {
             return;
@@ -185,7 +211,7 @@ impl Sensor {
         let u = if seen == v {
             seen_u
         } else {
-            libm::log(v as f64 + self.params.dark_offset)
+            K::ln(v as f64 + self.params.dark_offset)
         };
         self.previous[index] = (self.intensity[index], self.pixels[index].u);
         self.intensity[index] = v;
@@ -196,11 +222,11 @@ impl Sensor {
         let p = &mut self.pixels[index];
         match self.replay.as_mut().filter(|_| !self.replay_paused) {
             Some(r) => {
-                r.advance(p, idx, t_us, refr, raw);
+                r.advance_with::<K>(p, idx, t_us, refr, raw);
                 p.u = u;
                 p.tau_us = tau;
             }
-            None => p.set_input(t_us, u, tau, refr, |t, on| raw.push((t, idx, on))),
+            None => p.set_input_with::<K>(t_us, u, tau, refr, |t, on| raw.push((t, idx, on))),
         }
         self.commit_raw();
         // A settled pixel makes no event before its input changes again: flushes need not
@@ -218,23 +244,10 @@ impl Sensor {
         if t_us <= self.flushed_to_us {
             return;
         }
-        let refr = self.params.refractory_us;
-        let mut replay = self.replay.as_mut().filter(|_| !self.replay_paused);
-        let mut i = 0;
-        while i < self.active.len() {
-            let idx = self.active[i] as usize;
-            let raw = &mut self.raw;
-            let p = &mut self.pixels[idx];
-            match replay.as_deref_mut() {
-                Some(r) => r.advance(p, idx as u32, t_us, refr, raw),
-                None => p.advance(t_us, refr, |t, on| raw.push((t, idx as u32, on))),
-            }
-            if p.settled() {
-                self.is_active[idx] = false;
-                self.active.swap_remove(i);
-            } else {
-                i += 1;
-            }
+        if self.fast_math {
+            self.advance_active::<Fast>(t_us);
+        } else {
+            self.advance_active::<Libm>(t_us);
         }
         while self.noise_next_us <= t_us {
             let t = self.noise_next_us;
@@ -248,14 +261,18 @@ impl Sensor {
         let limit = t_us.floor() as i64;
         let split = self.pending.partition_point(|e| e.0 <= limit);
         let w = self.model.width as u32;
+        out.reserve(split);
         for &(t, idx, on) in &self.pending[..split] {
-            let mut t = t as f64;
-            if let Some(b) = self.params.bus_limit_hz {
-                t = t.max(self.bus_free_us);
-                self.bus_free_us = t + 1e6 / b;
-            }
+            let t = match self.params.bus_limit_hz {
+                Some(b) => {
+                    let t = (t as f64).max(self.bus_free_us);
+                    self.bus_free_us = t + 1e6 / b;
+                    t.round() as i64
+                }
+                None => t,
+            };
             // Jitter near a flush boundary must not make the stream go backwards.
-            let t = (t.round() as i64).max(self.last_out_us);
+            let t = t.max(self.last_out_us);
             self.last_out_us = t;
             out.push(Event::new(
                 t,
@@ -267,6 +284,28 @@ impl Sensor {
         self.pending.drain(..split);
         self.emitted += out.len() as u64;
         self.flushed_to_us = t_us;
+    }
+
+    /// Brings every unsettled pixel to `t_us`, dropping the settled ones from the list.
+    fn advance_active<K: Kernel>(&mut self, t_us: f64) {
+        let refr = self.params.refractory_us;
+        let mut replay = self.replay.as_mut().filter(|_| !self.replay_paused);
+        let mut i = 0;
+        while i < self.active.len() {
+            let idx = self.active[i] as usize;
+            let raw = &mut self.raw;
+            let p = &mut self.pixels[idx];
+            match replay.as_deref_mut() {
+                Some(r) => r.advance_with::<K>(p, idx as u32, t_us, refr, raw),
+                None => p.advance_with::<K>(t_us, refr, |t, on| raw.push((t, idx as u32, on))),
+            }
+            if p.settled() {
+                self.is_active[idx] = false;
+                self.active.swap_remove(i);
+            } else {
+                i += 1;
+            }
+        }
     }
 
     /// Jitters and quantises the raw events into the pending list.
