@@ -785,9 +785,10 @@ pub enum Solve {
     /// [`super::fastmath`] (division-free, within a few ulp of `libm`'s) instead of `libm`:
     /// the fastest. Event times move by about `1e-13` µs, which changes an event's
     /// microsecond only when it falls that close to a rounding boundary, but a few pixels'
-    /// trajectories are that sensitive (about one event in 30,000 of a sweep differs, and with
-    /// jitter the random stream then shifts); the tests check the agreement with
-    /// [`Solve::Exact`].
+    /// trajectories amplify an ulp (a crossing near the input's asymptote): in the tests'
+    /// sweeps without noise and jitter 0.25-0.6 % of the events, those of 2-5 pixels a camera,
+    /// move by a microsecond, and with jitter the random stream then shifts. The tests check
+    /// the agreement with [`Solve::Exact`].
     #[default]
     Fast,
     /// While the board holds still, a pixel whose state repeats from one period of the LED

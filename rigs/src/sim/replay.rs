@@ -140,7 +140,10 @@ impl Replay {
             *first = self.slots.len() as u32;
             self.slots.extend_from_slice(&[EMPTY; SLOTS]);
         }
-        let phase = (to_us / self.period_us).fract();
+        // `fract` without the software `trunc` a baseline x86-64 calls (the same value for
+        // these non-negative times below 2⁶³).
+        let periods = to_us / self.period_us;
+        let phase = periods - (periods as i64) as f64;
         let k = *first as usize + ((phase * SLOTS as f64) as usize).min(SLOTS - 1);
         let span = to_us - start;
         let left = p.refractory_until_us - start;

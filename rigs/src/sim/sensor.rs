@@ -315,9 +315,21 @@ impl Sensor {
                 Some(j) => j.sample(&mut self.rng),
                 None => 0.0,
             };
-            self.pending.push(((t + j).round() as i64, idx, on));
+            self.pending.push((round_i64(t + j), idx, on));
         }
     }
+}
+
+/// `x.round() as i64` (half away from zero, saturating, NaN to 0) without the software
+/// `round` a baseline x86-64 calls, and without branches (a jittered time rounds up or down at
+/// random): truncation and the exact fractional part.
+#[inline]
+fn round_i64(x: f64) -> i64 {
+    let t = x as i64;
+    // Exact: below 2⁵² the fraction is representable, above it `x` is whole (`f` is 0).
+    let f = x - t as f64;
+    t.saturating_add((f >= 0.5) as i64)
+        .saturating_sub((f <= -0.5) as i64)
 }
 
 /// Sorts `events` by time, then pixel index (stable), with `scratch` as the buffer: a least
@@ -372,8 +384,8 @@ fn sort_by_time_then_pixel(
 
 #[cfg(test)]
 mod tests {
-    use super::sort_by_time_then_pixel;
     use super::{PixelParams, Sensor};
+    use super::{round_i64, sort_by_time_then_pixel};
     use crate::camera::CameraModel;
     use crate::event::Event;
     use proptest::prelude::*;
@@ -418,6 +430,23 @@ mod tests {
     }
 
     proptest! {
+        /// The fast rounding is `f64::round` then `as i64`, also at halves and odd values.
+        #[test]
+        fn the_fast_round_is_the_librarys(
+            x in prop_oneof![
+                -1e7f64..1e7,
+                (-20_000_000i64..20_000_000).prop_map(|k| k as f64 * 0.5),
+                any::<f64>(),
+                prop::sample::select(vec![
+                    0.49999999999999994, -0.49999999999999994, 4503599627370495.5,
+                    -4503599627370495.5, 9.3e18, -9.3e18, f64::INFINITY, f64::NEG_INFINITY,
+                    f64::NAN, -0.0,
+                ]),
+            ],
+        ) {
+            prop_assert_eq!(round_i64(x), x.round() as i64, "{}", x);
+        }
+
         #[test]
         fn the_radix_sort_agrees_with_a_plain_stable_sort(
             base in -1_000_000_000i64..1_000_000_000,
