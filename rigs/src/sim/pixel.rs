@@ -278,6 +278,23 @@ impl Pixel {
         fire(t, on);
     }
 
+    /// [`Pixel::set_input_with`] for a pixel that cannot fire: settled, its filtered level
+    /// inside the band too, and the new input `u` inside it (no level can be reached before or
+    /// after the change). Then `set_input_with` only relaxes the level to `t_us`, which this
+    /// does with the same operations, without the event loop; otherwise it changes nothing and
+    /// returns `false`.
+    #[inline]
+    pub fn hold_settled_with<K: Kernel>(&mut self, t_us: f64, u: f64, tau_us: f64) -> bool {
+        let (hi, lo) = (self.reference + self.c_on, self.reference - self.c_off);
+        let quiet = self.settled() && self.l < hi && self.l > lo && u < hi && u > lo;
+        if quiet {
+            self.relax::<K>(t_us);
+            self.u = u;
+            self.tau_us = tau_us;
+        }
+        quiet
+    }
+
     /// Advances to `t_us`, then holds the new input `u` with time constant `tau_us`.
     #[inline]
     pub fn set_input(
@@ -386,6 +403,34 @@ mod tests {
     }
 
     proptest::proptest! {
+        /// The shortcut for a pixel that cannot fire leaves the state `set_input` leaves, and is
+        /// taken whenever the input stays inside the band of a settled pixel.
+        #[test]
+        fn the_settled_shortcut_is_set_input(
+            l in -0.3f64..0.3,
+            u0 in -0.3f64..0.3,
+            u1 in -0.5f64..0.5,
+            dt in 0.0f64..3000.0,
+            refractory_left in proptest::sample::select(vec![0.0, 50.0]),
+        ) {
+            let mut p = Pixel::at_rest(u0, 80.0, 1000.0, 0.2, 0.25);
+            p.l = l;
+            p.refractory_until_us = 1000.0 + refractory_left;
+            let (mut a, mut b) = (p, p);
+            let mut events = 0;
+            a.set_input(1000.0 + dt, u1, 120.0, 100.0, |_, _| events += 1);
+            if b.hold_settled_with::<Libm>(1000.0 + dt, u1, 120.0) {
+                proptest::prop_assert_eq!(events, 0);
+                proptest::prop_assert_eq!(a, b);
+            } else {
+                proptest::prop_assert_eq!(b, p);
+                let inside = |v: f64| v < u0 + 0.2 && v > u0 - 0.25;
+                proptest::prop_assert!(
+                    !(refractory_left == 0.0 && inside(l) && inside(u0) && inside(u1))
+                );
+            }
+        }
+
         /// The pixel solved with the fast functions makes the exact solver's events (count,
         /// polarities) at times within `0.01` µs: the functions' few ulp move a time by about
         /// `1e-13` µs, but a crossing near the input's asymptote, or an ulp of a reference taken

@@ -220,7 +220,13 @@ impl Sensor {
         let raw = &mut self.raw;
         let idx = index as u32;
         let p = &mut self.pixels[index];
-        match self.replay.as_mut().filter(|_| !self.replay_paused) {
+        let replay = self.replay.as_mut().filter(|_| !self.replay_paused);
+        // Without the replay (a moving board's texture), most calls change the input of a
+        // pixel that cannot fire: the shortcut leaves it as the exact call would, settled.
+        if replay.is_none() && p.hold_settled_with::<K>(t_us, u, tau) {
+            return;
+        }
+        match replay {
             Some(r) => {
                 r.advance_with::<K>(p, idx, t_us, refr, raw);
                 p.u = u;
