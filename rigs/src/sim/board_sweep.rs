@@ -431,9 +431,9 @@ struct View {
     wall: Vec<f32>,
     /// Current base intensity (board or wall) per pixel.
     base: Vec<f32>,
-    /// Pixels the board covered at the last base update, with a margin.
-    region: Vec<u32>,
-    in_region: Vec<bool>,
+    /// The rectangle `[x0, y0, x1, y1]` (inclusive) the board covered at the last base
+    /// update, with a margin.
+    region: Option<[u32; 4]>,
     /// LED spots: per LED, the pixels it lights and their weights.
     spots: Vec<Vec<(u32, f32)>>,
     /// Pixels lit by any LED at the last key time.
@@ -481,8 +481,7 @@ impl View {
         View {
             base: wall.clone(),
             wall,
-            region: Vec::new(),
-            in_region: vec![false; n],
+            region: None,
             spots: Vec::new(),
             lit: Vec::new(),
             in_lit: vec![false; n],
@@ -539,49 +538,50 @@ impl View {
         let n = r * Vector3::z();
         let nt = n.dot(&t);
         let rt = r.inverse();
-        let mut next_region = Vec::new();
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                next_region.push(y * cam.width as u32 + x);
+        let next_region = [x0, y0, x1, y1];
+        let inside =
+            |r: &[u32; 4], x: u32, y: u32| x >= r[0] && x <= r[2] && y >= r[1] && y <= r[3];
+        let width = cam.width as u32;
+        // Pixels leaving the region fall back to the wall (in the old region's row order).
+        if let Some(old) = self.region {
+            for y in old[1]..=old[3] {
+                for x in old[0]..=old[2] {
+                    if inside(&next_region, x, y) {
+                        continue;
+                    }
+                    let i = (y * width + x) as usize;
+                    if self.base[i] != self.wall[i] {
+                        self.base[i] = self.wall[i];
+                        changed.push(i as u32);
+                    }
+                }
             }
         }
-        // Pixels leaving the region fall back to the wall.
-        for &idx in &self.region {
-            self.in_region[idx as usize] = false;
-        }
-        for &idx in &next_region {
-            self.in_region[idx as usize] = true;
-        }
-        for &idx in &self.region {
-            if !self.in_region[idx as usize] {
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let idx = y * width + x;
                 let i = idx as usize;
-                if self.base[i] != self.wall[i] {
-                    self.base[i] = self.wall[i];
+                let ray = Vector3::from(self.sensor.rays[i]);
+                let denom = n.dot(&ray);
+                let mut v = self.wall[i];
+                if denom.abs() > 1e-9 {
+                    let lambda = nt / denom;
+                    if lambda > 0.0 {
+                        let b = rt * (ray * lambda - t);
+                        if board_contains(board, &b) {
+                            v = (config.board_albedo
+                                * (1.0 + config.board_texture * tex.at(b.x, b.y)))
+                                as f32;
+                        }
+                    }
+                }
+                if self.base[i] != v {
+                    self.base[i] = v;
                     changed.push(idx);
                 }
             }
         }
-        for &idx in &next_region {
-            let i = idx as usize;
-            let ray = Vector3::from(self.sensor.rays[i]);
-            let denom = n.dot(&ray);
-            let mut v = self.wall[i];
-            if denom.abs() > 1e-9 {
-                let lambda = nt / denom;
-                if lambda > 0.0 {
-                    let b = rt * (ray * lambda - t);
-                    if board_contains(board, &b) {
-                        v = (config.board_albedo * (1.0 + config.board_texture * tex.at(b.x, b.y)))
-                            as f32;
-                    }
-                }
-            }
-            if self.base[i] != v {
-                self.base[i] = v;
-                changed.push(idx);
-            }
-        }
-        self.region = next_region;
+        self.region = Some(next_region);
     }
 
     /// Recomputes the LED spots for `pose`.
@@ -594,15 +594,18 @@ impl View {
     ) {
         let cam = self.sensor.model;
         let (r, t) = self.pose_in_cam(pose);
-        self.spots.clear();
-        for (_, _, p, _) in board.leds() {
+        // The spots' lists are reused (a moving board redraws them at every LED edge).
+        let mut spots = std::mem::take(&mut self.spots);
+        spots.resize_with(board.leds().count(), Vec::new);
+        for ((_, _, p, _), spot) in board.leds().zip(spots.iter_mut()) {
             let pc = r * p + t;
-            let mut spot = Vec::new();
+            spot.clear();
+            let spot = &mut *spot;
             if let Some(uv) = cam.project(&pc) {
                 let rho = cam.intrinsics.fx * board.led_radius_m / pc.z;
                 match config.spot {
                     SpotModel::Gaussian => {
-                        gaussian_spot(&cam, uv, rho, config, &mut spot);
+                        gaussian_spot(&cam, uv, rho, config, spot);
                     }
                     SpotModel::DiscPsf {
                         psf_sigma_px,
@@ -619,12 +622,12 @@ impl View {
                             radiance: config.led_radiance,
                             saturation,
                         };
-                        spot_in.draw(&cam, &self.sensor.rays, profile, &mut spot);
+                        spot_in.draw(&cam, &self.sensor.rays, profile, spot);
                     }
                 }
             }
-            self.spots.push(spot);
         }
+        self.spots = spots;
     }
 
     /// Sets every lit or previously lit pixel's intensity at `t_us` for the LED states `on`.
@@ -675,9 +678,19 @@ fn gaussian_spot(
     let peak = config.led_radiance * rho * rho / (2.0 * var);
     let reach = (3.0 * var.sqrt()).ceil() as i64 + 1;
     let (cx, cy) = (uv.x.round() as i64, uv.y.round() as i64);
+    // Beyond this squared distance the weight is below 1 % of the peak (with a margin far
+    // above the rounding of the test below): the exponential need not be taken.
+    let cut = 2.0 * var * std::f64::consts::LN_10 * 2.0 * (1.0 + 1e-9);
     for y in (cy - reach).max(0)..=(cy + reach).min(cam.height as i64 - 1) {
+        let dy2 = (y as f64 - uv.y).powi(2);
+        if dy2 > cut {
+            continue;
+        }
         for x in (cx - reach).max(0)..=(cx + reach).min(cam.width as i64 - 1) {
-            let d2 = (x as f64 - uv.x).powi(2) + (y as f64 - uv.y).powi(2);
+            let d2 = (x as f64 - uv.x).powi(2) + dy2;
+            if d2 > cut {
+                continue;
+            }
             let w = peak * libm::exp(-d2 / (2.0 * var));
             // Contributions below 1 % of the spot's peak change no pixel's log
             // intensity by more than a fraction of a threshold.
@@ -768,9 +781,19 @@ fn next_edge(t_us: f64, hz: f64, duty: f64) -> f64 {
 /// How [`simulate_with`] solves the pixels.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Solve {
+    /// [`Solve::Replay`] with the pixels' exponentials and logarithms taken by
+    /// [`super::fastmath`] (division-free, within a few ulp of `libm`'s) instead of `libm`:
+    /// the fastest. Event times move by about `1e-13` µs, which changes an event's
+    /// microsecond only when it falls that close to a rounding boundary, but a few pixels'
+    /// trajectories amplify an ulp (a crossing near the input's asymptote): in the tests'
+    /// sweeps without noise and jitter 0.25-0.6 % of the events, those of 2-5 pixels a camera,
+    /// move by a microsecond, and with jitter the random stream then shifts. The tests check
+    /// the agreement with [`Solve::Exact`].
+    #[default]
+    Fast,
     /// While the board holds still, a pixel whose state repeats from one period of the LED
     /// pattern to the next replays its cached events ([`super::replay`]); otherwise exact.
-    #[default]
+    /// The same events as [`Solve::Exact`].
     Replay,
     /// Every pixel solved in closed form at every call (the plain simulator, the reference the
     /// replay is tested against).
@@ -873,6 +896,7 @@ pub fn simulate_with(
     let mut changed = Vec::new();
     let mut out = Vec::new();
     for v in views.iter_mut() {
+        v.sensor.set_fast_math(solve == Solve::Fast);
         v.update_base(board, &p0, &board_tex, config, &mut changed);
         v.update_spots(board, &p0, config, profile);
         // The initial picture is where the sensor starts: set it without events.
@@ -885,7 +909,7 @@ pub fn simulate_with(
     let mut distinct: Vec<f64> = freqs.clone();
     distinct.sort_by(f64::total_cmp);
     distinct.dedup();
-    if solve == Solve::Replay {
+    if solve != Solve::Exact {
         let period = pattern_period_us(&distinct, FLUSH_US as u64);
         for v in views.iter_mut() {
             v.sensor.set_replay_period(period);
@@ -959,6 +983,16 @@ mod tests {
     use crate::{Event, catalog};
 
     fn sweep(solve: Solve, seed: u64, rig: &str, spot: SpotModel) -> [Vec<Event>; 2] {
+        sweep_with(solve, seed, rig, spot, &crate::sim::PixelParams::default())
+    }
+
+    fn sweep_with(
+        solve: Solve,
+        seed: u64,
+        rig: &str,
+        spot: SpotModel,
+        params: &crate::sim::PixelParams,
+    ) -> [Vec<Event>; 2] {
         let rig = catalog::load_rig(rig).expect("rig");
         let board = catalog::load_board("led-board-5x5-marker").expect("board");
         let config = BoardSweepConfig {
@@ -970,8 +1004,7 @@ mod tests {
             ..BoardSweepConfig::default()
         };
         let mut ev = [Vec::new(), Vec::new()];
-        let params = crate::sim::PixelParams::default();
-        simulate_with(&rig, &board, &config, &params, seed, solve, &mut |k, e| {
+        simulate_with(&rig, &board, &config, params, seed, solve, &mut |k, e| {
             ev[k].extend_from_slice(e);
             Ok(())
         })
@@ -999,6 +1032,91 @@ mod tests {
                 assert_eq!(exact[k].len(), fast[k].len(), "seed {seed} camera {k}");
                 let differ = exact[k].iter().zip(&fast[k]).position(|(a, b)| a != b);
                 assert_eq!(differ, None, "seed {seed} camera {k}");
+            }
+        }
+    }
+
+    /// Events of `a` not in `b` plus events of `b` not in `a` (as multisets), and the pixels
+    /// whose event counts differ.
+    fn difference(a: &[Event], b: &[Event]) -> (usize, usize) {
+        let key = |e: &Event| (e.y, e.x, e.t_us, e.polarity);
+        let mut sa: Vec<_> = a.iter().map(key).collect();
+        let mut sb: Vec<_> = b.iter().map(key).collect();
+        sa.sort_unstable();
+        sb.sort_unstable();
+        let (mut i, mut j, mut diff) = (0, 0, 0);
+        while i < sa.len() && j < sb.len() {
+            match sa[i].cmp(&sb[j]) {
+                std::cmp::Ordering::Equal => (i, j) = (i + 1, j + 1),
+                std::cmp::Ordering::Less => (i, diff) = (i + 1, diff + 1),
+                std::cmp::Ordering::Greater => (j, diff) = (j + 1, diff + 1),
+            }
+        }
+        diff += sa.len() - i + sb.len() - j;
+        let mut counts = std::collections::HashMap::new();
+        for e in &sa {
+            *counts.entry((e.0, e.1)).or_insert(0i64) += 1;
+        }
+        for e in &sb {
+            *counts.entry((e.0, e.1)).or_insert(0i64) -= 1;
+        }
+        (diff, counts.values().filter(|&&c| c != 0).count())
+    }
+
+    /// The fast solver (replay and [`super::super::fastmath`]) against the exact one on the
+    /// stereo sweeps of the replay's test. Without noise and jitter (the pixels alone) at
+    /// least 99 % of the events are the exact solver's, the counts agree within 0.02 %, and at
+    /// most 8 pixels of a camera (of 16,384) make other counts: measured 0.25-0.6 % of the
+    /// events differ (a few pixels' trajectories, sensitive to an ulp, shifted by 1 µs), in 2-5
+    /// pixels. With noise and jitter, whose random stream shifts at the first difference, the
+    /// counts agree within 0.05 % (measured at most 0.02 %).
+    #[test]
+    fn the_fast_sweep_agrees_with_the_exact_one() {
+        let disc = SpotModel::DiscPsf {
+            psf_sigma_px: [0.5, 0.8],
+            saturation: 20.0,
+        };
+        let quiet = crate::sim::PixelParams {
+            noise_hz: 0.0,
+            jitter_us: 0.0,
+            ..crate::sim::PixelParams::default()
+        };
+        for (seed, rig, spot) in [
+            (1, "paper", SpotModel::Gaussian),
+            (2, "paper", SpotModel::Gaussian),
+            (3, "dvs128-4mm", disc),
+        ] {
+            let exact = sweep_with(Solve::Exact, seed, rig, spot, &quiet);
+            let fast = sweep_with(Solve::Fast, seed, rig, spot, &quiet);
+            for k in 0..2 {
+                let n = exact[k].len();
+                assert!(n > 100_000, "{n}");
+                assert!(exact[k].windows(2).all(|w| w[0].t_us <= w[1].t_us));
+                assert!(fast[k].windows(2).all(|w| w[0].t_us <= w[1].t_us));
+                let (diff, pixels) = difference(&exact[k], &fast[k]);
+                assert!(
+                    diff * 100 <= n,
+                    "seed {seed} camera {k}: {diff} of {n} differ"
+                );
+                assert!(
+                    pixels <= 8,
+                    "seed {seed} camera {k}: {pixels} pixels differ"
+                );
+                assert!(
+                    n.abs_diff(fast[k].len()) * 5000 <= n,
+                    "seed {seed} camera {k}: {n} vs {}",
+                    fast[k].len()
+                );
+            }
+            let exact = sweep(Solve::Exact, seed, rig, spot);
+            let fast = sweep(Solve::Fast, seed, rig, spot);
+            for k in 0..2 {
+                let n = exact[k].len();
+                assert!(
+                    n.abs_diff(fast[k].len()) * 2000 <= n,
+                    "seed {seed} camera {k}: {n} vs {}",
+                    fast[k].len()
+                );
             }
         }
     }

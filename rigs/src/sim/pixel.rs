@@ -113,8 +113,47 @@ impl PixelParams {
     }
 }
 
-/// The state of one pixel.
+/// The transcendental functions a pixel is solved with.
+pub trait Kernel {
+    /// `e^x`.
+    fn exp(x: f64) -> f64;
+    /// `ln x`.
+    fn ln(x: f64) -> f64;
+}
+
+/// `libm`'s `exp` and `log`: the exact solver, the reference.
+#[derive(Clone, Copy, Debug)]
+pub struct Libm;
+
+impl Kernel for Libm {
+    #[inline]
+    fn exp(x: f64) -> f64 {
+        libm::exp(x)
+    }
+    #[inline]
+    fn ln(x: f64) -> f64 {
+        libm::log(x)
+    }
+}
+
+/// [`super::fastmath`]'s division-free `exp` and `ln` (within a few ulp of [`Libm`]'s).
+#[derive(Clone, Copy, Debug)]
+pub struct Fast;
+
+impl Kernel for Fast {
+    #[inline]
+    fn exp(x: f64) -> f64 {
+        super::fastmath::exp(x)
+    }
+    #[inline]
+    fn ln(x: f64) -> f64 {
+        super::fastmath::ln(x)
+    }
+}
+
+/// The state of one pixel (one cache line: the sensor reaches its pixels in scattered order).
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(align(64))]
 pub struct Pixel {
     /// Filtered log intensity at `t_us`.
     pub l: f64,
@@ -161,21 +200,32 @@ impl Pixel {
     }
 
     #[inline]
-    fn relax(&mut self, to_us: f64) {
+    fn relax<K: Kernel>(&mut self, to_us: f64) {
         let dt = to_us - self.t_us;
         if dt > 0.0 {
-            self.l = self.u + (self.l - self.u) * libm::exp(-dt / self.tau_us);
+            self.l = self.u + (self.l - self.u) * K::exp(-dt / self.tau_us);
             self.t_us = to_us;
         }
     }
 
     /// Advances to `to_us` under the held input, calling `fire(t_us, on)` for each event.
     #[inline]
-    pub fn advance(&mut self, to_us: f64, refractory_us: f64, mut fire: impl FnMut(f64, bool)) {
+    pub fn advance(&mut self, to_us: f64, refractory_us: f64, fire: impl FnMut(f64, bool)) {
+        self.advance_with::<Libm>(to_us, refractory_us, fire);
+    }
+
+    /// [`Pixel::advance`] with the functions of `K`.
+    #[inline]
+    pub fn advance_with<K: Kernel>(
+        &mut self,
+        to_us: f64,
+        refractory_us: f64,
+        mut fire: impl FnMut(f64, bool),
+    ) {
         while self.t_us < to_us {
             if self.refractory_until_us > self.t_us {
                 let release = self.refractory_until_us.min(to_us);
-                self.relax(release);
+                self.relax::<K>(release);
                 if release >= self.refractory_until_us {
                     self.reference = self.l;
                 }
@@ -199,13 +249,13 @@ impl Pixel {
                     self.fire_at(t, level, rising, refractory_us, &mut fire);
                     continue;
                 }
-                self.relax(to_us);
+                self.relax::<K>(to_us);
                 break;
             }
-            let dt = self.tau_us * libm::log((self.u - self.l) / (self.u - level));
+            let dt = self.tau_us * K::ln((self.u - self.l) / (self.u - level));
             let t = self.t_us + dt.max(0.0);
             if t > to_us {
-                self.relax(to_us);
+                self.relax::<K>(to_us);
                 break;
             }
             self.fire_at(t, level, rising, refractory_us, &mut fire);
@@ -228,6 +278,23 @@ impl Pixel {
         fire(t, on);
     }
 
+    /// [`Pixel::set_input_with`] for a pixel that cannot fire: settled, its filtered level
+    /// inside the band too, and the new input `u` inside it (no level can be reached before or
+    /// after the change). Then `set_input_with` only relaxes the level to `t_us`, which this
+    /// does with the same operations, without the event loop; otherwise it changes nothing and
+    /// returns `false`.
+    #[inline]
+    pub fn hold_settled_with<K: Kernel>(&mut self, t_us: f64, u: f64, tau_us: f64) -> bool {
+        let (hi, lo) = (self.reference + self.c_on, self.reference - self.c_off);
+        let quiet = self.settled() && self.l < hi && self.l > lo && u < hi && u > lo;
+        if quiet {
+            self.relax::<K>(t_us);
+            self.u = u;
+            self.tau_us = tau_us;
+        }
+        quiet
+    }
+
     /// Advances to `t_us`, then holds the new input `u` with time constant `tau_us`.
     #[inline]
     pub fn set_input(
@@ -238,7 +305,20 @@ impl Pixel {
         refractory_us: f64,
         fire: impl FnMut(f64, bool),
     ) {
-        self.advance(t_us, refractory_us, fire);
+        self.set_input_with::<Libm>(t_us, u, tau_us, refractory_us, fire);
+    }
+
+    /// [`Pixel::set_input`] with the functions of `K`.
+    #[inline]
+    pub fn set_input_with<K: Kernel>(
+        &mut self,
+        t_us: f64,
+        u: f64,
+        tau_us: f64,
+        refractory_us: f64,
+        fire: impl FnMut(f64, bool),
+    ) {
+        self.advance_with::<K>(t_us, refractory_us, fire);
         self.u = u;
         self.tau_us = tau_us;
     }
@@ -298,6 +378,84 @@ mod tests {
         p.set_input(0.0, 0.19, 50.0, 0.0, |_, _| panic!("no event"));
         p.advance(1e5, 0.0, |_, _| panic!("no event"));
         assert!(p.settled());
+    }
+
+    /// A pixel under a square wave between `lo` and `hi` (log inputs), edges every `half_us`,
+    /// solved with `K`: its events.
+    fn square_wave<K: Kernel>(
+        lo: f64,
+        hi: f64,
+        tau: (f64, f64),
+        c: (f64, f64),
+        refractory_us: f64,
+        half_us: f64,
+    ) -> Vec<(f64, bool)> {
+        let mut p = Pixel::at_rest(lo, tau.0, 0.0, c.0, c.1);
+        let mut ev = Vec::new();
+        for k in 0..40 {
+            let (u, t) = if k % 2 == 0 { (hi, tau.1) } else { (lo, tau.0) };
+            p.set_input_with::<K>(k as f64 * half_us, u, t, refractory_us, |t, on| {
+                ev.push((t, on))
+            });
+        }
+        p.advance_with::<K>(40.0 * half_us, refractory_us, |t, on| ev.push((t, on)));
+        ev
+    }
+
+    proptest::proptest! {
+        /// The shortcut for a pixel that cannot fire leaves the state `set_input` leaves, and is
+        /// taken whenever the input stays inside the band of a settled pixel.
+        #[test]
+        fn the_settled_shortcut_is_set_input(
+            l in -0.3f64..0.3,
+            u0 in -0.3f64..0.3,
+            u1 in -0.5f64..0.5,
+            dt in 0.0f64..3000.0,
+            refractory_left in proptest::sample::select(vec![0.0, 50.0]),
+        ) {
+            let mut p = Pixel::at_rest(u0, 80.0, 1000.0, 0.2, 0.25);
+            p.l = l;
+            p.refractory_until_us = 1000.0 + refractory_left;
+            let (mut a, mut b) = (p, p);
+            let mut events = 0;
+            a.set_input(1000.0 + dt, u1, 120.0, 100.0, |_, _| events += 1);
+            if b.hold_settled_with::<Libm>(1000.0 + dt, u1, 120.0) {
+                proptest::prop_assert_eq!(events, 0);
+                proptest::prop_assert_eq!(a, b);
+            } else {
+                proptest::prop_assert_eq!(b, p);
+                let inside = |v: f64| v < u0 + 0.2 && v > u0 - 0.25;
+                proptest::prop_assert!(
+                    !(refractory_left == 0.0 && inside(l) && inside(u0) && inside(u1))
+                );
+            }
+        }
+
+        /// The pixel solved with the fast functions makes the exact solver's events (count,
+        /// polarities) at times within `0.01` µs: the functions' few ulp move a time by about
+        /// `1e-13` µs, but a crossing near the input's asymptote, or an ulp of a reference taken
+        /// at a release carried through later crossings, amplifies them (the largest measured
+        /// over 250,000 cases: `1.0e-3` µs; in some cases 2 % of the events move by over `1e-9`).
+        #[test]
+        fn the_fast_kernel_agrees_with_libm(
+            lo in -3.0f64..1.0,
+            step in 0.05f64..5.0,
+            tau_lo in 20.0f64..400.0,
+            tau_hi in 20.0f64..400.0,
+            c_on in 0.05f64..0.4,
+            c_off in 0.05f64..0.4,
+            refractory_us in proptest::sample::select(vec![0.0, 5.0, 100.0, 333.3]),
+            half_us in proptest::sample::select(vec![250.0, 500.0, 777.7]),
+        ) {
+            let args = (lo, lo + step, (tau_lo, tau_hi), (c_on, c_off), refractory_us, half_us);
+            let exact = square_wave::<Libm>(args.0, args.1, args.2, args.3, args.4, args.5);
+            let fast = square_wave::<Fast>(args.0, args.1, args.2, args.3, args.4, args.5);
+            proptest::prop_assert_eq!(exact.len(), fast.len());
+            for (a, b) in exact.iter().zip(&fast) {
+                proptest::prop_assert_eq!(a.1, b.1);
+                proptest::prop_assert!((a.0 - b.0).abs() <= 1e-2, "{} vs {}", a.0, b.0);
+            }
+        }
     }
 
     #[test]

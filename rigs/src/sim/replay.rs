@@ -25,7 +25,7 @@
 //! also differ, with a chance of the same order. The board sweep's test checks a stereo
 //! sweep's events against the exact solver's, event for event.
 
-use super::pixel::Pixel;
+use super::pixel::{Kernel, Libm, Pixel};
 
 /// Tolerance on `l` and the reference, log units.
 pub const TOL_LOG: f64 = 1e-12;
@@ -118,6 +118,19 @@ impl Replay {
         refractory_us: f64,
         raw: &mut Vec<(f64, u32, bool)>,
     ) {
+        self.advance_with::<Libm>(p, idx, to_us, refractory_us, raw);
+    }
+
+    /// [`Replay::advance`], solving with the functions of `K`.
+    #[inline]
+    pub fn advance_with<K: Kernel>(
+        &mut self,
+        p: &mut Pixel,
+        idx: u32,
+        to_us: f64,
+        refractory_us: f64,
+        raw: &mut Vec<(f64, u32, bool)>,
+    ) {
         let start = p.t_us;
         if start >= to_us {
             return;
@@ -127,7 +140,10 @@ impl Replay {
             *first = self.slots.len() as u32;
             self.slots.extend_from_slice(&[EMPTY; SLOTS]);
         }
-        let phase = (to_us / self.period_us).fract();
+        // `fract` without the software `trunc` a baseline x86-64 calls (the same value for
+        // these non-negative times below 2⁶³).
+        let periods = to_us / self.period_us;
+        let phase = periods - (periods as i64) as f64;
         let k = *first as usize + ((phase * SLOTS as f64) as usize).min(SLOTS - 1);
         let span = to_us - start;
         let left = p.refractory_until_us - start;
@@ -157,7 +173,7 @@ impl Replay {
         let (l0, ref0) = (p.l, p.reference);
         let mut times = [0.0; MAX_EVENTS];
         let (mut n, mut on_bits, mut overflow) = (0usize, 0u8, false);
-        p.advance(to_us, refractory_us, |t, on| {
+        p.advance_with::<K>(to_us, refractory_us, |t, on| {
             raw.push((t, idx, on));
             if n < MAX_EVENTS {
                 times[n] = t - start;
