@@ -4,7 +4,8 @@
 //! cycle. The paper leaves the life cycle to its reference \[22\]; evade's choice:
 //! - **Spawning** from unexplained events, see [`crate::seeding`].
 //! - **Merging**: two trackers whose circles overlap (centres closer than `merge_fraction` of
-//!   the sum of their radii) are one object, and become one: their union (the activity-
+//!   the sum of their outer radii, radius plus spread: `Tracker::outer_radius`) are one
+//!   object, and become one: their union (the activity-
 //!   weighted mean centre, the RMS distance of both trackers' events from it as radius,
 //!   activities added; `Tracker::absorb`). A near ball's image, several pixels across, makes
 //!   events inside its disc too, and the seeding spawns trackers on parts of it; keeping only
@@ -408,8 +409,8 @@ pub(crate) fn retire(
 }
 
 /// The life cycle's merge (at each maintenance, see the module docs): each tracker, oldest
-/// first, meets the younger ones; two closer than `merge_fraction` of the sum of their radii,
-/// both at least `merge_min_age_us` old, become one, the more active at `t_us` in its slot
+/// first, meets the younger ones; two closer than `merge_fraction` of the sum of their outer
+/// radii (`Tracker::outer_radius`), both at least `merge_min_age_us` old, become one, the more active at `t_us` in its slot
 /// taking the other's events (`Tracker::absorb`). The survivors keep their order of age.
 fn merge_overlapping(trackers: &mut Vec<Tracker>, t_us: i64, c: &TrackerConfig) {
     // Each tracker, oldest first, meets the younger ones; of two that overlap, the more
@@ -429,7 +430,7 @@ fn merge_overlapping(trackers: &mut Vec<Tracker>, t_us: i64, c: &TrackerConfig) 
             let dist = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
             let old_enough =
                 t_us - a.born_us >= c.merge_min_age_us && t_us - b.born_us >= c.merge_min_age_us;
-            if old_enough && dist < c.merge_fraction * (a.radius + b.radius) {
+            if old_enough && dist < c.merge_fraction * (a.outer_radius() + b.outer_radius()) {
                 let (ai, bj) = (a.activity_at(t_us, c.tau_us), b.activity_at(t_us, c.tau_us));
                 let (keep, drop) = if bj > ai { (j, h) } else { (h, j) };
                 let other = trackers[drop];
@@ -723,8 +724,8 @@ mod tests {
             ..TrackerConfig::default()
         };
         let mut bank = TrackerBank::new(&c, 128, 128);
-        // Two trackers 5.5 px apart (radii 2 and 4: their circles overlap), the second three
-        // times as active.
+        // Two trackers 5.5 px apart (radii 2 and 4, spreads 1 and 2: their outer circles of
+        // 3 and 6 px overlap), the second three times as active.
         bank.trackers.push(Tracker::new(1, 20.0, 20.0, 2.0, 0));
         bank.trackers.push(Tracker::new(2, 25.5, 20.0, 4.0, 0));
         bank.trackers[0].set_activity(1.0);
@@ -750,12 +751,17 @@ mod tests {
         assert!((m.variance() - 3.25).abs() < 1e-12, "{m:?}");
         let a = m.activity_at(c.merge_min_age_us, c.tau_us);
         assert!((a - 4.0 * f).abs() < 1e-9, "{a}");
-        // Apart by more than the sum of their radii, two trackers stay two.
-        let mut apart = TrackerBank::new(&c, 128, 128);
-        apart.trackers.push(Tracker::new(1, 20.0, 20.0, 2.0, 0));
-        apart.trackers.push(Tracker::new(2, 26.1, 20.0, 4.0, 0));
-        apart.maintain(c.merge_min_age_us);
-        assert_eq!(apart.trackers().len(), 2);
+        // Apart by more than the sum of their outer radii (9 px), two trackers stay two; just
+        // within it, they merge.
+        for (x, n) in [(29.1, 2), (28.9, 1)] {
+            let mut apart = TrackerBank::new(&c, 128, 128);
+            apart.trackers.push(Tracker::new(1, 20.0, 20.0, 2.0, 0));
+            apart.trackers.push(Tracker::new(2, x, 20.0, 4.0, 0));
+            apart.trackers[0].set_spread(1.0, c.sigma_floor_px);
+            apart.trackers[1].set_spread(2.0, c.sigma_floor_px);
+            apart.maintain(c.merge_min_age_us);
+            assert_eq!(apart.trackers().len(), n, "{x}");
+        }
     }
 
     #[test]

@@ -40,20 +40,26 @@ pub struct TrackerConfig {
     pub sigma_floor_px: f64,
     /// Most trackers per camera (at most [`crate::tracker::MAX_TRACKERS`]).
     pub max_trackers: usize,
-    /// Spawning: unexplained events are counted in cells of this size, px.
+    /// Spawning: unexplained events are counted in cells of this size, px (a neighbourhood,
+    /// 3x3 cells, is 12 px across at 4 px). With `seed_tau_us`, it sets how many background
+    /// events a neighbourhood holds: `(3 seed_cell_px)² seed_tau_us` times the noise rate
+    /// (see there).
     pub seed_cell_px: f64,
     /// A cell with this many unexplained events within `seed_tau_us` spawns a tracker.
     pub seed_events: f64,
-    /// Decay time of the unexplained-event counts, µs: short, so a moving object's trail
-    /// does not inflate the spawned tracker's radius, and background noise does not fill a
-    /// neighbourhood. A cell spawns when the decayed count of an object's events, `λ τ` at
-    /// rate `λ`, reaches `seed_events`: a far ball on a DVS128 (0.4-1.3 events/ms at 4-6 m
-    /// on the 4 mm rig) reaches 8 within 5 ms only on a fluctuation. Measured with 20 ms:
-    /// 100 throws at the 4 mm rig (f = 100 px) 44 of 47 hits warned instead of 27, and the
-    /// real stereo pendulum measured in 89-91 % of its bins with the merges as unions (77 %
-    /// without), but background noise of 1 Hz per pixel (12 events per 24 x 24 px
-    /// neighbourhood in 20 ms) spawns trackers whose unions grow into large, uniform, active
-    /// ones (`bank.rs`'s noise test); so the default stays.
+    /// Decay time of the unexplained-event counts, µs. A cell spawns when the decayed count
+    /// of an object's events, `λ τ` at rate `λ`, reaches `seed_events`: a far ball on a
+    /// DVS128 (0.4-1.3 events/ms at 4-6 m on the 4 mm rig) reaches 8 within 20 ms as a rule,
+    /// within 5 ms only on a fluctuation. Background noise must not: at 1 Hz per pixel a
+    /// neighbourhood of 12 x 12 px (`seed_cell_px` 4) holds 2.9 events over 20 ms, as one of
+    /// 24 x 24 px (cells of 8 px) over 5 ms did before; with cells of 8 px and 20 ms it would
+    /// hold 12, and the noise's trackers, merged, grow large, uniform and active (`bank.rs`'s
+    /// noise test). The smaller cells spawn more trackers on a near ball's parts; they merge
+    /// into one (`merge_fraction`). Measured against 8 px and 5 ms (100 throws each, 4 mm rig
+    /// / paper's rig / random rigs): hits warned 44 / 47 / 45 of 47 against 26 / 46 / 43,
+    /// median margins 0.28 / 0.33 / 0.31 s against 0.20 / 0.32 / 0.28 s, misses warned
+    /// unchanged; the real stereo pendulum measured in 94.9 % of its bins (94.5 %); a
+    /// 640x480 rig (f = 500 px) 12 of 19 hits warned (16).
     pub seed_tau_us: f64,
     /// Initial radius of a spawned tracker, px.
     pub seed_radius_px: f64,
@@ -62,8 +68,9 @@ pub struct TrackerConfig {
     pub velocity_tau_us: f64,
     /// Trackers whose activity falls below this die.
     pub kill_activity: f64,
-    /// Two trackers whose centres are closer than this fraction of the sum of their radii
-    /// (1: their circles overlap) are one object and merge into one, their union
+    /// Two trackers whose centres are closer than this fraction of the sum of their outer
+    /// radii, radius plus spread (1: their circles, widened by one σ, overlap), are one object
+    /// and merge into one, their union
     /// (both trackers' events on one: see `runtime/src/bank.rs`).
     pub merge_fraction: f64,
     /// Only trackers at least this old merge, µs (0: at once; a merge keeps both trackers'
@@ -88,9 +95,9 @@ impl Default for TrackerConfig {
             min_score: 0.05,
             sigma_floor_px: 0.5,
             max_trackers: 8,
-            seed_cell_px: 8.0,
+            seed_cell_px: 4.0,
             seed_events: 8.0,
-            seed_tau_us: 5_000.0,
+            seed_tau_us: 20_000.0,
             seed_radius_px: 1.5,
             velocity_tau_us: 20_000.0,
             kill_activity: 0.5,

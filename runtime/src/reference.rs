@@ -306,7 +306,12 @@ mod tests {
 
     #[test]
     fn plain_seeding_counts_decay_exactly() {
-        let c = TrackerConfig::default();
+        // 8 px cells, 5 ms: the events below sit in cell (2, 1), never half a seed.
+        let c = TrackerConfig {
+            seed_cell_px: 8.0,
+            seed_tau_us: 5_000.0,
+            ..TrackerConfig::default()
+        };
         let mut seeds = PlainSeeds::new(&c, 128, 128);
         let times = [1_000i64, 3_000, 9_000, 30_000];
         for &t in &times {

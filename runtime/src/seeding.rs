@@ -5,7 +5,8 @@
 //! `seed_tau_us`, in cells of `seed_cell_px`; when a cell's 3x3 neighbourhood collects
 //! `seed_events`, a tracker spawns at their centroid with their RMS spread as radius (the
 //! bank, [`crate::bank::TrackerBank`], does the spawning). Background noise (0.1-1 Hz per
-//! pixel) never fills a neighbourhood within a few milliseconds; a ball in flight does.
+//! pixel) puts at most about 3 events into a neighbourhood (12 x 12 px over 20 ms at the
+//! defaults) and rarely fills one; a ball in flight does.
 //!
 //! The cells keep their sums as of one reference time `t_ref`, each event weighted by its
 //! growth factor `g = exp((t − t_ref) / τ_seed)`, so that the counts decay with `τ_seed`
@@ -158,7 +159,12 @@ mod tests {
 
     #[test]
     fn seeding_counts_decay_as_the_direct_sum() {
-        let c = TrackerConfig::default();
+        // 8 px cells, 5 ms: the events below sit in cell (2, 1), never half a seed.
+        let c = TrackerConfig {
+            seed_cell_px: 8.0,
+            seed_tau_us: 5_000.0,
+            ..TrackerConfig::default()
+        };
         let mut seeds = Seeds::new(&c, 128, 128);
         let inv_tau = 1.0 / c.seed_tau_us;
         // One event per 4 ms in one cell (never half a seed), with a gap beyond the growth
@@ -188,7 +194,10 @@ mod tests {
 
     #[test]
     fn a_full_neighbourhood_pools_across_cell_borders() {
-        let c = TrackerConfig::default();
+        let c = TrackerConfig {
+            seed_cell_px: 8.0,
+            ..TrackerConfig::default()
+        };
         let mut seeds = Seeds::new(&c, 128, 128);
         // Events on both sides of the border between cells (1, 1) and (2, 1), at one time.
         let mut half = None;

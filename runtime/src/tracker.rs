@@ -170,6 +170,12 @@ impl Tracker {
         self.moved_from = (self.x, self.y, t_us);
     }
 
+    /// The circle's outer edge, `μ_r + σ` (σ as the scores use it, floored): where most of its
+    /// events lie within. Two trackers whose outer circles overlap merge.
+    pub(crate) fn outer_radius(&self) -> f64 {
+        self.radius + 1.0 / self.spread.inv_sigma
+    }
+
     /// Takes `other`'s events as its own (a merge of two trackers on one object): the centre
     /// moves to the activity-weighted mean of the two centres (each centre is the mean of its
     /// events, eq. 2, so this is the mean of all of them), the radius to the RMS distance of
