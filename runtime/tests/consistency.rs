@@ -12,14 +12,41 @@
 //!
 //! Known to fail (run with `--ignored`), on the conservative side. The filter models the
 //! measurements' lags and their persistent errors (states beside eq. 9's; see `ekf.rs`), with
-//! a noise model measured on other throws (`EkfConfig`'s documentation). On these throws:
-//! - paper's rig: mean NEES 5.7 at the first state, 4.0-5.7 over the first 40 updates (band
-//!   about [4.96, 7.13]); mean NIS 1.4-3.7 (band about [2.28, 3.82]); 64 of the 80 means are
+//! a noise model measured on other throws (`EkfConfig`'s documentation). On these throws
+//! (both rigs are reported before the assertion):
+//! - paper's rig: mean NEES 5.8 at the first state, 4.0-5.8 over the first 40 updates (band
+//!   about [4.96, 7.13]); mean NIS 1.3-3.7 (band about [2.28, 3.82]); 65 of the 80 means are
 //!   below their bands, none above: the covariance is up to 1.5 times too large;
-//! - dvs128-4mm: NEES 5.0-7.4 and NIS 1.6-3.3, 8 of 80 means outside.
+//! - dvs128-4mm: NEES 5.0-7.9 (and 52 at update 24, one track) and NIS 1.2-3.5, 11 of 80
+//!   means outside.
 //!
-//! One noise model cannot fit both rigs: dvs128-4mm's disparity errors are twice the paper
-//! rig's. Before the persistent errors were modelled (white noise of 0.5 and 1.0 px), the mean
+//! Why, measured on other throws (`nees_measure.rs`, seeds 1000-1079, the measurements of the
+//! filter's tracks against the truth a lag earlier, binned by the measured image radius `r`):
+//! where tracks start (r 1.5-1.7 px, 80 % of the first 40 updates' measurements) the image
+//! position's errors are 0.17-0.22 px rms, two thirds of their variance gone within 4 ms,
+//! where the model's `bias_uv_radii r` alone is 0.45-0.5 px (the state's position then has
+//! a normalised squared error of 0.1-0.2 instead of 1); the persistent part grows as about
+//! `0.65 (r − 1.35 px)` as the ball approaches (0.4 px at r 1.9, 1.2 px at 3, 3 px at 4.6,
+//! time constant about 60 ms) on both rigs. The disparity's persistent part is 0.15 px on the
+//! paper's rig and 0.23 px on dvs128-4mm, whose throws share an offset of −0.15 to −0.2 px;
+//! the white parts are 0.10-0.13 px (disparity) and 0.13-0.16 px (position).
+//!
+//! Tried, and not taken (both change the decision's warnings on misses, which must not rise):
+//! - a noise model following those measurements (persistent errors growing with
+//!   `r − 1.35 px`, white 0.11 and 0.15 px, persistent 0.19 and 0.07 px, time constants 50
+//!   and 60 ms) plus the fix below: 22 of 80 means outside on the paper's rig (NEES 4.2-6.8,
+//!   NIS 2.1-3.8; the NEES drifts below the band after 20 updates: `accel_noise_z_mps2` is
+//!   for drag, which these throws lack), 19 on dvs128-4mm (NEES up to 9, and 26 and 24 from
+//!   single tracks: its larger disparity errors); but a miss warned on the paper's rig
+//!   calibrated by `evade calib` (1 of 53), in the noisy case of `acceptance.rs` and on a
+//!   shifted real recording of `real_idle.rs`;
+//! - the initialisation's state placed a lag after the fitted line (the measurements are of
+//!   the ball a lag before their time stamps): without it, the tighter model above starts 13-18
+//!   of 80 tracks beyond the 99.9 % bound of the truth (the image position off by `ℓ ẏ`, up
+//!   to a pixel); with it and the current noise model, 76 and 13 means outside, and 2 of the
+//!   53 misses on random rigs warned (1 before).
+//!
+//! Before the persistent errors were modelled (white noise of 0.5 and 1.0 px), the mean
 //! NEES on the paper's rig grew from 1.7 to 13 over 40 updates and the mean NIS stayed at 0.2:
 //! every one of the 80 means was outside.
 
@@ -152,6 +179,8 @@ fn nees_and_nis_stay_in_their_95_percent_bands_from_the_first_update() {
     let config = PredictorConfig::default();
     let n_throws = 40u64;
     let upto = 40;
+    // Both rigs are measured before the assertion, so a failure shows both.
+    let mut all_outside = Vec::new();
     for rig_name in ["paper", "dvs128-4mm"] {
         let rig = catalog::load_rig(rig_name).expect("rig");
         let per_throw: Vec<(Vec<Track>, usize)> = std::thread::scope(|s| {
@@ -210,6 +239,11 @@ fn nees_and_nis_stay_in_their_95_percent_bands_from_the_first_update() {
         for o in &outside {
             eprintln!("  {o}");
         }
-        assert!(outside.is_empty(), "{}", outside.join("\n"));
+        eprintln!(
+            "{rig_name}: {} of the means outside their bands",
+            outside.len()
+        );
+        all_outside.extend(outside);
     }
+    assert!(all_outside.is_empty(), "{}", all_outside.join("\n"));
 }
