@@ -32,14 +32,14 @@
 //! - the default search reaches the nearest independent disparity (86.0 px against 45.5);
 //! - in at least 90 % of the measured bins, the median measured disparity is within
 //!   [`D_TOL_PX`] of the independent one and the measured column within [`U_TOL_PX`] of the
-//!   left ball's (95.2 %), and the same measurements 4 px off do not pass (22.7 %);
+//!   left ball's (95.4 %), and the same measurements 4 px off do not pass (25.4 %);
 //! - the measured disparities' swing (5th and 95th percentiles over the measured bins) within
-//!   [`SWING_TOL_PX`] of the independent swing (16.5-40.5 px), their period within 5 % of the
-//!   independent period (1.783 s);
+//!   [`SWING_TOL_PX`] of the independent swing (16.5-39.6 px), their period within 5 % of the
+//!   independent period (1.757 s);
 //! - no warning (none), the ball never coming within the safety radius by the independent
 //!   estimate (nearest 0.155 m);
 //! - the coverage, the ball measured in at least 90 % of the bins where it moves
-//!   (91.6 %, 251 of 274 bins).
+//!   (94.9 %, 260 of 274 bins).
 //!
 //! **Why bins were missed**, and what changed (coverage in brackets): with the rows unaligned
 //! (the right camera's principal point at the left's) the stereo row checks refuse most pairs
@@ -56,7 +56,8 @@
 //! window's 12 px), which measures 89.4 %. The pieces were then merged, not dropped: two
 //! trackers whose circles overlap become their union (`tracker.merge_fraction`, see
 //! `runtime/src/bank.rs`), at once (`tracker.merge_min_age_us` 0), which measures 91.6 %
-//! (90.5 % with the merge's former 10 ms minimum age). Widening the row check
+//! (90.5 % with the merge's former 10 ms minimum age); with circles widened by their spread
+//! for the overlap, 94.5 %, and with the seeding's 4 px cells over 20 ms, 94.9 %. Widening the row check
 //! by the larger tracker's radius instead measures 90.5 % but makes the fast predictor and the
 //! reference differ by 2.8 px in position at the end of a simulated throw
 //! (`runtime/tests/reference.rs`, 2 px allowed), so it was not kept. The coverage is also
