@@ -34,6 +34,8 @@ pub struct BlinkMap {
     counts: Vec<Vec<u16>>,
     /// Events per pixel since the last clear (evidence weight for centroids).
     events: Vec<u32>,
+    /// ON events per pixel since the last clear (the OFF events are the rest).
+    on_events: Vec<u32>,
 }
 
 impl BlinkMap {
@@ -47,6 +49,7 @@ impl BlinkMap {
             state: vec![PixelState::default(); n],
             counts: vec![vec![0; n]; frequencies_hz.len()],
             events: vec![0; n],
+            on_events: vec![0; n],
         }
     }
 
@@ -69,6 +72,9 @@ impl BlinkMap {
             }
             let i = e.y as usize * w + e.x as usize;
             self.events[i] = self.events[i].saturating_add(1);
+            if e.polarity.is_on() {
+                self.on_events[i] = self.on_events[i].saturating_add(1);
+            }
             let s = &mut self.state[i];
             if s.last == Some(e.polarity) {
                 continue;
@@ -119,12 +125,19 @@ impl BlinkMap {
         &self.events
     }
 
+    /// ON events per pixel since the last clear (a pixel's OFF events are
+    /// `events()[i] - on_events()[i]`).
+    pub fn on_events(&self) -> &[u32] {
+        &self.on_events
+    }
+
     /// Clears the counts (the per-pixel burst state is kept, so windows can be contiguous).
     pub fn clear(&mut self) {
         for c in &mut self.counts {
             c.iter_mut().for_each(|v| *v = 0);
         }
         self.events.iter_mut().for_each(|v| *v = 0);
+        self.on_events.iter_mut().for_each(|v| *v = 0);
     }
 }
 

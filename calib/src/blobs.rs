@@ -5,7 +5,8 @@ use crate::blink::BlinkMap;
 /// One LED seen in one window.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Blob {
-    /// Sub-pixel centre (event-count-weighted centroid), image coordinates.
+    /// Sub-pixel centre (centroid weighted by the events of [`Blob::on`]'s polarity), image
+    /// coordinates.
     pub x: f64,
     /// Row coordinate of the centre.
     pub y: f64,
@@ -18,6 +19,9 @@ pub struct Blob {
     /// Some pixel of the blob is on the image's outermost row or column: the spot may be cut
     /// off (an LED just outside the image lights the edge), so its centre cannot be trusted.
     pub at_border: bool,
+    /// The centre weighs the ON events (`true`) or the OFF events: whichever polarity has more
+    /// events over the blob's core (see [`find_blobs`]).
+    pub on: bool,
 }
 
 /// Pixels kept when a blob is split: those with at least this fraction of its peak's events.
@@ -74,10 +78,23 @@ fn components(
 /// touching halos of neighbouring LEDs do not merge them. Each core is centred on its
 /// event-count-weighted centroid, takes the frequency with most matching intervals over it,
 /// and is kept if it has at least `min_mass` events.
+///
+/// The centres are then refined (`refine_centres`) on the events of one polarity only: the
+/// one with more events over the core. A pixel's events per burst are a staircase of its
+/// brightness, and the refractory period caps them, so the spot's count image is a plateau
+/// with a few steps; the polarity with more events per burst has the finer steps. On a real
+/// or simulated DVS that is the OFF burst: after the LED goes dark the photoreceptor follows
+/// the dim level with its slow, low-light bandwidth and keeps firing for much of the half
+/// period, while the ON response is fast and over after two or three events. Summing both
+/// adds the coarse staircase's error to the fine one's: on issue 15's simulated random rigs
+/// (`calib/tests/spot_bias.rs`) the RMS error of the centres falls from 0.084-0.089 px to
+/// 0.075-0.077 px on Gaussian spots and from 0.123-0.130 px to 0.115-0.127 px on disc spots,
+/// the centres from the ON events alone being 0.15-0.16 px.
 pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
     let (w, h) = (map.width() as usize, map.height() as usize);
     let nf = map.frequencies();
     let events = map.events();
+    let on_events = map.on_events();
     let blinking: Vec<bool> = (0..w * h)
         .map(|i| (0..nf).any(|k| map.counts(k)[i] >= min_count))
         .collect();
@@ -91,7 +108,9 @@ pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
             let (mut sx, mut sy, mut sm) = (0.0, 0.0, 0.0);
             let mut per_freq = vec![0u64; nf];
             let mut at_border = false;
+            let mut on_mass = 0u64;
             for &i in &part {
+                on_mass += on_events[i] as u64;
                 let (x, y) = (i % w, i / w);
                 at_border |= x == 0 || y == 0 || x + 1 == w || y + 1 == h;
                 let c = events[i] as f64;
@@ -110,11 +129,12 @@ pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
                     pixels: part.len(),
                     frequency: (0..nf).max_by_key(|&k| per_freq[k]).unwrap_or(0),
                     at_border,
+                    on: 2.0 * on_mass as f64 >= sm,
                 });
             }
         }
     }
-    refine_centres(&mut blobs, events, w, h);
+    refine_centres(&mut blobs, events, on_events, w, h);
     blobs
 }
 
@@ -123,13 +143,14 @@ pub const WINDOW_MAX_PX: f64 = 5.0;
 /// The window's radius as a fraction of the distance to the nearest other LED.
 pub const WINDOW_FRACTION: f64 = 0.45;
 
-/// Re-centres every blob on the event-weighted centroid of all pixels within a round window
-/// around it (radius [`WINDOW_FRACTION`] of the distance to the nearest other blob, at most
-/// [`WINDOW_MAX_PX`]; the window's edge tapers over one pixel), iterated so the window ends up
-/// centred on the spot. Unlike the core's centroid this keeps the spot's faint halo, whose
-/// pixels a threshold would cut asymmetrically when the lens distortion or blur stretches
-/// the spot.
-fn refine_centres(blobs: &mut [Blob], events: &[u32], w: usize, h: usize) {
+/// Re-centres every blob on the centroid of all pixels within a round window around it
+/// (radius [`WINDOW_FRACTION`] of the distance to the nearest other blob, at most
+/// [`WINDOW_MAX_PX`]; the window's edge tapers over one pixel), weighted by the events of the
+/// blob's polarity ([`Blob::on`]; `events` all events, `on_events` the ON ones), iterated so
+/// the window ends up centred on the spot. Unlike the core's centroid this keeps the spot's
+/// faint halo, whose pixels a threshold would cut asymmetrically when the lens distortion or
+/// blur stretches the spot.
+fn refine_centres(blobs: &mut [Blob], events: &[u32], on_events: &[u32], w: usize, h: usize) {
     let centres: Vec<(f64, f64)> = blobs.iter().map(|b| (b.x, b.y)).collect();
     for (k, b) in blobs.iter_mut().enumerate() {
         let nearest = centres
@@ -151,7 +172,13 @@ fn refine_centres(blobs: &mut [Blob], events: &[u32], w: usize, h: usize) {
                 for x in (x0 - reach).max(0)..=(x0 + reach).min(w as i64 - 1) {
                     let d = ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt();
                     let taper = (radius + 0.5 - d).clamp(0.0, 1.0);
-                    let c = taper * events[y as usize * w + x as usize] as f64;
+                    let i = y as usize * w + x as usize;
+                    let n = if b.on {
+                        on_events[i]
+                    } else {
+                        events[i].saturating_sub(on_events[i])
+                    };
+                    let c = taper * n as f64;
                     sx += c * x as f64;
                     sy += c * y as f64;
                     sm += c;
@@ -169,5 +196,71 @@ fn refine_centres(blobs: &mut [Blob], events: &[u32], w: usize, h: usize) {
         }
         b.x = cx;
         b.y = cy;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use evade_rigs::{Event, Polarity};
+
+    /// A row of pixels blinking at 1 kHz with `on[k]` ON and `off[k]` OFF events per burst at
+    /// pixel `(x0 + k, 3)`, for 20 periods.
+    fn row(x0: u16, on: &[usize], off: &[usize]) -> BlinkMap {
+        let mut ev = Vec::new();
+        for p in 0..20i64 {
+            for (k, (&n_on, &n_off)) in on.iter().zip(off).enumerate() {
+                let x = x0 + k as u16;
+                for j in 0..n_on {
+                    ev.push(Event::new(
+                        p * 1000 + 5 + 100 * j as i64,
+                        x,
+                        3,
+                        Polarity::On,
+                    ));
+                }
+                for j in 0..n_off {
+                    ev.push(Event::new(
+                        p * 1000 + 505 + 90 * j as i64,
+                        x,
+                        3,
+                        Polarity::Off,
+                    ));
+                }
+            }
+        }
+        ev.sort_by_key(|e| e.t_us);
+        let mut m = BlinkMap::new(16, 8, &[1000.0]);
+        m.push(&ev);
+        m
+    }
+
+    fn centroid(x0: f64, n: &[usize]) -> f64 {
+        let s: usize = n.iter().sum();
+        n.iter()
+            .enumerate()
+            .map(|(k, &c)| (x0 + k as f64) * c as f64)
+            .sum::<f64>()
+            / s as f64
+    }
+
+    /// The centre weighs the polarity with more events only: its finer staircase is not
+    /// mixed with the other's.
+    #[test]
+    fn the_centre_weighs_the_polarity_with_more_events() {
+        let (on, off) = ([2, 2, 2, 1, 1], [1, 3, 4, 3, 2]);
+        let blobs = find_blobs(&row(4, &on, &off), 4, 8.0);
+        assert_eq!(blobs.len(), 1, "{blobs:?}");
+        let b = blobs[0];
+        assert!(!b.on);
+        assert!((b.x - centroid(4.0, &off)).abs() < 1e-9, "{}", b.x);
+        assert!((b.y - 3.0).abs() < 1e-9);
+        let both: Vec<usize> = on.iter().zip(&off).map(|(a, b)| a + b).collect();
+        assert!((b.x - centroid(4.0, &both)).abs() > 0.05);
+        // The same with the polarities swapped.
+        let blobs = find_blobs(&row(4, &off, &on), 4, 8.0);
+        assert_eq!(blobs.len(), 1, "{blobs:?}");
+        assert!(blobs[0].on);
+        assert!((blobs[0].x - centroid(4.0, &off)).abs() < 1e-9);
     }
 }

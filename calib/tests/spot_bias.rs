@@ -3,9 +3,20 @@
 //! brightness-limited photoreceptor) on random rigs. Asserted: the mean radial error (along
 //! the ray from the principal point; a bias there shortens or lengthens the focal length)
 //! stays under 0.02 px. The RMS error is printed and bounded at 0.2 px: the target of
-//! 0.06 px is not met (the per-pixel event counts are a staircase of the intensity, which
-//! leaves a fixed, view-dependent error of about 0.08 px on Gaussian spots and 0.12 px on disc
-//! spots that neither longer holds nor other centroid weightings remove).
+//! 0.06 px is not met. The centres weigh only the polarity with more events (the OFF bursts;
+//! see `evade_calib::blobs::find_blobs`), which gives 0.075-0.077 px on Gaussian spots and
+//! 0.115-0.127 px on disc spots here (0.070-0.078 and 0.114-0.135 px on seeds 4-8; both
+//! polarities summed gave 0.084-0.089 and 0.123-0.130 px). What is left is the per-pixel
+//! event counts' staircase of the intensity: the 100 µs refractory period caps a pixel at a
+//! few events per 500 µs half period, so the spot's count image is a plateau with a few
+//! steps. With a 1 µs refractory period the Gaussian spots' RMS is 0.03 px; without
+//! threshold mismatch it is still 0.074 px. The disc spots add the photoreceptor's
+//! brightness-dependent bandwidth and the distortion's warp of the spot (0.072-0.085 px with
+//! a 1 µs refractory period and no mismatch). Neither longer holds nor other centroid
+//! weightings remove it, nor does the latency of each pixel's first event after the LED
+//! edges: it follows the brightness but also the pixel's threshold and the reference level
+//! its previous burst left behind, and (ON bursts) the refractory period of the OFF burst
+//! before, so as a weight or a fitted surface it did no better than the counts.
 
 mod common;
 
