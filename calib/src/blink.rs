@@ -8,14 +8,56 @@
 //! one period whatever the duty cycle, so a 50 % duty cycle, extra events inside a burst and a
 //! missed burst (two periods) do not matter. Background noise and moving edges do not produce
 //! a regular interval and do not pass.
+//!
+//! It also keeps when each pixel's events come: per polarity and frequency the mean phase of
+//! the burst starts that matched, and per polarity the events of matched bursts with their
+//! times after their burst's start ([`BlinkMap::timing`]); the LED centres weigh them
+//! ([`crate::blobs`]).
 
 use evade_rigs::{Event, Polarity};
 
 /// How close an interval must be to a period to count, as a fraction of the period.
 pub const TOLERANCE: f64 = 0.12;
 
+/// One pixel's matched burst starts of one polarity and frequency, as phases in the period.
+#[derive(Clone, Copy, Debug, Default)]
+struct StartPhase {
+    /// The first one's phase since the last clear, µs in `[0, period)`.
+    reference: f32,
+    /// Sum of the later ones' offsets from `reference`, each wrapped into half a period, µs.
+    offsets: f32,
+    /// How many.
+    n: u32,
+}
+
+/// One pixel's events of one polarity in bursts whose start matched a period.
+#[derive(Clone, Copy, Debug, Default)]
+struct BurstEvents {
+    /// How many.
+    n: u32,
+    /// Sum of their times after their burst's start, µs.
+    after_start_us: f64,
+}
+
+/// When one pixel's events of one polarity came since the last clear ([`BlinkMap::timing`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PixelTiming {
+    /// Mean phase of the burst starts that matched the frequency's period, µs in
+    /// `[0, period)`.
+    pub start_phase_us: f64,
+    /// How many burst starts matched it.
+    pub starts: u32,
+    /// Events in bursts whose start matched a period (the starts included).
+    pub events: u32,
+    /// Sum over those events of their time after their burst's start, µs.
+    pub after_start_us: f64,
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 struct PixelState {
+    /// The current OFF (`[0]`) and ON (`[1]`) burst started one or two periods after the
+    /// one before.
+    matched: [bool; 2],
     last: Option<Polarity>,
     on_start: i64,
     off_start: i64,
@@ -36,6 +78,10 @@ pub struct BlinkMap {
     events: Vec<u32>,
     /// ON events per pixel since the last clear (the OFF events are the rest).
     on_events: Vec<u32>,
+    /// `starts[(pixel · frequencies + k) · 2 + on]`.
+    starts: Vec<StartPhase>,
+    /// `bursts[pixel][on]`.
+    bursts: Vec<[BurstEvents; 2]>,
 }
 
 impl BlinkMap {
@@ -50,6 +96,8 @@ impl BlinkMap {
             counts: vec![vec![0; n]; frequencies_hz.len()],
             events: vec![0; n],
             on_events: vec![0; n],
+            starts: vec![StartPhase::default(); 2 * n * frequencies_hz.len()],
+            bursts: vec![[BurstEvents::default(); 2]; n],
         }
     }
 
@@ -76,7 +124,14 @@ impl BlinkMap {
                 self.on_events[i] = self.on_events[i].saturating_add(1);
             }
             let s = &mut self.state[i];
+            let on = e.polarity.is_on() as usize;
             if s.last == Some(e.polarity) {
+                if s.matched[on] {
+                    let start = if on == 1 { s.on_start } else { s.off_start };
+                    let b = &mut self.bursts[i][on];
+                    b.n = b.n.saturating_add(1);
+                    b.after_start_us += (e.t_us - start) as f64;
+                }
                 continue;
             }
             s.last = Some(e.polarity);
@@ -85,25 +140,36 @@ impl BlinkMap {
             } else {
                 (&mut s.off_start, &mut s.has_off)
             };
+            let mut matched = false;
             if *has {
                 let d = (e.t_us - *start) as f64;
                 // One period; failing that, two (a missed burst) — so a 500 Hz marker's
                 // interval counts for the marker, not as two periods of a 1 kHz grid LED.
                 let near = |p: f64, m: f64| (d - m * p).abs() < TOLERANCE * p;
-                let mut matched = false;
+                let nf = self.periods_us.len();
+                let mut add = |k: usize, p: f64| {
+                    self.counts[k][i] = self.counts[k][i].saturating_add(1);
+                    add_start(&mut self.starts[(i * nf + k) * 2 + on], e.t_us, p);
+                };
                 for (k, &p) in self.periods_us.iter().enumerate() {
                     if near(p, 1.0) {
-                        self.counts[k][i] = self.counts[k][i].saturating_add(1);
+                        add(k, p);
                         matched = true;
                     }
                 }
                 if !matched {
                     for (k, &p) in self.periods_us.iter().enumerate() {
                         if near(p, 2.0) {
-                            self.counts[k][i] = self.counts[k][i].saturating_add(1);
+                            add(k, p);
+                            matched = true;
                         }
                     }
                 }
+            }
+            s.matched[on] = matched;
+            if matched {
+                let b = &mut self.bursts[i][on];
+                b.n = b.n.saturating_add(1);
             }
             *start = e.t_us;
             *has = true;
@@ -131,6 +197,30 @@ impl BlinkMap {
         &self.on_events
     }
 
+    /// When pixel `i`'s events of polarity `on` came since the last clear: the mean phase of
+    /// its burst starts that matched the period of frequency `k`, and its events in matched
+    /// bursts; `None` if no burst start matched period `k`.
+    pub fn timing(&self, k: usize, on: bool, i: usize) -> Option<PixelTiming> {
+        let nf = self.periods_us.len();
+        if k >= nf {
+            return None;
+        }
+        let st = self.starts.get((i * nf + k) * 2 + on as usize)?;
+        let b = self.bursts.get(i)?[on as usize];
+        (st.n > 0).then(|| PixelTiming {
+            start_phase_us: (st.reference as f64 + st.offsets as f64 / st.n as f64)
+                .rem_euclid(self.periods_us[k]),
+            starts: st.n,
+            events: b.n,
+            after_start_us: b.after_start_us,
+        })
+    }
+
+    /// The period of frequency `k`, µs.
+    pub fn period_us(&self, k: usize) -> f64 {
+        self.periods_us[k]
+    }
+
     /// Clears the counts (the per-pixel burst state is kept, so windows can be contiguous).
     pub fn clear(&mut self) {
         for c in &mut self.counts {
@@ -138,7 +228,31 @@ impl BlinkMap {
         }
         self.events.iter_mut().for_each(|v| *v = 0);
         self.on_events.iter_mut().for_each(|v| *v = 0);
+        self.starts
+            .iter_mut()
+            .for_each(|v| *v = StartPhase::default());
+        self.bursts
+            .iter_mut()
+            .for_each(|v| *v = [BurstEvents::default(); 2]);
     }
+}
+
+/// Adds a burst start at `t_us` to `st` (period `period_us`).
+#[inline]
+fn add_start(st: &mut StartPhase, t_us: i64, period_us: f64) {
+    let phase = (t_us as f64).rem_euclid(period_us);
+    if st.n == 0 {
+        st.reference = phase as f32;
+    } else {
+        st.offsets += wrap(phase - st.reference as f64, period_us) as f32;
+    }
+    st.n = st.n.saturating_add(1);
+}
+
+/// `d` wrapped into `[-period/2, period/2)`.
+#[inline]
+pub fn wrap(d: f64, period: f64) -> f64 {
+    (d + 0.5 * period).rem_euclid(period) - 0.5 * period
 }
 
 #[cfg(test)]
@@ -178,5 +292,19 @@ mod tests {
         g.push(&ev);
         assert_eq!(g.counts(0)[1], 18);
         assert_eq!(m.counts(0)[2] + m.counts(1)[2], 0);
+        // When the events came: the first burst of each polarity has no interval to match.
+        let t = m.timing(0, true, 0).expect("timing");
+        assert_eq!((t.starts, t.events), (19, 57));
+        assert!(t.start_phase_us.abs() < 1e-9);
+        assert!((t.after_start_us - 19.0 * 30.0).abs() < 1e-9);
+        let t = m.timing(0, false, 0).expect("timing");
+        assert!((t.start_phase_us - 500.0).abs() < 1e-9);
+        let t = m.timing(1, true, 1).expect("timing");
+        assert_eq!((t.starts, t.events), (9, 18));
+        assert!((t.start_phase_us - 7.0).abs() < 1e-9);
+        assert_eq!(m.timing(0, true, 1), None);
+        assert_eq!(m.timing(0, true, 2), None);
+        m.clear();
+        assert_eq!(m.timing(0, true, 0), None);
     }
 }

@@ -1,12 +1,12 @@
 //! LED blobs: 8-connected groups of blinking pixels and their evidence-weighted centres.
 
-use crate::blink::BlinkMap;
+use crate::blink::{BlinkMap, wrap};
 
 /// One LED seen in one window.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Blob {
-    /// Sub-pixel centre (centroid weighted by the events of [`Blob::on`]'s polarity), image
-    /// coordinates.
+    /// Sub-pixel centre (centroid weighted by the events of [`Blob::on`]'s polarity and their
+    /// times, see [`find_blobs`]), image coordinates.
     pub x: f64,
     /// Row coordinate of the centre.
     pub y: f64,
@@ -79,17 +79,8 @@ fn components(
 /// event-count-weighted centroid, takes the frequency with most matching intervals over it,
 /// and is kept if it has at least `min_mass` events.
 ///
-/// The centres are then refined (`refine_centres`) on the events of one polarity only: the
-/// one with more events over the core. A pixel's events per burst are a staircase of its
-/// brightness, and the refractory period caps them, so the spot's count image is a plateau
-/// with a few steps; the polarity with more events per burst has the finer steps. On a real
-/// or simulated DVS that is the OFF burst: after the LED goes dark the photoreceptor follows
-/// the dim level with its slow, low-light bandwidth and keeps firing for much of the half
-/// period, while the ON response is fast and over after two or three events. Summing both
-/// adds the coarse staircase's error to the fine one's: on issue 15's simulated random rigs
-/// (`calib/tests/spot_bias.rs`) the RMS error of the centres falls from 0.084-0.089 px to
-/// 0.075-0.077 px on Gaussian spots and from 0.123-0.130 px to 0.115-0.127 px on disc spots,
-/// the centres from the ON events alone being 0.15-0.16 px.
+/// The centres are then refined (`refine_centres`) on the events of one polarity only (the
+/// one with more events over the core), each weighted by how early in its half period it came.
 pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
     let (w, h) = (map.width() as usize, map.height() as usize);
     let nf = map.frequencies();
@@ -134,7 +125,7 @@ pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
             }
         }
     }
-    refine_centres(&mut blobs, events, on_events, w, h);
+    refine_centres(&mut blobs, map, w, h);
     blobs
 }
 
@@ -143,14 +134,35 @@ pub const WINDOW_MAX_PX: f64 = 5.0;
 /// The window's radius as a fraction of the distance to the nearest other LED.
 pub const WINDOW_FRACTION: f64 = 0.45;
 
-/// Re-centres every blob on the centroid of all pixels within a round window around it
-/// (radius [`WINDOW_FRACTION`] of the distance to the nearest other blob, at most
-/// [`WINDOW_MAX_PX`]; the window's edge tapers over one pixel), weighted by the events of the
-/// blob's polarity ([`Blob::on`]; `events` all events, `on_events` the ON ones), iterated so
-/// the window ends up centred on the spot. Unlike the core's centroid this keeps the spot's
-/// faint halo, whose pixels a threshold would cut asymmetrically when the lens distortion or
-/// blur stretches the spot.
-fn refine_centres(blobs: &mut [Blob], events: &[u32], on_events: &[u32], w: usize, h: usize) {
+/// Re-centres every blob on the weighted centroid of all pixels within a round window around
+/// it (radius [`WINDOW_FRACTION`] of the distance to the nearest other blob, at most
+/// [`WINDOW_MAX_PX`]; the window's edge tapers over one pixel), iterated so the window ends up
+/// centred on the spot. Unlike the core's centroid this keeps the spot's faint halo, whose
+/// pixels a threshold would cut asymmetrically when the lens distortion or blur stretches
+/// the spot.
+///
+/// A pixel's weight: its events of the blob's polarity ([`Blob::on`]), each counted by the
+/// time from it to the end of its half period (the LED's next edge, of the other polarity,
+/// taken as the earliest mean burst start of that polarity in the window: the spot's brightest
+/// pixel's latency late, tens of µs of a half period of hundreds). That is the time integral
+/// of the pixel's event count over the half period. The count itself is a staircase of the
+/// pixel's brightness with a few steps (the refractory period caps the events per burst), and
+/// the spot's count image a plateau: the centroid of counts missed the truth by 0.084-0.089 px
+/// RMS on Gaussian spots and 0.123-0.130 px on disc spots (`calib/tests/spot_bias.rs`). The
+/// time integral is continuous in the brightness: a brighter pixel crosses its thresholds
+/// sooner after the edge (its log step is larger and its photoreceptor faster; a real DVS's
+/// latency falls with illuminance too, Lichtsteiner et al. 2008), and an event that only just
+/// fires (one threshold crossing more than a dimmer pixel makes) fires at the end of the half
+/// period, where it weighs almost nothing, so no step is left where the count steps. The
+/// polarity: the one with more events has the finer steps. After the LED goes dark the
+/// photoreceptor follows the dim level with its slow, low-light bandwidth and keeps firing for
+/// most of the half period, while the ON response is fast and over after two or three events;
+/// both summed mix the coarse staircase into the fine one. Measured there: OFF counts alone
+/// 0.075-0.077 px (Gaussian) and 0.115-0.127 px (disc), ON counts 0.15-0.16 px, the OFF time
+/// integral 0.065-0.069 and 0.112-0.115 px. Without a matched burst start of the other
+/// polarity in the window the weights are the polarity's counts.
+fn refine_centres(blobs: &mut [Blob], map: &BlinkMap, w: usize, h: usize) {
+    let (events, on_events) = (map.events(), map.on_events());
     let centres: Vec<(f64, f64)> = blobs.iter().map(|b| (b.x, b.y)).collect();
     for (k, b) in blobs.iter_mut().enumerate() {
         let nearest = centres
@@ -163,6 +175,18 @@ fn refine_centres(blobs: &mut [Blob], events: &[u32], on_events: &[u32], w: usiz
         if radius < 1.5 {
             continue;
         }
+        let period = map.period_us(b.frequency);
+        let end = next_edge(map, b, radius, w, h);
+        let weight = |i: usize| -> f64 {
+            match end {
+                Some(e) => map.timing(b.frequency, b.on, i).map_or(0.0, |t| {
+                    let to_end = (e - t.start_phase_us).rem_euclid(period);
+                    (t.events as f64 * to_end - t.after_start_us).max(0.0)
+                }),
+                None if b.on => on_events[i] as f64,
+                None => events[i].saturating_sub(on_events[i]) as f64,
+            }
+        };
         let (mut cx, mut cy) = (b.x, b.y);
         for _ in 0..6 {
             let (mut sx, mut sy, mut sm) = (0.0, 0.0, 0.0);
@@ -172,13 +196,7 @@ fn refine_centres(blobs: &mut [Blob], events: &[u32], on_events: &[u32], w: usiz
                 for x in (x0 - reach).max(0)..=(x0 + reach).min(w as i64 - 1) {
                     let d = ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt();
                     let taper = (radius + 0.5 - d).clamp(0.0, 1.0);
-                    let i = y as usize * w + x as usize;
-                    let n = if b.on {
-                        on_events[i]
-                    } else {
-                        events[i].saturating_sub(on_events[i])
-                    };
-                    let c = taper * n as f64;
+                    let c = taper * weight(y as usize * w + x as usize);
                     sx += c * x as f64;
                     sy += c * y as f64;
                     sm += c;
@@ -197,6 +215,44 @@ fn refine_centres(blobs: &mut [Blob], events: &[u32], on_events: &[u32], w: usiz
         b.x = cx;
         b.y = cy;
     }
+}
+
+/// The phase (µs within the period of `b`'s frequency) of the LED edge that ends the bursts
+/// of `b`'s polarity: the earliest mean start of the other polarity's matched bursts among
+/// the pixels within `radius` of `b` that have at least half the most starts there.
+fn next_edge(map: &BlinkMap, b: &Blob, radius: f64, w: usize, h: usize) -> Option<f64> {
+    let period = map.period_us(b.frequency);
+    let reach = radius.ceil() as i64 + 1;
+    let (x0, y0) = (b.x.round() as i64, b.y.round() as i64);
+    let mut most: Option<(u32, f64)> = None;
+    let mut earliest: Option<(u32, f64)> = None;
+    // Two passes: the most starts (and a reference phase to unwrap against), then the
+    // earliest start among the pixels with at least half as many.
+    for pass in 0..2 {
+        for y in (y0 - reach).max(0)..=(y0 + reach).min(h as i64 - 1) {
+            for x in (x0 - reach).max(0)..=(x0 + reach).min(w as i64 - 1) {
+                let d = ((x as f64 - b.x).powi(2) + (y as f64 - b.y).powi(2)).sqrt();
+                if d > radius + 0.5 {
+                    continue;
+                }
+                let Some(t) = map.timing(b.frequency, !b.on, y as usize * w + x as usize) else {
+                    continue;
+                };
+                match (pass, most) {
+                    (0, Some((n, _))) if n >= t.starts => {}
+                    (0, _) => most = Some((t.starts, t.start_phase_us)),
+                    (_, Some((n, r))) if 2 * t.starts >= n => {
+                        let p = r + wrap(t.start_phase_us - r, period);
+                        if earliest.is_none_or(|(_, e)| p < e) {
+                            earliest = Some((t.starts, p));
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+    }
+    earliest.map(|(_, p)| p.rem_euclid(period))
 }
 
 #[cfg(test)]
@@ -221,7 +277,7 @@ mod tests {
                 }
                 for j in 0..n_off {
                     ev.push(Event::new(
-                        p * 1000 + 505 + 90 * j as i64,
+                        p * 1000 + 505 + 120 * j as i64,
                         x,
                         3,
                         Polarity::Off,
@@ -235,32 +291,45 @@ mod tests {
         m
     }
 
-    fn centroid(x0: f64, n: &[usize]) -> f64 {
-        let s: usize = n.iter().sum();
-        n.iter()
+    fn centroid(x0: f64, w: &[f64]) -> f64 {
+        let s: f64 = w.iter().sum();
+        w.iter()
             .enumerate()
-            .map(|(k, &c)| (x0 + k as f64) * c as f64)
+            .map(|(k, &c)| (x0 + k as f64) * c)
             .sum::<f64>()
-            / s as f64
+            / s
     }
 
-    /// The centre weighs the polarity with more events only: its finer staircase is not
-    /// mixed with the other's.
+    /// Per pixel, the time from each of `n[k]` events `step` µs apart to the end of the half
+    /// period, `lead` µs after the first.
+    fn times_to_end(n: &[usize], lead: f64, step: f64) -> Vec<f64> {
+        n.iter()
+            .map(|&c| (0..c).map(|j| lead - step * j as f64).sum())
+            .collect()
+    }
+
+    /// The centre weighs the polarity with more events only, each event by the time from it
+    /// to the LED's next edge (the other polarity's earliest burst start).
     #[test]
-    fn the_centre_weighs_the_polarity_with_more_events() {
-        let (on, off) = ([2, 2, 2, 1, 1], [1, 3, 4, 3, 2]);
+    fn the_centre_weighs_the_events_of_the_polarity_with_more_by_their_time() {
+        let (on, off) = ([2, 2, 2, 1, 1], [1, 4, 3, 2, 1]);
         let blobs = find_blobs(&row(4, &on, &off), 4, 8.0);
         assert_eq!(blobs.len(), 1, "{blobs:?}");
         let b = blobs[0];
         assert!(!b.on);
-        assert!((b.x - centroid(4.0, &off)).abs() < 1e-9, "{}", b.x);
+        // OFF events at 505 + 120 j, the next ON burst starts at 1005.
+        let want = centroid(4.0, &times_to_end(&off, 500.0, 120.0));
+        assert!((b.x - want).abs() < 1e-9, "{} vs {want}", b.x);
         assert!((b.y - 3.0).abs() < 1e-9);
-        let both: Vec<usize> = on.iter().zip(&off).map(|(a, b)| a + b).collect();
+        let counts: Vec<f64> = off.iter().map(|&c| c as f64).collect();
+        assert!((b.x - centroid(4.0, &counts)).abs() > 0.01);
+        let both: Vec<f64> = on.iter().zip(&off).map(|(a, b)| (a + b) as f64).collect();
         assert!((b.x - centroid(4.0, &both)).abs() > 0.05);
-        // The same with the polarities swapped.
+        // The polarities swapped: ON events at 5 + 100 j, the next OFF burst starts at 505.
         let blobs = find_blobs(&row(4, &off, &on), 4, 8.0);
         assert_eq!(blobs.len(), 1, "{blobs:?}");
         assert!(blobs[0].on);
-        assert!((blobs[0].x - centroid(4.0, &off)).abs() < 1e-9);
+        let want = centroid(4.0, &times_to_end(&off, 500.0, 100.0));
+        assert!((blobs[0].x - want).abs() < 1e-9, "{} vs {want}", blobs[0].x);
     }
 }

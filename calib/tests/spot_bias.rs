@@ -3,20 +3,20 @@
 //! brightness-limited photoreceptor) on random rigs. Asserted: the mean radial error (along
 //! the ray from the principal point; a bias there shortens or lengthens the focal length)
 //! stays under 0.02 px. The RMS error is printed and bounded at 0.2 px: the target of
-//! 0.06 px is not met. The centres weigh only the polarity with more events (the OFF bursts;
-//! see `evade_calib::blobs::find_blobs`), which gives 0.075-0.077 px on Gaussian spots and
-//! 0.115-0.127 px on disc spots here (0.070-0.078 and 0.114-0.135 px on seeds 4-8; both
-//! polarities summed gave 0.084-0.089 and 0.123-0.130 px). What is left is the per-pixel
-//! event counts' staircase of the intensity: the 100 µs refractory period caps a pixel at a
-//! few events per 500 µs half period, so the spot's count image is a plateau with a few
-//! steps. With a 1 µs refractory period the Gaussian spots' RMS is 0.03 px; without
-//! threshold mismatch it is still 0.074 px. The disc spots add the photoreceptor's
-//! brightness-dependent bandwidth and the distortion's warp of the spot (0.072-0.085 px with
-//! a 1 µs refractory period and no mismatch). Neither longer holds nor other centroid
-//! weightings remove it, nor does the latency of each pixel's first event after the LED
-//! edges: it follows the brightness but also the pixel's threshold and the reference level
-//! its previous burst left behind, and (ON bursts) the refractory period of the OFF burst
-//! before, so as a weight or a fitted surface it did no better than the counts.
+//! 0.06 px is not met. The centres weigh the events of the polarity with more of them (the OFF
+//! bursts), each by the time from it to the LED's next edge (see
+//! `evade_calib::blobs::find_blobs`): 0.065-0.069 px on Gaussian spots and 0.111-0.115 px on
+//! disc spots here, 0.062-0.070 and 0.103-0.124 px on seeds 4-8 (event counts of both
+//! polarities: 0.084-0.089 and 0.123-0.130 px here, 0.080-0.087 and 0.122-0.134 px on seeds
+//! 4-8). What is left is mostly the pixels' threshold mismatch: without it the same centres
+//! miss by 0.050-0.057 px (Gaussian) and 0.064-0.073 px (disc); on a plateau of saturated
+//! pixels the weights differ by the mismatch alone. Neither longer holds (the simulated
+//! pixels repeat themselves from period to period) nor other weightings removed it: the
+//! latency of each pixel's first event after the LED edges, as a weight or a fitted quadratic
+//! surface, did no better than the counts (it follows the brightness but also the pixel's
+//! threshold, the reference level its previous burst left behind and, for ON bursts, the
+//! refractory period of the OFF burst before), nor did adding the ON events' time integral
+//! (0.082-0.087 px on Gaussian spots, 0.103-0.106 px on disc spots).
 
 mod common;
 
