@@ -28,6 +28,8 @@ struct StartPhase {
     offsets: f32,
     /// How many.
     n: u32,
+    /// The [`BlinkMap`]'s epoch these are of (older ones count as none).
+    epoch: u32,
 }
 
 /// One pixel's events of one polarity in bursts whose start matched a period.
@@ -35,8 +37,33 @@ struct StartPhase {
 struct BurstEvents {
     /// How many.
     n: u32,
-    /// Sum of their times after their burst's start, µs.
-    after_start_us: f64,
+    /// Sum of their times after their burst's start, µs (whole µs, as the timestamps).
+    after_start_us: u32,
+}
+
+impl StartPhase {
+    /// This, emptied first if it is of an older epoch than `epoch`.
+    #[inline]
+    fn at(&mut self, epoch: u32) -> &mut Self {
+        if self.epoch != epoch {
+            *self = StartPhase {
+                epoch,
+                ..StartPhase::default()
+            };
+        }
+        self
+    }
+}
+
+impl PixelState {
+    /// Empties `bursts` if they are of an older epoch than `epoch`.
+    #[inline]
+    fn renew(&mut self, epoch: u32) {
+        if self.epoch != epoch {
+            self.epoch = epoch;
+            self.bursts = [BurstEvents::default(); 2];
+        }
+    }
 }
 
 /// When one pixel's events of one polarity came since the last clear ([`BlinkMap::timing`]).
@@ -55,12 +82,17 @@ pub struct PixelTiming {
 
 #[derive(Clone, Copy, Debug, Default)]
 struct PixelState {
+    on_start: i64,
+    off_start: i64,
+    /// The OFF (`[0]`) and ON (`[1]`) events in matched bursts (kept here, next to the burst
+    /// state every event reads, rather than in an array of their own).
+    bursts: [BurstEvents; 2],
+    /// The [`BlinkMap`]'s epoch `bursts` are of (older ones count as none).
+    epoch: u32,
     /// The current OFF (`[0]`) and ON (`[1]`) burst started one or two periods after the
     /// one before.
     matched: [bool; 2],
     last: Option<Polarity>,
-    on_start: i64,
-    off_start: i64,
     has_on: bool,
     has_off: bool,
 }
@@ -76,12 +108,11 @@ pub struct BlinkMap {
     counts: Vec<Vec<u16>>,
     /// Events per pixel since the last clear (evidence weight for centroids).
     events: Vec<u32>,
-    /// ON events per pixel since the last clear (the OFF events are the rest).
-    on_events: Vec<u32>,
     /// `starts[(pixel · frequencies + k) · 2 + on]`.
     starts: Vec<StartPhase>,
-    /// `bursts[pixel][on]`.
-    bursts: Vec<[BurstEvents; 2]>,
+    /// Advanced by [`BlinkMap::clear`]: `starts` and `bursts` of older epochs are empty, so a
+    /// clear need not rewrite them.
+    epoch: u32,
 }
 
 impl BlinkMap {
@@ -95,9 +126,8 @@ impl BlinkMap {
             state: vec![PixelState::default(); n],
             counts: vec![vec![0; n]; frequencies_hz.len()],
             events: vec![0; n],
-            on_events: vec![0; n],
             starts: vec![StartPhase::default(); 2 * n * frequencies_hz.len()],
-            bursts: vec![[BurstEvents::default(); 2]; n],
+            epoch: 1,
         }
     }
 
@@ -120,17 +150,16 @@ impl BlinkMap {
             }
             let i = e.y as usize * w + e.x as usize;
             self.events[i] = self.events[i].saturating_add(1);
-            if e.polarity.is_on() {
-                self.on_events[i] = self.on_events[i].saturating_add(1);
-            }
             let s = &mut self.state[i];
+            s.renew(self.epoch);
             let on = e.polarity.is_on() as usize;
             if s.last == Some(e.polarity) {
                 if s.matched[on] {
                     let start = if on == 1 { s.on_start } else { s.off_start };
-                    let b = &mut self.bursts[i][on];
+                    let b = &mut s.bursts[on];
                     b.n = b.n.saturating_add(1);
-                    b.after_start_us += (e.t_us - start) as f64;
+                    let d = u32::try_from(e.t_us - start).unwrap_or(u32::MAX);
+                    b.after_start_us = b.after_start_us.saturating_add(d);
                 }
                 continue;
             }
@@ -147,9 +176,10 @@ impl BlinkMap {
                 // interval counts for the marker, not as two periods of a 1 kHz grid LED.
                 let near = |p: f64, m: f64| (d - m * p).abs() < TOLERANCE * p;
                 let nf = self.periods_us.len();
+                let epoch = self.epoch;
                 let mut add = |k: usize, p: f64| {
                     self.counts[k][i] = self.counts[k][i].saturating_add(1);
-                    add_start(&mut self.starts[(i * nf + k) * 2 + on], e.t_us, p);
+                    add_start(self.starts[(i * nf + k) * 2 + on].at(epoch), e.t_us, p);
                 };
                 for (k, &p) in self.periods_us.iter().enumerate() {
                     if near(p, 1.0) {
@@ -168,7 +198,7 @@ impl BlinkMap {
             }
             s.matched[on] = matched;
             if matched {
-                let b = &mut self.bursts[i][on];
+                let b = &mut s.bursts[on];
                 b.n = b.n.saturating_add(1);
             }
             *start = e.t_us;
@@ -191,10 +221,13 @@ impl BlinkMap {
         &self.events
     }
 
-    /// ON events per pixel since the last clear (a pixel's OFF events are
-    /// `events()[i] - on_events()[i]`).
-    pub fn on_events(&self) -> &[u32] {
-        &self.on_events
+    /// Pixel `i`'s events of polarity `on` in bursts that started one (or two) periods after
+    /// the previous burst of that polarity, since the last clear.
+    pub fn burst_events(&self, on: bool, i: usize) -> u32 {
+        self.state
+            .get(i)
+            .filter(|s| s.epoch == self.epoch)
+            .map_or(0, |s| s.bursts[on as usize].n)
     }
 
     /// When pixel `i`'s events of polarity `on` came since the last clear: the mean phase of
@@ -206,13 +239,18 @@ impl BlinkMap {
             return None;
         }
         let st = self.starts.get((i * nf + k) * 2 + on as usize)?;
-        let b = self.bursts.get(i)?[on as usize];
-        (st.n > 0).then(|| PixelTiming {
+        let ps = self.state.get(i)?;
+        let b = if ps.epoch == self.epoch {
+            ps.bursts[on as usize]
+        } else {
+            BurstEvents::default()
+        };
+        (st.n > 0 && st.epoch == self.epoch).then(|| PixelTiming {
             start_phase_us: (st.reference as f64 + st.offsets as f64 / st.n as f64)
                 .rem_euclid(self.periods_us[k]),
             starts: st.n,
             events: b.n,
-            after_start_us: b.after_start_us,
+            after_start_us: b.after_start_us as f64,
         })
     }
 
@@ -227,20 +265,26 @@ impl BlinkMap {
             c.iter_mut().for_each(|v| *v = 0);
         }
         self.events.iter_mut().for_each(|v| *v = 0);
-        self.on_events.iter_mut().for_each(|v| *v = 0);
-        self.starts
-            .iter_mut()
-            .for_each(|v| *v = StartPhase::default());
-        self.bursts
-            .iter_mut()
-            .for_each(|v| *v = [BurstEvents::default(); 2]);
+        self.epoch = self.epoch.wrapping_add(1);
+        if self.epoch == 0 {
+            // After 2³² clears an old epoch could come round again: empty everything.
+            self.starts
+                .iter_mut()
+                .for_each(|v| *v = StartPhase::default());
+            self.state
+                .iter_mut()
+                .for_each(|v| v.bursts = [BurstEvents::default(); 2]);
+            self.epoch = 1;
+        }
     }
 }
 
 /// Adds a burst start at `t_us` to `st` (period `period_us`).
 #[inline]
 fn add_start(st: &mut StartPhase, t_us: i64, period_us: f64) {
-    let phase = (t_us as f64).rem_euclid(period_us);
+    // `rem_euclid` without its libm `fmod` call (a burst start in three is one).
+    let t = t_us as f64;
+    let phase = (t - period_us * (t / period_us).floor()).clamp(0.0, period_us);
     if st.n == 0 {
         st.reference = phase as f32;
     } else {

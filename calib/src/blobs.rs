@@ -20,7 +20,7 @@ pub struct Blob {
     /// off (an LED just outside the image lights the edge), so its centre cannot be trusted.
     pub at_border: bool,
     /// The centre weighs the ON events (`true`) or the OFF events: whichever polarity has more
-    /// events over the blob's core (see [`find_blobs`]).
+    /// events in matched bursts over the blob's core (see [`find_blobs`]).
     pub on: bool,
 }
 
@@ -85,7 +85,6 @@ pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
     let (w, h) = (map.width() as usize, map.height() as usize);
     let nf = map.frequencies();
     let events = map.events();
-    let on_events = map.on_events();
     let blinking: Vec<bool> = (0..w * h)
         .map(|i| (0..nf).any(|k| map.counts(k)[i] >= min_count))
         .collect();
@@ -99,9 +98,11 @@ pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
             let (mut sx, mut sy, mut sm) = (0.0, 0.0, 0.0);
             let mut per_freq = vec![0u64; nf];
             let mut at_border = false;
-            let mut on_mass = 0u64;
+            let mut by_polarity = [0u64; 2];
             for &i in &part {
-                on_mass += on_events[i] as u64;
+                for (on, m) in by_polarity.iter_mut().enumerate() {
+                    *m += map.burst_events(on == 1, i) as u64;
+                }
                 let (x, y) = (i % w, i / w);
                 at_border |= x == 0 || y == 0 || x + 1 == w || y + 1 == h;
                 let c = events[i] as f64;
@@ -120,7 +121,7 @@ pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
                     pixels: part.len(),
                     frequency: (0..nf).max_by_key(|&k| per_freq[k]).unwrap_or(0),
                     at_border,
-                    on: 2.0 * on_mass as f64 >= sm,
+                    on: by_polarity[1] >= by_polarity[0],
                 });
             }
         }
@@ -162,8 +163,8 @@ pub const WINDOW_FRACTION: f64 = 0.45;
 /// integral 0.065-0.069 and 0.112-0.115 px. Without a matched burst start of the other
 /// polarity in the window the weights are the polarity's counts.
 fn refine_centres(blobs: &mut [Blob], map: &BlinkMap, w: usize, h: usize) {
-    let (events, on_events) = (map.events(), map.on_events());
     let centres: Vec<(f64, f64)> = blobs.iter().map(|b| (b.x, b.y)).collect();
+    let mut cache = Vec::new();
     for (k, b) in blobs.iter_mut().enumerate() {
         let nearest = centres
             .iter()
@@ -183,20 +184,46 @@ fn refine_centres(blobs: &mut [Blob], map: &BlinkMap, w: usize, h: usize) {
                     let to_end = (e - t.start_phase_us).rem_euclid(period);
                     (t.events as f64 * to_end - t.after_start_us).max(0.0)
                 }),
-                None if b.on => on_events[i] as f64,
-                None => events[i].saturating_sub(on_events[i]) as f64,
+                None => map.burst_events(b.on, i) as f64,
+            }
+        };
+        // The weights around the blob, worked out once for all iterations (a centre that
+        // moves further than `MARGIN` px works the rest out as it goes).
+        const MARGIN: i64 = 2;
+        let reach = radius.ceil() as i64 + 1;
+        let half = reach + MARGIN;
+        let side = 2 * half + 1;
+        let (ox, oy) = (b.x.round() as i64 - half, b.y.round() as i64 - half);
+        cache.clear();
+        cache.extend((0..side * side).map(|k| {
+            let (x, y) = (ox + k % side, oy + k / side);
+            if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
+                0.0
+            } else {
+                weight(y as usize * w + x as usize)
+            }
+        }));
+        let weight = |x: i64, y: i64| {
+            let (dx, dy) = (x - ox, y - oy);
+            if (0..side).contains(&dx) && (0..side).contains(&dy) {
+                cache[(dy * side + dx) as usize]
+            } else {
+                weight(y as usize * w + x as usize)
             }
         };
         let (mut cx, mut cy) = (b.x, b.y);
         for _ in 0..6 {
             let (mut sx, mut sy, mut sm) = (0.0, 0.0, 0.0);
-            let reach = radius.ceil() as i64 + 1;
             let (x0, y0) = (cx.round() as i64, cy.round() as i64);
             for y in (y0 - reach).max(0)..=(y0 + reach).min(h as i64 - 1) {
                 for x in (x0 - reach).max(0)..=(x0 + reach).min(w as i64 - 1) {
                     let d = ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt();
                     let taper = (radius + 0.5 - d).clamp(0.0, 1.0);
-                    let c = taper * weight(y as usize * w + x as usize);
+                    let c = if taper > 0.0 {
+                        taper * weight(x, y)
+                    } else {
+                        0.0
+                    };
                     sx += c * x as f64;
                     sy += c * y as f64;
                     sm += c;
