@@ -80,7 +80,8 @@ fn components(
 /// and is kept if it has at least `min_mass` events.
 ///
 /// The centres are then refined (`refine_centres`) on the events of one polarity only (the
-/// one with more events over the core), each weighted by how early in its half period it came.
+/// one with more events in matched bursts over the core), each weighted by how early in its
+/// half period it came.
 pub fn find_blobs(map: &BlinkMap, min_count: u16, min_mass: f64) -> Vec<Blob> {
     let (w, h) = (map.width() as usize, map.height() as usize);
     let nf = map.frequencies();
@@ -160,8 +161,8 @@ pub const WINDOW_FRACTION: f64 = 0.45;
 /// most of the half period, while the ON response is fast and over after two or three events;
 /// both summed mix the coarse staircase into the fine one. Measured there: OFF counts alone
 /// 0.075-0.077 px (Gaussian) and 0.115-0.127 px (disc), ON counts 0.15-0.16 px, the OFF time
-/// integral 0.065-0.069 and 0.112-0.115 px. Without a matched burst start of the other
-/// polarity in the window the weights are the polarity's counts.
+/// integral 0.065-0.069 and 0.111-0.115 px. Without a matched burst start of the other
+/// polarity in the window a pixel weighs its events of the blob's polarity in matched bursts.
 fn refine_centres(blobs: &mut [Blob], map: &BlinkMap, w: usize, h: usize) {
     let centres: Vec<(f64, f64)> = blobs.iter().map(|b| (b.x, b.y)).collect();
     let mut cache = Vec::new();
