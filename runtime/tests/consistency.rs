@@ -13,12 +13,14 @@
 //! Known to fail (run with `--ignored`), on the conservative side. The filter models the
 //! measurements' lags and their persistent errors (states beside eq. 9's; see `ekf.rs`), with
 //! a noise model measured on other throws (`EkfConfig`'s documentation). On these throws
-//! (both rigs are reported before the assertion):
-//! - paper's rig: mean NEES 5.8 at the first state, 4.0-5.8 over the first 40 updates (band
-//!   about [4.96, 7.13]); mean NIS 1.3-3.7 (band about [2.28, 3.82]); 65 of the 80 means are
+//! (both rigs are reported before the assertion; figures with the trackers' merges as unions
+//! and the seeding's 4 px cells over 20 ms):
+//! - paper's rig: mean NEES 5.9 at the first state, 3.9-6.0 over the first 40 updates (band
+//!   about [4.96, 7.13]); mean NIS 1.4-3.3 (band about [2.28, 3.82]); 53 of the 80 means are
 //!   below their bands, none above: the covariance is up to 1.5 times too large;
-//! - dvs128-4mm: NEES 5.0-7.9 (and 52 at update 24, one track) and NIS 1.2-3.5, 11 of 80
-//!   means outside.
+//! - dvs128-4mm: NEES 4.1-8.2 and NIS 1.7-3.6, 20 of 80 means outside, above the band over
+//!   updates 5-7 and 35-36, below it over 16-26.
+//! (Before those two changes: 65 and 11 of 80 outside.)
 //!
 //! Why, measured on other throws (`nees_measure.rs`, seeds 1000-1079, the measurements of the
 //! filter's tracks against the truth a lag earlier, binned by the measured image radius `r`):
