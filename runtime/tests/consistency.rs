@@ -19,7 +19,7 @@
 //!   about [4.96, 7.13]); mean NIS 1.4-3.3 (band about [2.28, 3.82]); 53 of the 80 means are
 //!   below their bands, none above: the covariance is up to 1.5 times too large;
 //! - dvs128-4mm: NEES 4.1-8.2 and NIS 1.7-3.6, 20 of 80 means outside, above the band over
-//!   updates 5-7 and 35-36, below it over 16-26.
+//!   updates 4-6 and 35, below it over 15-27.
 //! (Before those two changes: 65 and 11 of 80 outside.)
 //!
 //! Why, measured on other throws (`nees_measure.rs`, seeds 1000-1079, the measurements of the
