@@ -20,7 +20,8 @@
 //!   below their bands, none above: the covariance is up to 1.5 times too large;
 //! - dvs128-4mm: NEES 4.1-8.2 and NIS 1.7-3.6, 20 of 80 means outside, above the band over
 //!   updates 4-6 and 35, below it over 15-27.
-//! (Before those two changes: 65 and 11 of 80 outside.)
+//!
+//! Before those two changes, 65 and 11 of 80 were outside.
 //!
 //! Why, measured on other throws (`nees_measure.rs`, seeds 1000-1079, the measurements of the
 //! filter's tracks against the truth a lag earlier, binned by the measured image radius `r`):
@@ -53,19 +54,16 @@
 //! every one of the 80 means was outside.
 
 // The evaluation lives in the CLI (it needs the simulator); the tests include its file.
+#[allow(dead_code)]
+mod measured;
 #[path = "../../src/eval/throws.rs"]
 #[allow(dead_code)]
 mod throws;
 
-use evade_rigs::sim::PixelParams;
-use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_rigs::{Rig, catalog};
 use evade_runtime::PredictorConfig;
-use evade_runtime::RectifiedRig;
 use evade_runtime::{Ekf, Measurement, Update};
-use evade_runtime::{Output, Predictor};
 use nalgebra::{Vector3, Vector6};
-use throws::simulate_throw;
 
 /// The χ² quantile of `dof` degrees of freedom at the standard normal quantile `z`
 /// (Wilson-Hilferty; relative error well below 1 % for the hundreds of degrees of freedom of
@@ -87,30 +85,7 @@ type Track = (Vec<f64>, Vec<f64>);
 /// (index 0 is the state the initialisation made; NIS from index 1 on); and the number of
 /// tracks that started elsewhere.
 fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<Track>, usize) {
-    let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
-    let (truth, ev) = simulate_throw(
-        rig,
-        aim,
-        seed,
-        &ThrowConfig::default(),
-        &PixelParams::default(),
-    )
-    .expect("sim");
-    let geom = RectifiedRig::new(rig).expect("geometry");
-    let mut p = Predictor::new(geom.clone(), config).expect("predictor");
-    let mut ms = Vec::new();
-    p.push_streams(&ev[0], &ev[1], &mut |o| {
-        if let Output::Measurement {
-            t_us,
-            u_px,
-            v_px,
-            d_px,
-            r_px,
-        } = o
-        {
-            ms.push((t_us, u_px, v_px, d_px, r_px));
-        }
-    });
+    let (truth, geom, ms) = measured::measured_throw(rig, seed, config);
     let c = geom.centre();
     let (f, b) = (geom.f_px(), geom.baseline_m());
     let r = geom.rect_to_body_rotation();

@@ -14,18 +14,17 @@
 //! e.g. `{sigma_uv_px: 0.15}`). Run:
 //! `cargo test -p evade-runtime --test nees_measure -- --ignored --nocapture`.
 
+#[allow(dead_code)]
+mod measured;
 #[path = "../../src/eval/throws.rs"]
 #[allow(dead_code)]
 mod throws;
 
 use evade_rigs::catalog;
-use evade_rigs::sim::PixelParams;
-use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_rigs::sim::truth::ThrowTruth;
 use evade_runtime::EkfConfig;
-use evade_runtime::{Ekf, Measurement, Output, Predictor, PredictorConfig, RectifiedRig, Update};
+use evade_runtime::{Ekf, Measurement, PredictorConfig, RectifiedRig, Update};
 use nalgebra::{Vector3, Vector6};
-use throws::simulate_throw;
 
 fn chi2_quantile(dof: f64, z: f64) -> f64 {
     let a = 2.0 / (9.0 * dof);
@@ -86,30 +85,7 @@ struct Track {
 type MErr = ([f64; 3], f64, f64, usize, usize, f64, [f64; 3]);
 
 fn run(rig: &evade_rigs::Rig, seed: u64, config: &PredictorConfig) -> (Vec<Track>, Vec<MErr>) {
-    let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
-    let (truth, ev) = simulate_throw(
-        rig,
-        aim,
-        seed,
-        &ThrowConfig::default(),
-        &PixelParams::default(),
-    )
-    .expect("sim");
-    let geom = RectifiedRig::new(rig).expect("geometry");
-    let mut p = Predictor::new(geom.clone(), config).expect("predictor");
-    let mut ms = Vec::new();
-    p.push_streams(&ev[0], &ev[1], &mut |o| {
-        if let Output::Measurement {
-            t_us,
-            u_px,
-            v_px,
-            d_px,
-            r_px,
-        } = o
-        {
-            ms.push((t_us, u_px, v_px, d_px, r_px));
-        }
-    });
+    let (truth, geom, ms) = measured::measured_throw(rig, seed, config);
     let c = geom.centre();
     let (f, b) = (geom.f_px(), geom.baseline_m());
     let mut errs = Vec::new();
