@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Side-by-side decoding speed: evade's readers against the widely used Python readers of each
 # format (numpy for AEDAT 2.0, dv-processing's EventStore and faery for AEDAT 4.0, faery for text,
-# expelliarmus and faery for EVT 2.0 / 3.0 and DAT, rosbags for bags), one core, into memory.
+# expelliarmus and faery for EVT 2.0 / 3.0 and DAT, rosbags for bags, mcap with
+# mcap-ros2-support for MCAP), one core, into memory.
 #
 #   scripts/bench-peers.sh [N_EVENTS] [REPEATS]     (default 5000000 events, best of 3)
 #
@@ -28,7 +29,7 @@ mkdir -p "$work"
 if [ ! -x "$work/venv/bin/python" ]; then
   python3 -m venv "$work/venv"
 fi
-"$work/venv/bin/pip" install -q numpy dv-processing faery expelliarmus rosbags
+"$work/venv/bin/pip" install -q numpy dv-processing faery expelliarmus rosbags mcap mcap-ros2-support
 cargo build --release -q -p evade-rigs --example read_speed
 # BENCH_BASELINE=path/to/an/older/read_speed also times that build's readers (printed to
 # stderr), for a before/after in the same run.

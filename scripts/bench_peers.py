@@ -98,6 +98,22 @@ def rosbags_dvs(path):
     return n
 
 
+def mcap_dvs(path):
+    # The MCAP format's own Python reader (Foxglove's `mcap`) with its ROS 2 decoder.
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    import numpy as np
+
+    n = 0
+    parts = []
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for _, _, _, m in reader.iter_decoded_messages():
+            parts.append(np.array([(e.x, e.y, e.ts.sec * 1_000_000 + e.ts.nanosec // 1000, e.polarity) for e in m.events]))
+            n += len(m.events)
+    return n
+
+
 READERS = {
     "aedat2": [("numpy", numpy_aedat2)],
     "aedat4": [("dv-processing EventStore", dv_aedat4), ("faery", faery_file)],
@@ -106,12 +122,14 @@ READERS = {
     "evt3": [("expelliarmus", lambda p: expelliarmus(p, "evt3")), ("faery", faery_file)],
     "dat": [("expelliarmus", lambda p: expelliarmus(p, "dat")), ("faery", faery_file)],
     "bag": [("rosbags", rosbags_dvs)],
+    "mcap": [("mcap + mcap-ros2-support", mcap_dvs)],
 }
 
 
 FILES = {
     "aedat2": "events.aedat", "aedat4": "events.aedat4", "txt": "events.txt",
     "evt2": "events_evt2.raw", "evt3": "events_evt3.raw", "dat": "events.dat", "bag": "events.bag",
+    "mcap": "events.mcap",
 }
 
 
