@@ -27,6 +27,16 @@ fn register(p: &Path) {
     live().push(p.to_path_buf());
 }
 
+/// Makes the temporary `p` with `make` and lists it, holding the list meanwhile: a signal's
+/// [`remove_temporaries`] then runs before (nothing made yet) or after (it is listed), never
+/// between the two.
+fn create_listed<T>(p: &Path, make: impl FnOnce() -> io::Result<T>) -> io::Result<T> {
+    let mut list = live();
+    let made = make()?;
+    list.push(p.to_path_buf());
+    Ok(made)
+}
+
 fn unregister(list: &mut Vec<PathBuf>, p: &Path) {
     list.retain(|q| q != p);
 }
@@ -37,7 +47,16 @@ fn unregister(list: &mut Vec<PathBuf>, p: &Path) {
 pub fn remove_temporaries() -> usize {
     let mut list = live();
     for p in list.iter() {
-        let _ = remove_any(p);
+        // The command's main thread may still be writing into a temporary folder (the signal
+        // came during an output's writing): a file it adds after the listing makes the
+        // folder's removal fail as not empty, so the removal is tried again until the folder
+        // is gone (then the writer's next file fails). Bounded, in case something else holds
+        // the path.
+        for _ in 0..MAX_REMOVALS {
+            if remove_any(p).is_ok() || fs::symlink_metadata(p).is_err() {
+                break;
+            }
+        }
     }
     let n = list.len();
     list.clear();
@@ -51,6 +70,9 @@ fn remove_any(p: &Path) -> io::Result<()> {
         Err(e) => Err(e),
     }
 }
+
+/// Most attempts [`remove_temporaries`] makes at one temporary.
+const MAX_REMOVALS: usize = 1000;
 
 /// Longest target name kept whole in a temporary's name, bytes.
 const MAX_STEM: usize = 200;
@@ -145,15 +167,7 @@ impl AtomicFile {
         let (dir, stem) = parent_and_stem(target)?;
         clean_stale(&dir, &stem);
         let tmp = dir.join(temp_name(&stem, "tmp", std::process::id()));
-        // Listed before it exists, so a signal between the two cannot miss it.
-        register(&tmp);
-        let file = match File::create(&tmp) {
-            Ok(f) => f,
-            Err(e) => {
-                unregister(&mut live(), &tmp);
-                return Err(Error::io(&tmp, e));
-            }
-        };
+        let file = create_listed(&tmp, || File::create(&tmp)).map_err(|e| Error::io(&tmp, e))?;
         Ok(AtomicFile {
             file: Some(file),
             tmp,
@@ -316,15 +330,11 @@ impl AtomicDir {
         let pid = std::process::id();
         let tmp = dir.join(temp_name(&stem, "tmp", pid));
         let old = dir.join(temp_name(&stem, "old", pid));
-        register(&tmp);
-        let made = match fs::symlink_metadata(&tmp) {
+        create_listed(&tmp, || match fs::symlink_metadata(&tmp) {
             Ok(_) => remove_any(&tmp).and_then(|()| fs::create_dir(&tmp)),
             Err(_) => fs::create_dir(&tmp),
-        };
-        if let Err(e) = made {
-            unregister(&mut live(), &tmp);
-            return Err(Error::io(&tmp, e));
-        }
+        })
+        .map_err(|e| Error::io(&tmp, e))?;
         Ok(AtomicDir {
             tmp,
             old,
