@@ -5,9 +5,9 @@
 //! - **Spawning** from unexplained events, see [`crate::seeding`].
 //! - **Merging**: two trackers whose circles overlap (centres closer than `merge_fraction` of
 //!   the sum of their outer radii, radius plus spread: `Tracker::outer_radius`) are one
-//!   object, and become one: their union (the activity-
-//!   weighted mean centre, the RMS distance of both trackers' events from it as radius,
-//!   activities added; `Tracker::absorb`). A near ball's image, several pixels across, makes
+//!   object, and become one: their union (the activity-weighted mean centre, the RMS
+//!   distance of both trackers' events from it as radius, activities added;
+//!   `Tracker::absorb`). A near ball's image, several pixels across, makes
 //!   events inside its disc too, and the seeding spawns trackers on parts of it; keeping only
 //!   the more active one (as before) left the others' events unexplained, and new fragments
 //!   spawned from them.
@@ -410,8 +410,9 @@ pub(crate) fn retire(
 
 /// The life cycle's merge (at each maintenance, see the module docs): each tracker, oldest
 /// first, meets the younger ones; two closer than `merge_fraction` of the sum of their outer
-/// radii (`Tracker::outer_radius`), both at least `merge_min_age_us` old, become one, the more active at `t_us` in its slot
-/// taking the other's events (`Tracker::absorb`). The survivors keep their order of age.
+/// radii (`Tracker::outer_radius`), both at least `merge_min_age_us` old, become one: the
+/// more active at `t_us`, in its slot, takes the other's events (`Tracker::absorb`). The
+/// survivors keep their order of age.
 fn merge_overlapping(trackers: &mut Vec<Tracker>, t_us: i64, c: &TrackerConfig) {
     // Each tracker, oldest first, meets the younger ones; of two that overlap, the more
     // active one stays (and meets the rest). The survivors keep their order of age.

@@ -5,8 +5,8 @@
 //! `seed_tau_us`, in cells of `seed_cell_px`; when a cell's 3x3 neighbourhood collects
 //! `seed_events`, a tracker spawns at their centroid with their RMS spread as radius (the
 //! bank, [`crate::bank::TrackerBank`], does the spawning). Background noise (0.1-1 Hz per
-//! pixel) puts at most about 3 events into a neighbourhood (12 x 12 px over 20 ms at the
-//! defaults) and rarely fills one; a ball in flight does.
+//! pixel) puts 2.9 events into a neighbourhood on average (12 x 12 px over 20 ms at the
+//! defaults, at 1 Hz) and rarely fills one; a ball in flight does.
 //!
 //! The cells keep their sums as of one reference time `t_ref`, each event weighted by its
 //! growth factor `g = exp((t − t_ref) / τ_seed)`, so that the counts decay with `τ_seed`
