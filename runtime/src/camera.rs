@@ -80,13 +80,15 @@ fn push_plain_columns(bank: &mut PlainBank, block: &Block, n: usize) {
     }
 }
 
-/// What the table holds for a raw pixel: its rectified position (NaN when it has none) and
-/// its SAE cell.
+/// What the table holds for a raw pixel: its rectified position (NaN when it has none), its
+/// SAE cell, and the empty cell it also fills ([`Sae::OUTSIDE`] for none; see
+/// [`crate::cells::hole_fills`]).
 #[derive(Clone, Copy, Debug)]
 struct Pixel {
     u: f32,
     v: f32,
     cell: u32,
+    fill: u32,
 }
 
 /// What became of an event.
@@ -137,17 +139,34 @@ impl CameraPath {
         for y in 0..h {
             for x in 0..w {
                 pixels.push(match geom.rectify(side, x, y) {
-                    Some([u, v]) => {
-                        let cell = sae.cell(u, v);
-                        offsets.add(cell, u, v);
-                        Pixel { u, v, cell }
-                    }
+                    Some([u, v]) => Pixel {
+                        u,
+                        v,
+                        cell: sae.cell(u, v),
+                        fill: Sae::OUTSIDE,
+                    },
                     None => Pixel {
                         u: f32::NAN,
                         v: f32::NAN,
                         cell: Sae::OUTSIDE,
+                        fill: Sae::OUTSIDE,
                     },
                 });
+            }
+        }
+        if config.disparity.fill_holes {
+            let cells: Vec<u32> = pixels.iter().map(|p| p.cell).collect();
+            let positions: Vec<[f32; 2]> = pixels.iter().map(|p| [p.u, p.v]).collect();
+            let fills = crate::cells::hole_fills(&cells, &positions, w as usize, h as usize);
+            for (p, fill) in pixels.iter_mut().zip(fills) {
+                p.fill = fill;
+            }
+        }
+        for p in &pixels {
+            for cell in [p.cell, p.fill] {
+                if cell != Sae::OUTSIDE {
+                    offsets.add(cell, p.u, p.v);
+                }
             }
         }
         CameraPath {
@@ -184,6 +203,8 @@ impl CameraPath {
             _ => return Fate::Outside,
         };
         self.sae.set(p.cell, e.polarity.is_on(), e.t_us);
+        // (`OUTSIDE` records nothing: no branch.)
+        self.sae.set(p.fill, e.polarity.is_on(), e.t_us);
         Fate::Kept(BlockEvent {
             u: p.u as f64,
             v: p.v as f64,

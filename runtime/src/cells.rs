@@ -73,9 +73,126 @@ impl CellOffsets {
     }
 }
 
+/// Cells further than this from every raw pixel's rectified position stay empty, px: they lie
+/// beyond the image (a raw pixel covers at most about 1.4 cells where rectification stretches
+/// the image most, so no cell inside it is further than this from its nearest pixel).
+const MAX_FILL_DISTANCE_PX: f32 = std::f32::consts::SQRT_2;
+
+/// For each raw pixel (by index), a second cell its events also go to ([`Sae::OUTSIDE`] for
+/// none), so that no cell inside the image is empty.
+///
+/// Rounding each raw pixel's rectified position to its cell leaves *holes*: where the
+/// rectification stretches the image (a lens's barrel distortion undone, a focal length
+/// rescaled upwards) some cells receive no pixel. On the dvs128-4mm rig 6 % of the central
+/// 64 x 64 cells are holes, at places that differ between the two cameras, so their surfaces
+/// differ in a pattern eq. 6's matching reads as disparity. A hole takes the events of the
+/// raw pixel whose rectified position is nearest its centre (the nearest-neighbour
+/// resampling of an image's rectification), among the pixels not already filling another
+/// hole; cells further than [`MAX_FILL_DISTANCE_PX`] from every pixel stay empty.
+///
+/// `cells[i]` and `positions[i]` are raw pixel `i`'s cell (or [`Sae::OUTSIDE`]) and rectified
+/// position (NaN for none) on a `width` x `height` grid of cells.
+///
+/// [`Sae::OUTSIDE`]: crate::sae::Sae::OUTSIDE
+pub(crate) fn hole_fills(
+    cells: &[u32],
+    positions: &[[f32; 2]],
+    width: usize,
+    height: usize,
+) -> Vec<u32> {
+    use crate::sae::Sae;
+    let n = width * height;
+    // The raw pixels rounded into each cell.
+    let mut into: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for (i, &c) in cells.iter().enumerate() {
+        if let Some(list) = into.get_mut(c as usize) {
+            list.push(i);
+        }
+    }
+    let mut fill = vec![Sae::OUTSIDE; cells.len()];
+    let mut candidates: Vec<(f32, usize)> = Vec::new();
+    for cell in 0..n {
+        if !into[cell].is_empty() {
+            continue;
+        }
+        let (cx, cy) = ((cell % width) as i64, (cell / width) as i64);
+        candidates.clear();
+        for y in (cy - 2).max(0)..=(cy + 2).min(height as i64 - 1) {
+            for x in (cx - 2).max(0)..=(cx + 2).min(width as i64 - 1) {
+                for &i in &into[y as usize * width + x as usize] {
+                    let [u, v] = positions[i];
+                    let dist = (u - cx as f32).hypot(v - cy as f32);
+                    if dist <= MAX_FILL_DISTANCE_PX {
+                        candidates.push((dist, i));
+                    }
+                }
+            }
+        }
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        if let Some(&(_, i)) = candidates.iter().find(|(_, i)| fill[*i] == Sae::OUTSIDE) {
+            fill[i] = cell as u32;
+        }
+    }
+    fill
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sae::Sae;
+
+    #[test]
+    fn a_stretched_grid_has_its_holes_filled_by_the_nearest_pixel() {
+        // Raw pixel x lies at rectified 1.25 x (one row): cells 0, 1, 2(.5 -> 3), 4, 5, 6(.25),
+        // ... receive pixels; the holes between take the nearest pixel.
+        let (w, h) = (17usize, 1usize);
+        let positions: Vec<[f32; 2]> = (0..12).map(|x| [1.25 * x as f32, 0.0]).collect();
+        let cells: Vec<u32> = positions
+            .iter()
+            .map(|[u, _]| {
+                let c = (u + 0.5).floor() as usize;
+                if c < w { c as u32 } else { Sae::OUTSIDE }
+            })
+            .collect();
+        let fill = hole_fills(&cells, &positions, w, h);
+        let mut covered = vec![false; w];
+        for (i, &c) in cells.iter().enumerate() {
+            for c in [c, fill[i]] {
+                if let Some(k) = covered.get_mut(c as usize) {
+                    *k = true;
+                }
+            }
+        }
+        // Every cell up to 1.41 px past the last pixel (13.75) is covered, none beyond.
+        assert!(covered[..=15].iter().all(|&k| k), "{covered:?}");
+        assert!(!covered[16]);
+        for (i, &c) in fill.iter().enumerate() {
+            if c != Sae::OUTSIDE {
+                // The filling pixel is the hole's nearest, within 1.41 px.
+                let d = (positions[i][0] - c as f32).abs();
+                assert!(d <= MAX_FILL_DISTANCE_PX, "pixel {i} fills cell {c} at {d}");
+                let nearest = positions
+                    .iter()
+                    .map(|p| (p[0] - c as f32).abs())
+                    .fold(f32::INFINITY, f32::min);
+                assert_eq!(d, nearest, "cell {c}");
+            }
+        }
+    }
+
+    #[test]
+    fn an_exact_grid_has_no_holes_to_fill() {
+        let (w, h) = (8usize, 8usize);
+        let positions: Vec<[f32; 2]> = (0..w * h)
+            .map(|i| [(i % w) as f32, (i / w) as f32])
+            .collect();
+        let cells: Vec<u32> = (0..(w * h) as u32).collect();
+        assert!(
+            hole_fills(&cells, &positions, w, h)
+                .iter()
+                .all(|&c| c == Sae::OUTSIDE)
+        );
+    }
 
     /// A grid whose pixel `(x, y)` lies at rectified `(a x + b, y + c)`, rounded as the SAE does.
     fn affine(a: f32, b: f32, c: f32) -> CellOffsets {

@@ -165,6 +165,14 @@ pub struct DisparityConfig {
     /// rows are not aligned there, and an oblique edge's shift along the row then measures
     /// the misalignment, not the disparity.
     pub max_row_offset_px: f64,
+    /// Match the right surface at the rows' expected offset between the cameras' cells,
+    /// interpolated linearly between rows, rather than on whole rows: where the cameras'
+    /// intrinsics differ, their cells sample the rectified plane at rows up to half a pixel
+    /// apart (see the `sae` module).
+    pub interpolate_rows: bool,
+    /// Give the SAE's empty cells (where rectification stretches the image) the events of
+    /// their nearest raw pixel (see `cells::hole_fills`).
+    pub fill_holes: bool,
     /// Coarse step, px (the paper: 1).
     pub coarse_step_px: f64,
     /// Fine step, px (the paper: 0.1).
@@ -185,6 +193,8 @@ impl Default for DisparityConfig {
             search_px: 3.0,
             max_refinement_px: 1.5,
             max_row_offset_px: 0.75,
+            interpolate_rows: true,
+            fill_holes: true,
             coarse_step_px: 1.0,
             fine_step_px: 0.1,
             centroid_dt_us: 10_000.0,

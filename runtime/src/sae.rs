@@ -16,6 +16,10 @@
 //! `the_papers_product_locks_to_whole_pixels_where_the_ssd_does_not`), while the
 //! squared difference is minimal at the true shift. The sub-pixel information is in the
 //! event times: a moving outline crosses each pixel at a time that encodes where it is.
+//!
+//! The right surface is read at the rows' expected offset between the cameras' cells
+//! (`Around::row_offset_px`), a fraction of a row interpolated linearly between rows
+//! (`RowShift`), so both windows compare the outline where each camera saw it.
 
 use crate::config::DisparityConfig;
 
@@ -103,12 +107,24 @@ impl Sae {
         ramp(self.at(p, x, y), now, dt)
     }
 
-    /// Eq. 7 at sub-pixel column `x` (linear interpolation along the row).
-    fn shifted_at(&self, p: usize, x: f64, y: i64, now: i64, dt: f64) -> f64 {
+    /// Eq. 7 at column `x` and sub-pixel row `y` (linear interpolation between the rows).
+    fn shifted_between_rows(&self, p: usize, x: i64, y: f64, now: i64, dt: f64) -> f64 {
+        let (y0, w) = RowShift::new(y).parts();
+        let a = self.shifted(p, x, y0, now, dt);
+        if w == 0.0 {
+            return a;
+        }
+        let b = self.shifted(p, x, y0 + 1, now, dt);
+        a + w * (b - a)
+    }
+
+    /// Eq. 7 at sub-pixel column `x` and row `y` (linear interpolation between the rows,
+    /// then along the row).
+    fn shifted_at(&self, p: usize, x: f64, y: f64, now: i64, dt: f64) -> f64 {
         let x0 = x.floor();
         let w = x - x0;
-        let a = self.shifted(p, x0 as i64, y, now, dt);
-        let b = self.shifted(p, x0 as i64 + 1, y, now, dt);
+        let a = self.shifted_between_rows(p, x0 as i64, y, now, dt);
+        let b = self.shifted_between_rows(p, x0 as i64 + 1, y, now, dt);
         a + w * (b - a)
     }
 }
@@ -127,11 +143,15 @@ pub struct Refined {
     pub peak: f64,
 }
 
+/// The matching score of shift `d` over `win`, the right surface read `dy` rows down (a
+/// fraction of a row interpolated, see [`RowShift`]).
+#[allow(clippy::too_many_arguments)]
 fn correlation(
     left: &Sae,
     right: &Sae,
     win: (i64, i64, i64, i64),
     d: f64,
+    dy: f64,
     now: i64,
     dt: f64,
 ) -> f64 {
@@ -144,7 +164,7 @@ fn correlation(
         for y in y0..=y1 {
             for x in x0..=x1 {
                 let l = left.shifted(p, x, y, now, dt);
-                let r = right.shifted_at(p, x as f64 - d, y, now, dt);
+                let r = right.shifted_at(p, x as f64 - d, y as f64 + dy, now, dt);
                 s -= (l - r) * (l - r);
             }
         }
@@ -153,14 +173,16 @@ fn correlation(
 }
 
 /// The squared difference of the shifted surfaces (eq. 7) over `win` with the right surface
-/// read `d` columns left and `dy` rows down (whole pixels): the score of a row-offset match.
-/// A plain reference for [`Patch::row_offset_ssd`] (and [`refine_plain`]'s row check).
+/// read `d` columns left (whole pixels) and `dy` rows down (a fraction of a row
+/// interpolated): the score of a row-offset match. A plain reference for
+/// [`Patch::row_offset_ssd`] (and [`refine_plain`]'s row check).
+#[allow(clippy::too_many_arguments)]
 fn row_offset_ssd(
     left: &Sae,
     right: &Sae,
     win: (i64, i64, i64, i64),
     d: i64,
-    dy: i64,
+    dy: f64,
     now: i64,
     dt: f64,
 ) -> f64 {
@@ -170,7 +192,7 @@ fn row_offset_ssd(
         for y in y0..=y1 {
             for x in x0..=x1 {
                 let l = ramp(left.at(p, x, y), now, dt);
-                let r = ramp(right.at(p, x - d, y + dy), now, dt);
+                let r = right.shifted_between_rows(p, x - d, y as f64 + dy, now, dt);
                 s += (l - r) * (l - r);
             }
         }
@@ -185,6 +207,40 @@ const MAX_REACH: i64 = 12;
 const MAX_COARSE: usize = 65;
 /// An empty column span.
 const EMPTY: (usize, usize) = (usize::MAX, 0);
+
+/// A vertical offset of the right surface's rows, px: a whole number of rows and the weight
+/// of the next row. The two cameras' cells sample the rectified plane at row positions up to
+/// half a pixel apart wherever their intrinsics differ (see `crate::cells`); matching a
+/// window against the right rows a fraction of a row away, interpolated linearly between
+/// them (the paper interpolates the SAE linearly along the row, eq. 6), compares the object's
+/// outline where both cameras saw it, not half a row apart.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct RowShift {
+    whole: i64,
+    frac: f64,
+}
+
+impl RowShift {
+    /// The offset `dy` (a non-finite one counts as none).
+    fn new(dy: f64) -> Self {
+        if !dy.is_finite() {
+            return RowShift {
+                whole: 0,
+                frac: 0.0,
+            };
+        }
+        let whole = dy.floor();
+        RowShift {
+            whole: whole as i64,
+            frac: dy - whole,
+        }
+    }
+
+    /// `(whole, frac)`.
+    fn parts(self) -> (i64, f64) {
+        (self.whole, self.frac)
+    }
+}
 
 /// The first and last index of a non-zero value ([`EMPTY`] for none).
 #[inline]
@@ -224,8 +280,11 @@ struct Patch {
     /// Centre of mass of the left window's events of the last `centroid_dt_us`: weight and
     /// weighted column and row sums.
     centroid: (f64, f64, f64),
-    /// One row of raw SAE times.
+    /// The right rows' vertical offset of the last fill.
+    rows: RowShift,
+    /// One row of raw SAE times, and the next row's (for a fractional row offset).
     raw: Vec<i64>,
+    raw_next: Vec<i64>,
 }
 
 impl Patch {
@@ -242,12 +301,15 @@ impl Patch {
             left_span: [[EMPTY; MAX_SIDE]; 2],
             right_span: [[EMPTY; MAX_SIDE]; 2],
             centroid: (0.0, 0.0, 0.0),
+            rows: RowShift::new(0.0),
             raw: vec![i64::MIN; right_w.max(MAX_SIDE)],
+            raw_next: vec![i64::MIN; right_w.max(MAX_SIDE)],
         }
     }
 
-    /// Reads the window `win` and the right columns for shifts in `shifts`; `false` when they
-    /// do not fit the buffers.
+    /// Reads the window `win` and the right columns for shifts in `shifts`, the right rows
+    /// `dy` rows down (interpolated, see [`RowShift`]); `false` when they do not fit the
+    /// buffers.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn fill(
@@ -256,6 +318,7 @@ impl Patch {
         right: &Sae,
         win: (i64, i64, i64, i64),
         shifts: (f64, f64),
+        dy: f64,
         now: i64,
         dt: f64,
         centroid_dt: f64,
@@ -276,8 +339,11 @@ impl Patch {
         self.right_x0 = right_x0;
         self.right_w = right_w;
         self.x0 = x0;
+        self.rows = RowShift::new(dy);
+        let (dy_whole, dy_frac) = self.rows.parts();
         let (mut sw, mut su, mut sv) = (0.0, 0.0, 0.0);
         let raw = &mut self.raw[..right_w.max(w)];
+        let raw_next = &mut self.raw_next[..right_w.max(w)];
         for pol in 0..2 {
             for (yi, y) in (y0..=y1).enumerate() {
                 left.read_row(pol, y, x0, &mut raw[..w]);
@@ -292,10 +358,17 @@ impl Patch {
                 sw += row_weight;
                 sv += row_weight * y as f64;
                 self.left_span[pol][yi] = span(lrow);
-                right.read_row(pol, y, right_x0, &mut raw[..right_w]);
+                right.read_row(pol, y + dy_whole, right_x0, &mut raw[..right_w]);
                 let rrow = &mut self.right[pol][yi * right_w..(yi + 1) * right_w];
                 for (r, &t) in rrow.iter_mut().zip(raw.iter()) {
                     *r = ramp(t, now, dt);
+                }
+                if dy_frac != 0.0 {
+                    right.read_row(pol, y + dy_whole + 1, right_x0, &mut raw_next[..right_w]);
+                    for (r, &t) in rrow.iter_mut().zip(raw_next.iter()) {
+                        let b = ramp(t, now, dt);
+                        *r += dy_frac * (b - *r);
+                    }
                 }
                 self.right_span[pol][yi] = span(rrow);
             }
@@ -319,15 +392,27 @@ impl Patch {
     ) -> f64 {
         let (x0, _, y0, _) = win;
         let (w, h) = self.side;
+        let (dy_whole, dy_frac) = self.rows.parts();
         let raw = &mut self.raw[..w];
+        let raw_next = &mut self.raw_next[..w];
         let mut s = 0.0;
         for pol in 0..2 {
             for yi in 0..h {
-                right.read_row(pol, y0 + yi as i64 + dy, x0 - d, raw);
+                let y = y0 + yi as i64 + dy + dy_whole;
+                right.read_row(pol, y, x0 - d, raw);
                 let l = &self.left[pol][yi * w..(yi + 1) * w];
-                for (&lv, &t) in l.iter().zip(raw.iter()) {
-                    let e = lv - ramp(t, now, dt);
-                    s += e * e;
+                if dy_frac == 0.0 {
+                    for (&lv, &t) in l.iter().zip(raw.iter()) {
+                        let e = lv - ramp(t, now, dt);
+                        s += e * e;
+                    }
+                } else {
+                    right.read_row(pol, y + 1, x0 - d, raw_next);
+                    for ((&lv, &t), &t_next) in l.iter().zip(raw.iter()).zip(raw_next.iter()) {
+                        let a = ramp(t, now, dt);
+                        let e = lv - (a + dy_frac * (ramp(t_next, now, dt) - a));
+                        s += e * e;
+                    }
                 }
             }
         }
@@ -468,6 +553,17 @@ fn row_sums(l: &[f64], a: &[f64], b: &[f64]) -> [f64; 3] {
     [0, 1, 2].map(|i| acc[i][0] + acc[i][1] + acc[i][2] + acc[i][3] + tail[i])
 }
 
+/// The right rows' offset the surfaces are matched at: the rows' expected offset
+/// (`Around::row_offset_px`) where `interpolate_rows` is set, else none (whole rows, the
+/// offset left to the row check).
+fn rows_read(c: &DisparityConfig, at: &Around) -> f64 {
+    if c.interpolate_rows && at.row_offset_px.is_finite() {
+        at.row_offset_px
+    } else {
+        0.0
+    }
+}
+
 /// How far the correlated window reaches either side of a tracker of `radius` px under `c`
 /// (see [`Refiner::reach`]).
 fn window_reach(c: &DisparityConfig, radius: f64) -> i64 {
@@ -585,11 +681,13 @@ impl Refiner {
         let steps = (c.search_px * search_scale(c, r) / c.coarse_step_px).round() as i64;
         let reach_d = (steps + 1) as f64 * c.coarse_step_px;
         let centre0 = d0.round();
+        let rows = rows_read(c, at);
         if !self.patch.fill(
             left,
             right,
             win,
             (centre0 - reach_d, centre0 + reach_d),
+            rows,
             now,
             c.delta_t_us,
             c.centroid_dt_us,
@@ -639,7 +737,7 @@ impl Refiner {
                 return None;
             }
             let vertex = (m_up - m_down) / (2.0 * curvature);
-            if (vertex - at.row_offset_px).abs() > c.max_row_offset_px {
+            if (vertex + rows - at.row_offset_px).abs() > c.max_row_offset_px {
                 return None;
             }
         }
@@ -720,7 +818,8 @@ pub(crate) fn refine_plain(
     if sw <= 0.0 {
         return None;
     }
-    let score = |d: f64| correlation(left, right, win, d, now, c.delta_t_us);
+    let rows = rows_read(c, at);
+    let score = |d: f64| correlation(left, right, win, d, rows, now, c.delta_t_us);
     let steps = (c.search_px * search_scale(c, r) / c.coarse_step_px).round() as i64;
     let centre0 = d0.round();
     let shift = |k: i64| centre0 + k as f64 * c.coarse_step_px;
@@ -740,14 +839,18 @@ pub(crate) fn refine_plain(
         let m0 = -best.0;
         let [m_up, m_down] = [-1, 1].map(|dy| {
             (best_k - 1..=best_k + 1)
-                .map(|k| row_offset_ssd(left, right, win, shift(k) as i64, dy, now, c.delta_t_us))
+                .map(|k| {
+                    let dy = rows + dy as f64;
+                    row_offset_ssd(left, right, win, shift(k) as i64, dy, now, c.delta_t_us)
+                })
                 .fold(f64::INFINITY, f64::min)
         });
         let curvature = m_up - 2.0 * m0 + m_down;
         if curvature.is_nan() || curvature <= 0.0 {
             return None;
         }
-        if ((m_up - m_down) / (2.0 * curvature) - at.row_offset_px).abs() > c.max_row_offset_px {
+        let vertex = (m_up - m_down) / (2.0 * curvature);
+        if (vertex + rows - at.row_offset_px).abs() > c.max_row_offset_px {
             return None;
         }
     }
@@ -862,7 +965,7 @@ mod tests {
             for y in y0..=y1 {
                 for x in x0..=x1 {
                     s += left.shifted(p, x, y, now, dt)
-                        * right.shifted_at(p, x as f64 - d, y, now, dt);
+                        * right.shifted_at(p, x as f64 - d, y as f64, now, dt);
                 }
             }
         }
@@ -896,7 +999,7 @@ mod tests {
                 .expect("a grid")
         };
         let by_product = argmax(&|d| product(&l, &r, win, d, dt));
-        let by_ssd = argmax(&|d| correlation(&l, &r, win, d, 40_000, dt));
+        let by_ssd = argmax(&|d| correlation(&l, &r, win, d, 0.0, 40_000, dt));
         eprintln!("true {true_d} px: eq. 6's product {by_product:.1} px, SSD {by_ssd:.1} px");
         assert!(
             (by_product - by_product.round()).abs() < 0.05 && (by_product - true_d).abs() > 0.3,
@@ -935,13 +1038,13 @@ mod tests {
         moving(&mut r, 55.0, 50.0, 0.2, 0.1, 3.0);
         let win = (55, 75, 45, 65);
         let mut p = Patch::with_reach(12.0);
-        assert!(p.fill(&l, &r, win, (0.0, 10.0), 40_000, 50_000.0, 10_000.0));
+        assert!(p.fill(&l, &r, win, (0.0, 10.0), 0.0, 40_000, 50_000.0, 10_000.0));
         for d in [0.0, 3.3, 5.0, 7.9, 10.0] {
             let a = p.score(d);
-            let b = correlation(&l, &r, win, d, 40_000, 50_000.0);
+            let b = correlation(&l, &r, win, d, 0.0, 40_000, 50_000.0);
             assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0), "{d}: {a} vs {b}");
         }
-        assert!(!p.fill(&l, &r, (0, 40, 0, 40), (0.0, 1.0), 0, 1.0, 1.0));
+        assert!(!p.fill(&l, &r, (0, 40, 0, 40), (0.0, 1.0), 0.0, 0, 1.0, 1.0));
     }
 
     #[test]
@@ -959,10 +1062,13 @@ mod tests {
             }
             let win = (20, 44, 20, 44);
             let mut p = Patch::with_reach(12.0);
-            assert!(p.fill(&l, &r, win, (-6.0, 10.0), 50_000, 50_000.0, 10_000.0));
+            assert!(p.fill(&l, &r, win, (-6.0, 10.0), 0.0, 50_000, 50_000.0, 10_000.0));
             for k in -60..=100 {
                 let d = k as f64 * 0.1;
-                let (a, b) = (p.score(d), correlation(&l, &r, win, d, 50_000, 50_000.0));
+                let (a, b) = (
+                    p.score(d),
+                    correlation(&l, &r, win, d, 0.0, 50_000, 50_000.0),
+                );
                 assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0), "{d}: {a} vs {b}");
             }
         }
@@ -1010,7 +1116,7 @@ mod tests {
         assert!(
             refiner
                 .patch
-                .fill(&l, &r, win, (0.0, 10.0), 40_000, 50_000.0, 10_000.0)
+                .fill(&l, &r, win, (0.0, 10.0), 0.0, 40_000, 50_000.0, 10_000.0)
         );
         let mut nonzero = 0;
         for d in 2..7 {
@@ -1018,7 +1124,7 @@ mod tests {
                 let fast = refiner
                     .patch
                     .row_offset_ssd(&r, win, d, dy, 40_000, 50_000.0);
-                let plain = row_offset_ssd(&l, &r, win, d, dy, 40_000, 50_000.0);
+                let plain = row_offset_ssd(&l, &r, win, d, dy as f64, 40_000, 50_000.0);
                 assert!(
                     (fast - plain).abs() <= 1e-9 * plain.max(1.0),
                     "{fast} vs {plain}"
@@ -1050,6 +1156,40 @@ mod tests {
             if let Some(m) = got {
                 assert!((m.d - 4.3).abs() < 0.15, "{m:?}");
             }
+        }
+    }
+
+    #[test]
+    fn rows_half_a_pixel_apart_are_matched_between_them() {
+        // The right camera's cells sample an obliquely moving ball a fraction of a row lower
+        // (its rows' expected offset): matched between the rows, the disparity is the true
+        // 4.3 px to the 0.1 px step; on whole rows the outline's rows differ, and along an
+        // oblique motion that misalignment reads as disparity (measured: 0.2-0.3 px off).
+        for dy in [0.3, 0.5, 0.7] {
+            let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
+            moving(&mut l, 60.0, 50.0, 0.2, 0.1, 3.0);
+            moving(&mut r, 55.7, 50.0 + dy, 0.2, 0.1, 3.0);
+            let at = Around {
+                u: 68.0,
+                v: 54.0,
+                radius: 3.0,
+                disparity: 4.0,
+                row_offset_px: dy,
+            };
+            let [between, whole] = [true, false].map(|interpolate_rows| {
+                let c = DisparityConfig {
+                    interpolate_rows,
+                    ..DisparityConfig::default()
+                };
+                let fast = refine(&l, &r, &at, 40_000, &c).map(|m| m.d);
+                assert_eq!(fast, refine_plain(&l, &r, &at, 40_000, &c).map(|m| m.d));
+                (fast.expect("measured") - 4.3).abs()
+            });
+            assert!(between <= 0.1 + 1e-9, "dy {dy}: {between:.2} px off");
+            assert!(
+                whole > between,
+                "dy {dy}: whole rows {whole:.2}, between {between:.2}"
+            );
         }
     }
 

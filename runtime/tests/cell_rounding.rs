@@ -11,6 +11,18 @@
 //!
 //! Measured: the bias on the offset rig minus the paper rig's, +0.48 px without the
 //! correction and −0.02 px with it.
+//!
+//! Beyond the mean offset, the cells sample each camera's image at places that differ between
+//! the cameras: rows up to half a pixel apart where the intrinsics differ, and empty cells
+//! (holes) where rectification stretches the image. The second test measures the disparity's
+//! scatter on the dvs128-4mm rig against a distortion-free rig of the same focal length and
+//! baseline whose pixels map onto the cells exactly, with and without the SAE matching's row
+//! interpolation and hole filling (`disparity.interpolate_rows`, `disparity.fill_holes`).
+//! Measured on the test's 16 throws (errors within 2 px, against the truth 3.5 ms earlier,
+//! the disparity's lag): 0.273 px on dvs128-4mm against 0.257 px on the exact rig, and 0.332 px
+//! on whole rows without hole filling (also 15 % fewer measurements: the row check refuses
+//! more). By depth on 30 other throws: 0.24-0.26 px beyond 3 m against 0.17-0.18 (exact rig)
+//! and 0.33 (before).
 
 // The evaluation lives in the CLI (it needs the simulator); the tests include its file.
 #[path = "../../src/eval/throws.rs"]
@@ -27,6 +39,19 @@ use throws::simulate_throw;
 /// The mean disparity error of the predictor's measurements against the truth, over the
 /// eight throws `seeds`, and the number of measurements.
 fn disparity_bias(rig: &Rig, seeds: std::ops::Range<u64>) -> (f64, usize) {
+    let errors = disparity_errors(rig, seeds, &PredictorConfig::default(), 0);
+    let n = errors.len();
+    (errors.iter().sum::<f64>() / n.max(1) as f64, n)
+}
+
+/// The disparity errors of the predictor's measurements (under `config`) against the truth
+/// `lag_us` before each, over the throws `seeds`.
+fn disparity_errors(
+    rig: &Rig,
+    seeds: std::ops::Range<u64>,
+    config: &PredictorConfig,
+    lag_us: i64,
+) -> Vec<f64> {
     let mut errors = Vec::new();
     for seed in seeds {
         let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
@@ -43,10 +68,10 @@ fn disparity_bias(rig: &Rig, seeds: std::ops::Range<u64>) -> (f64, usize) {
             geom.rect_to_body_rotation(),
             geom.rect_to_body(&Vector3::zeros()),
         );
-        let mut p = Predictor::new(geom.clone(), &PredictorConfig::default()).expect("ok");
+        let mut p = Predictor::new(geom.clone(), config).expect("ok");
         replay(&mut p, &ev[0], &ev[1], &mut |o| {
             if let Output::Measurement { t_us, d_px, .. } = o
-                && let Some(s) = truth.trajectory.iter().find(|s| s.t_us >= t_us)
+                && let Some(s) = truth.trajectory.iter().find(|s| s.t_us >= t_us - lag_us)
             {
                 let rect = r.transpose() * (Vector3::from(s.p_m) - t0);
                 let q = geom.project(&rect).expect("in front");
@@ -54,8 +79,18 @@ fn disparity_bias(rig: &Rig, seeds: std::ops::Range<u64>) -> (f64, usize) {
             }
         });
     }
-    let n = errors.len();
-    (errors.iter().sum::<f64>() / n.max(1) as f64, n)
+    errors
+}
+
+/// RMS of the errors within 2 px (a measurement further off has matched something else, which
+/// the filter's gate deals with) and their number.
+fn rms_within_2px(errors: &[f64]) -> (f64, usize) {
+    let kept: Vec<f64> = errors.iter().copied().filter(|e| e.abs() <= 2.0).collect();
+    let n = kept.len();
+    (
+        (kept.iter().map(|e| e * e).sum::<f64>() / n.max(1) as f64).sqrt(),
+        n,
+    )
 }
 
 #[test]
@@ -78,5 +113,43 @@ fn the_cells_rounding_does_not_bias_the_disparity() {
     assert!(
         (b_offset - b_paper).abs() < 0.1,
         "the offset rig's bias {b_offset:+.3} px differs from the paper rig's {b_paper:+.3} px"
+    );
+}
+
+#[test]
+fn the_cells_sampling_adds_little_disparity_noise() {
+    let wide = catalog::load_rig("dvs128-4mm").expect("rig");
+    // The same focal length and baseline, no distortion, identical cameras: pixels on cells.
+    let mut exact = wide.clone();
+    for cam in [&mut exact.left, &mut exact.right] {
+        cam.intrinsics.fx = 100.0;
+        cam.intrinsics.fy = 100.0;
+        cam.intrinsics.cx = 63.5;
+        cam.intrinsics.cy = 63.5;
+        cam.distortion = Default::default();
+    }
+    exact.extrinsics.r = nalgebra::Rotation3::identity();
+    exact.extrinsics.t = Vector3::new(-0.15, 0.0, 0.0);
+    let lag_us = PredictorConfig::default().ekf.lag_d_us as i64;
+    let now = PredictorConfig::default();
+    let mut whole_cells = now.clone();
+    whole_cells.disparity.interpolate_rows = false;
+    whole_cells.disparity.fill_holes = false;
+    let seeds = 700..716;
+    let (e_exact, n_exact) = rms_within_2px(&disparity_errors(&exact, seeds.clone(), &now, lag_us));
+    let (e_wide, n_wide) = rms_within_2px(&disparity_errors(&wide, seeds.clone(), &now, lag_us));
+    let (e_old, n_old) = rms_within_2px(&disparity_errors(&wide, seeds, &whole_cells, lag_us));
+    eprintln!(
+        "disparity rms: exact rig {e_exact:.3} px ({n_exact}), dvs128-4mm {e_wide:.3} px \
+         ({n_wide}), dvs128-4mm on whole rows without hole filling {e_old:.3} px ({n_old})"
+    );
+    assert!(n_exact > 1000 && n_wide > 1000, "{n_exact} {n_wide}");
+    assert!(
+        e_wide < 1.6 * e_exact,
+        "dvs128-4mm's disparity rms {e_wide:.3} px is not within 1.6x the exact rig's {e_exact:.3} px"
+    );
+    assert!(
+        e_old > e_wide,
+        "whole rows and holes ({e_old:.3} px) should scatter more than {e_wide:.3} px"
     );
 }
