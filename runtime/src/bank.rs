@@ -384,11 +384,14 @@ impl TrackerBank {
         retire(&mut self.trackers, t_us, &self.config, (w, h));
     }
 
-    /// The trackers that count at `t_us` (section V-A's conditions).
-    pub fn active(&self, t_us: i64) -> impl Iterator<Item = &Tracker> {
-        self.trackers
-            .iter()
-            .filter(move |t| t.is_active(t_us, &self.config))
+    /// The trackers that count at `t_us` (section V-A's conditions, with the uniformity's
+    /// hysteresis: [`Tracker::recount`]).
+    pub fn active(&mut self, t_us: i64) -> impl Iterator<Item = &Tracker> {
+        let c = &self.config;
+        for t in &mut self.trackers {
+            t.recount(t_us, c);
+        }
+        self.trackers.iter().filter(|t| t.counted())
     }
 }
 

@@ -23,8 +23,12 @@ pub struct TrackerConfig {
     pub sectors: usize,
     /// A tracker counts only with activity above this (the paper: 15).
     pub min_activity: f64,
-    /// ... and uniformity `gamma` above this (the paper: 0.7).
+    /// ... and uniformity `gamma` above this (the paper: 0.7) to start counting.
     pub min_uniformity: f64,
+    /// A tracker that counted at the last measurement step goes on counting while its
+    /// uniformity stays above this (at most `min_uniformity`; equal to it: the paper's single
+    /// threshold); see `Tracker::is_active`.
+    pub keep_uniformity: f64,
     /// Below this radius the uniformity is not required (0: always required), px.
     pub uniformity_min_radius_px: f64,
     /// Allowed radius interval, px.
@@ -88,6 +92,7 @@ impl Default for TrackerConfig {
             sectors: 8,
             min_activity: 15.0,
             min_uniformity: 0.7,
+            keep_uniformity: 0.6,
             uniformity_min_radius_px: 0.0,
             radius_px: (0.3, 40.0),
             sigma_px: (0.0, 20.0),
@@ -235,7 +240,16 @@ pub struct EkfConfig {
     /// outline's events are lopsided. Measured at 0.2-0.5 radii on the paper's rig, on
     /// dvs128-4mm and on a 640x480 rig with f = 500 px, at every depth, where in pixels the
     /// error grows fourfold from the paper's rig to the 640x480 one and tenfold as the ball
-    /// approaches.
+    /// approaches. The default, 0.15, is below that because the far ball, whose measurements
+    /// set how early a warning can be, errs less: at 0.3 the filter's image-position variance
+    /// was 4-20 times its squared errors on 40 simulated throws per rig (normalised squared
+    /// errors 0.05-0.24 on the paper's rig, `runtime/tests/nees_measure.rs`), at 0.15 2-6
+    /// times (0.15-0.53); the decision then trusts a track 10-20 ms sooner (median margins
+    /// 329 to 349 ms on the paper's rig, 298 to 303 ms on dvs128-4mm, no more misses warned),
+    /// and the NEES band test's means outside their band fell from 65 to 44 of 80 (paper) and
+    /// from 26 to 11 (dvs128-4mm). Alone it cost the paper's rig 2 of its 38 varied throws
+    /// (36 to 34 warned: near, large balls gated out); with `tracker.min_uniformity` at 0.6
+    /// it warns 36 again.
     pub bias_uv_radii: f64,
     /// Time constant of `bias_uv_px`, µs.
     pub bias_tau_uv_us: f64,
@@ -287,7 +301,7 @@ impl Default for EkfConfig {
             sigma_uv_px: 0.2,
             bias_d_px: 0.15,
             bias_tau_d_us: 30_000.0,
-            bias_uv_radii: 0.3,
+            bias_uv_radii: 0.15,
             bias_tau_uv_us: 100_000.0,
             lag_d_us: 3_500.0,
             lag_uv_us: 3_333.0,
@@ -548,6 +562,11 @@ impl TrackerConfig {
         non_negative("tracker.min_activity", self.min_activity, 1e9)?;
         non_negative("tracker.min_uniformity", self.min_uniformity, 1.0)?;
         non_negative(
+            "tracker.keep_uniformity",
+            self.keep_uniformity,
+            self.min_uniformity,
+        )?;
+        non_negative(
             "tracker.uniformity_min_radius_px",
             self.uniformity_min_radius_px,
             MAX_PX,
@@ -745,9 +764,10 @@ mod tests {
             (0.05, 0.002, 0.005)
         );
         assert_eq!(
-            (c.tracker.min_activity, c.tracker.min_uniformity),
-            (15.0, 0.7)
+            c.tracker.min_activity, 15.0,
+            "the paper's activity threshold"
         );
+        assert_eq!(c.tracker.min_uniformity, 0.7, "the paper's gamma");
         assert_eq!(c.disparity.delta_t_us, 50_000.0);
         assert_eq!(
             (c.disparity.coarse_step_px, c.disparity.fine_step_px),

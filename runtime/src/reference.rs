@@ -248,12 +248,11 @@ impl PlainBank {
     pub(crate) fn active_into(&mut self, t_us: i64, out: &mut Vec<Tracker>) {
         self.decay_to(t_us);
         let c = &self.config;
-        out.extend(
-            self.trackers
-                .iter()
-                .filter(|t| t.is_active(t_us, c))
-                .copied(),
-        );
+        for t in &mut self.trackers {
+            if t.recount(t_us, c) {
+                out.push(*t);
+            }
+        }
     }
 }
 

@@ -85,6 +85,9 @@ pub struct Tracker {
     moved_from: (f64, f64, i64),
     /// Events assigned.
     pub events: u64,
+    /// It counted (section V-A) when last asked ([`Tracker::recount`]): it then keeps
+    /// counting down to the looser `keep_uniformity`.
+    counted: bool,
 }
 
 impl Tracker {
@@ -113,6 +116,7 @@ impl Tracker {
             vy: 0.0,
             moved_from: (x, y, born_us),
             events: 0,
+            counted: false,
         }
     }
 
@@ -217,6 +221,19 @@ impl Tracker {
         self.moved_from = (x, y, t_us);
         self.spread = Spread::exact(variance, sigma_floor);
         self.events += other.events;
+        self.counted |= other.counted;
+    }
+
+    /// Whether it counts at `t_us` ([`Tracker::is_active`]), remembered for the next time
+    /// (the bank asks at each measurement step).
+    pub(crate) fn recount(&mut self, t_us: i64, c: &TrackerConfig) -> bool {
+        self.counted = self.is_active(t_us, c);
+        self.counted
+    }
+
+    /// It counted when last asked ([`Tracker::recount`]).
+    pub(crate) fn counted(&self) -> bool {
+        self.counted
     }
 
     /// Sets `1/σ` exactly (maintenance).
@@ -333,14 +350,23 @@ impl Tracker {
     }
 
     /// Whether the tracker counts (section V-A): activity, uniformity, radius, its spread and
-    /// variance-to-mean ratio within their intervals.
+    /// variance-to-mean ratio within their intervals. The uniformity must exceed
+    /// `min_uniformity` (the paper's `gamma`) to start counting, and `keep_uniformity` to go
+    /// on once it counted when last asked ([`Tracker::recount`]): a hysteresis, so that a
+    /// ball's tracker whose uniformity hovers at the threshold (its outline's events lopsided
+    /// along its motion) is not dropped and found again from one measurement step to the next.
     pub fn is_active(&self, t_us: i64, c: &TrackerConfig) -> bool {
         let variance = self.spread.variance;
         let s = variance.sqrt();
         let vm = variance / self.radius.max(1e-9);
+        let min_uniformity = if self.counted {
+            c.keep_uniformity
+        } else {
+            c.min_uniformity
+        };
         self.activity_at(t_us, c.tau_us) > c.min_activity
             && (self.radius < c.uniformity_min_radius_px
-                || self.uniformity(c.sectors) > c.min_uniformity)
+                || self.uniformity(c.sectors) > min_uniformity)
             && (c.radius_px.0..=c.radius_px.1).contains(&self.radius)
             && (c.sigma_px.0..=c.sigma_px.1).contains(&s)
             && (c.variance_to_mean.0..=c.variance_to_mean.1).contains(&vm)
@@ -417,6 +443,30 @@ mod tests {
     use super::*;
     use rand::rngs::StdRng;
     use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn the_uniformity_has_a_hysteresis() {
+        let c = TrackerConfig::default();
+        assert_eq!((c.min_uniformity, c.keep_uniformity), (0.7, 0.6));
+        let mut t = Tracker::new(0, 50.0, 50.0, 3.0, 0);
+        // Activity 100 over 8 sectors: `n` sectors at their share 12.5 and the rest in one
+        // more give a uniformity of (n + 1) / 8.
+        let mut set = |t: &mut Tracker, n: usize| {
+            t.activity = 100.0;
+            t.sectors = [0.0; MAX_SECTORS];
+            t.sectors[..n].fill(12.5);
+            t.sectors[n] = 100.0 - 12.5 * n as f64;
+            (n + 1) as f64 / 8.0
+        };
+        // 0.625 does not start a tracker counting, 0.75 does; it then counts down to 0.6, and
+        // once it stopped it needs 0.7 again.
+        for (n, counts) in [(4, false), (5, true), (4, true), (3, false), (4, false)] {
+            let gamma = set(&mut t, n);
+            assert_eq!(t.uniformity(c.sectors), gamma);
+            assert_eq!(t.recount(0, &c), counts, "uniformity {gamma}");
+            assert_eq!(t.is_active(0, &c), counts, "uniformity {gamma}, asked again");
+        }
+    }
 
     #[test]
     fn the_gauss_table_matches_exp() {

@@ -10,11 +10,18 @@
 //! Tracks that did not start on the ball (their first state outside the 99.9 % bound of the
 //! truth: 1 of 41 on the paper's rig) are data-association failures, counted apart.
 //!
-//! Known to fail (run with `--ignored`), on the conservative side. The filter models the
-//! measurements' lags and their persistent errors (states beside eq. 9's; see `ekf.rs`), with
-//! a noise model measured on other throws (`EkfConfig`'s documentation). On these throws
-//! (both rigs are reported before the assertion; figures with the trackers' merges as unions
-//! and the seeding's 4 px cells over 20 ms):
+//! Known to fail (run with `--ignored`). The filter models the measurements' lags and their
+//! persistent errors (states beside eq. 9's; see `ekf.rs`), with a noise model measured on
+//! other throws (`EkfConfig`'s documentation). On these throws (both rigs are reported before
+//! the assertion), with the SAE matched between rows and without holes, `bias_uv_radii` 0.15
+//! (was 0.3) and the trackers' uniformity hysteresis (0.7 to start counting, 0.6 to go on):
+//! - paper's rig: mean NEES 7.3 at the first state, 4.2-6.8 over the first 40 updates;
+//!   mean NIS 1.9-3.5; 21 of the 80 means outside (NEES below its band after update 20);
+//! - dvs128-4mm: NEES 5.1-8.3, NIS 2.3-4.4, 13 of 80 outside (above the band over updates
+//!   3-9).
+//!
+//! Before those changes (figures with the trackers' merges as unions and the seeding's 4 px
+//! cells over 20 ms):
 //! - paper's rig: mean NEES 5.9 at the first state, 3.9-6.0 over the first 40 updates (band
 //!   about [4.96, 7.13]); mean NIS 1.4-3.3 (band about [2.28, 3.82]); 53 of the 80 means are
 //!   below their bands, none above: the covariance is up to 1.5 times too large;
