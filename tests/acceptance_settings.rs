@@ -149,11 +149,11 @@ fn every_setting_meets_the_acceptance() {
 }
 
 /// The paper's rig with 640x480 sensors (f = 500 px, a Prophesee-sized array): 40 throws.
-/// Known not to hold yet, so `--ignored`: at this size a moving ball's leading and trailing
-/// edges are pixels apart, the seeding spawns a tracker on each, and neither is uniform
-/// enough to count (γ 0.5-0.66), so one camera often has no active tracker on the ball.
+/// At this size a moving ball's outline fires lopsided along its motion (uniformity 0.5-0.7),
+/// and its trackers used to count at one measurement step and not at the next (12 of 19 hits
+/// warned); with the uniformity's hysteresis (`tracker.keep_uniformity`) 19 of 19, 0 of 21
+/// misses, median margin 408 ms.
 #[test]
-#[ignore = "known not to hold yet (a large image of a moving ball splits into two trackers)"]
 fn a_640x480_rig_meets_the_acceptance() {
     let mut rig = catalog::load_rig("paper").expect("rig");
     for cam in [&mut rig.left, &mut rig.right] {

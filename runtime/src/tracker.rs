@@ -464,7 +464,11 @@ mod tests {
             let gamma = set(&mut t, n);
             assert_eq!(t.uniformity(c.sectors), gamma);
             assert_eq!(t.recount(0, &c), counts, "uniformity {gamma}");
-            assert_eq!(t.is_active(0, &c), counts, "uniformity {gamma}, asked again");
+            assert_eq!(
+                t.is_active(0, &c),
+                counts,
+                "uniformity {gamma}, asked again"
+            );
         }
     }
 
