@@ -1141,22 +1141,29 @@ mod tests {
         // when the right camera's rows are one or two pixels off.
         let c = DisparityConfig::default();
         for (dy, measured) in [(0.0, true), (1.0, false), (-2.0, false)] {
-            let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
-            moving(&mut l, 60.0, 50.0, 0.2, 0.1, 3.0);
-            moving(&mut r, 55.7, 50.0 + dy, 0.2, 0.1, 3.0);
-            let at = Around {
-                u: 68.0,
-                v: 54.0,
-                radius: 3.0,
-                disparity: 4.0,
-                row_offset_px: 0.0,
-            };
+            let (l, r, at) = ball_rows_apart(dy, 0.0);
             let got = refine(&l, &r, &at, 40_000, &c);
             assert_eq!(got.is_some(), measured, "dy {dy}: {got:?}");
             if let Some(m) = got {
                 assert!((m.d - 4.3).abs() < 0.15, "{m:?}");
             }
         }
+    }
+
+    /// The same obliquely moving ball in both cameras, 4.3 px apart, the right camera's `dy`
+    /// rows lower, and where to look with the rows' expected offset `row_offset_px`.
+    fn ball_rows_apart(dy: f64, row_offset_px: f64) -> (Sae, Sae, Around) {
+        let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
+        moving(&mut l, 60.0, 50.0, 0.2, 0.1, 3.0);
+        moving(&mut r, 55.7, 50.0 + dy, 0.2, 0.1, 3.0);
+        let at = Around {
+            u: 68.0,
+            v: 54.0,
+            radius: 3.0,
+            disparity: 4.0,
+            row_offset_px,
+        };
+        (l, r, at)
     }
 
     #[test]
@@ -1166,16 +1173,7 @@ mod tests {
         // 4.3 px to the 0.1 px step; on whole rows the outline's rows differ, and along an
         // oblique motion that misalignment reads as disparity (measured: 0.2-0.3 px off).
         for dy in [0.3, 0.5, 0.7] {
-            let (mut l, mut r) = (Sae::new(128, 128), Sae::new(128, 128));
-            moving(&mut l, 60.0, 50.0, 0.2, 0.1, 3.0);
-            moving(&mut r, 55.7, 50.0 + dy, 0.2, 0.1, 3.0);
-            let at = Around {
-                u: 68.0,
-                v: 54.0,
-                radius: 3.0,
-                disparity: 4.0,
-                row_offset_px: dy,
-            };
+            let (l, r, at) = ball_rows_apart(dy, dy);
             let [between, whole] = [true, false].map(|interpolate_rows| {
                 let c = DisparityConfig {
                     interpolate_rows,
