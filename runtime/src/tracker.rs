@@ -451,7 +451,7 @@ mod tests {
         let mut t = Tracker::new(0, 50.0, 50.0, 3.0, 0);
         // Activity 100 over 8 sectors: `n` sectors at their share 12.5 and the rest in one
         // more give a uniformity of (n + 1) / 8.
-        let mut set = |t: &mut Tracker, n: usize| {
+        let set = |t: &mut Tracker, n: usize| {
             t.activity = 100.0;
             t.sectors = [0.0; MAX_SECTORS];
             t.sectors[..n].fill(12.5);
