@@ -1,5 +1,10 @@
-//! Times the bench's stereo board sweep (3 poses) on one thread: CPU time, x real time, and
-//! the events made (a quick check while optimising; `cargo bench --bench sim` is the figure).
+//! Times a stereo board sweep on one thread: CPU time, x real time, the split between the
+//! board's holds and its moves, and the events made (a quick check while optimising; `cargo
+//! bench --bench sim` is the bench).
+//!
+//! `sweep_time [REPS] [full|hold|move] [exact|replay]`: the bench's 3 poses by default, `full`
+//! the default sweep (12 poses, 9.35 s, the acceptance runs' scene), `hold` one 2.1 s hold,
+//! `move` one 1 s move; `Solve::Fast` unless `exact` or `replay`.
 
 use std::time::Instant;
 
@@ -15,12 +20,18 @@ use evade_rigs::sim::PixelParams;
 use evade_rigs::sim::board_sweep::{self, BoardSweepConfig, Solve};
 use evade_rigs::{Board, Rig, catalog};
 
+/// The sensors are flushed (the sink called) every this many µs.
+const FLUSH_US: f64 = 1000.0;
+
 fn main() {
     let rig: Rig = catalog::load_rig("paper").expect("rig");
     let board: Board = catalog::load_board("led-board-5x5-marker").expect("board");
-    let params = PixelParams::default();
-    // `hold`: one 2.1 s hold (no moves), to time the holds alone; `move`: a 1 s move.
-    let config = if std::env::args().any(|a| a == "move") {
+    let mut params = PixelParams::default();
+    if std::env::args().any(|a| a == "nojitter") {
+        params.jitter_us = 0.0;
+    }
+    let has = |w: &str| std::env::args().any(|a| a == w);
+    let config = if has("move") {
         BoardSweepConfig {
             poses: 2,
             hold_s: 0.01,
@@ -28,7 +39,9 @@ fn main() {
             lead_in_s: 0.0,
             ..BoardSweepConfig::default()
         }
-    } else if std::env::args().any(|a| a == "hold") {
+    } else if has("full") {
+        BoardSweepConfig::default()
+    } else if has("hold") {
         BoardSweepConfig {
             poses: 1,
             hold_s: 2.1,
@@ -40,13 +53,31 @@ fn main() {
             ..BoardSweepConfig::default()
         }
     };
+    let mut config = config;
+    if has("notex") {
+        config.board_texture = 0.0;
+    }
+    if has("nomotion") {
+        config.motion_step_us = 1e6;
+    }
+    let (lead_us, hold_us, move_us) = (
+        config.lead_in_s * 1e6,
+        config.hold_s * 1e6,
+        config.move_s * 1e6,
+    );
     let sweep_s = config.lead_in_s
         + config.poses as f64 * config.hold_s
         + (config.poses - 1) as f64 * config.move_s;
-    // `exact`, `replay`: those solvers instead of the default (`Solve::Fast`).
-    let solve = if std::env::args().any(|a| a == "exact") {
+    // Whether the board moves during the flush interval ending at `t_us` (its midpoint).
+    let poses = config.poses;
+    let moving_at = move |t_us: f64| {
+        let local = t_us - 0.5 * FLUSH_US - lead_us;
+        let period = hold_us + move_us;
+        local > 0.0 && local < (poses - 1) as f64 * period + hold_us && local % period > hold_us
+    };
+    let solve = if has("exact") {
         Solve::Exact
-    } else if std::env::args().any(|a| a == "replay") {
+    } else if has("replay") {
         Solve::Replay
     } else {
         Solve::Fast
@@ -57,8 +88,13 @@ fn main() {
         .unwrap_or(5);
     for _ in 0..reps {
         let (mut n, mut hash) = (0usize, 0u64);
+        // CPU seconds and simulated seconds spent while the board holds ([0]) and moves ([1]):
+        // the clock is read when the phase changes between flushes.
+        let (mut cpu_phase, mut sim_phase) = ([0.0f64; 2], [0.0f64; 2]);
+        let (mut flushes, mut phase, mut mark) = (0usize, 0usize, 0.0);
         let t0 = Instant::now();
         let c0 = cpu_s();
+        mark += c0;
         board_sweep::simulate_with(&rig, &board, &config, &params, 7, solve, &mut |k, ev| {
             n += ev.len();
             for e in ev {
@@ -70,16 +106,36 @@ fn main() {
                         ^ (e.polarity.is_on() as u64) << 63,
                 );
             }
+            if k == 1 {
+                flushes += 1;
+                let t_us = (flushes as f64 * FLUSH_US).min(sweep_s * 1e6);
+                let now = usize::from(moving_at(t_us));
+                if now != phase {
+                    let c = cpu_s();
+                    cpu_phase[phase] += c - mark;
+                    (mark, phase) = (c, now);
+                }
+                sim_phase[now] += FLUSH_US * 1e-6;
+            }
             Ok(())
         })
         .expect("sim");
         let wall = t0.elapsed().as_secs_f64();
         let cpu = cpu_s() - c0;
+        cpu_phase[phase] += c0 + cpu - mark;
+        let ratio = |p: usize| sim_phase[p] / cpu_phase[p].max(1e-12);
         println!(
-            "CPU {:.1} ms ({:.2}x real time), wall {:.1} ms, {n} events, hash {hash:016x}",
+            "CPU {:.1} ms ({:.2}x real time), wall {:.1} ms, {n} events, hash {hash:016x}; \
+             holds {:.2} s in {:.1} ms ({:.2}x), moves {:.2} s in {:.1} ms ({:.2}x)",
             cpu * 1e3,
             sweep_s / cpu,
-            wall * 1e3
+            wall * 1e3,
+            sim_phase[0],
+            cpu_phase[0] * 1e3,
+            ratio(0),
+            sim_phase[1],
+            cpu_phase[1] * 1e3,
+            ratio(1),
         );
     }
 }
