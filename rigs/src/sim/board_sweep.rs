@@ -456,6 +456,8 @@ struct View {
     acc: Vec<f32>,
     /// 0 left, 1 right.
     camera: usize,
+    /// Whether [`gaussian_spot`] takes its fast path ([`Solve::Fast`]).
+    fast_spots: bool,
     /// Left frame → this camera.
     r: Rotation3<f64>,
     t: Vector3<f64>,
@@ -502,6 +504,7 @@ impl View {
             next_lit: Vec::new(),
             acc: vec![0.0; n],
             camera,
+            fast_spots: false,
             sensor,
             r,
             t,
@@ -647,7 +650,7 @@ impl View {
                 let rho = cam.intrinsics.fx * board.led_radius_m / pc.z;
                 match config.spot {
                     SpotModel::Gaussian => {
-                        gaussian_spot(&cam, uv, rho, config, spot);
+                        gaussian_spot(&cam, uv, rho, config, self.fast_spots, spot);
                     }
                     SpotModel::DiscPsf {
                         psf_sigma_px,
@@ -708,14 +711,20 @@ impl View {
     }
 }
 
-/// [`SpotModel::Gaussian`]'s spot: pixels and intensities.
+/// [`SpotModel::Gaussian`]'s spot: pixels and intensities. `fast`: the Gaussian taken as the
+/// product of its row's and its column's factors, by [`super::fastmath::exp`] (a few exponentials
+/// a spot instead of one a pixel; the weights within a few ulp of the plain ones, rounded to the
+/// same `f32` but for about one in 10⁸).
 fn gaussian_spot(
     cam: &CameraModel,
     uv: Vector2<f64>,
     rho: f64,
     config: &BoardSweepConfig,
+    fast: bool,
     spot: &mut Vec<(u32, f32)>,
 ) {
+    /// The widest spot (pixels across) whose column factors the fast path keeps.
+    const MAX_SPAN: usize = 64;
     let var = config.psf_sigma_px.powi(2) + rho * rho / 4.0;
     let peak = config.led_radiance * rho * rho / (2.0 * var);
     let reach = (3.0 * var.sqrt()).ceil() as i64 + 1;
@@ -723,17 +732,35 @@ fn gaussian_spot(
     // Beyond this squared distance the weight is below 1 % of the peak (with a margin far
     // above the rounding of the test below): the exponential need not be taken.
     let cut = 2.0 * var * std::f64::consts::LN_10 * 2.0 * (1.0 + 1e-9);
+    let (x0, x1) = ((cx - reach).max(0), (cx + reach).min(cam.width as i64 - 1));
+    let fast = fast && x1 >= x0 && ((x1 - x0) as usize) < MAX_SPAN;
+    let mut column = [0.0f64; MAX_SPAN];
+    if fast {
+        for x in x0..=x1 {
+            column[(x - x0) as usize] =
+                super::fastmath::exp(-(x as f64 - uv.x).powi(2) / (2.0 * var));
+        }
+    }
     for y in (cy - reach).max(0)..=(cy + reach).min(cam.height as i64 - 1) {
         let dy2 = (y as f64 - uv.y).powi(2);
         if dy2 > cut {
             continue;
         }
-        for x in (cx - reach).max(0)..=(cx + reach).min(cam.width as i64 - 1) {
+        let row = if fast {
+            super::fastmath::exp(-dy2 / (2.0 * var))
+        } else {
+            0.0
+        };
+        for x in x0..=x1 {
             let d2 = (x as f64 - uv.x).powi(2) + dy2;
             if d2 > cut {
                 continue;
             }
-            let w = peak * libm::exp(-d2 / (2.0 * var));
+            let w = if fast {
+                peak * (column[(x - x0) as usize] * row)
+            } else {
+                peak * libm::exp(-d2 / (2.0 * var))
+            };
             // Contributions below 1 % of the spot's peak change no pixel's log
             // intensity by more than a fraction of a threshold.
             if w > 1e-2 * peak {
@@ -939,6 +966,7 @@ pub fn simulate_with(
     let mut out = Vec::new();
     for v in views.iter_mut() {
         v.sensor.set_fast_math(solve == Solve::Fast);
+        v.fast_spots = solve == Solve::Fast;
         v.update_base(board, &p0, &board_tex, config, &mut changed);
         v.update_spots(board, &p0, config, profile);
         // The initial picture is where the sensor starts: set it without events.
