@@ -34,7 +34,7 @@ pub struct Sensor {
     raw: Vec<(f64, u32, bool)>,
     pending: Vec<(i64, u32, bool)>,
     /// Scratch for sorting `pending`.
-    sort_scratch: Vec<(i64, u32, bool)>,
+    sort_scratch: SortScratch,
     noise_next_us: f64,
     flushed_to_us: f64,
     bus_free_us: f64,
@@ -97,7 +97,7 @@ impl Sensor {
             jitter,
             raw: Vec::new(),
             pending: Vec::new(),
-            sort_scratch: Vec::new(),
+            sort_scratch: (Vec::new(), Vec::new(), Vec::new()),
             noise_next_us: t0_us,
             flushed_to_us: t0_us,
             bus_free_us: f64::NEG_INFINITY,
@@ -338,14 +338,19 @@ fn round_i64(x: f64) -> i64 {
         .saturating_sub((f <= -0.5) as i64)
 }
 
-/// Sorts `events` by time, then pixel index (stable), with `scratch` as the buffer: a least
-/// significant digit radix sort on the key `(t - t_min, pixel)`, 8 bits a pass, as many passes
-/// as the key's range needs (three or four for a flush's millisecond of a 128 x 128 array),
-/// several times cheaper than a comparison sort on the thousands of events a flush sorts.
-fn sort_by_time_then_pixel(
-    events: &mut Vec<(i64, u32, bool)>,
-    scratch: &mut Vec<(i64, u32, bool)>,
-) {
+/// [`sort_by_time_then_pixel`]'s buffers: the packed events, their next order, the histograms.
+type SortScratch = (Vec<u64>, Vec<u64>, Vec<u32>);
+
+/// Sorts `events` by time, then pixel index (stable), with `scratch` as the buffers: each event
+/// packed into one `u64` (`t - t_min`, pixel, polarity), a least significant digit radix sort
+/// on its time and pixel bits (the polarity bit left out, so events of one pixel and
+/// microsecond keep their order), as few passes of at most 11 bits as the key's range needs
+/// (three of 9 bits for a flush's millisecond of a 128 x 128 array; the histograms all taken
+/// in one read), unpacked. Several times cheaper than a comparison sort on the thousands of
+/// events a flush sorts.
+fn sort_by_time_then_pixel(events: &mut [(i64, u32, bool)], scratch: &mut SortScratch) {
+    /// The most passes.
+    const MAX_PASSES: usize = 6;
     if events.len() < 64 {
         events.sort_by_key(|e| (e.0, e.1));
         return;
@@ -359,32 +364,52 @@ fn sort_by_time_then_pixel(
     let pixel_bits = 32 - idx_max.leading_zeros();
     let span = t_max.abs_diff(t_min);
     let time_bits = 64 - span.leading_zeros();
-    if time_bits + pixel_bits > 64 {
+    let bits = time_bits + pixel_bits;
+    let passes = bits.div_ceil(11) as usize;
+    if bits + 1 > 64 || passes > MAX_PASSES {
         events.sort_by_key(|e| (e.0, e.1));
         return;
     }
-    let key = |e: &(i64, u32, bool)| (e.0.abs_diff(t_min) << pixel_bits) | e.1 as u64;
-    let passes = (time_bits + pixel_bits).div_ceil(8);
-    scratch.clear();
-    scratch.resize(events.len(), (0, 0, false));
-    for pass in 0..passes {
-        let shift = 8 * pass;
-        let mut offsets = [0usize; 256];
-        for e in events.iter() {
-            offsets[((key(e) >> shift) & 0xFF) as usize] += 1;
+    let digit = bits.div_ceil(passes as u32).max(1);
+    let mask = (1u64 << digit) - 1;
+    let (keys, next, counts) = scratch;
+    keys.clear();
+    keys.extend(
+        events
+            .iter()
+            .map(|e| (e.0.abs_diff(t_min) << (pixel_bits + 1)) | ((e.1 as u64) << 1) | e.2 as u64),
+    );
+    next.clear();
+    next.resize(keys.len(), 0);
+    // Per pass, its digit's histogram, then its offsets.
+    let buckets = 1usize << digit;
+    counts.clear();
+    counts.resize(passes * buckets, 0);
+    for &k in keys.iter() {
+        for pass in 0..passes {
+            counts[pass * buckets + ((k >> (1 + digit * pass as u32)) & mask) as usize] += 1;
         }
+    }
+    for (pass, o) in counts.chunks_exact_mut(buckets).enumerate() {
+        let shift = 1 + digit * pass as u32;
         let mut sum = 0;
-        for o in offsets.iter_mut() {
-            let c = *o;
-            *o = sum;
-            sum += c;
+        for c in o.iter_mut() {
+            (*c, sum) = (sum, sum + *c);
         }
-        for e in events.iter() {
-            let b = ((key(e) >> shift) & 0xFF) as usize;
-            scratch[offsets[b]] = *e;
-            offsets[b] += 1;
+        for &k in keys.iter() {
+            let b = ((k >> shift) & mask) as usize;
+            next[o[b] as usize] = k;
+            o[b] += 1;
         }
-        std::mem::swap(events, scratch);
+        std::mem::swap(keys, next);
+    }
+    let pixel_mask = (1u64 << pixel_bits) - 1;
+    for (e, &k) in events.iter_mut().zip(keys.iter()) {
+        *e = (
+            t_min.wrapping_add((k >> (pixel_bits + 1)) as i64),
+            ((k >> 1) & pixel_mask) as u32,
+            k & 1 == 1,
+        );
     }
 }
 
@@ -463,7 +488,7 @@ mod tests {
                 raw.iter().map(|&(t, i, on)| (base + t % spans, i, on)).collect();
             let mut want = events.clone();
             want.sort_by_key(|e| (e.0, e.1));
-            sort_by_time_then_pixel(&mut events, &mut Vec::new());
+            sort_by_time_then_pixel(&mut events, &mut (Vec::new(), Vec::new(), Vec::new()));
             prop_assert_eq!(events, want);
         }
     }
