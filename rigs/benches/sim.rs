@@ -1,6 +1,6 @@
-//! Simulator speed: simulated seconds per wall second for a stereo 128 x 128 board sweep (with
-//! the still board's pixels replayed, the default, and solved exactly) and throws (events
-//! discarded, so file I/O is not measured).
+//! Simulator speed: simulated seconds per wall second for a stereo 128 x 128 board sweep of 3
+//! poses (with the still board's pixels replayed, the default, and solved exactly), the default
+//! sweep of 12 poses, and throws (events discarded, so file I/O is not measured).
 
 use std::hint::black_box;
 
@@ -50,6 +50,22 @@ fn scenes(c: &mut Criterion) {
             })
         });
     }
+    // The default sweep (12 poses, 9.35 s: the acceptance runs' scene), default solver.
+    let config = BoardSweepConfig::default();
+    let sweep_s = config.lead_in_s
+        + config.poses as f64 * config.hold_s
+        + (config.poses - 1) as f64 * config.move_s;
+    g.bench_function(format!("board_sweep_default_{sweep_s:.2}s"), |b| {
+        b.iter(|| {
+            let mut n = 0usize;
+            board_sweep::simulate(&rig, &board, &config, &params, 7, &mut |_, ev| {
+                n += ev.len();
+                Ok(())
+            })
+            .expect("sim");
+            black_box(n)
+        })
+    });
     for (name, aim) in [("throw_hit", Aim::Hit), ("throw_miss", Aim::Miss)] {
         let config = ThrowConfig {
             aim,

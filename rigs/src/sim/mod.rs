@@ -13,8 +13,9 @@
 //! - Scenes: [`board_sweep`] (an LED board held at N poses), [`throw`] (a ball thrown at the
 //!   vehicle) and [`led_toggle`] (one LED switched at given instants).
 //!
-//! Only pixels whose input changes are touched, which is what makes a stereo 128 x 128 scene
-//! run many times faster than real time. Runs are deterministic for a seed (ChaCha8 streams,
+//! Only pixels whose input changes are touched (a moving LED board is redrawn once its outline
+//! has moved half a pixel, [`board_sweep::BoardSweepConfig::motion_step_px`]), which is what
+//! makes a stereo 128 x 128 scene run many times faster than real time. Runs are deterministic for a seed (ChaCha8 streams,
 //! `libm` for the scenes' and pixels' transcendental functions, or [`fastmath`]'s, which use
 //! only IEEE-754 arithmetic, so a seed gives the same events on any platform; the poses'
 //! rotations are nalgebra's, on the platform's `sin` and `cos`).
