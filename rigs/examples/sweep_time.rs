@@ -4,7 +4,10 @@
 //!
 //! `sweep_time [REPS] [full|hold|move] [exact|replay]`: the bench's 3 poses by default, `full`
 //! the default sweep (12 poses, 9.35 s, the acceptance runs' scene), `hold` one 2.1 s hold,
-//! `move` one 1 s move; `Solve::Fast` unless `exact` or `replay`.
+//! `move` one 1 s move; `Solve::Fast` unless `exact` or `replay`. To see what a phase's time
+//! goes to: `notex` (no board texture), `nomotion` (the board redrawn once a second while
+//! moving: the LED spots' share), `nojitter` (no timestamp jitter), `everystep` (the board
+//! redrawn at every motion step, `motion_step_px` 0).
 
 use std::time::Instant;
 
@@ -56,6 +59,9 @@ fn main() {
     let mut config = config;
     if has("notex") {
         config.board_texture = 0.0;
+    }
+    if has("everystep") {
+        config.motion_step_px = 0.0;
     }
     if has("nomotion") {
         config.motion_step_us = 1e6;

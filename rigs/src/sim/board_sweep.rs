@@ -855,7 +855,7 @@ pub enum Solve {
     /// the fastest. Event times move by about `1e-13` µs, which changes an event's
     /// microsecond only when it falls that close to a rounding boundary, but a few pixels'
     /// trajectories amplify an ulp (a crossing near the input's asymptote): in the tests'
-    /// sweeps without noise and jitter 0.25-0.6 % of the events, those of 2-5 pixels a camera,
+    /// sweeps without noise and jitter 0.4-0.6 % of the events, those of 2-5 pixels a camera,
     /// move by a microsecond, and with jitter the random stream then shifts. The tests check
     /// the agreement with [`Solve::Exact`].
     #[default]
@@ -1144,7 +1144,7 @@ mod tests {
     /// The fast solver (replay and [`super::super::fastmath`]) against the exact one on the
     /// stereo sweeps of the replay's test. Without noise and jitter (the pixels alone) at
     /// least 99 % of the events are the exact solver's, the counts agree within 0.02 %, and at
-    /// most 8 pixels of a camera (of 16,384) make other counts: measured 0.25-0.6 % of the
+    /// most 8 pixels of a camera (of 16,384) make other counts: measured 0.4-0.6 % of the
     /// events differ (a few pixels' trajectories, sensitive to an ulp, shifted by 1 µs), in 2-5
     /// pixels. With noise and jitter, whose random stream shifts at the first difference, the
     /// counts agree within 0.05 % (measured at most 0.02 %).
@@ -1282,8 +1282,8 @@ mod tests {
     /// moves alike, agree within 0.02 px at the median and 0.2 px at worst. Without noise and
     /// jitter, on the pixels no LED's spot reaches (the board's and the wall's, whose events
     /// the redraws make), the counts agree within 1 % and differ pixel by pixel by at most 2 %
-    /// of those events. Measured over these seeds: counts within 0.03 %, pixel differences
-    /// 0.2-0.3 %, centroids 0 px at the median and below 0.1 px at worst; on the board and wall
+    /// of those events. Measured over these seeds: counts within 0.01 %, pixel differences
+    /// 0.2-0.4 %, centroids 0 px at the median and below 0.1 px at worst; on the board and wall
     /// counts within 0.4 % and pixel differences 0.04-0.4 % (with the board redrawn only once
     /// its outline has moved 3 px: counts 1-3 % apart, pixel differences 1.6-3.3 %, and the
     /// check fails).
