@@ -24,9 +24,10 @@ pub struct Sensor {
     params: PixelParams,
     pixels: Vec<Pixel>,
     intensity: Vec<f32>,
-    /// Per pixel, the intensity it saw before the current one and that intensity's log input:
-    /// a blinking LED alternates between two intensities, so this saves a `ln` per edge.
-    previous: Vec<(f32, f64)>,
+    /// Per pixel, the intensity it saw before the current one, that intensity's log input and
+    /// its time constant: a blinking LED alternates between two intensities, so this saves a
+    /// `ln` and a division per edge.
+    previous: Vec<(f32, f64, f64)>,
     active: Vec<u32>,
     is_active: Vec<bool>,
     rng: ChaCha8Rng,
@@ -90,7 +91,7 @@ impl Sensor {
             params,
             pixels,
             intensity: vec![initial as f32; n],
-            previous: vec![(f32::NAN, 0.0); n],
+            previous: vec![(f32::NAN, 0.0, 0.0); n],
             active: Vec::new(),
             is_active: vec![false; n],
             rng,
@@ -207,15 +208,18 @@ impl Sensor {
         if self.intensity[index] == v {
             return;
         }
-        let (seen, seen_u) = self.previous[index];
-        let u = if seen == v {
-            seen_u
+        let (seen, seen_u, seen_tau) = self.previous[index];
+        let (u, tau) = if seen == v {
+            (seen_u, seen_tau)
         } else {
-            K::ln(v as f64 + self.params.dark_offset)
+            (
+                K::ln(v as f64 + self.params.dark_offset),
+                self.params.tau_us(v as f64),
+            )
         };
-        self.previous[index] = (self.intensity[index], self.pixels[index].u);
+        let p = &self.pixels[index];
+        self.previous[index] = (self.intensity[index], p.u, p.tau_us);
         self.intensity[index] = v;
-        let tau = self.params.tau_us(v as f64);
         let refr = self.params.refractory_us;
         let raw = &mut self.raw;
         let idx = index as u32;
@@ -234,7 +238,9 @@ impl Sensor {
             }
             None => p.set_input_with::<K>(t_us, u, tau, refr, |t, on| raw.push((t, idx, on))),
         }
-        self.commit_raw();
+        if !self.raw.is_empty() {
+            self.commit_raw();
+        }
         // A settled pixel makes no event before its input changes again: flushes need not
         // advance it (its next input change relaxes it in one step).
         if !self.is_active[index] && !self.pixels[index].settled() {
