@@ -24,9 +24,10 @@ pub struct Sensor {
     params: PixelParams,
     pixels: Vec<Pixel>,
     intensity: Vec<f32>,
-    /// Per pixel, the intensity it saw before the current one and that intensity's log input:
-    /// a blinking LED alternates between two intensities, so this saves a `ln` per edge.
-    previous: Vec<(f32, f64)>,
+    /// Per pixel, the intensity it saw before the current one, that intensity's log input and
+    /// its time constant: a blinking LED alternates between two intensities, so this saves a
+    /// `ln` and a division per edge.
+    previous: Vec<(f32, f64, f64)>,
     active: Vec<u32>,
     is_active: Vec<bool>,
     rng: ChaCha8Rng,
@@ -34,7 +35,7 @@ pub struct Sensor {
     raw: Vec<(f64, u32, bool)>,
     pending: Vec<(i64, u32, bool)>,
     /// Scratch for sorting `pending`.
-    sort_scratch: Vec<(i64, u32, bool)>,
+    sort_scratch: SortScratch,
     noise_next_us: f64,
     flushed_to_us: f64,
     bus_free_us: f64,
@@ -90,14 +91,14 @@ impl Sensor {
             params,
             pixels,
             intensity: vec![initial as f32; n],
-            previous: vec![(f32::NAN, 0.0); n],
+            previous: vec![(f32::NAN, 0.0, 0.0); n],
             active: Vec::new(),
             is_active: vec![false; n],
             rng,
             jitter,
             raw: Vec::new(),
             pending: Vec::new(),
-            sort_scratch: Vec::new(),
+            sort_scratch: (Vec::new(), Vec::new(), Vec::new()),
             noise_next_us: t0_us,
             flushed_to_us: t0_us,
             bus_free_us: f64::NEG_INFINITY,
@@ -207,15 +208,18 @@ impl Sensor {
         if self.intensity[index] == v {
             return;
         }
-        let (seen, seen_u) = self.previous[index];
-        let u = if seen == v {
-            seen_u
+        let (seen, seen_u, seen_tau) = self.previous[index];
+        let (u, tau) = if seen == v {
+            (seen_u, seen_tau)
         } else {
-            K::ln(v as f64 + self.params.dark_offset)
+            (
+                K::ln(v as f64 + self.params.dark_offset),
+                self.params.tau_us(v as f64),
+            )
         };
-        self.previous[index] = (self.intensity[index], self.pixels[index].u);
+        let p = &self.pixels[index];
+        self.previous[index] = (self.intensity[index], p.u, p.tau_us);
         self.intensity[index] = v;
-        let tau = self.params.tau_us(v as f64);
         let refr = self.params.refractory_us;
         let raw = &mut self.raw;
         let idx = index as u32;
@@ -234,7 +238,9 @@ impl Sensor {
             }
             None => p.set_input_with::<K>(t_us, u, tau, refr, |t, on| raw.push((t, idx, on))),
         }
-        self.commit_raw();
+        if !self.raw.is_empty() {
+            self.commit_raw();
+        }
         // A settled pixel makes no event before its input changes again: flushes need not
         // advance it (its next input change relaxes it in one step).
         if !self.is_active[index] && !self.pixels[index].settled() {
@@ -338,14 +344,19 @@ fn round_i64(x: f64) -> i64 {
         .saturating_sub((f <= -0.5) as i64)
 }
 
-/// Sorts `events` by time, then pixel index (stable), with `scratch` as the buffer: a least
-/// significant digit radix sort on the key `(t - t_min, pixel)`, 8 bits a pass, as many passes
-/// as the key's range needs (three or four for a flush's millisecond of a 128 x 128 array),
-/// several times cheaper than a comparison sort on the thousands of events a flush sorts.
-fn sort_by_time_then_pixel(
-    events: &mut Vec<(i64, u32, bool)>,
-    scratch: &mut Vec<(i64, u32, bool)>,
-) {
+/// [`sort_by_time_then_pixel`]'s buffers: the packed events, their next order, the histograms.
+type SortScratch = (Vec<u64>, Vec<u64>, Vec<u32>);
+
+/// Sorts `events` by time, then pixel index (stable), with `scratch` as the buffers: each event
+/// packed into one `u64` (`t - t_min`, pixel, polarity), a least significant digit radix sort
+/// on its time and pixel bits (the polarity bit left out, so events of one pixel and
+/// microsecond keep their order), as few passes of at most 11 bits as the key's range needs
+/// (three of 9 bits for a flush's millisecond of a 128 x 128 array; the histograms all taken
+/// in one read), unpacked. Several times cheaper than a comparison sort on the thousands of
+/// events a flush sorts.
+fn sort_by_time_then_pixel(events: &mut [(i64, u32, bool)], scratch: &mut SortScratch) {
+    /// The most passes.
+    const MAX_PASSES: usize = 6;
     if events.len() < 64 {
         events.sort_by_key(|e| (e.0, e.1));
         return;
@@ -359,32 +370,52 @@ fn sort_by_time_then_pixel(
     let pixel_bits = 32 - idx_max.leading_zeros();
     let span = t_max.abs_diff(t_min);
     let time_bits = 64 - span.leading_zeros();
-    if time_bits + pixel_bits > 64 {
+    let bits = time_bits + pixel_bits;
+    let passes = bits.div_ceil(11) as usize;
+    if bits + 1 > 64 || passes > MAX_PASSES {
         events.sort_by_key(|e| (e.0, e.1));
         return;
     }
-    let key = |e: &(i64, u32, bool)| (e.0.abs_diff(t_min) << pixel_bits) | e.1 as u64;
-    let passes = (time_bits + pixel_bits).div_ceil(8);
-    scratch.clear();
-    scratch.resize(events.len(), (0, 0, false));
-    for pass in 0..passes {
-        let shift = 8 * pass;
-        let mut offsets = [0usize; 256];
-        for e in events.iter() {
-            offsets[((key(e) >> shift) & 0xFF) as usize] += 1;
+    let digit = bits.div_ceil(passes as u32).max(1);
+    let mask = (1u64 << digit) - 1;
+    let (keys, next, counts) = scratch;
+    keys.clear();
+    keys.extend(
+        events
+            .iter()
+            .map(|e| (e.0.abs_diff(t_min) << (pixel_bits + 1)) | ((e.1 as u64) << 1) | e.2 as u64),
+    );
+    next.clear();
+    next.resize(keys.len(), 0);
+    // Per pass, its digit's histogram, then its offsets.
+    let buckets = 1usize << digit;
+    counts.clear();
+    counts.resize(passes * buckets, 0);
+    for &k in keys.iter() {
+        for pass in 0..passes {
+            counts[pass * buckets + ((k >> (1 + digit * pass as u32)) & mask) as usize] += 1;
         }
+    }
+    for (pass, o) in counts.chunks_exact_mut(buckets).enumerate() {
+        let shift = 1 + digit * pass as u32;
         let mut sum = 0;
-        for o in offsets.iter_mut() {
-            let c = *o;
-            *o = sum;
-            sum += c;
+        for c in o.iter_mut() {
+            (*c, sum) = (sum, sum + *c);
         }
-        for e in events.iter() {
-            let b = ((key(e) >> shift) & 0xFF) as usize;
-            scratch[offsets[b]] = *e;
-            offsets[b] += 1;
+        for &k in keys.iter() {
+            let b = ((k >> shift) & mask) as usize;
+            next[o[b] as usize] = k;
+            o[b] += 1;
         }
-        std::mem::swap(events, scratch);
+        std::mem::swap(keys, next);
+    }
+    let pixel_mask = (1u64 << pixel_bits) - 1;
+    for (e, &k) in events.iter_mut().zip(keys.iter()) {
+        *e = (
+            t_min.wrapping_add((k >> (pixel_bits + 1)) as i64),
+            ((k >> 1) & pixel_mask) as u32,
+            k & 1 == 1,
+        );
     }
 }
 
@@ -463,7 +494,7 @@ mod tests {
                 raw.iter().map(|&(t, i, on)| (base + t % spans, i, on)).collect();
             let mut want = events.clone();
             want.sort_by_key(|e| (e.0, e.1));
-            sort_by_time_then_pixel(&mut events, &mut Vec::new());
+            sort_by_time_then_pixel(&mut events, &mut (Vec::new(), Vec::new(), Vec::new()));
             prop_assert_eq!(events, want);
         }
     }
