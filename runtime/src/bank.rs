@@ -393,6 +393,37 @@ impl TrackerBank {
         }
         self.trackers.iter().filter(|t| t.counted())
     }
+
+    /// The trackers not counting at `t_us` that would count at `keep_uniformity` and whose
+    /// stereo partner counts (`partnered`), appended to `out` (see [`vouched_for`]).
+    pub(crate) fn vouched_for(
+        &self,
+        t_us: i64,
+        partnered: &dyn Fn(&Tracker) -> bool,
+        out: &mut Vec<Tracker>,
+    ) {
+        vouched_for(&self.trackers, t_us, &self.config, partnered, out);
+    }
+}
+
+/// The trackers that do not count but would count down to `keep_uniformity` and that
+/// `partnered` accepts, appended to `out` (shared by the fast bank and the reference bank):
+/// a counting tracker of the other camera vouches for its far stereo partner at this
+/// measurement step. The vouching is not remembered (the partner does not count at the next
+/// step unless vouched for again or above `min_uniformity` itself): remembered, a noise
+/// tracker vouched for once went on counting and later paired with something else.
+pub(crate) fn vouched_for(
+    trackers: &[Tracker],
+    t_us: i64,
+    c: &TrackerConfig,
+    partnered: &dyn Fn(&Tracker) -> bool,
+    out: &mut Vec<Tracker>,
+) {
+    for t in trackers.iter() {
+        if t.would_keep_counting(t_us, c) && partnered(t) {
+            out.push(*t);
+        }
+    }
 }
 
 /// The life cycle's kills and merges at `t_us` (shared by the fast bank and the reference

@@ -59,6 +59,20 @@ impl Bank {
         }
     }
 
+    /// The trackers a counting stereo partner vouches for (see
+    /// [`crate::bank::vouched_for`]), appended to `out`.
+    pub(crate) fn vouched_for(
+        &self,
+        t_us: i64,
+        partnered: &dyn Fn(&Tracker) -> bool,
+        out: &mut Vec<Tracker>,
+    ) {
+        match self {
+            Bank::Fast(b) => b.vouched_for(t_us, partnered, out),
+            Bank::Plain(b) => b.vouched_for(t_us, partnered, out),
+        }
+    }
+
     /// The first `n` events of a block, in order (the fast bank's vectorised assignment; the
     /// plain bank, which [`CameraPath::run`] feeds event by event and so never meets a block,
     /// would take them one by one, out of the fast path's line).

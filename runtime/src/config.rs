@@ -29,6 +29,15 @@ pub struct TrackerConfig {
     /// uniformity stays above this (at most `min_uniformity`; equal to it: the paper's single
     /// threshold); see `Tracker::is_active`.
     pub keep_uniformity: f64,
+    /// A tracker that does not count counts at a measurement step down to `keep_uniformity`
+    /// when a counting tracker of the other camera pairs with it (the stereo constraints of
+    /// section V-B) at a depth beyond this, m (infinite: never; `bank::vouched_for`). A far
+    /// ball's image is a few pixels, and its few events leave one camera's uniformity just
+    /// below `min_uniformity` while the other's is above it (measured: 0.60-0.68 against
+    /// 0.70-0.78 on a dvs128-4mm throw, whose ball was then measured only from 1.6 m); a near
+    /// ball's image is large enough for the paper's test, and its outline's fragments must not
+    /// vouch for each other.
+    pub vouch_beyond_m: f64,
     /// Below this radius the uniformity is not required (0: always required), px.
     pub uniformity_min_radius_px: f64,
     /// Allowed radius interval, px.
@@ -93,6 +102,7 @@ impl Default for TrackerConfig {
             min_activity: 15.0,
             min_uniformity: 0.7,
             keep_uniformity: 0.6,
+            vouch_beyond_m: 1.5,
             uniformity_min_radius_px: 0.0,
             radius_px: (0.3, 40.0),
             sigma_px: (0.0, 20.0),
@@ -566,6 +576,13 @@ impl TrackerConfig {
             self.keep_uniformity,
             self.min_uniformity,
         )?;
+        // Infinite (never) is allowed; NaN and negative depths are not.
+        if self.vouch_beyond_m.is_nan() || self.vouch_beyond_m < 0.0 {
+            return Err(ConfigError::invalid(
+                "tracker.vouch_beyond_m",
+                format!("must be >= 0 m (.inf: never), got {}", self.vouch_beyond_m),
+            ));
+        }
         non_negative(
             "tracker.uniformity_min_radius_px",
             self.uniformity_min_radius_px,
@@ -832,6 +849,15 @@ mod tests {
                 "stereo.max_disparity_px",
             ),
             ("tracker:\n  min_activity: .nan\n", "tracker.min_activity"),
+            (
+                "tracker:\n  vouch_beyond_m: .nan\n",
+                "tracker.vouch_beyond_m",
+            ),
+            ("tracker:\n  vouch_beyond_m: -1\n", "tracker.vouch_beyond_m"),
+            (
+                "tracker:\n  keep_uniformity: 0.9\n",
+                "tracker.keep_uniformity",
+            ),
             ("tracker:\n  min_activity: -1\n", "tracker.min_activity"),
             ("tracker:\n  radius_px: [-10, -5]\n", "tracker.radius_px"),
             ("tracker:\n  radius_px: [0, 0]\n", "tracker.radius_px"),

@@ -379,6 +379,29 @@ impl Predictor {
             self.active[k] = list;
         }
         let offset = self.geom.principal_offset_px();
+        let beyond_m = self.config.tracker.vouch_beyond_m;
+        if beyond_m.is_finite() {
+            // A tracker that counts vouches for its far stereo partner: the partner counts
+            // down to `keep_uniformity` from now on (a far ball's few events leave one
+            // camera's tracker just below the paper's 0.7 while the other's is above it).
+            let (s, d) = (&self.config.stereo, &self.config.disparity);
+            let far_d = self.geom.f_px() * self.geom.baseline_m() / beyond_m.max(1e-9);
+            let max_d = self.max_disparity_px.min(far_d);
+            for k in 0..2 {
+                let mut list = std::mem::take(&mut self.active[k]);
+                let other = &self.active[1 - k];
+                let partnered = |t: &Tracker| {
+                    other.iter().any(|o| {
+                        let (l, r) = if k == 0 { (t, o) } else { (o, t) };
+                        crate::stereo::pairable(l, r, offset, s, d, max_d)
+                    })
+                };
+                if !other.is_empty() {
+                    self.cams[k].bank.vouched_for(t_us, &partnered, &mut list);
+                }
+                self.active[k] = list;
+            }
+        }
         match_trackers(
             &self.active[0],
             &self.active[1],

@@ -254,6 +254,17 @@ impl PlainBank {
             }
         }
     }
+
+    /// [`crate::bank::TrackerBank::vouched_for`] (after [`PlainBank::active_into`] at
+    /// the same time, which decayed the activities to it).
+    pub(crate) fn vouched_for(
+        &self,
+        t_us: i64,
+        partnered: &dyn Fn(&Tracker) -> bool,
+        out: &mut Vec<Tracker>,
+    ) {
+        crate::bank::vouched_for(&self.trackers, t_us, &self.config, partnered, out);
+    }
 }
 
 #[cfg(test)]

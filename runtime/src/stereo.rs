@@ -45,11 +45,8 @@ pub fn match_trackers(
     cands.clear();
     for (i, l) in left.iter().enumerate() {
         for (j, r) in right.iter().enumerate() {
-            let d = (l.x - r.x) - offset;
-            let dy = (l.y - r.y).abs();
-            let ratio = l.radius.max(r.radius) / l.radius.min(r.radius).max(1e-6);
-            let rows = c.max_row_difference_px * search_scale(disparity, l.radius.min(r.radius));
-            if d > 0.0 && d <= max_disparity_px && dy <= rows && ratio <= c.max_radius_ratio {
+            if pairable(l, r, offset, c, disparity, max_disparity_px) {
+                let dy = (l.y - r.y).abs();
                 cands.push((dy + (l.radius - r.radius).abs(), i, j));
             }
         }
@@ -69,6 +66,23 @@ pub fn match_trackers(
             });
         }
     }
+}
+
+/// Whether left tracker `l` and right tracker `r` may be a pair (the geometric constraints of
+/// [`match_trackers`]).
+pub(crate) fn pairable(
+    l: &Tracker,
+    r: &Tracker,
+    offset: f64,
+    c: &StereoConfig,
+    disparity: &DisparityConfig,
+    max_disparity_px: f64,
+) -> bool {
+    let d = (l.x - r.x) - offset;
+    let dy = (l.y - r.y).abs();
+    let ratio = l.radius.max(r.radius) / l.radius.min(r.radius).max(1e-6);
+    let rows = c.max_row_difference_px * search_scale(disparity, l.radius.min(r.radius));
+    d > 0.0 && d <= max_disparity_px && dy <= rows && ratio <= c.max_radius_ratio
 }
 
 #[cfg(test)]

@@ -236,6 +236,18 @@ impl Tracker {
         self.counted
     }
 
+    /// Whether it would count at `t_us` if it had counted before (`keep_uniformity`): a
+    /// tracker not counting yet, which a counting stereo partner may vouch for at this
+    /// measurement step (`crate::bank::vouched_for`).
+    pub(crate) fn would_keep_counting(&self, t_us: i64, c: &TrackerConfig) -> bool {
+        !self.counted
+            && Tracker {
+                counted: true,
+                ..*self
+            }
+            .is_active(t_us, c)
+    }
+
     /// Sets `1/σ` exactly (maintenance).
     pub(crate) fn settle_spread(&mut self, sigma_floor: f64) {
         self.spread.set(sigma_floor);
@@ -469,6 +481,34 @@ mod tests {
                 counts,
                 "uniformity {gamma}, asked again"
             );
+        }
+    }
+
+    #[test]
+    fn a_partnered_tracker_is_vouched_for_down_to_the_keep_threshold() {
+        let c = TrackerConfig::default();
+        let with = |n: usize| {
+            let mut t = Tracker::new(0, 50.0, 50.0, 3.0, 0);
+            t.activity = 100.0;
+            t.sectors[..n].fill(12.5);
+            t.sectors[n] = 100.0 - 12.5 * n as f64;
+            t
+        };
+        // Uniformity 0.625: not counting on its own, vouched for when partnered; 0.5 never;
+        // 0.75 counts on its own (and is not listed again).
+        for (n, partnered, vouched) in [
+            (4, true, true),
+            (4, false, false),
+            (3, true, false),
+            (5, true, false),
+        ] {
+            let mut trackers = [with(n)];
+            trackers[0].recount(0, &c);
+            let mut out = Vec::new();
+            crate::bank::vouched_for(&trackers, 0, &c, &|_| partnered, &mut out);
+            assert_eq!(out.len(), usize::from(vouched), "{n} {partnered}");
+            // Not remembered: without its partner it does not count at the next step.
+            assert_eq!(trackers[0].recount(0, &c), n >= 5, "{n}");
         }
     }
 

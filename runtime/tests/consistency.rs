@@ -14,11 +14,13 @@
 //! persistent errors (states beside eq. 9's; see `ekf.rs`), with a noise model measured on
 //! other throws (`EkfConfig`'s documentation). On these throws (both rigs are reported before
 //! the assertion), with the SAE matched between rows and without holes, `bias_uv_radii` 0.15
-//! (was 0.3) and the trackers' uniformity hysteresis (0.7 to start counting, 0.6 to go on):
-//! - paper's rig: mean NEES 7.3 at the first state, 4.2-6.8 over the first 40 updates;
+//! (was 0.3), the trackers' uniformity hysteresis (0.7 to start counting, 0.6 to go on) and
+//! far stereo partners vouched for (`tracker.vouch_beyond_m`):
+//! - paper's rig: mean NEES 6.9 at the first state, 4.2-6.9 over the first 40 updates;
 //!   mean NIS 1.9-3.5; 21 of the 80 means outside (NEES below its band after update 20);
-//! - dvs128-4mm: NEES 5.1-8.3, NIS 2.3-4.4, 13 of 80 outside (above the band over updates
-//!   3-9).
+//! - dvs128-4mm: NEES 4.6-8.6, NIS 2.4-4.1, 24 of 80 outside (NEES above the band over
+//!   updates 3-9, below it over 21-28; 13 of 80 before the vouching, which adds tracks that
+//!   start further away).
 //!
 //! Before those changes (figures with the trackers' merges as unions and the seeding's 4 px
 //! cells over 20 ms):
