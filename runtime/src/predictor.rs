@@ -382,8 +382,9 @@ impl Predictor {
         let beyond_m = self.config.tracker.vouch_beyond_m;
         if beyond_m.is_finite() {
             // A tracker that counts vouches for its far stereo partner: the partner counts
-            // down to `keep_uniformity` from now on (a far ball's few events leave one
-            // camera's tracker just below the paper's 0.7 while the other's is above it).
+            // down to `keep_uniformity` at this step (a far ball's few events leave one
+            // camera's tracker just below the paper's 0.7 while the other's is above it). The
+            // left trackers vouched for take part in vouching for the right ones.
             let (s, d) = (&self.config.stereo, &self.config.disparity);
             let far_d = self.geom.f_px() * self.geom.baseline_m() / beyond_m.max(1e-9);
             let max_d = self.max_disparity_px.min(far_d);

@@ -19,22 +19,21 @@
 //! baseline whose pixels map onto the cells exactly, with and without the SAE matching's row
 //! interpolation and hole filling (`disparity.interpolate_rows`, `disparity.fill_holes`).
 //! Measured on the test's 16 throws (errors within 2 px, against the truth 3.5 ms earlier,
-//! the disparity's lag): 0.273 px on dvs128-4mm against 0.257 px on the exact rig, and 0.332 px
-//! on whole rows without hole filling (also 15 % fewer measurements: the row check refuses
+//! the disparity's lag): 0.278 px on dvs128-4mm against 0.264 px on the exact rig, and 0.331 px
+//! on whole rows without hole filling (also 14 % fewer measurements: the row check refuses
 //! more). By depth on 30 other throws: 0.24-0.26 px beyond 3 m against 0.17-0.18 (exact rig)
 //! and 0.33 (before).
 
 // The evaluation lives in the CLI (it needs the simulator); the tests include its file.
+#[allow(dead_code)]
+mod measured;
 #[path = "../../src/eval/throws.rs"]
 #[allow(dead_code)]
 mod throws;
 
-use evade_rigs::sim::PixelParams;
-use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_rigs::{Rig, catalog};
-use evade_runtime::{Output, Predictor, PredictorConfig, RectifiedRig, replay};
+use evade_runtime::{PredictorConfig, RectifiedRig};
 use nalgebra::Vector3;
-use throws::simulate_throw;
 
 /// The mean disparity error of the predictor's measurements against the truth, over the
 /// eight throws `seeds`, and the number of measurements.
@@ -54,30 +53,18 @@ fn disparity_errors(
 ) -> Vec<f64> {
     let mut errors = Vec::new();
     for seed in seeds {
-        let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
-        let (truth, ev) = simulate_throw(
-            rig,
-            aim,
-            seed,
-            &ThrowConfig::default(),
-            &PixelParams::default(),
-        )
-        .expect("sim");
-        let geom = RectifiedRig::new(rig).expect("geometry");
+        let (truth, geom, measured) = measured::measured_throw(rig, seed, config);
         let (r, t0) = (
             geom.rect_to_body_rotation(),
             geom.rect_to_body(&Vector3::zeros()),
         );
-        let mut p = Predictor::new(geom.clone(), config).expect("ok");
-        replay(&mut p, &ev[0], &ev[1], &mut |o| {
-            if let Output::Measurement { t_us, d_px, .. } = o
-                && let Some(s) = truth.trajectory.iter().find(|s| s.t_us >= t_us - lag_us)
-            {
+        for (t_us, _, _, d_px, _) in measured {
+            if let Some(s) = truth.trajectory.iter().find(|s| s.t_us >= t_us - lag_us) {
                 let rect = r.transpose() * (Vector3::from(s.p_m) - t0);
                 let q = geom.project(&rect).expect("in front");
                 errors.push(d_px - q.z);
             }
-        });
+        }
     }
     errors
 }

@@ -29,17 +29,16 @@
 //! sign on every throw, is the SAE matching's, not yet explained).
 
 // The evaluation lives in the CLI (it needs the simulator); the tests include its file.
+#[allow(dead_code)]
+mod measured;
 #[path = "../../src/eval/throws.rs"]
 #[allow(dead_code)]
 mod throws;
 
 use evade_rigs::catalog;
-use evade_rigs::sim::PixelParams;
-use evade_rigs::sim::throw::{Aim, ThrowConfig};
 use evade_rigs::sim::truth::ThrowTruth;
-use evade_runtime::{Output, Predictor, PredictorConfig, RectifiedRig, replay};
+use evade_runtime::{PredictorConfig, RectifiedRig};
 use nalgebra::Vector3;
-use throws::simulate_throw;
 
 /// One measurement against the truth.
 #[derive(Clone, Copy, Debug)]
@@ -91,7 +90,6 @@ fn true_centre(truth: &ThrowTruth, geom: &RectifiedRig, t_us: i64) -> Option<Vec
 /// time (0: the measurement's own time).
 fn errors(late_us: i64) -> Vec<Error> {
     let rig = catalog::load_rig("paper").expect("rig");
-    let geom = RectifiedRig::new(&rig).expect("geometry");
     let config = PredictorConfig::default();
     let centroid_dt_us = config.disparity.centroid_dt_us as i64;
     let (lag_uv_us, lag_d_us) = (
@@ -100,31 +98,10 @@ fn errors(late_us: i64) -> Vec<Error> {
     );
     let mut out = Vec::new();
     for seed in 1..9u64 {
-        let aim = if seed % 2 == 0 { Aim::Hit } else { Aim::Miss };
-        let (truth, ev) = simulate_throw(
-            &rig,
-            aim,
-            seed,
-            &ThrowConfig::default(),
-            &PixelParams::default(),
-        )
-        .expect("sim");
-        let mut p = Predictor::new(geom.clone(), &config).expect("predictor");
-        let mut measured = Vec::new();
-        replay(&mut p, &ev[0], &ev[1], &mut |o| {
-            if let Output::Measurement {
-                t_us,
-                u_px,
-                v_px,
-                d_px,
-                r_px,
-            } = o
-            {
-                measured.push((t_us, [u_px, v_px, d_px], r_px));
-            }
-        });
+        let (truth, geom, measured) = measured::measured_throw(&rig, seed, &config);
         let e = &config.ekf;
-        for (t_us, m, r_px) in measured {
+        for (t_us, u_px, v_px, d_px, r_px) in measured {
+            let m = [u_px, v_px, d_px];
             // Up to the ball's entry into the safety sphere: after it nothing is decided, and
             // the ball, tens of pixels across and leaving the image, is measured on fragments
             // of its outline (measured: throw 6, 15 ms after its entry, 34.4 px against 40.6).
