@@ -5,7 +5,9 @@
 //! on rigs drawn at random; with throws varied in ball size, speed and hover.
 //!
 //! The calibrated paper rig runs by default; the table over every setting is known not to
-//! hold yet (see the README's figures) and runs with `--ignored`.
+//! hold yet (see the README's figures) and runs with `--ignored`. Its last column is the
+//! truth's bound on the median margin: the median time from the ball's image reaching a
+//! radius of 1 px to its entry into the safety sphere (`throws::resolved_us`).
 
 // The evaluation lives in the CLI (it needs the simulator); the tests include its file.
 #[path = "../src/eval/throws.rs"]
@@ -81,16 +83,17 @@ fn accepted(s: &Summary) -> bool {
 
 fn row(what: &str, s: &Summary) -> String {
     let pct = |a: usize, b: usize| 100.0 * a as f64 / b.max(1) as f64;
+    let ms = |m: Option<f64>| m.map_or("-".into(), |m| format!("{:.0} ms", m * 1e3));
     format!(
-        "| {what} | {}/{} ({:.0} %) | {}/{} ({:.0} %) | {} |",
+        "| {what} | {}/{} ({:.0} %) | {}/{} ({:.0} %) | {} | {} |",
         s.hits_predicted,
         s.hits,
         pct(s.hits_predicted, s.hits),
         s.misses - s.misses_rejected,
         s.misses,
         pct(s.misses - s.misses_rejected, s.misses),
-        s.median_margin_s
-            .map_or("-".into(), |m| format!("{:.0} ms", m * 1e3))
+        ms(s.median_margin_s),
+        ms(s.median_resolved_margin_s)
     )
 }
 
@@ -109,8 +112,9 @@ fn the_papers_rig_calibrated_by_evade_calib_meets_the_acceptance() {
 fn every_setting_meets_the_acceptance() {
     let dir = tempfile::tempdir().expect("tempdir");
     let mut rows = vec![
-        "| setting | hits warned | misses warned | median margin |".to_string(),
-        "|---|---|---|---|".to_string(),
+        "| setting | hits warned | misses warned | median margin | resolution's bound |"
+            .to_string(),
+        "|---|---|---|---|---|".to_string(),
     ];
     let mut failed = Vec::new();
     let mut add = |what: String, s: Summary| {
@@ -162,4 +166,43 @@ fn a_640x480_rig_meets_the_acceptance() {
     let s = summarise(&throws(Rigs::Fixed(&rig, &rig), 40, 1, false));
     eprintln!("{}", row("paper rig at 640x480, f = 500 px", &s));
     assert!(accepted(&s), "{s:?}");
+}
+
+/// `resolved_us` against a hand computation: a ball flying down the left camera's optical axis
+/// at 10 m/s from 12 m has an image radius `f r / (z - r)` of 1 px at `z = r (f + 1)`.
+#[test]
+fn the_resolution_bound_is_where_the_ball_is_one_pixel_in_radius() {
+    let rig = catalog::load_rig("paper").expect("rig");
+    let (mut truth, _) = throws::simulate_throw(
+        &rig,
+        Aim::Hit,
+        1,
+        &ThrowConfig::default(),
+        &PixelParams::default(),
+    )
+    .expect("throw");
+    let r = truth.ball_radius_m;
+    let f = rig.left.intrinsics.fx.max(rig.left.intrinsics.fy);
+    truth.launch_us = 0;
+    truth.trajectory = (0..1200)
+        .map(|k| {
+            let t_s = k as f64 * 1e-3;
+            let left = nalgebra::Vector3::new(0.0, 0.0, 12.0 - 10.0 * t_s);
+            evade_rigs::sim::truth::BallSample {
+                t_us: k * 1000,
+                p_m: rig.left_to_body(&left).into(),
+                v_mps: [0.0; 3],
+            }
+        })
+        .collect();
+    let z_at_1px = r * (f + 1.0);
+    let expected_us = ((12.0 - z_at_1px) / 10.0 * 1e3).ceil() as i64 * 1000;
+    assert_eq!(throws::resolved_us(&rig, &truth), Some(expected_us));
+    // Behind the camera or out of its view, never resolved.
+    for s in &mut truth.trajectory {
+        s.p_m = rig
+            .left_to_body(&nalgebra::Vector3::new(5.0, 0.0, 0.3))
+            .into();
+    }
+    assert_eq!(throws::resolved_us(&rig, &truth), None);
 }

@@ -148,6 +148,11 @@ pub fn table(s: &Summary) -> String {
     );
     let _ = writeln!(t, "| 10th percentile margin | {} | |", ms(s.p10_margin_s));
     let _ = writeln!(t, "| smallest margin | {} | |", ms(s.min_margin_s));
+    let _ = writeln!(
+        t,
+        "| median time from the ball's image reaching 1 px to entry (the resolution's bound) | {} | |",
+        ms(s.median_resolved_margin_s)
+    );
     t
 }
 
@@ -240,13 +245,13 @@ fn write_report_into(
 ) -> anyhow::Result<Vec<PathBuf>> {
     let s = summarise(results);
     let mut csv = String::from(
-        "seed,aimed_hit,hit,closest_m,launch_us,entry_us,first_warning_us,margin_s,events_left,events_right,measurements,resets\n",
+        "seed,aimed_hit,hit,closest_m,launch_us,entry_us,first_warning_us,margin_s,resolved_us,events_left,events_right,measurements,resets\n",
     );
     let opt = |v: Option<i64>| v.map_or(String::new(), |v| v.to_string());
     for r in results {
         let _ = writeln!(
             csv,
-            "{},{},{},{:.4},{},{},{},{},{},{},{},{}",
+            "{},{},{},{:.4},{},{},{},{},{},{},{},{},{}",
             r.seed,
             r.aimed_hit,
             r.hit,
@@ -255,6 +260,7 @@ fn write_report_into(
             opt(r.entry_us),
             opt(r.first_warning_us),
             r.margin_s.map_or(String::new(), |m| format!("{m:.4}")),
+            opt(r.resolved_us),
             r.events[0],
             r.events[1],
             r.measurements,

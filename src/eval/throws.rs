@@ -55,12 +55,42 @@ pub struct ThrowResult {
     pub first_warning_us: Option<i64>,
     /// Entry minus first warning, s.
     pub margin_s: Option<f64>,
+    /// When the ball's image first reached a radius of [`RESOLVED_RADIUS_PX`] in the true
+    /// rig's left camera after launch, µs: the truth's bound on how early any tracker can
+    /// hold it.
+    pub resolved_us: Option<i64>,
     /// Events per camera.
     pub events: [u64; 2],
     /// Stereo measurements.
     pub measurements: u64,
     /// EKF resets.
     pub resets: u64,
+}
+
+/// The image radius from which a ball counts as resolved, px: a ball whose image is smaller
+/// covers less than one pixel's width either side of its centre.
+pub const RESOLVED_RADIUS_PX: f64 = 1.0;
+
+/// The first trajectory sample after launch at which the ball's centre is in `rig`'s left
+/// image and its image radius there
+/// (`f r / (z - r)`, as the simulator draws it) reaches [`RESOLVED_RADIUS_PX`], µs.
+pub fn resolved_us(rig: &Rig, truth: &ThrowTruth) -> Option<i64> {
+    let cam = &rig.left;
+    let f = cam.intrinsics.fx.max(cam.intrinsics.fy);
+    let r = truth.ball_radius_m;
+    truth
+        .trajectory
+        .iter()
+        .filter(|s| s.t_us >= truth.launch_us)
+        .find(|s| {
+            let c = rig.body_to_left(&nalgebra::Vector3::from(s.p_m));
+            let in_view = cam.project(&c).is_some_and(|q| {
+                (0.0..f64::from(cam.width)).contains(&q.x)
+                    && (0.0..f64::from(cam.height)).contains(&q.y)
+            });
+            c.z > r && in_view && f * r / (c.z - r) >= RESOLVED_RADIUS_PX
+        })
+        .map(|s| s.t_us)
 }
 
 /// Simulates throw `seed` (`aim`) with `rig`: the truth and both cameras' events.
@@ -140,6 +170,7 @@ pub fn run_throw(
             .safety_entry_us
             .zip(first)
             .map(|(e, w)| (e - w) as f64 * 1e-6),
+        resolved_us: resolved_us(true_rig, &truth),
         events: [ev[0].len() as u64, ev[1].len() as u64],
         measurements: s.measurements,
         resets: s.resets,
@@ -163,6 +194,11 @@ pub struct Summary {
     pub p10_margin_s: Option<f64>,
     /// Smallest margin, s.
     pub min_margin_s: Option<f64>,
+    /// Median over the hits of the time from the ball's image reaching
+    /// [`RESOLVED_RADIUS_PX`] to its entry into the safety sphere, s: the margin a predictor
+    /// that holds a ball from the moment it is resolved could have at best (the resolution's
+    /// bound on the median margin).
+    pub median_resolved_margin_s: Option<f64>,
 }
 
 /// Summarises results: a hit counts as predicted when warned before it entered the sphere.
@@ -176,6 +212,14 @@ pub fn summarise(results: &[ThrowResult]) -> Summary {
     margins.sort_by(f64::total_cmp);
     // The one percentile definition of the workspace (linear interpolation, Hyndman-Fan 7).
     let q = |p: f64| evade_rigs::quantile_sorted(&margins, p);
+    let mut resolved: Vec<f64> = hits
+        .iter()
+        .filter_map(|r| {
+            let (e, v) = r.entry_us.zip(r.resolved_us)?;
+            Some((e - v).max(0) as f64 * 1e-6)
+        })
+        .collect();
+    resolved.sort_by(f64::total_cmp);
     let misses = results.len() - hits.len();
     Summary {
         hits: hits.len(),
@@ -188,5 +232,6 @@ pub fn summarise(results: &[ThrowResult]) -> Summary {
         median_margin_s: q(0.5),
         p10_margin_s: q(0.1),
         min_margin_s: margins.first().copied(),
+        median_resolved_margin_s: evade_rigs::quantile_sorted(&resolved, 0.5),
     }
 }
