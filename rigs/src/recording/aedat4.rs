@@ -414,24 +414,16 @@ impl<R: Read + Send> Reader<R> {
         let (w, h) = self.info.geometry.map_or((1 << 15, 1 << 15), |g| {
             (i32::from(g.width), i32::from(g.height))
         });
-        batch.events.reserve(elements.len());
-        for e in elements.iter() {
-            let (x, y) = (e.x(), e.y());
-            if !(0..w).contains(&i32::from(x)) || !(0..h).contains(&i32::from(y)) {
-                return Err(Error::corrupt(
-                    &self.path,
-                    at,
-                    format!("event at ({x}, {y}) lies outside the {w}x{h} array"),
-                ));
-            }
-            batch.events.push(Event::new(
-                e.t(),
-                x as u16,
-                y as u16,
-                Polarity::from_on(e.on()),
-            ));
+        // The fast path: the vector's bytes, found by hand and checked against planus's view
+        // of it, decoded in one pass; planus's element by element (`decode_elements`) is the
+        // plain version, and the one that names a bad event.
+        if let Some(raw) = event_vector(buf).filter(|r| agrees(r, elements))
+            && decode_raw_events(raw, w, h, &mut batch.events)
+        {
+            return Ok(());
         }
-        Ok(())
+        decode_elements(elements, w, h, &mut batch.events)
+            .map_err(|reason| Error::corrupt(&self.path, at, reason))
     }
 
     fn decode_triggers(&self, at: u64, batch: &mut EventBatch) -> Result<()> {
@@ -450,6 +442,103 @@ impl<R: Read + Send> Reader<R> {
         }
         Ok(())
     }
+}
+
+/// The bytes of an `EventPacket`'s `elements` vector (16 bytes an event) in the FlatBuffer
+/// `buf`, following its offsets by hand; `None` if any of them points outside `buf` or the
+/// field is absent. [`Reader::decode_events`] uses it only when its length agrees with
+/// planus's (which validated the buffer first).
+fn event_vector(buf: &[u8]) -> Option<&[u8]> {
+    let u32_at = |at: usize| -> Option<usize> {
+        let b = buf.get(at..at.checked_add(4)?)?;
+        Some(u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
+    };
+    let u16_at = |at: usize| -> Option<usize> {
+        let b = buf.get(at..at.checked_add(2)?)?;
+        Some(u16::from_le_bytes([b[0], b[1]]) as usize)
+    };
+    let table = u32_at(0)?;
+    let vtable = (table as i64).checked_sub(u32_at(table)? as i32 as i64)?;
+    let vtable = usize::try_from(vtable).ok()?;
+    if u16_at(vtable)? < 6 {
+        return None;
+    }
+    let field = u16_at(vtable + 4)?;
+    if field == 0 {
+        return None;
+    }
+    let at = table.checked_add(field)?;
+    let vector = at.checked_add(u32_at(at)?)?;
+    let len = u32_at(vector)?;
+    let start = vector.checked_add(4)?;
+    buf.get(start..start.checked_add(len.checked_mul(16)?)?)
+}
+
+/// Whether `raw` (from [`event_vector`]) is planus's `elements`: the same length, and the same
+/// first and last events.
+fn agrees(raw: &[u8], elements: planus::Vector<'_, fb::EventRef<'_>>) -> bool {
+    let same = |e: Option<fb::EventRef<'_>>, b: Option<&[u8]>| match (e, b) {
+        (Some(e), Some(b)) => {
+            b[..8] == e.t().to_le_bytes()
+                && b[8..10] == e.x().to_le_bytes()
+                && b[10..12] == e.y().to_le_bytes()
+                && (b[12] != 0) == e.on()
+        }
+        (None, None) => true,
+        _ => false,
+    };
+    raw.len() == elements.len() * 16
+        && same(elements.first(), raw.chunks_exact(16).next())
+        && same(elements.last(), raw.chunks_exact(16).next_back())
+}
+
+/// Decodes AEDAT 4 `Event` structs (`t: i64, x: i16, y: i16, on: bool`, 16 bytes, little
+/// endian) from `raw` into `out` in one pass without per-event branches; returns false, with
+/// `out` as it was, if an event lies outside `w` x `h` (the caller then takes the plain path
+/// for the message). The fast version of [`decode_elements`].
+fn decode_raw_events(raw: &[u8], w: i32, h: i32, out: &mut Vec<Event>) -> bool {
+    let start = out.len();
+    // x and y as u16: a negative coordinate becomes 32768 or more, outside any geometry.
+    let (w, h) = (w.clamp(0, 1 << 15) as u16, h.clamp(0, 1 << 15) as u16);
+    let mut outside = false;
+    out.extend(raw.chunks_exact(16).map(|e| {
+        let t = i64::from_le_bytes([e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7]]);
+        let x = u16::from_le_bytes([e[8], e[9]]);
+        let y = u16::from_le_bytes([e[10], e[11]]);
+        outside |= (x >= w) | (y >= h);
+        Event::new(t, x, y, Polarity::from_on(e[12] != 0))
+    }));
+    if outside {
+        out.truncate(start);
+    }
+    !outside
+}
+
+/// The plain decoding of an `EventPacket`'s elements, one at a time through planus's
+/// accessors: the reference [`decode_raw_events`] is checked against. Returns the message for
+/// the first event outside `w` x `h`.
+fn decode_elements(
+    elements: planus::Vector<'_, fb::EventRef<'_>>,
+    w: i32,
+    h: i32,
+    out: &mut Vec<Event>,
+) -> Result<(), String> {
+    out.reserve(elements.len());
+    for e in elements.iter() {
+        let (x, y) = (e.x(), e.y());
+        if !(0..w).contains(&i32::from(x)) || !(0..h).contains(&i32::from(y)) {
+            return Err(format!(
+                "event at ({x}, {y}) lies outside the {w}x{h} array"
+            ));
+        }
+        out.push(Event::new(
+            e.t(),
+            x as u16,
+            y as u16,
+            Polarity::from_on(e.on()),
+        ));
+    }
+    Ok(())
 }
 
 /// DV trigger source code to a special-event kind: 0 is a timestamp reset, 1 (an external
@@ -855,5 +944,60 @@ mod tests {
             })
         );
         assert_eq!(s[1].source.as_deref(), Some("DVS128_1"));
+    }
+
+    proptest::proptest! {
+        /// The hand-found event vector and one-pass decoding agree with planus's element by
+        /// element decoding: the same events when all lie inside the array, and when one does
+        /// not, the fast path declines (leaving the output as it was) and the plain one names it.
+        #[test]
+        fn raw_decoding_agrees_with_planus(
+            events in proptest::collection::vec(
+                (proptest::prelude::any::<i64>(), -3i16..700, -3i16..500,
+                 proptest::prelude::any::<bool>()),
+                0..300,
+            ),
+            geometry in proptest::prop_oneof![
+                proptest::strategy::Just((1 << 15, 1 << 15)),
+                proptest::strategy::Just((640, 480)),
+                proptest::strategy::Just((0, 0)),
+                (0i32..800, 0i32..600),
+            ],
+            inside_only in proptest::prelude::any::<bool>(),
+            before in 0usize..3,
+        ) {
+            let (w, h) = geometry;
+            let events: Vec<fb::Event> = events
+                .into_iter()
+                .map(|(t, x, y, on)| if inside_only {
+                    // Inside a nonempty array, so that most cases take the fast path to the end.
+                    fb::Event { t, x: x.rem_euclid(w.clamp(1, 700) as i16), y: y.rem_euclid(h.clamp(1, 500) as i16), on }
+                } else {
+                    fb::Event { t, x, y, on }
+                })
+                .collect();
+            let mut builder = planus::Builder::new();
+            let packet = fb::EventPacket::create(&mut builder, &events[..]);
+            let finished = builder.finish(packet, None).to_vec();
+            let mut prefixed = Vec::new();
+            with_identifier(&finished, b"EVTS", true, &mut prefixed);
+            let buf = &prefixed[4..];
+            let elements = fb::EventPacketRef::read_as_root(buf)
+                .expect("reads")
+                .elements()
+                .expect("valid")
+                .expect("present");
+            let raw = event_vector(buf).expect("found by hand");
+            proptest::prop_assert!(agrees(raw, elements));
+            let old = vec![Event::new(-1, 1, 2, Polarity::On); before];
+            let (mut fast, mut plain) = (old.clone(), old.clone());
+            let r = decode_elements(elements, w, h, &mut plain);
+            proptest::prop_assert_eq!(decode_raw_events(raw, w, h, &mut fast), r.is_ok());
+            if r.is_ok() {
+                proptest::prop_assert_eq!(&fast, &plain);
+            } else {
+                proptest::prop_assert_eq!(&fast, &old);
+            }
+        }
     }
 }

@@ -129,12 +129,39 @@ struct Clock {
 /// Records per block of the fast path: 8 KiB, which stays in L1 if it is decoded again.
 const BLOCK: usize = 1024;
 
-/// Decodes the 8-byte records of `bytes` into `out`. A block of records is written in one pass
+/// Decodes the 8-byte records of `bytes` into `out`: through [`simd`]'s AVX2 kernel where the
+/// CPU has AVX2 (checked at run time), else through [`decode_blocks`]. Returns the index of a
+/// record with a bad polarity, and the polarity.
+fn decode(bytes: &[u8], clock: &mut Clock, out: &mut Vec<Event>) -> Result<(), (usize, u32)> {
+    out.reserve(bytes.len() / RECORD);
+    #[cfg(target_arch = "x86_64")]
+    if simd::available() {
+        let mut at = 0;
+        while at + RECORD <= bytes.len() {
+            at += simd::run(&bytes[at..], clock, out);
+            if at + RECORD <= bytes.len() {
+                // The record the kernel stopped at (the first, one whose time steps back, a
+                // bad polarity, or one of the last three), on the plain path.
+                decode_plain(&bytes[at..at + RECORD], clock, out)
+                    .map_err(|(i, p)| (at / RECORD + i, p))?;
+                at += RECORD;
+            }
+        }
+        return Ok(());
+    }
+    decode_blocks(bytes, clock, out)
+}
+
+/// Decodes the 8-byte records of `bytes` into `out` without SIMD. A block of records is written in one pass
 /// without per-record branches, capacity checks or error paths, on the assumption that it is
 /// clean (every polarity 0 or 1, no wrap-around, a time already known), which the same pass
 /// checks; a block that is not (nearly none) is taken back and decoded by [`decode_plain`].
 /// Returns the index of a record with a bad polarity, and the polarity.
-fn decode(bytes: &[u8], clock: &mut Clock, out: &mut Vec<Event>) -> Result<(), (usize, u32)> {
+fn decode_blocks(
+    bytes: &[u8],
+    clock: &mut Clock,
+    out: &mut Vec<Event>,
+) -> Result<(), (usize, u32)> {
     out.reserve(bytes.len() / RECORD);
     for (b, block) in bytes.chunks(BLOCK * RECORD).enumerate() {
         let start = out.len();
@@ -166,6 +193,112 @@ fn decode(bytes: &[u8], clock: &mut Clock, out: &mut Vec<Event>) -> Result<(), (
         }
     }
     Ok(())
+}
+
+/// The AVX2 kernel for DAT records (x86_64 only).
+///
+/// Unsafe code, allowed here alone: the AVX2 intrinsics' loads and stores take raw pointers,
+/// the kernel writes whole groups of four events into the output's spare capacity and then
+/// sets its length, and calling the `avx2` function needs the run-time check first.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod simd {
+    use std::arch::x86_64::*;
+
+    use super::{Clock, RECORD};
+    use crate::event::Event;
+
+    // The stores below write an event as [t_us][x][y][polarity][3 bytes of padding].
+    const _: () = assert!(
+        std::mem::size_of::<Event>() == 16
+            && std::mem::offset_of!(Event, t_us) == 0
+            && std::mem::offset_of!(Event, x) == 8
+            && std::mem::offset_of!(Event, y) == 10
+            && std::mem::offset_of!(Event, polarity) == 12
+    );
+
+    /// Whether this CPU runs the kernel (cached by std after the first call).
+    #[inline]
+    pub(super) fn available() -> bool {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+
+    /// Decodes the longest prefix of `bytes` whose records are clean (polarity 0 or 1, each
+    /// time at or after the one before, so no wrap-around), four records at a time, into
+    /// `out`; returns the bytes consumed (a multiple of 32). It needs a time already known and
+    /// leaves the rest (the first unclean group, fewer than four records) to the plain path.
+    pub(super) fn run(bytes: &[u8], clock: &mut Clock, out: &mut Vec<Event>) -> usize {
+        if clock.last_ts.is_none() || bytes.len() < 4 * RECORD {
+            return 0;
+        }
+        assert!(out.capacity() - out.len() >= bytes.len() / RECORD);
+        // SAFETY: `available()` is true when the caller's cfg branch runs this (checked in
+        // `decode`), and the capacity holds a slot for every record, as asserted.
+        unsafe { run_avx2(bytes, clock, out) }
+    }
+
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2(bytes: &[u8], clock: &mut Clock, out: &mut Vec<Event>) -> usize {
+        let Some(last) = clock.last_ts else {
+            return 0;
+        };
+        let epoch = _mm256_set1_epi64x(clock.epoch_us);
+        let low32 = _mm256_set1_epi64x(0xFFFF_FFFF);
+        let m14 = _mm256_set1_epi64x(0x3FFF);
+        let one = _mm256_set1_epi64x(1);
+        let zero = _mm256_setzero_si256();
+        // Its 32-bit lane 0 holds the time of the record before the group.
+        let mut prev = _mm256_set1_epi64x(i64::from(last));
+        let mut len = out.len();
+        let mut at = 0;
+        let dst = out.as_mut_ptr();
+        while at + 4 * RECORD <= bytes.len() {
+            // 64-bit lane i: record i, its time in the low half and its address in the high.
+            // SAFETY: `at + 32 <= bytes.len()`: the 32 bytes lie inside `bytes`.
+            let v = unsafe { _mm256_loadu_si256(bytes.as_ptr().add(at).cast()) };
+            // [r3, r0, r1, r2], then r3 replaced by the record before the group: each record's
+            // predecessor, whose time must not be later (unsigned) than its own.
+            let rotated = _mm256_permute4x64_epi64(v, 0b10_01_00_11);
+            let before = _mm256_blend_epi32(rotated, prev, 0b0000_0011);
+            let on_time = _mm256_cmpeq_epi32(_mm256_max_epu32(v, before), v);
+            let polarity_ok = _mm256_cmpeq_epi32(_mm256_srli_epi32(v, 29), zero);
+            let clean = _mm256_movemask_epi8(_mm256_blend_epi32(on_time, polarity_ok, 0b1010_1010));
+            let t = _mm256_add_epi64(_mm256_and_si256(v, low32), epoch);
+            let a = _mm256_srli_epi64(v, 32);
+            let x = _mm256_and_si256(a, m14);
+            let y = _mm256_and_si256(_mm256_srli_epi64(a, 14), m14);
+            let p = _mm256_and_si256(_mm256_srli_epi64(a, 28), one);
+            let f = _mm256_or_si256(
+                _mm256_or_si256(x, _mm256_slli_epi64(y, 16)),
+                _mm256_slli_epi64(p, 32),
+            );
+            let e02 = _mm256_unpacklo_epi64(t, f);
+            let e13 = _mm256_unpackhi_epi64(t, f);
+            // SAFETY: `len + 4 <= capacity`: every record up to `at` made one event, the
+            // capacity has a slot for every record, and `at + 32 <= bytes.len()`. The stores
+            // fill whole slots; a group that is not clean is not counted in the length and is
+            // overwritten later.
+            unsafe {
+                let o = dst.add(len).cast::<__m256i>();
+                _mm256_storeu_si256(o, _mm256_permute2x128_si256(e02, e13, 0x20));
+                _mm256_storeu_si256(o.add(1), _mm256_permute2x128_si256(e02, e13, 0x31));
+            }
+            if clean != -1 {
+                break;
+            }
+            len += 4;
+            at += 4 * RECORD;
+            prev = rotated;
+        }
+        // SAFETY: the first `len` slots are initialised: the old length, then the clean groups
+        // stored above, counted only once stored.
+        unsafe { out.set_len(len) };
+        if at > 0 {
+            let r = &bytes[at - RECORD..at - RECORD + 4];
+            clock.last_ts = Some(u32::from_le_bytes([r[0], r[1], r[2], r[3]]));
+        }
+        at
+    }
 }
 
 /// The plain decoding of DAT records, one record at a time: the reference [`decode`] is
@@ -302,21 +435,36 @@ mod tests {
         assert_eq!(decode(&b, &mut clock, &mut out), Err((1, 2)));
     }
 
+    /// The AVX2 kernel is what `decode` runs here, so the agreement test below checks it; a
+    /// processor without AVX2 fails this rather than passing on the scalar path alone.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_kernel_is_exercised() {
+        assert!(
+            simd::available(),
+            "this test compares the AVX2 kernel and needs a processor with AVX2"
+        );
+    }
+
     proptest! {
-        /// The blocked fast path and the plain loop agree on every stream, wrap-arounds, bad
-        /// polarities and block boundaries included.
+        /// The AVX2 and blocked fast paths and the plain loop agree on every stream, wrap-arounds, bad
+        /// polarities, block boundaries and the split points of the reader's calls included.
         #[test]
         fn fast_decoder_agrees_with_the_plain_one(
             start in proptest::option::of(any::<u32>()),
+            jumps in prop_oneof![Just(8u32), Just(400)],
+            bad in prop_oneof![Just(50u32), Just(3000)],
             steps in proptest::collection::vec(
-                (prop_oneof![8 => 0u32..5, 1 => any::<u32>()], any::<u32>(),
-                 prop_oneof![50 => 0u32..2, 1 => 2u32..16]),
+                (0u32..1000, 0u32..5, any::<u32>(), any::<u32>(), 0u32..1000, 2u32..16),
                 0..3000,
             ),
+            cuts in proptest::collection::vec(1usize..700, 1..5),
         ) {
             let mut t = start.unwrap_or(0);
-            let rs: Vec<(u32, u32)> = steps.iter().map(|&(dt, a, p)| {
-                t = t.wrapping_add(dt);
+            let rs: Vec<(u32, u32)> = steps.iter().map(|&(j, dt, far, a, b, p)| {
+                // A small step forward, or (1 in `jumps`) any: back, forward, or a wrap.
+                t = t.wrapping_add(if j * jumps < 1000 { far } else { dt });
+                let p = if b * bad < 1000 { p } else { a >> 31 };
                 (t, (a & 0x0FFF_FFFF) | p << 28)
             }).collect();
             let b = records(&rs);
@@ -326,10 +474,35 @@ mod tests {
             let r1 = decode(&b, &mut c1, &mut o1);
             let r2 = decode_plain(&b, &mut c2, &mut o2);
             prop_assert_eq!(r1, r2);
-            prop_assert_eq!(o1, o2);
+            prop_assert_eq!(&o1, &o2);
             if r2.is_ok() {
                 prop_assert_eq!(c1.last_ts, c2.last_ts);
                 prop_assert_eq!(c1.epoch_us, c2.epoch_us);
+            }
+            // The scalar blocked path too (what a CPU without AVX2 runs).
+            let mut c3 = init;
+            let mut o3 = Vec::new();
+            prop_assert_eq!(decode_blocks(&b, &mut c3, &mut o3), r2);
+            prop_assert_eq!(&o3, &o2);
+            if r2.is_ok() {
+                prop_assert_eq!((c3.last_ts, c3.epoch_us), (c2.last_ts, c2.epoch_us));
+            }
+            // In pieces, the clock carried between calls, as the reader feeds it.
+            let (mut c4, mut o4, mut at) = (init, Vec::new(), 0);
+            for &n in cuts.iter().cycle() {
+                if at >= rs.len() {
+                    break;
+                }
+                let end = (at + n).min(rs.len());
+                if let Err((i, p)) = decode(&b[at * RECORD..end * RECORD], &mut c4, &mut o4) {
+                    prop_assert_eq!(Err((at + i, p)), r2);
+                    break;
+                }
+                at = end;
+            }
+            prop_assert_eq!(&o4, &o2);
+            if r2.is_ok() {
+                prop_assert_eq!((c4.last_ts, c4.epoch_us), (c2.last_ts, c2.epoch_us));
             }
         }
     }
