@@ -34,8 +34,12 @@ cargo build --release -q -p evade-rigs --example read_speed
 # BENCH_BASELINE=path/to/an/older/read_speed also times that build's readers (printed to
 # stderr), for a before/after in the same run.
 # BENCH_INFO=0 leaves out the `evade info` column (and the long release build of the binary).
+# BENCH_EVADE=path/to/evade times that binary's `evade info` (for example the onboard build,
+# `cargo build --release --no-default-features`) instead of building the default one.
 evade_bin="-"
-if [ "${BENCH_INFO:-1}" != 0 ]; then
+if [ -n "${BENCH_EVADE:-}" ]; then
+  evade_bin="$BENCH_EVADE"
+elif [ "${BENCH_INFO:-1}" != 0 ]; then
   cargo build --release -q --bin evade
   evade_bin="$target/release/evade"
 fi

@@ -153,19 +153,27 @@ def table(bench_dir, example, evade_bin, repeats, baseline=None):
     rows = []
     for fmt, name in FILES.items():
         path = str(Path(bench_dir) / name)
-        # One untimed run first: the first process after the previous format's peers (which
-        # free hundreds of MB) sometimes ran at 4 KiB-page speed in every repeat; the peers'
-        # own first call (imports, first allocations) is within their best-of-N likewise.
-        child_cpu([example, "read", path, "1"])
-        out = json.loads(child_cpu([example, "read", path, str(repeats)])[2])
+        # One untimed run first, then the best of three processes: the first process after
+        # the previous format's peers (which free hundreds of MB) sometimes ran at 4 KiB-page
+        # speed in every repeat, and now and then a later one did too (2-4x slower, with the
+        # same binary 1x in the processes around it); each process's best goes to stderr, so
+        # such a process shows. The peers' own first call (imports, first allocations) is
+        # within their best-of-N likewise.
+        def best_process(binary, *flags):
+            child_cpu([binary, "read", path, "1"])
+            runs = [json.loads(child_cpu([binary, "read", path, str(repeats), *flags])[2])
+                    for _ in range(3)]
+            return min(runs, key=lambda r: r["best_cpu_s"]), [r["best_cpu_s"] for r in runs]
+
+        out, spread = best_process(example)
         ours = out["best_cpu_s"]
         # faery streams chunks and keeps none: evade's like for like is batch by batch.
-        drain = json.loads(child_cpu([example, "read", path, str(repeats), "--drain"])[2])
-        print(f"{fmt}: evade batch by batch, nothing kept {drain['best_cpu_s']:.4f} s",
+        drain, _ = best_process(example, "--drain")
+        print(f"{fmt}: evade batch by batch, nothing kept {drain['best_cpu_s']:.4f} s; "
+              f"read_all per process {', '.join(f'{t:.4f}' for t in spread)} s",
               file=sys.stderr)
         if baseline:
-            child_cpu([baseline, "read", path, "1"])
-            before = json.loads(child_cpu([baseline, "read", path, str(repeats)])[2])["best_cpu_s"]
+            before = best_process(baseline)[0]["best_cpu_s"]
             print(f"{fmt}: evade before {before:.4f} s, now {ours:.4f} s", file=sys.stderr)
         info = min(child_cpu([evade_bin, "info", path])[0] for _ in range(repeats)) if evade_bin else None
         peers = []

@@ -69,16 +69,21 @@ impl StreamStats {
         if self.t_first_us.is_none() {
             self.t_first_us = Some(first.t_us);
         }
-        let mut prev = self.t_last_us.unwrap_or(first.t_us);
-        let (mut on, mut max_x, mut max_y) = (0u64, 0u16, 0u16);
-        // Timestamps of the window carried over, then of this batch; `lo` is the oldest one
-        // still within 1 ms of the event at `i`.
+        // Counts and extents, branch-free.
+        let (on, max_x, max_y) = batch
+            .events
+            .iter()
+            .fold((0u64, 0u16, 0u16), |(n, x, y), e| {
+                (n + e.polarity as u64, x.max(e.x), y.max(e.y))
+            });
+        // The window's timestamps: those carried over, then this batch's.
         let carried = self.window.len();
-        self.window.reserve(batch.events.len());
-        let mut lo = 0usize;
-        let mut peak = self.peak_events_per_ms;
-        for (k, e) in batch.events.iter().enumerate() {
-            let t = e.t_us;
+        self.window.extend(batch.events.iter().map(|e| e.t_us));
+        // Backward jumps, each the start of a fresh window: `starts` holds the window index
+        // where each monotonic run of this batch begins.
+        let mut prev = self.t_last_us.unwrap_or(first.t_us);
+        let mut starts = Vec::new();
+        for (k, &t) in self.window[carried..].iter().enumerate() {
             if t < prev {
                 self.backward_jumps += 1;
                 if self.first_backward_jumps.len() < KEPT_JUMPS {
@@ -88,20 +93,24 @@ impl StreamStats {
                         to_us: t,
                     });
                 }
-                // Time went backwards: start a fresh window.
-                lo = carried + k;
+                starts.push(carried + k);
             }
             prev = t;
-            on += e.polarity as u64;
-            max_x = max_x.max(e.x);
-            max_y = max_y.max(e.y);
-            self.window.push(t);
-            let i = carried + k;
-            while self.window[lo] <= t.saturating_sub(1000) {
-                lo += 1;
-            }
-            peak = peak.max((i + 1 - lo) as u64);
         }
+        let ts = &self.window[..];
+        let mut peak = self.peak_events_per_ms;
+        // The carried window is one monotonic run with this batch's first events.
+        let mut lo = 0;
+        let mut from = carried;
+        for end in starts.iter().copied().chain([ts.len()]) {
+            peak = peak.max(run_peak(ts, &mut lo, from, end, peak));
+            lo = end;
+            from = end;
+        }
+        // `lo` at the last event, so that the window keeps the last millisecond.
+        let last = ts[ts.len() - 1];
+        let start = starts.last().copied().unwrap_or(0);
+        let lo = start + ts[start..].partition_point(|&x| x <= last.saturating_sub(1000));
         self.peak_events_per_ms = peak;
         self.events += batch.events.len() as u64;
         self.on += on;
@@ -130,6 +139,36 @@ impl StreamStats {
         let d = self.duration_s();
         if d > 0.0 { self.events as f64 / d } else { 0.0 }
     }
+}
+
+/// Events a block of [`run_peak`] scans together: a block whose every event has fewer events
+/// within 1 ms than the peak so far (bounded by the block's end minus the window's start at
+/// its first event) is skipped.
+const PEAK_BLOCK: usize = 64;
+
+/// The largest number of timestamps of `ts` within `(t - 1000, t]` for `t = ts[i]`, `i` in
+/// `from..end`, where `ts[*lo..end]` does not decrease and `*lo` is where the window of the
+/// event before `from` starts (`from` itself at a fresh run); returns at least `peak` and
+/// leaves `*lo` at or before the window start of the last event. A block of [`PEAK_BLOCK`]
+/// events that cannot beat `peak` costs one binary search instead of a step an event.
+fn run_peak(ts: &[i64], lo: &mut usize, from: usize, end: usize, mut peak: u64) -> u64 {
+    let mut a = from;
+    while a < end {
+        let b = (a + PEAK_BLOCK).min(end);
+        let cut = ts[a].saturating_sub(1000);
+        *lo += ts[*lo..=a].partition_point(|&x| x <= cut);
+        if (b - *lo) as u64 > peak {
+            for (i, &t) in ts.iter().enumerate().take(b).skip(a) {
+                let cut = t.saturating_sub(1000);
+                while ts[*lo] <= cut {
+                    *lo += 1;
+                }
+                peak = peak.max((i + 1 - *lo) as u64);
+            }
+        }
+        a = b;
+    }
+    peak
 }
 
 /// The paper-literal sliding 1 ms window: a queue of the timestamps in `(t - 1000, t]`,
@@ -205,15 +244,21 @@ mod tests {
     proptest! {
         #[test]
         fn agrees_with_the_plain_window(
-            steps in proptest::collection::vec((-1500i64..800, 0u16..400, any::<bool>()), 0..600),
-            cuts in proptest::collection::vec(0usize..600, 0..6),
+            steps in proptest::collection::vec(
+                (-1500i64..800, 0u16..400, any::<bool>(), 0usize..4),
+                0..3000,
+            ),
+            density in proptest::collection::vec(1i64..400, 4),
+            cuts in proptest::collection::vec(0usize..3000, 0..6),
         ) {
             let mut t = 0i64;
             let events: Vec<Event> = steps
                 .iter()
-                .map(|&(dt, x, on)| {
-                    // Mostly forward, sometimes backwards.
-                    t += if dt < -1000 { dt } else { dt.abs() / 4 };
+                .map(|&(dt, x, on, d)| {
+                    // Mostly forward at one of four densities (up to some 400 events in a
+                    // millisecond, so that blocks are both scanned and skipped), sometimes
+                    // backwards.
+                    t += if dt < -1000 { dt } else { dt.abs() / density[d] };
                     Event::new(t, x, x / 3, Polarity::from_on(on))
                 })
                 .collect();
