@@ -208,20 +208,8 @@ mod simd {
     use super::{Clock, RECORD};
     use crate::event::Event;
 
-    // The stores below write an event as [t_us][x][y][polarity][3 bytes of padding].
-    const _: () = assert!(
-        std::mem::size_of::<Event>() == 16
-            && std::mem::offset_of!(Event, t_us) == 0
-            && std::mem::offset_of!(Event, x) == 8
-            && std::mem::offset_of!(Event, y) == 10
-            && std::mem::offset_of!(Event, polarity) == 12
-    );
-
-    /// Whether this CPU runs the kernel (cached by std after the first call).
-    #[inline]
-    pub(super) fn available() -> bool {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
+    // The stores below write an event as `avx2` lays it out.
+    pub(super) use crate::recording::avx2::available;
 
     /// Decodes the longest prefix of `bytes` whose records are clean (polarity 0 or 1, each
     /// time at or after the one before, so no wrap-around), four records at a time, into
@@ -433,17 +421,6 @@ mod tests {
         );
         let b = records(&[(1, 0), (2, 2 << 28)]);
         assert_eq!(decode(&b, &mut clock, &mut out), Err((1, 2)));
-    }
-
-    /// The AVX2 kernel is what `decode` runs here, so the agreement test below checks it; a
-    /// processor without AVX2 fails this rather than passing on the scalar path alone.
-    #[cfg(target_arch = "x86_64")]
-    #[test]
-    fn the_avx2_kernel_is_exercised() {
-        assert!(
-            simd::available(),
-            "this test compares the AVX2 kernel and needs a processor with AVX2"
-        );
     }
 
     proptest! {

@@ -59,8 +59,7 @@ impl Decoder {
         batch: &mut EventBatch,
         max: usize,
     ) -> Result<usize, (usize, String)> {
-        let room = max.saturating_sub(batch.events.len()).max(1);
-        let n = (bytes.len() / 4).min(room);
+        let n = words_to_decode(bytes, batch, max);
         // One slot a word: the kernel writes whole groups into this spare room, and `room`
         // bounds the events the n words can make.
         batch.events.reserve(n);
@@ -145,6 +144,14 @@ impl Decoder {
     }
 }
 
+/// How many whole words of `bytes` one [`Decoder::decode`] call takes: all of them, or as
+/// many as `batch` has room for below `max` pixel events (a word makes at most one), and at
+/// least one so that a full batch still moves on.
+fn words_to_decode(bytes: &[u8], batch: &EventBatch, max: usize) -> usize {
+    let room = max.saturating_sub(batch.events.len()).max(1);
+    (bytes.len() / 4).min(room)
+}
+
 /// The AVX2 kernel for runs of CD words (x86_64 only).
 ///
 /// Unsafe code, allowed here alone: the AVX2 intrinsics' loads and stores take raw pointers,
@@ -158,20 +165,8 @@ mod simd {
     use super::{Decoder, HIGH_HALF_RANGE};
     use crate::event::Event;
 
-    // The stores below write an event as [t_us][x][y][polarity][3 bytes of padding].
-    const _: () = assert!(
-        std::mem::size_of::<Event>() == 16
-            && std::mem::offset_of!(Event, t_us) == 0
-            && std::mem::offset_of!(Event, x) == 8
-            && std::mem::offset_of!(Event, y) == 10
-            && std::mem::offset_of!(Event, polarity) == 12
-    );
-
-    /// Whether this CPU runs the kernel (cached by std after the first call).
-    #[inline]
-    pub(super) fn available() -> bool {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
+    // The stores below write an event as `avx2` lays it out.
+    pub(super) use crate::recording::avx2::available;
 
     /// Decodes the longest prefix of `words` made of CD words inside the geometry and
     /// EVT_TIME_HIGH and OTHERS/CONTINUED words, in groups of eight, into `out`; returns the
@@ -386,8 +381,7 @@ mod tests {
         batch: &mut EventBatch,
         max: usize,
     ) -> Result<usize, (usize, String)> {
-        let room = max.saturating_sub(batch.events.len()).max(1);
-        let n = (bytes.len() / 4).min(room);
+        let n = words_to_decode(bytes, batch, max);
         d.decode_plain(&bytes[..n * 4], batch)?;
         Ok(n * 4)
     }
@@ -431,17 +425,6 @@ mod tests {
             }
             ws
         })
-    }
-
-    /// The AVX2 kernel is what `decode` runs here, so `kernel_agrees_with_plain` checks it; a
-    /// processor without AVX2 fails this rather than passing on the plain path alone.
-    #[cfg(target_arch = "x86_64")]
-    #[test]
-    fn the_avx2_kernel_is_exercised() {
-        assert!(
-            simd::available(),
-            "this test compares the AVX2 kernel and needs a processor with AVX2"
-        );
     }
 
     proptest! {
