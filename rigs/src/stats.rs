@@ -83,7 +83,15 @@ impl StreamStats {
         // where each monotonic run of this batch begins.
         let mut prev = self.t_last_us.unwrap_or(first.t_us);
         let mut starts = Vec::new();
-        for (k, &t) in self.window[carried..].iter().enumerate() {
+        // Whether any timestamp steps back, in a pass without early exit (so it vectorises);
+        // the places are looked for only then.
+        let fresh = &self.window[carried..];
+        let back = fresh
+            .windows(2)
+            .fold(fresh[0] < prev, |b, w| b | (w[1] < w[0]));
+        let scanned = if back { fresh } else { &[] };
+        prev = if back { prev } else { fresh[fresh.len() - 1] };
+        for (k, &t) in scanned.iter().enumerate() {
             if t < prev {
                 self.backward_jumps += 1;
                 if self.first_backward_jumps.len() < KEPT_JUMPS {
@@ -141,30 +149,35 @@ impl StreamStats {
     }
 }
 
-/// Events a block of [`run_peak`] scans together: a block whose every event has fewer events
-/// within 1 ms than the peak so far (bounded by the block's end minus the window's start at
-/// its first event) is skipped.
-const PEAK_BLOCK: usize = 64;
+/// Events [`run_peak`] steps through one by one where the window is as full as the peak.
+const PEAK_BLOCK: usize = 16;
 
 /// The largest number of timestamps of `ts` within `(t - 1000, t]` for `t = ts[i]`, `i` in
 /// `from..end`, where `ts[*lo..end]` does not decrease and `*lo` is where the window of the
 /// event before `from` starts (`from` itself at a fresh run); returns at least `peak` and
-/// leaves `*lo` at or before the window start of the last event. A block of [`PEAK_BLOCK`]
-/// events that cannot beat `peak` costs one binary search instead of a step an event.
+/// leaves `*lo` at or before the window start of the last event.
+///
+/// Where the window at event `a` holds `h` events fewer than the peak so far, none of the
+/// next `h` events can beat it (each adds at most one), so they are skipped after one binary
+/// search; only where the window is as full as the peak are events stepped through one by
+/// one ([`PEAK_BLOCK`] at a time).
 fn run_peak(ts: &[i64], lo: &mut usize, from: usize, end: usize, mut peak: u64) -> u64 {
     let mut a = from;
     while a < end {
-        let b = (a + PEAK_BLOCK).min(end);
         let cut = ts[a].saturating_sub(1000);
         *lo += ts[*lo..=a].partition_point(|&x| x <= cut);
-        if (b - *lo) as u64 > peak {
-            for (i, &t) in ts.iter().enumerate().take(b).skip(a) {
-                let cut = t.saturating_sub(1000);
-                while ts[*lo] <= cut {
-                    *lo += 1;
-                }
-                peak = peak.max((i + 1 - *lo) as u64);
+        let count = (a + 1 - *lo) as u64;
+        if count < peak {
+            a += (peak - count) as usize;
+            continue;
+        }
+        let b = (a + PEAK_BLOCK).min(end);
+        for (i, &t) in ts.iter().enumerate().take(b).skip(a) {
+            let cut = t.saturating_sub(1000);
+            while ts[*lo] <= cut {
+                *lo += 1;
             }
+            peak = peak.max((i + 1 - *lo) as u64);
         }
         a = b;
     }
