@@ -51,7 +51,8 @@ pub struct StreamStats {
     /// Largest y seen plus one.
     pub max_y_plus_one: u16,
     /// Timestamps of the last millisecond before the current batch (those still in the
-    /// window), oldest first, followed by the current batch's while it is scanned.
+    /// window), oldest first; the batch's first events, whose windows reach back into it,
+    /// are appended while they are scanned.
     #[serde(skip)]
     window: Vec<i64>,
 }
@@ -63,70 +64,91 @@ impl StreamStats {
     /// Adds a batch.
     pub fn add(&mut self, batch: &EventBatch) {
         self.special += batch.specials.len() as u64;
-        let Some(first) = batch.events.first() else {
+        let ev = &batch.events[..];
+        let (Some(first), Some(last)) = (ev.first(), ev.last()) else {
             return;
         };
         if self.t_first_us.is_none() {
             self.t_first_us = Some(first.t_us);
         }
-        // Counts and extents, branch-free.
-        let (on, max_x, max_y) = batch
-            .events
-            .iter()
-            .fold((0u64, 0u16, 0u16), |(n, x, y), e| {
-                (n + e.polarity as u64, x.max(e.x), y.max(e.y))
-            });
-        // The window's timestamps: those carried over, then this batch's.
-        let carried = self.window.len();
-        self.window.extend(batch.events.iter().map(|e| e.t_us));
-        // Backward jumps, each the start of a fresh window: `starts` holds the window index
-        // where each monotonic run of this batch begins.
-        let mut prev = self.t_last_us.unwrap_or(first.t_us);
+        let before = self.t_last_us.unwrap_or(first.t_us);
+        // Counts, extents and whether any timestamp steps back, in one pass without branches
+        // or early exit; the places of the steps back are looked for only when there are some.
+        let (on, max_x, max_y, back, _) = ev.iter().fold(
+            (0u64, 0u16, 0u16, false, before),
+            |(n, x, y, back, prev), e| {
+                let t = e.t_us;
+                (
+                    n + e.polarity as u64,
+                    x.max(e.x),
+                    y.max(e.y),
+                    back | (t < prev),
+                    t,
+                )
+            },
+        );
+        // Each backward jump starts a fresh window: `starts` holds the index where each
+        // monotonic run of this batch after the first begins.
         let mut starts = Vec::new();
-        // Whether any timestamp steps back, in a pass without early exit (so it vectorises);
-        // the places are looked for only then.
-        let fresh = &self.window[carried..];
-        let back = fresh
-            .windows(2)
-            .fold(fresh[0] < prev, |b, w| b | (w[1] < w[0]));
-        let scanned = if back { fresh } else { &[] };
-        prev = if back { prev } else { fresh[fresh.len() - 1] };
-        for (k, &t) in scanned.iter().enumerate() {
-            if t < prev {
-                self.backward_jumps += 1;
-                if self.first_backward_jumps.len() < KEPT_JUMPS {
-                    self.first_backward_jumps.push(BackwardJump {
-                        index: self.events + k as u64,
-                        from_us: prev,
-                        to_us: t,
-                    });
+        if back {
+            let mut prev = before;
+            for (k, e) in ev.iter().enumerate() {
+                if e.t_us < prev {
+                    self.backward_jumps += 1;
+                    if self.first_backward_jumps.len() < KEPT_JUMPS {
+                        self.first_backward_jumps.push(BackwardJump {
+                            index: self.events + k as u64,
+                            from_us: prev,
+                            to_us: e.t_us,
+                        });
+                    }
+                    starts.push(k);
                 }
-                starts.push(carried + k);
+                prev = e.t_us;
             }
-            prev = t;
         }
-        let ts = &self.window[..];
         let mut peak = self.peak_events_per_ms;
-        // The carried window is one monotonic run with this batch's first events.
+        // The first run continues the carried window (the last millisecond before this batch,
+        // empty after a jump at the batch's first event). Its first `m` events' windows reach
+        // back into it: those are scanned over the carried timestamps followed by theirs; the
+        // rest, like every later run, over the batch alone.
+        let first_end = starts.first().copied().unwrap_or(ev.len());
+        let carried_last = self.window.last().copied();
+        let m = carried_last.map_or(0, |c| {
+            ev[..first_end].partition_point(|e| e.t_us.saturating_sub(1000) < c)
+        });
+        if m > 0 {
+            let carried = self.window.len();
+            self.window.extend(ev[..m].iter().map(|e| e.t_us));
+            peak = run_peak(&self.window, |&t| t, &mut 0, carried, carried + m, peak);
+            self.window.truncate(carried);
+        }
+        let mut from = m;
         let mut lo = 0;
-        let mut from = carried;
-        for end in starts.iter().copied().chain([ts.len()]) {
-            peak = peak.max(run_peak(ts, &mut lo, from, end, peak));
+        for end in starts.iter().copied().chain([ev.len()]) {
+            peak = run_peak(ev, |e| e.t_us, &mut lo, from, end, peak);
             lo = end;
             from = end;
         }
-        // `lo` at the last event, so that the window keeps the last millisecond.
-        let last = ts[ts.len() - 1];
+        // The new carried window: the last millisecond of the last run, and of the old window
+        // too where the batch is one run shorter than that.
+        let cut = last.t_us.saturating_sub(1000);
         let start = starts.last().copied().unwrap_or(0);
-        let lo = start + ts[start..].partition_point(|&x| x <= last.saturating_sub(1000));
+        let keep = start + ev[start..].partition_point(|e| e.t_us <= cut);
+        if starts.is_empty() && keep == 0 {
+            let old = self.window.partition_point(|&t| t <= cut);
+            self.window.drain(..old);
+        } else {
+            self.window.clear();
+        }
+        self.window.extend(ev[keep..].iter().map(|e| e.t_us));
         self.peak_events_per_ms = peak;
-        self.events += batch.events.len() as u64;
+        self.events += ev.len() as u64;
         self.on += on;
         self.off = self.events - self.on;
         self.max_x_plus_one = self.max_x_plus_one.max(max_x.saturating_add(1));
         self.max_y_plus_one = self.max_y_plus_one.max(max_y.saturating_add(1));
-        self.t_last_us = Some(prev);
-        self.window.drain(..lo);
+        self.t_last_us = Some(last.t_us);
     }
 
     /// Whether no timestamp ever decreased.
@@ -152,8 +174,8 @@ impl StreamStats {
 /// Events [`run_peak`] steps through one by one where the window is as full as the peak.
 const PEAK_BLOCK: usize = 16;
 
-/// The largest number of timestamps of `ts` within `(t - 1000, t]` for `t = ts[i]`, `i` in
-/// `from..end`, where `ts[*lo..end]` does not decrease and `*lo` is where the window of the
+/// The largest number of timestamps of `ts` (`t_us` of each) within `(t - 1000, t]` for
+/// `t` that of `ts[i]`, `i` in `from..end`, where `ts[*lo..end]`'s do not decrease and `*lo` is where the window of the
 /// event before `from` starts (`from` itself at a fresh run); returns at least `peak` and
 /// leaves `*lo` at or before the window start of the last event.
 ///
@@ -161,20 +183,27 @@ const PEAK_BLOCK: usize = 16;
 /// next `h` events can beat it (each adds at most one), so they are skipped after one binary
 /// search; only where the window is as full as the peak are events stepped through one by
 /// one ([`PEAK_BLOCK`] at a time).
-fn run_peak(ts: &[i64], lo: &mut usize, from: usize, end: usize, mut peak: u64) -> u64 {
+fn run_peak<T>(
+    ts: &[T],
+    t_us: impl Fn(&T) -> i64 + Copy,
+    lo: &mut usize,
+    from: usize,
+    end: usize,
+    mut peak: u64,
+) -> u64 {
     let mut a = from;
     while a < end {
-        let cut = ts[a].saturating_sub(1000);
-        *lo += ts[*lo..=a].partition_point(|&x| x <= cut);
+        let cut = t_us(&ts[a]).saturating_sub(1000);
+        *lo += ts[*lo..=a].partition_point(|x| t_us(x) <= cut);
         let count = (a + 1 - *lo) as u64;
         if count < peak {
             a += (peak - count) as usize;
             continue;
         }
         let b = (a + PEAK_BLOCK).min(end);
-        for (i, &t) in ts.iter().enumerate().take(b).skip(a) {
-            let cut = t.saturating_sub(1000);
-            while ts[*lo] <= cut {
+        for (i, t) in ts.iter().enumerate().take(b).skip(a) {
+            let cut = t_us(t).saturating_sub(1000);
+            while t_us(&ts[*lo]) <= cut {
                 *lo += 1;
             }
             peak = peak.max((i + 1 - *lo) as u64);
@@ -262,7 +291,7 @@ mod tests {
                 0..3000,
             ),
             density in proptest::collection::vec(1i64..400, 4),
-            cuts in proptest::collection::vec(0usize..3000, 0..6),
+            cuts in proptest::collection::vec(0usize..3000, 0..60),
         ) {
             let mut t = 0i64;
             let events: Vec<Event> = steps
