@@ -1,5 +1,6 @@
-//! Decoding speed of every reader and of the DVS128 word decoder, in events per second
-//! (criterion's throughput), from bytes already in memory on one core.
+//! Decoding speed of every reader and of the DVS128 word decoder, and the speed of `evade
+//! info`'s statistics pass, in events per second (criterion's throughput), from bytes or
+//! events already in memory on one core.
 
 use std::hint::black_box;
 use std::path::Path;
@@ -9,7 +10,7 @@ use evade_rigs::dvs128::decode::{Decoder, WRAP_WORD, encode_event_word};
 use evade_rigs::recording::aedat4::{self, Compression};
 use evade_rigs::recording::{AtomicFile, EventReader, EventWriter, Format, WriteOptions};
 use evade_rigs::recording::{aedat2, dat, raw, text};
-use evade_rigs::{Event, EventBatch, Polarity};
+use evade_rigs::{Event, EventBatch, Polarity, StreamStats};
 
 const N: usize = 2_000_000;
 
@@ -162,5 +163,39 @@ fn readers(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, readers);
+/// `StreamStats::add` over the stream in batches of the readers' size: at its 1-3 µs spacing
+/// the busiest millisecond holds some 500 events; and the same events 20 times denser (about
+/// 10,000 in a millisecond), where the window is longer than a batch.
+fn statistics(c: &mut Criterion) {
+    let mut g = c.benchmark_group("statistics");
+    g.throughput(Throughput::Elements(N as u64));
+    g.sample_size(20);
+    let all = events();
+    let mut dense = all.clone();
+    for e in &mut dense.events {
+        e.t_us /= 20;
+    }
+    for (name, stream) in [("stream_stats", &all), ("stream_stats_dense", &dense)] {
+        let batches: Vec<EventBatch> = stream
+            .events
+            .chunks(EventBatch::DEFAULT_CAPACITY)
+            .map(|c| EventBatch {
+                events: c.to_vec(),
+                specials: vec![],
+            })
+            .collect();
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let mut s = StreamStats::default();
+                for batch in &batches {
+                    s.add(batch);
+                }
+                black_box(s.peak_events_per_ms)
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, readers, statistics);
 criterion_main!(benches);
