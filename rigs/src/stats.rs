@@ -365,6 +365,24 @@ mod tests {
         assert_eq!((s.max_x_plus_one, s.max_y_plus_one), (4, 5));
     }
 
+    /// The window is `(t - 1000, t]`: events exactly 1 ms apart are never in one window,
+    /// 999 µs apart they are, in one batch or across two.
+    #[test]
+    fn the_window_is_open_at_one_millisecond() {
+        for (times, peak) in [(&[0i64, 1000, 2000][..], 1), (&[0, 999, 1999][..], 2)] {
+            for cut in 0..=times.len() {
+                let mut s = StreamStats::default();
+                for part in [&times[..cut], &times[cut..]] {
+                    let mut b = EventBatch::default();
+                    b.events
+                        .extend(part.iter().map(|&t| Event::new(t, 0, 0, Polarity::On)));
+                    s.add(&b);
+                }
+                assert_eq!(s.peak_events_per_ms, peak, "{times:?} cut at {cut}");
+            }
+        }
+    }
+
     #[test]
     fn jump_across_batches() {
         let mut s = StreamStats::default();
