@@ -120,14 +120,13 @@ impl StreamStats {
         if m > 0 {
             let carried = self.window.len();
             self.window.extend(ev[..m].iter().map(|e| e.t_us));
-            peak = run_peak(&self.window, |&t| t, &mut 0, carried, carried + m, peak);
+            peak = run_peak(&self.window, |&t| t, 0, carried, carried + m, peak);
             self.window.truncate(carried);
         }
-        let mut from = m;
-        let mut lo = 0;
+        let (mut run, mut from) = (0, m);
         for end in starts.iter().copied().chain([ev.len()]) {
-            peak = run_peak(ev, |e| e.t_us, &mut lo, from, end, peak);
-            lo = end;
+            peak = run_peak(ev, |e| e.t_us, run, from, end, peak);
+            run = end;
             from = end;
         }
         // The new carried window: the last millisecond of the last run, and of the old window
@@ -174,10 +173,9 @@ impl StreamStats {
 /// Events [`run_peak`] steps through one by one where the window is as full as the peak.
 const PEAK_BLOCK: usize = 16;
 
-/// The largest number of timestamps of `ts` (`t_us` of each) within `(t - 1000, t]` for
-/// `t` that of `ts[i]`, `i` in `from..end`, where `ts[*lo..end]`'s do not decrease and `*lo` is where the window of the
-/// event before `from` starts (`from` itself at a fresh run); returns at least `peak` and
-/// leaves `*lo` at or before the window start of the last event.
+/// The largest number of timestamps of `ts` (`t_us` of each) within `(t - 1000, t]` for `t`
+/// that of `ts[i]`, `i` in `from..end`, and at least `peak`, where `ts[run..end]` is one run
+/// whose times do not decrease (`run <= from`).
 ///
 /// Where the window at event `a` holds `h` events fewer than the peak so far, none of the
 /// next `h` events can beat it (each adds at most one), so they are skipped after one binary
@@ -185,17 +183,19 @@ const PEAK_BLOCK: usize = 16;
 /// one ([`PEAK_BLOCK`] at a time).
 fn run_peak<T>(
     ts: &[T],
-    t_us: impl Fn(&T) -> i64 + Copy,
-    lo: &mut usize,
+    t_us: impl Fn(&T) -> i64,
+    run: usize,
     from: usize,
     end: usize,
     mut peak: u64,
 ) -> u64 {
+    // Where the window of the event at hand starts, or before it.
+    let mut lo = run;
     let mut a = from;
     while a < end {
         let cut = t_us(&ts[a]).saturating_sub(1000);
-        *lo += ts[*lo..=a].partition_point(|x| t_us(x) <= cut);
-        let count = (a + 1 - *lo) as u64;
+        lo += ts[lo..=a].partition_point(|x| t_us(x) <= cut);
+        let count = (a + 1 - lo) as u64;
         if count < peak {
             a += (peak - count) as usize;
             continue;
@@ -203,10 +203,10 @@ fn run_peak<T>(
         let b = (a + PEAK_BLOCK).min(end);
         for (i, t) in ts.iter().enumerate().take(b).skip(a) {
             let cut = t_us(t).saturating_sub(1000);
-            while t_us(&ts[*lo]) <= cut {
-                *lo += 1;
+            while t_us(&ts[lo]) <= cut {
+                lo += 1;
             }
-            peak = peak.max((i + 1 - *lo) as u64);
+            peak = peak.max((i + 1 - lo) as u64);
         }
         a = b;
     }

@@ -44,7 +44,13 @@ impl Decoder {
 
     #[inline(always)]
     fn t_us(&self, w: u32) -> i64 {
-        self.epoch_us + (((self.high as i64) << 6) | ((w >> 22) & 0x3F) as i64)
+        self.time_base() + ((w >> 22) & 0x3F) as i64
+    }
+
+    /// The time of the current TIME_HIGH word, µs: a CD word's 6 low bits are added to it.
+    #[inline(always)]
+    fn time_base(&self) -> i64 {
+        self.epoch_us + ((self.high as i64) << 6)
     }
 
     /// Decodes the whole words of `bytes` into `batch`, stopping once it holds `max` pixel
@@ -60,8 +66,8 @@ impl Decoder {
         max: usize,
     ) -> Result<usize, (usize, String)> {
         let n = words_to_decode(bytes, batch, max);
-        // One slot a word: the kernel writes whole groups into this spare room, and `room`
-        // bounds the events the n words can make.
+        // One slot a word: the kernel writes whole groups into this spare room, and the n
+        // words make at most n events.
         batch.events.reserve(n);
         let words = &bytes[..n * 4];
         #[cfg(target_arch = "x86_64")]
@@ -162,7 +168,7 @@ fn words_to_decode(bytes: &[u8], batch: &EventBatch, max: usize) -> usize {
 mod simd {
     use std::arch::x86_64::*;
 
-    use super::{Decoder, HIGH_HALF_RANGE};
+    use super::Decoder;
     use crate::event::Event;
 
     // The stores below write an event as `avx2` lays it out.
@@ -195,8 +201,7 @@ mod simd {
         let m3f = _mm256_set1_epi32(0x3F);
         let one = _mm256_set1_epi32(1);
         let zero = _mm256_setzero_si256();
-        let mut base = d.epoch_us + ((d.high as i64) << 6);
-        let mut base_v = _mm256_set1_epi64x(base);
+        let mut base_v = _mm256_set1_epi64x(d.time_base());
         let mut len = out.len();
         let mut at = 0;
         let dst = out.as_mut_ptr();
@@ -246,13 +251,8 @@ mod simd {
             let word = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
             match word >> 28 {
                 0x8 => {
-                    let high = word & 0x0FFF_FFFF;
-                    if high < d.high && d.high - high > HIGH_HALF_RANGE {
-                        d.epoch_us += 1 << 34;
-                    }
-                    d.high = high;
-                    base = d.epoch_us + ((high as i64) << 6);
-                    base_v = _mm256_set1_epi64x(base);
+                    d.time_high(word);
+                    base_v = _mm256_set1_epi64x(d.time_base());
                 }
                 0xE | 0xF => {}
                 _ => break,
