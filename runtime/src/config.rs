@@ -38,6 +38,17 @@ pub struct TrackerConfig {
     /// ball's image is large enough for the paper's test, and its outline's fragments must not
     /// vouch for each other.
     pub vouch_beyond_m: f64,
+    /// ... and down to this activity (at most `min_activity`; equal to it by default). A ball
+    /// heading at one camera barely moves in its image there: that camera sees only the
+    /// image's slow growth, a tenth or less of the other's events (measured on a varied
+    /// dvs128-4mm throw: activity 1-12 where the other camera's tracker had 15-33; the pair
+    /// was first measured 74 ms before entry, 134 ms with this at 5). At 5 (the background
+    /// gives a tracker's few square pixels under 2 in `tau_us` at 1 Hz/px), over the eight
+    /// settings of `tests/acceptance_settings.rs` (100 throws each), 4 more hits were warned
+    /// and 3 more misses (a 4 mm throw passing 1.40 m away, on the true and the calibrated
+    /// rig, and a random-rig varied one at 1.21 m: early tracks whose velocity came out twice
+    /// too fast), so it stays off.
+    pub vouch_min_activity: f64,
     /// Below this radius the uniformity is not required (0: always required), px.
     pub uniformity_min_radius_px: f64,
     /// Allowed radius interval, px.
@@ -103,6 +114,7 @@ impl Default for TrackerConfig {
             min_uniformity: 0.7,
             keep_uniformity: 0.6,
             vouch_beyond_m: 1.5,
+            vouch_min_activity: 15.0,
             uniformity_min_radius_px: 0.0,
             radius_px: (0.3, 40.0),
             sigma_px: (0.0, 20.0),
@@ -576,6 +588,11 @@ impl TrackerConfig {
             self.keep_uniformity,
             self.min_uniformity,
         )?;
+        non_negative(
+            "tracker.vouch_min_activity",
+            self.vouch_min_activity,
+            self.min_activity,
+        )?;
         // Infinite (never) is allowed; NaN and negative depths are not.
         if self.vouch_beyond_m.is_nan() || self.vouch_beyond_m < 0.0 {
             return Err(ConfigError::invalid(
@@ -854,6 +871,14 @@ mod tests {
                 "tracker.vouch_beyond_m",
             ),
             ("tracker:\n  vouch_beyond_m: -1\n", "tracker.vouch_beyond_m"),
+            (
+                "tracker:\n  vouch_min_activity: 20\n",
+                "tracker.vouch_min_activity",
+            ),
+            (
+                "tracker:\n  vouch_min_activity: .nan\n",
+                "tracker.vouch_min_activity",
+            ),
             (
                 "tracker:\n  keep_uniformity: 0.9\n",
                 "tracker.keep_uniformity",

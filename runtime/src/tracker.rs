@@ -236,16 +236,17 @@ impl Tracker {
         self.counted
     }
 
-    /// Whether it would count at `t_us` if it had counted before (`keep_uniformity`): a
-    /// tracker not counting yet, which a counting stereo partner may vouch for at this
-    /// measurement step (`crate::bank::vouched_for`).
+    /// Whether it would count at `t_us` if it had counted before (`keep_uniformity`) with
+    /// activity above `vouch_min_activity` instead of `min_activity`: a tracker not counting
+    /// yet, which a counting stereo partner may vouch for at this measurement step
+    /// (`crate::bank::vouched_for`).
     pub(crate) fn would_keep_counting(&self, t_us: i64, c: &TrackerConfig) -> bool {
         !self.counted
             && Tracker {
                 counted: true,
                 ..*self
             }
-            .is_active(t_us, c)
+            .passes(t_us, c, c.vouch_min_activity)
     }
 
     /// Sets `1/σ` exactly (maintenance).
@@ -368,6 +369,11 @@ impl Tracker {
     /// ball's tracker whose uniformity hovers at the threshold (its outline's events lopsided
     /// along its motion) is not dropped and found again from one measurement step to the next.
     pub fn is_active(&self, t_us: i64, c: &TrackerConfig) -> bool {
+        self.passes(t_us, c, c.min_activity)
+    }
+
+    /// [`Tracker::is_active`] with the activity threshold `min_activity`.
+    fn passes(&self, t_us: i64, c: &TrackerConfig, min_activity: f64) -> bool {
         let variance = self.spread.variance;
         let s = variance.sqrt();
         let vm = variance / self.radius.max(1e-9);
@@ -376,7 +382,7 @@ impl Tracker {
         } else {
             c.min_uniformity
         };
-        self.activity_at(t_us, c.tau_us) > c.min_activity
+        self.activity_at(t_us, c.tau_us) > min_activity
             && (self.radius < c.uniformity_min_radius_px
                 || self.uniformity(c.sectors) > min_uniformity)
             && (c.radius_px.0..=c.radius_px.1).contains(&self.radius)
@@ -509,6 +515,39 @@ mod tests {
             assert_eq!(out.len(), usize::from(vouched), "{n} {partnered}");
             // Not remembered: without its partner it does not count at the next step.
             assert_eq!(trackers[0].recount(0, &c), n >= 5, "{n}");
+        }
+    }
+
+    /// A partner is vouched for down to `vouch_min_activity` (here 5), below `min_activity`
+    /// (15); below the floor it is not; and with the floor at `min_activity` (the default)
+    /// nothing below it is.
+    #[test]
+    fn a_partnered_tracker_is_vouched_for_down_to_the_activity_floor() {
+        let c = TrackerConfig {
+            vouch_min_activity: 5.0,
+            ..TrackerConfig::default()
+        };
+        let with = |a: f64| {
+            let mut t = Tracker::new(0, 50.0, 50.0, 3.0, 0);
+            t.activity = a;
+            t.sectors[..c.sectors].fill(a / c.sectors as f64);
+            t
+        };
+        let floor_at_min = TrackerConfig::default();
+        assert_eq!(floor_at_min.vouch_min_activity, floor_at_min.min_activity);
+        for (a, vouched, vouched_without_floor) in [
+            (20.0, false, false), // counts on its own
+            (10.0, true, false),
+            (5.5, true, false),
+            (4.5, false, false),
+        ] {
+            for (c, want) in [(&c, vouched), (&floor_at_min, vouched_without_floor)] {
+                let mut trackers = [with(a)];
+                trackers[0].recount(0, c);
+                let mut out = Vec::new();
+                crate::bank::vouched_for(&trackers, 0, c, &|_| true, &mut out);
+                assert_eq!(out.len(), usize::from(want), "activity {a}, {c:?}");
+            }
         }
     }
 

@@ -56,7 +56,16 @@
 //!   the ball a lag before their time stamps): without it, the tighter model above starts 13-18
 //!   of 80 tracks beyond the 99.9 % bound of the truth (the image position off by `ℓ ẏ`, up
 //!   to a pixel); with it and the current noise model, 76 and 13 means outside, and 2 of the
-//!   53 misses on random rigs warned (1 before).
+//!   53 misses on random rigs warned (1 before);
+//! - the initialisation's slope variance with the persistent errors' drift over the
+//!   collected measurements added (`σ_b² Σᵢⱼ aᵢ aⱼ exp(−|tᵢ − tⱼ|/τ)` for the least-squares
+//!   weights `aᵢ`, the variance a Gauss-Markov error adds to the slope): 11 of 80 outside on
+//!   dvs128-4mm (from 24), 24 on the paper's rig (from 21), the table of
+//!   `tests/acceptance_settings.rs` unchanged; but under the filter's own model (the unit
+//!   test `persistent_errors_and_lags_are_estimated_consistently`, measurements drawn from
+//!   exactly that model) the first update's mean NEES fell to 5.21, below its band [5.53,
+//!   6.50]: the formula leaves out the velocity's correlation with the current `b`, and
+//!   what it fixed on dvs128-4mm is that rig's larger errors, not the initialisation.
 //!
 //! Before the persistent errors were modelled (white noise of 0.5 and 1.0 px), the mean
 //! NEES on the paper's rig grew from 1.7 to 13 over 40 updates and the mean NIS stayed at 0.2:
