@@ -65,7 +65,16 @@
 //!   test `persistent_errors_and_lags_are_estimated_consistently`, measurements drawn from
 //!   exactly that model) the first update's mean NEES fell to 5.21, below its band [5.53,
 //!   6.50]: the formula leaves out the velocity's correlation with the current `b`, and
-//!   what it fixed on dvs128-4mm is that rig's larger errors, not the initialisation.
+//!   what it fixed on dvs128-4mm is that rig's larger errors, not the initialisation;
+//! - the disparity's noise (white and persistent) scaled by the match's own quality: the SSD's
+//!   least-squares σ of the shift, `√(2 SSD_min / (n κ))` (`n` non-empty window values, `κ`
+//!   the SSD's curvature at the best whole pixel), over 0.109 px (its RMS at disparities 3-5
+//!   px on the paper's rig, throws 41-80), clamped to [0.5, 4] and smoothed (0.3 a
+//!   measurement): 8 of 80 outside on the paper's rig (from 21) but 29 on dvs128-4mm (from
+//!   24: NEES 7-8 over updates 4-23, below the band after 24); in the table of
+//!   `tests/acceptance_settings.rs` 4 more hits (4 mm varied 24 to 30 of 38, random varied 33
+//!   to 37) and one fewer miss warned, but the median margins fell (4 mm 321 to 294 ms, below
+//!   the 0.30 s asked; 4 mm varied 191 to 161 ms; random varied 252 to 226 ms).
 //!
 //! Before the persistent errors were modelled (white noise of 0.5 and 1.0 px), the mean
 //! NEES on the paper's rig grew from 1.7 to 13 over 40 updates and the mean NIS stayed at 0.2:
