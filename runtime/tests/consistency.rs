@@ -71,10 +71,17 @@
 //!   the SSD's curvature at the best whole pixel), over 0.109 px (its RMS at disparities 3-5
 //!   px on the paper's rig, throws 41-80), clamped to [0.5, 4] and smoothed (0.3 a
 //!   measurement): 8 of 80 outside on the paper's rig (from 21) but 29 on dvs128-4mm (from
-//!   24: NEES 7-8 over updates 4-23, below the band after 24); in the table of
+//!   24: NEES 7-8 over updates 4-23, below the band after 24), and on throws 101-140 25 and
+//!   45 (from 43 and 32: these throws' figures depend on the set); in the table of
 //!   `tests/acceptance_settings.rs` 4 more hits (4 mm varied 24 to 30 of 38, random varied 33
 //!   to 37) and one fewer miss warned, but the median margins fell (4 mm 321 to 294 ms, below
 //!   the 0.30 s asked; 4 mm varied 191 to 161 ms; random varied 252 to 226 ms).
+//!
+//! Per state (throws 101-140, the mean of `eᵢ² / Pᵢᵢ` over updates 0-39, 1 when honest): the
+//! disparity is overconfident on both rigs (1.8-2.1 on the paper's, 3.3-4.2 on dvs128-4mm),
+//! the image column underconfident after the first updates (0.16-0.94 and 0.36-0.42), `Ẏ`
+//! overconfident (1.0-1.9 and 1.1-2.5), `Ż`, `Ẋ` and the row near 1: a 6-dof NEES near 6
+//! hides a disparity whose error is 1.4-2x its σ behind a column whose σ is too large.
 //!
 //! Before the persistent errors were modelled (white noise of 0.5 and 1.0 px), the mean
 //! NEES on the paper's rig grew from 1.7 to 13 over 40 updates and the mean NIS stayed at 0.2:
