@@ -42,7 +42,7 @@ pub struct TrackerConfig {
     /// heading at one camera barely moves in its image there: that camera sees only the
     /// image's slow growth, a tenth or less of the other's events (measured on a varied
     /// dvs128-4mm throw: activity 1-12 where the other camera's tracker had 15-33; the pair
-    /// was first measured 74 ms before entry, 134 ms with this at 5). At 5 (the background
+    /// was first measured 74 ms before entry, 114-134 ms with this at 5). At 5 (the background
     /// gives a tracker's few square pixels under 2 in `tau_us` at 1 Hz/px), over the eight
     /// settings of `tests/acceptance_settings.rs` (100 throws each), 4 more hits were warned
     /// and 3 more misses (a 4 mm throw passing 1.40 m away, on the true and the calibrated
