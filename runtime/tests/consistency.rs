@@ -77,11 +77,13 @@
 //!   to 37) and one fewer miss warned, but the median margins fell (4 mm 321 to 294 ms, below
 //!   the 0.30 s asked; 4 mm varied 191 to 161 ms; random varied 252 to 226 ms).
 //!
-//! Per state (throws 101-140, the mean of `eᵢ² / Pᵢᵢ` over updates 0-39, 1 when honest): the
-//! disparity is overconfident on both rigs (1.8-2.1 on the paper's, 3.3-4.2 on dvs128-4mm),
-//! the image column underconfident after the first updates (0.16-0.94 and 0.36-0.42), `Ẏ`
-//! overconfident (1.0-1.9 and 1.1-2.5), `Ż`, `Ẋ` and the row near 1: a 6-dof NEES near 6
-//! hides a disparity whose error is 1.4-2x its σ behind a column whose σ is too large.
+//! Per state (the test prints the mean of `eᵢ² / Pᵢᵢ` over ten updates at a time, 1 when
+//! honest): on these throws the disparity is overconfident on both rigs (1.9-2.6 on the
+//! paper's, 1.8-2.7 on dvs128-4mm), the image column underconfident (0.23-0.46 and
+//! 0.21-0.56), `Ẏ` overconfident early (2.2-2.4 and 1.4-2.3), `Ż` and `Ẋ` near 1; on throws
+//! 101-140 the same (disparity 1.8-2.1 and 3.3-4.2, column 0.16-0.94 and 0.36-0.42). A 6-dof
+//! NEES near 6 hides a disparity whose error is 1.4-2x its σ behind a column whose σ is too
+//! large: that, not the total, is where the next noise model should start.
 //!
 //! Before the persistent errors were modelled (white noise of 0.5 and 1.0 px), the mean
 //! NEES on the paper's rig grew from 1.7 to 13 over 40 updates and the mean NIS stayed at 0.2:
@@ -112,12 +114,13 @@ fn chi2_quantile(dof: f64, z: f64) -> f64 {
 /// NEES says nothing about the filter's consistency.
 const ON_THE_BALL: f64 = 22.46;
 
-/// One track's NEES and NIS per update.
-type Track = (Vec<f64>, Vec<f64>);
+/// One track's NEES, NIS and per-state normalised squared errors (`eᵢ² / Pᵢᵢ` for eq. 9's six
+/// states) per update.
+type Track = (Vec<f64>, Vec<f64>, Vec<[f64; 6]>);
 
-/// Per track that started on the ball: NEES and NIS at each update after the initialisation
-/// (index 0 is the state the initialisation made; NIS from index 1 on); and the number of
-/// tracks that started elsewhere.
+/// Per track that started on the ball: NEES, NIS and the per-state errors at each update after
+/// the initialisation (index 0 is the state the initialisation made; NIS from index 1 on); and
+/// the number of tracks that started elsewhere.
 fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<Track>, usize) {
     let (truth, geom, ms) = measured::measured_throw(rig, seed, config);
     let c = geom.centre();
@@ -125,19 +128,16 @@ fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<Track>, usize) {
     let r = geom.rect_to_body_rotation();
     let t0 = geom.rect_to_body(&Vector3::zeros());
     let mut ekf = Ekf::new(&config.ekf, f, b, geom.gravity_rect_mps2());
-    let (mut nees, mut nis): (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
+    let mut track: Track = (Vec::new(), Vec::new(), Vec::new());
     let mut tracks = Vec::new();
     let mut elsewhere = 0;
-    let mut close = |nees: &mut Vec<f64>, nis: &mut Vec<f64>, tracks: &mut Vec<_>| {
-        match nees.first() {
-            Some(&first) if first <= ON_THE_BALL => {
-                tracks.push((std::mem::take(nees), std::mem::take(nis)))
-            }
+    let mut close = |track: &mut Track, tracks: &mut Vec<Track>| {
+        match track.0.first() {
+            Some(&first) if first <= ON_THE_BALL => tracks.push(std::mem::take(track)),
             Some(_) => elsewhere += 1,
             None => {}
         }
-        nees.clear();
-        nis.clear();
+        *track = (Vec::new(), Vec::new(), Vec::new());
     };
     for (t_us, u, v, d, r_px) in ms {
         let up = ekf.update(Measurement {
@@ -148,10 +148,10 @@ fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<Track>, usize) {
             radius_px: r_px,
         });
         match up {
-            Update::Initialised => close(&mut nees, &mut nis, &mut tracks),
-            Update::Accepted(e) => nis.push(e),
+            Update::Initialised => close(&mut track, &mut tracks),
+            Update::Accepted(e) => track.1.push(e),
             Update::Reset(_) => {
-                close(&mut nees, &mut nis, &mut tracks);
+                close(&mut track, &mut tracks);
                 continue;
             }
             _ => continue,
@@ -175,12 +175,16 @@ fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<Track>, usize) {
         );
         let (x, _) = ekf.state();
         let e = x - truth_x;
-        let Some(chol) = ekf.covariance().cholesky() else {
+        let p = ekf.covariance();
+        let Some(chol) = p.cholesky() else {
             break;
         };
-        nees.push(e.dot(&chol.solve(&e)));
+        track.0.push(e.dot(&chol.solve(&e)));
+        track
+            .2
+            .push(std::array::from_fn(|i| e[i] * e[i] / p[(i, i)]));
     }
-    close(&mut nees, &mut nis, &mut tracks);
+    close(&mut track, &mut tracks);
     (tracks, elsewhere)
 }
 
@@ -246,6 +250,28 @@ fn nees_and_nis_stay_in_their_95_percent_bands_from_the_first_update() {
                 }
             }
             eprintln!("{line}");
+        }
+        // Per state, over ten updates at a time: which state's error its variance
+        // understates (above 1) or overstates (below 1); a 6-dof NEES near 6 can hide both.
+        for from in (0..upto).step_by(10) {
+            let vals: Vec<&[f64; 6]> = runs
+                .iter()
+                .flat_map(|r| r.2.iter().skip(from).take(10))
+                .collect();
+            if vals.is_empty() {
+                break;
+            }
+            let mean = |i: usize| vals.iter().map(|v| v[i]).sum::<f64>() / vals.len() as f64;
+            eprintln!(
+                "{rig_name} e²/P, updates {from}-{}: d {:.2} Ż {:.2} x {:.2} Ẋ {:.2} y {:.2} Ẏ {:.2}",
+                from + 9,
+                mean(0),
+                mean(1),
+                mean(2),
+                mean(3),
+                mean(4),
+                mean(5)
+            );
         }
         for o in &outside {
             eprintln!("  {o}");
