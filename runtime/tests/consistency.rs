@@ -128,16 +128,16 @@ fn run(rig: &Rig, seed: u64, config: &PredictorConfig) -> (Vec<Track>, usize) {
     let r = geom.rect_to_body_rotation();
     let t0 = geom.rect_to_body(&Vector3::zeros());
     let mut ekf = Ekf::new(&config.ekf, f, b, geom.gravity_rect_mps2());
-    let mut track: Track = (Vec::new(), Vec::new(), Vec::new());
+    let mut track = Track::default();
     let mut tracks = Vec::new();
     let mut elsewhere = 0;
     let mut close = |track: &mut Track, tracks: &mut Vec<Track>| {
+        let track = std::mem::take(track);
         match track.0.first() {
-            Some(&first) if first <= ON_THE_BALL => tracks.push(std::mem::take(track)),
+            Some(&first) if first <= ON_THE_BALL => tracks.push(track),
             Some(_) => elsewhere += 1,
             None => {}
         }
-        *track = (Vec::new(), Vec::new(), Vec::new());
     };
     for (t_us, u, v, d, r_px) in ms {
         let up = ekf.update(Measurement {
@@ -261,17 +261,15 @@ fn nees_and_nis_stay_in_their_95_percent_bands_from_the_first_update() {
             if vals.is_empty() {
                 break;
             }
-            let mean = |i: usize| vals.iter().map(|v| v[i]).sum::<f64>() / vals.len() as f64;
-            eprintln!(
-                "{rig_name} e²/P, updates {from}-{}: d {:.2} Ż {:.2} x {:.2} Ẋ {:.2} y {:.2} Ẏ {:.2}",
-                from + 9,
-                mean(0),
-                mean(1),
-                mean(2),
-                mean(3),
-                mean(4),
-                mean(5)
-            );
+            let means: String = ["d", "Ż", "x", "Ẋ", "y", "Ẏ"]
+                .iter()
+                .enumerate()
+                .map(|(i, name)| {
+                    let mean = vals.iter().map(|v| v[i]).sum::<f64>() / vals.len() as f64;
+                    format!(" {name} {mean:.2}")
+                })
+                .collect();
+            eprintln!("{rig_name} e²/P, updates {from}-{}:{means}", from + 9);
         }
         for o in &outside {
             eprintln!("  {o}");
