@@ -4,14 +4,16 @@
 //! The busiest-millisecond figure is a sliding window. [`StreamStats::add`] finds it with two
 //! indices over the batch's timestamps (plus the previous batch's last millisecond), so a
 //! pass costs a few instructions an event; `PeakWindow` (in the tests) is the plain queue
-//! version it is tested against.
+//! version it is tested against. Counts, extents and the check for backward steps are one
+//! pass, through an AVX2 kernel (four events a step) where the processor has it, tested
+//! against the plain fold beside it.
 
 #[cfg(test)]
 use std::collections::VecDeque;
 
 use serde::Serialize;
 
-use crate::event::EventBatch;
+use crate::event::{Event, EventBatch};
 
 /// A place where the timestamps went backwards.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -72,21 +74,12 @@ impl StreamStats {
             self.t_first_us = Some(first.t_us);
         }
         let before = self.t_last_us.unwrap_or(first.t_us);
-        // Counts, extents and whether any timestamp steps back, in one pass without branches
-        // or early exit; the places of the steps back are looked for only when there are some.
-        let (on, max_x, max_y, back, _) = ev.iter().fold(
-            (0u64, 0u16, 0u16, false, before),
-            |(n, x, y, back, prev), e| {
-                let t = e.t_us;
-                (
-                    n + e.polarity as u64,
-                    x.max(e.x),
-                    y.max(e.y),
-                    back | (t < prev),
-                    t,
-                )
-            },
-        );
+        let Summary {
+            on,
+            max_x,
+            max_y,
+            back,
+        } = summary(ev, before);
         // Each backward jump starts a fresh window: `starts` holds the index where each
         // monotonic run of this batch after the first begins.
         let mut starts = Vec::new();
@@ -170,6 +163,165 @@ impl StreamStats {
     }
 }
 
+/// Counts and extents of a batch, and whether any timestamp steps back (from the one before
+/// the batch, `before`, on): what one pass over it finds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Summary {
+    on: u64,
+    max_x: u16,
+    max_y: u16,
+    back: bool,
+}
+
+/// [`Summary`] of `ev`: through [`simd`]'s AVX2 kernel where the processor has AVX2, else
+/// [`summary_plain`].
+fn summary(ev: &[Event], before: i64) -> Summary {
+    #[cfg(target_arch = "x86_64")]
+    if simd::available() {
+        return simd::summary(ev, before);
+    }
+    summary_plain(ev, before)
+}
+
+/// The plain [`Summary`]: one fold over the events, without branches or early exit. The
+/// reference the AVX2 kernel is tested against.
+fn summary_plain(ev: &[Event], before: i64) -> Summary {
+    let (on, max_x, max_y, back, _) = ev.iter().fold(
+        (0u64, 0u16, 0u16, false, before),
+        |(n, x, y, back, prev), e| {
+            let t = e.t_us;
+            (
+                n + e.polarity as u64,
+                x.max(e.x),
+                y.max(e.y),
+                back | (t < prev),
+                t,
+            )
+        },
+    );
+    Summary {
+        on,
+        max_x,
+        max_y,
+        back,
+    }
+}
+
+/// The AVX2 kernel of [`summary`] (x86_64 only): two events to a 256-bit register, four a
+/// step.
+///
+/// Unsafe code, allowed here alone: the intrinsics' loads take raw pointers, and calling the
+/// `avx2` function needs the run-time check first.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod simd {
+    use std::arch::x86_64::*;
+
+    use super::{Summary, summary_plain};
+    use crate::event::Event;
+
+    // The lanes below read an event as [t_us][x][y][polarity][3 bytes of padding].
+    const _: () = assert!(
+        std::mem::size_of::<Event>() == 16
+            && std::mem::offset_of!(Event, t_us) == 0
+            && std::mem::offset_of!(Event, x) == 8
+            && std::mem::offset_of!(Event, y) == 10
+            && std::mem::offset_of!(Event, polarity) == 12
+            && std::mem::size_of::<crate::event::Polarity>() == 1
+    );
+
+    /// Whether this CPU runs the kernel (cached by std after the first call).
+    #[inline]
+    pub(super) fn available() -> bool {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+
+    /// [`Summary`] of `ev`, its whole groups of four through AVX2 and the rest plainly.
+    pub(super) fn summary(ev: &[Event], before: i64) -> Summary {
+        let whole = ev.len() / 4 * 4;
+        if whole == 0 {
+            return summary_plain(ev, before);
+        }
+        // SAFETY: `available()` is true where the caller runs this (checked in `summary`).
+        let head = unsafe { summary_avx2(&ev[..whole], before) };
+        let tail = summary_plain(&ev[whole..], ev[whole - 1].t_us);
+        Summary {
+            on: head.on + tail.on,
+            max_x: head.max_x.max(tail.max_x),
+            max_y: head.max_y.max(tail.max_y),
+            back: head.back | tail.back,
+        }
+    }
+
+    /// `ev.len()` is a multiple of 4.
+    #[target_feature(enable = "avx2")]
+    unsafe fn summary_avx2(ev: &[Event], before: i64) -> Summary {
+        debug_assert_eq!(ev.len() % 4, 0);
+        let p = ev.as_ptr().cast::<__m256i>();
+        // A register holds events 2k and 2k + 1: 64-bit lanes 0 and 2 their times, 16-bit
+        // lanes 4 and 12 their x, 5 and 13 their y, bytes 12 and 28 their polarity (0 or 1).
+        // The other lanes' maxima and sums are never read; padding bytes are masked out.
+        let t_lanes = _mm256_set_epi64x(0, -1, 0, -1);
+        let polarity_byte = _mm256_set_epi64x(0xFF_0000_0000, 0, 0xFF_0000_0000, 0);
+        let zero = _mm256_setzero_si256();
+        let mut max = zero;
+        let mut on = zero;
+        let mut back = zero;
+        // The event before the group, in 64-bit lane 2 (the time of the last event of the
+        // group before, or `before`).
+        let mut prev = _mm256_set_epi64x(0, before, 0, 0);
+        for k in (0..ev.len() / 2).step_by(2) {
+            // SAFETY: `2k + 4 <= ev.len()`: both registers' 32 bytes lie inside `ev`.
+            let (a, b) = unsafe {
+                (
+                    _mm256_loadu_si256(p.add(k)),
+                    _mm256_loadu_si256(p.add(k + 1)),
+                )
+            };
+            max = _mm256_max_epu16(max, _mm256_max_epu16(a, b));
+            let pol = _mm256_add_epi8(
+                _mm256_and_si256(a, polarity_byte),
+                _mm256_and_si256(b, polarity_byte),
+            );
+            on = _mm256_add_epi64(on, _mm256_sad_epu8(pol, zero));
+            // Each event's predecessor: [prev's e3 | e0] for a, [e1 | e2] for b.
+            let pa = _mm256_permute2x128_si256(prev, a, 0x21);
+            let pb = _mm256_permute2x128_si256(a, b, 0x21);
+            let stepped = _mm256_or_si256(_mm256_cmpgt_epi64(pa, a), _mm256_cmpgt_epi64(pb, b));
+            back = _mm256_or_si256(back, _mm256_and_si256(stepped, t_lanes));
+            prev = b;
+        }
+        let mut m = [0u16; 16];
+        let mut s = [0u64; 4];
+        // SAFETY: 32-byte stores into arrays of 32 bytes.
+        unsafe {
+            _mm256_storeu_si256(m.as_mut_ptr().cast(), max);
+            _mm256_storeu_si256(s.as_mut_ptr().cast(), on);
+        }
+        Summary {
+            on: s.iter().sum(),
+            max_x: m[4].max(m[12]),
+            max_y: m[5].max(m[13]),
+            back: _mm256_testz_si256(back, back) == 0,
+        }
+    }
+}
+
+/// `s.partition_point(pred)` for a slice partitioned by `pred` (true, then false), found by
+/// doubling steps from the front and then a binary search, so a boundary `k` places in costs
+/// about `2 log2 k` probes near the front rather than `log2 s.len()` spread over all of it:
+/// [`run_peak`]'s window start moves only a little between searches.
+fn gallop<T>(s: &[T], pred: impl Fn(&T) -> bool) -> usize {
+    let mut known = 0; // s[..known] all satisfy pred
+    let mut step = 1;
+    while known + step <= s.len() && pred(&s[known + step - 1]) {
+        known += step;
+        step *= 2;
+    }
+    let end = (known + step).min(s.len());
+    known + s[known..end].partition_point(pred)
+}
+
 /// Events [`run_peak`] steps through one by one where the window is as full as the peak.
 const PEAK_BLOCK: usize = 16;
 
@@ -194,7 +346,7 @@ fn run_peak<T>(
     let mut a = from;
     while a < end {
         let cut = t_us(&ts[a]).saturating_sub(1000);
-        lo += ts[lo..=a].partition_point(|x| t_us(x) <= cut);
+        lo += gallop(&ts[lo..=a], |x| t_us(x) <= cut);
         let count = (a + 1 - lo) as u64;
         if count < peak {
             a += (peak - count) as usize;
@@ -258,7 +410,7 @@ pub fn quantile_sorted(sorted: &[f64], q: f64) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::event::{Event, Polarity};
+    use crate::event::Polarity;
 
     /// By hand: of 1, 2, 4, 8, 16, the 10th percentile sits at position 0.4 (1·0.6 + 2·0.4),
     /// the 90th at 3.6 (8·0.4 + 16·0.6).
@@ -282,6 +434,46 @@ mod tests {
         assert_eq!(quantile_sorted(&[], 0.5), None);
     }
     use proptest::prelude::*;
+
+    proptest! {
+        /// The summary [`summary`] runs (the AVX2 kernel here) against the plain fold, on any
+        /// times (backward steps included, at the batch's start too), coordinates and length.
+        #[test]
+        fn summary_kernel_agrees_with_the_plain_fold(
+            events in proptest::collection::vec(
+                (any::<i64>(), any::<u16>(), any::<u16>(), any::<bool>()),
+                0..70,
+            ),
+            ordered in any::<bool>(),
+            before in any::<i64>(),
+        ) {
+            let mut ev: Vec<Event> = events
+                .iter()
+                .map(|&(t, x, y, on)| Event::new(t, x, y, Polarity::from_on(on)))
+                .collect();
+            if ordered {
+                ev.sort_by_key(|e| e.t_us);
+            }
+            prop_assert_eq!(summary(&ev, before), summary_plain(&ev, before));
+        }
+
+        /// [`gallop`] is `partition_point` on every partitioned slice.
+        #[test]
+        fn gallop_is_partition_point(len in 0usize..300, cut in 0usize..300) {
+            let s: Vec<usize> = (0..len).collect();
+            prop_assert_eq!(gallop(&s, |&v| v < cut), s.partition_point(|&v| v < cut));
+        }
+    }
+
+    /// The kernel's test above checks AVX2 only on a processor that has it.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_summary_kernel_is_exercised() {
+        assert!(
+            simd::available(),
+            "the statistics kernel test needs a processor with AVX2"
+        );
+    }
 
     proptest! {
         #[test]
