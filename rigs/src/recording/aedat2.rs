@@ -218,11 +218,36 @@ fn be_u32(b: &[u8]) -> u32 {
 /// Records per block of the fast path: 8 KiB, which stays in L1 if it is decoded again.
 const BLOCK: usize = 1024;
 
-/// Decodes DVS128 records. A block is written in one pass without per-record branches,
-/// capacity checks or error paths, on the assumption that every address in it is a plain pixel
-/// event (bits 15..31 clear), which the same pass checks; a block that is not (a sync event or a
-/// bad address) is taken back and decoded by [`decode_dvs128_plain`].
+/// Decodes DVS128 records: through [`simd`]'s AVX2 kernel where the CPU has AVX2 (checked at
+/// run time), else through [`decode_dvs128_blocks`].
 fn decode_dvs128(bytes: &[u8], batch: &mut EventBatch) -> Result<(), BadRecord> {
+    #[cfg(target_arch = "x86_64")]
+    if simd::available() {
+        batch.events.reserve(bytes.len() / 8);
+        let mut at = 0;
+        while at < bytes.len() {
+            at += simd::run(&bytes[at..], &mut batch.events);
+            if at < bytes.len() {
+                // The group the kernel stopped at (a sync event or a bad address in it), or
+                // the last one to three records, on the plain path.
+                let end = (at + 4 * 8).min(bytes.len());
+                decode_dvs128_plain(&bytes[at..end], batch).map_err(|mut bad| {
+                    bad.record += at / 8;
+                    bad
+                })?;
+                at = end;
+            }
+        }
+        return Ok(());
+    }
+    decode_dvs128_blocks(bytes, batch)
+}
+
+/// Decodes DVS128 records without SIMD. A block is written in one pass without per-record
+/// branches, capacity checks or error paths, on the assumption that every address in it is a
+/// plain pixel event (bits 15..31 clear), which the same pass checks; a block that is not (a
+/// sync event or a bad address) is taken back and decoded by [`decode_dvs128_plain`].
+fn decode_dvs128_blocks(bytes: &[u8], batch: &mut EventBatch) -> Result<(), BadRecord> {
     batch.events.reserve(bytes.len() / 8);
     for (b, block) in bytes.chunks(BLOCK * 8).enumerate() {
         let start = batch.events.len();
@@ -249,8 +274,87 @@ fn decode_dvs128(bytes: &[u8], batch: &mut EventBatch) -> Result<(), BadRecord> 
     Ok(())
 }
 
-/// The plain decoding of DVS128 records, one at a time: the reference [`decode_dvs128`] is
-/// checked against.
+/// The AVX2 kernel for DVS128 records (x86_64 only).
+///
+/// Unsafe code, allowed here alone: the AVX2 intrinsics' loads and stores take raw pointers,
+/// the kernel writes whole groups of four events into the output's spare capacity and then
+/// sets its length, and calling the `avx2` function needs the run-time check first.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod simd {
+    use std::arch::x86_64::*;
+
+    use crate::event::Event;
+
+    // The stores below write an event as `avx2` lays it out.
+    pub(super) use crate::recording::avx2::available;
+
+    /// Decodes the longest prefix of `bytes` made of whole groups of four plain pixel records
+    /// (address bits 15..31 clear) into `out`; returns the bytes consumed (a multiple of 32).
+    /// The first group that is not plain, and the last one to three records, are left to the
+    /// plain path.
+    pub(super) fn run(bytes: &[u8], out: &mut Vec<Event>) -> usize {
+        assert!(out.capacity() - out.len() >= bytes.len() / 8);
+        // SAFETY: `available()` is true when the caller's cfg branch runs this (checked in
+        // `decode_dvs128`), and the capacity holds a slot for every record, as asserted.
+        unsafe { run_avx2(bytes, out) }
+    }
+
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2(bytes: &[u8], out: &mut Vec<Event>) -> usize {
+        // Reverses the bytes of each 32-bit word: big-endian to little.
+        let bswap = _mm256_setr_epi8(
+            3, 2, 1, 0, 7, 6, 5, 4, 11, 10, 9, 8, 15, 14, 13, 12, 3, 2, 1, 0, 7, 6, 5, 4, 11, 10,
+            9, 8, 15, 14, 13, 12,
+        );
+        let not_pixel = _mm256_set1_epi64x(0xFFFF_8000);
+        let m7f = _mm256_set1_epi64x(0x7F);
+        let one = _mm256_set1_epi64x(1);
+        let sign = _mm256_set1_epi64x(0x8000_0000);
+        let mut len = out.len();
+        let mut at = 0;
+        let dst = out.as_mut_ptr();
+        while at + 32 <= bytes.len() {
+            // SAFETY: `at + 32 <= bytes.len()`: the 32 bytes lie inside `bytes`.
+            let v = unsafe { _mm256_loadu_si256(bytes.as_ptr().add(at).cast()) };
+            // 64-bit lane i: record i, its address in the low half and its time in the high.
+            let s = _mm256_shuffle_epi8(v, bswap);
+            if _mm256_testz_si256(s, not_pixel) == 0 {
+                break;
+            }
+            // The time, a signed 32-bit count of µs, sign-extended.
+            let t = _mm256_sub_epi64(_mm256_xor_si256(_mm256_srli_epi64(s, 32), sign), sign);
+            // x = 127 - ((addr >> 1) & 0x7F), y = 127 - ((addr >> 8) & 0x7F) (for 0..=127,
+            // 127 - v is v ^ 127), ON where bit 0 is clear.
+            let x = _mm256_xor_si256(_mm256_and_si256(_mm256_srli_epi64(s, 1), m7f), m7f);
+            let y = _mm256_xor_si256(_mm256_and_si256(_mm256_srli_epi64(s, 8), m7f), m7f);
+            let p = _mm256_xor_si256(_mm256_and_si256(s, one), one);
+            let f = _mm256_or_si256(
+                _mm256_or_si256(x, _mm256_slli_epi64(y, 16)),
+                _mm256_slli_epi64(p, 32),
+            );
+            let e02 = _mm256_unpacklo_epi64(t, f);
+            let e13 = _mm256_unpackhi_epi64(t, f);
+            // SAFETY: `len + 4 <= capacity`: every record up to `at` made one event, the
+            // capacity has a slot for every record, and `at + 32 <= bytes.len()`. The stores
+            // fill whole slots.
+            unsafe {
+                let o = dst.add(len).cast::<__m256i>();
+                _mm256_storeu_si256(o, _mm256_permute2x128_si256(e02, e13, 0x20));
+                _mm256_storeu_si256(o.add(1), _mm256_permute2x128_si256(e02, e13, 0x31));
+            }
+            len += 4;
+            at += 32;
+        }
+        // SAFETY: the first `len` slots are initialised: the old length, then the groups
+        // stored above.
+        unsafe { out.set_len(len) };
+        at
+    }
+}
+
+/// The plain decoding of DVS128 records, one at a time: the reference [`decode_dvs128`] and
+/// [`decode_dvs128_blocks`] are checked against.
 fn decode_dvs128_plain(bytes: &[u8], batch: &mut EventBatch) -> Result<(), BadRecord> {
     for (i, rec) in bytes.chunks_exact(8).enumerate() {
         let addr = be_u32(&rec[0..4]);
@@ -565,8 +669,9 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
-        /// The blocked fast path and the plain loop agree: pixel records, sync events and bad
-        /// addresses anywhere, across block boundaries.
+        /// The AVX2 kernel's path (`decode_dvs128` here), the blocked path and the plain loop
+        /// agree: pixel records, sync events and bad addresses anywhere, across groups and
+        /// block boundaries.
         #[test]
         fn fast_dvs128_decoder_agrees_with_the_plain_one(
             rs in proptest::collection::vec(
@@ -576,11 +681,14 @@ mod tests {
             ),
         ) {
             let b: Vec<u8> = rs.iter().flat_map(|&(a, t)| record(a, t as i32)).collect();
-            let (mut fast, mut plain) = (EventBatch::default(), EventBatch::default());
-            let r1 = decode_dvs128(&b, &mut fast).map_err(|e| (e.record, e.reason));
-            let r2 = decode_dvs128_plain(&b, &mut plain).map_err(|e| (e.record, e.reason));
-            prop_assert_eq!(r1, r2);
-            prop_assert_eq!(fast, plain);
+            let mut plain = EventBatch::default();
+            let want = decode_dvs128_plain(&b, &mut plain).map_err(|e| (e.record, e.reason));
+            for decode in [decode_dvs128, decode_dvs128_blocks] {
+                let mut fast = EventBatch::default();
+                let got = decode(&b, &mut fast).map_err(|e| (e.record, e.reason));
+                prop_assert_eq!(&got, &want);
+                prop_assert_eq!(&fast, &plain);
+            }
         }
     }
 
