@@ -11,6 +11,7 @@ use crate::geometry::{RectifiedRig, Side};
 use crate::noise::NoiseFilter;
 use crate::predictor::Stats;
 use crate::reference::PlainBank;
+use crate::resample::{Region, Resampler};
 use crate::sae::Sae;
 use crate::tracker::Tracker;
 
@@ -131,6 +132,9 @@ pub(crate) struct CameraPath {
     pub(crate) offsets: CellOffsets,
     /// The camera's trackers.
     pub(crate) bank: Bank,
+    /// The raw surface and its resampling, instead of `sae`, where
+    /// `disparity.resample` is set.
+    pub(crate) resampler: Option<Resampler>,
     last_us: i64,
     /// The processor has AVX2 (see [`CameraPath::run`]).
     #[cfg(target_arch = "x86_64")]
@@ -168,7 +172,11 @@ impl CameraPath {
                 });
             }
         }
-        if config.disparity.fill_holes {
+        let resampler = config
+            .disparity
+            .resample
+            .then(|| Resampler::new(geom, side));
+        if config.disparity.fill_holes && resampler.is_none() {
             let cells: Vec<u32> = pixels.iter().map(|p| p.cell).collect();
             let positions: Vec<[f32; 2]> = pixels.iter().map(|p| [p.u, p.v]).collect();
             let fills = crate::cells::hole_fills(&cells, &positions, w as usize, h as usize);
@@ -190,6 +198,7 @@ impl CameraPath {
             filter: NoiseFilter::new(w, h, config.filter.background_window_us),
             sae,
             offsets,
+            resampler,
             bank: if reference {
                 Bank::Plain(PlainBank::new(&config.tracker, w, h))
             } else {
@@ -199,6 +208,46 @@ impl CameraPath {
             #[cfg(target_arch = "x86_64")]
             avx2: std::arch::is_x86_feature_detected!("avx2"),
         }
+    }
+
+    /// The mean offset `rectified − cell` of the SAE's cells within `reach` of `(u, v)`
+    /// ([`CellOffsets::mean`]); none for resampled surfaces, whose cells lie exactly where
+    /// they stand.
+    pub(crate) fn cell_offset(&self, u: f64, v: f64, reach: i64) -> [f64; 2] {
+        if self.resampler.is_some() {
+            [0.0; 2]
+        } else {
+            self.offsets.mean(u, v, reach)
+        }
+    }
+
+    /// Resamples `region` of the surface as of `now` (eq. 7's window `dt_us`) where
+    /// `disparity.resample` is set; nothing otherwise (the cell SAE is always current).
+    pub(crate) fn resample(&mut self, region: Region, now: i64, dt_us: f64) {
+        if let Some(r) = self.resampler.as_mut() {
+            r.fill(region, now, dt_us);
+        }
+    }
+
+    /// Where resampling: the centre of mass of the raw pixels' recent events over the
+    /// refinement's window around `(u, v)` ([`Resampler::centroid`]); `None` otherwise.
+    pub(crate) fn raw_centroid(
+        &self,
+        u: f64,
+        v: f64,
+        reach: i64,
+        now: i64,
+        dt_us: f64,
+    ) -> Option<[f64; 2]> {
+        self.resampler.as_ref()?.centroid(u, v, reach, now, dt_us)
+    }
+
+    /// The surface eq. 6 matches: the resampled one where `disparity.resample` is set (as of
+    /// the last [`CameraPath::resample`]), else the cell SAE.
+    pub(crate) fn surface(&self) -> &Sae {
+        self.resampler
+            .as_ref()
+            .map_or(&self.sae, Resampler::surface)
     }
 
     /// Takes one event up to the tracker bank: time order, filter, rectification, SAE.
@@ -216,9 +265,13 @@ impl CameraPath {
             Some(p) if x < self.width && !p.u.is_nan() => *p,
             _ => return Fate::Outside,
         };
-        self.sae.set(p.cell, e.polarity.is_on(), e.t_us);
-        // (`OUTSIDE` records nothing: no branch.)
-        self.sae.set(p.fill, e.polarity.is_on(), e.t_us);
+        if let Some(r) = self.resampler.as_mut() {
+            r.record(x, y, e.polarity.is_on(), e.t_us);
+        } else {
+            self.sae.set(p.cell, e.polarity.is_on(), e.t_us);
+            // (`OUTSIDE` records nothing: no branch.)
+            self.sae.set(p.fill, e.polarity.is_on(), e.t_us);
+        }
         Fate::Kept(BlockEvent {
             u: p.u as f64,
             v: p.v as f64,

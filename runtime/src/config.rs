@@ -200,6 +200,15 @@ pub struct DisparityConfig {
     /// Give the SAE's empty cells (where rectification stretches the image) the events of
     /// their nearest raw pixel (see `cells::hole_fills`).
     pub fill_holes: bool,
+    /// Match surfaces resampled from each camera's raw pixels, eq. 7's values interpolated
+    /// bilinearly at every rectified cell's raw position as an image is rectified (see the
+    /// `resample` module), rather than the cell SAE, where each event sits at the cell nearest
+    /// its pixel's rectified position. The cells then lie exactly where they stand, so
+    /// `interpolate_rows`, `fill_holes` and the cells' offsets do not apply. Measured beyond
+    /// 2 m on 40 simulated throws: the share of disparities more than 0.4 px low fell from
+    /// 7.6-16 % to 2.8-7.5 % on dvs128-4mm and from 11-13 % to 3-4 % on random rigs (2-3 % on
+    /// the paper's rig either way, whose maps are whole pixels).
+    pub resample: bool,
     /// Coarse step, px (the paper: 1).
     pub coarse_step_px: f64,
     /// Fine step, px (the paper: 0.1).
@@ -222,6 +231,7 @@ impl Default for DisparityConfig {
             max_row_offset_px: 0.75,
             interpolate_rows: true,
             fill_holes: true,
+            resample: true,
             coarse_step_px: 1.0,
             fine_step_px: 0.1,
             centroid_dt_us: 10_000.0,

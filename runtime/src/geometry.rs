@@ -130,6 +130,18 @@ impl RectifiedRig {
             .filter(|p| p[0].is_finite())
     }
 
+    /// The `side` camera's raw (distorted) position of rectified point `(u, v)`: the inverse
+    /// of [`RectifiedRig::rectify_point`], as an image's rectification map samples it.
+    pub fn unrectify_point(&self, side: Side, u: f64, v: f64) -> Option<Vector2<f64>> {
+        let (cam, r, c) = match side {
+            Side::Left => (&self.rig.left, &self.rect.r1, self.rect.c1),
+            Side::Right => (&self.rig.right, &self.rect.r2, self.rect.c2),
+        };
+        let ray = Vector3::new((u - c.x) / self.rect.f_px, (v - c.y) / self.rect.f_px, 1.0);
+        let p = r.transpose() * ray;
+        (p.z > 1e-9).then(|| cam.project_normalized(p.x / p.z, p.y / p.z))
+    }
+
     /// Rectified coordinates of a sub-pixel raw point of the `side` camera (the tables'
     /// function).
     pub fn rectify_point(&self, side: Side, u: f64, v: f64) -> Option<Vector2<f64>> {

@@ -69,6 +69,7 @@ mod noise;
 mod predictor;
 mod reference;
 mod replay;
+mod resample;
 mod sae;
 mod seeding;
 mod stereo;

@@ -17,7 +17,8 @@ use crate::config::{ConfigError, PredictorConfig};
 use crate::decision::{Decision, decide, kinematics_from_state};
 use crate::ekf::{D, Ekf, Measurement, Update, X, Y};
 use crate::geometry::{RectifiedRig, Side};
-use crate::sae::{Around, Refined, Refiner};
+use crate::resample::Region;
+use crate::sae::{Around, MAX_SEARCH_PX, Refined, Refiner};
 use crate::stereo::{Match, match_trackers};
 use crate::tracker::Tracker;
 
@@ -417,12 +418,11 @@ impl Predictor {
             self.ekf.predict(t_us);
             return;
         };
-        // Where the tracker's surroundings lie in each camera's cells (see `cells`).
+        // Where the tracker's surroundings lie in each camera's cells (see `cells`; resampled
+        // surfaces' cells lie exactly where they stand).
         let reach = self.refiner.reach(m.left.radius);
-        let [_, lv] = self.cams[0].offsets.mean(m.left.x, m.left.y, reach);
-        let [_, rv] = self.cams[1]
-            .offsets
-            .mean(m.left.x - m.disparity, m.left.y, reach);
+        let [_, lv] = self.cams[0].cell_offset(m.left.x, m.left.y, reach);
+        let [_, rv] = self.cams[1].cell_offset(m.left.x - m.disparity, m.left.y, reach);
         let at = Around {
             u: m.left.x,
             v: m.left.y,
@@ -430,7 +430,15 @@ impl Predictor {
             disparity: m.disparity,
             row_offset_px: lv - rv,
         };
-        let (l, r) = (&self.cams[0].sae, &self.cams[1].sae);
+        // The resampled surfaces over what the refinement reads: the left window, and the
+        // right one across the widest search (see `resample`).
+        let dt = self.config.disparity.delta_t_us;
+        let search = self.config.disparity.search_px.max(MAX_SEARCH_PX).ceil() as i64;
+        let (pad, rows) = (reach + 2, reach + 2);
+        self.cams[0].resample(Region::around(at.u, at.v, pad, rows), t_us, dt);
+        let right = Region::around(at.u - at.disparity, at.v, pad + search, rows);
+        self.cams[1].resample(right, t_us, dt);
+        let (l, r) = (self.cams[0].surface(), self.cams[1].surface());
         let refined = if self.reference {
             crate::sae::refine_plain(l, r, &at, t_us, &self.config.disparity)
         } else {
@@ -440,14 +448,25 @@ impl Predictor {
             return;
         };
         // Eq. 6 matched cells: from cell to rectified coordinates (see `cells`).
-        let [lu, lv] = self.cams[0].offsets.mean(cells.u, cells.v, reach);
-        let [ru, _] = self.cams[1].offsets.mean(cells.u - cells.d, cells.v, reach);
-        let r = Refined {
+        let [lu, lv] = self.cams[0].cell_offset(cells.u, cells.v, reach);
+        let [ru, _] = self.cams[1].cell_offset(cells.u - cells.d, cells.v, reach);
+        let mut r = Refined {
             u: cells.u + lu,
             v: cells.v + lv,
             d: cells.d + lu - ru,
             ..cells
         };
+        // Resampled surfaces: the position from the raw pixels at their own rectified
+        // positions (an interpolated cell's weight is not its pixels').
+        if let Some([u, v]) = self.cams[0].raw_centroid(
+            at.u,
+            at.v,
+            reach,
+            t_us,
+            self.config.disparity.centroid_dt_us,
+        ) {
+            (r.u, r.v) = (u, v);
+        }
         let scale = crate::sae::search_scale(&self.config.disparity, m.left.radius);
         if (r.d - m.disparity).abs() > self.config.disparity.max_refinement_px * scale {
             self.stats.refused += 1;

@@ -75,6 +75,21 @@ impl Sae {
         }
     }
 
+    /// The last event time of polarity `p` at cell index `i` (`i64::MIN` for never or
+    /// outside).
+    #[inline]
+    pub(crate) fn time(&self, p: usize, i: u32) -> i64 {
+        self.t[p].get(i as usize).copied().unwrap_or(i64::MIN)
+    }
+
+    /// Sets cell index `i` of polarity `p` to `t` (outside: nothing).
+    #[inline]
+    pub(crate) fn put(&mut self, p: usize, i: u32, t: i64) {
+        if let Some(c) = self.t[p].get_mut(i as usize) {
+            *c = t;
+        }
+    }
+
     /// The last event time of polarity `p` at integer pixel `(x, y)`; `i64::MIN` for never and
     /// outside the image (the plain refinement's read, [`refine_plain`]).
     fn at(&self, p: usize, x: i64, y: i64) -> i64 {

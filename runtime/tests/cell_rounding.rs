@@ -10,7 +10,8 @@
 //! throws, comes from the SAE's time ramps), within a fifth of the rounding's 0.5 px.
 //!
 //! Measured: the bias on the offset rig minus the paper rig's, +0.48 px without the
-//! correction and −0.02 px with it.
+//! correction and −0.02 px with it; +0.05 px with the surfaces resampled from the raw pixels
+//! (`disparity.resample`, the default), which needs no correction.
 //!
 //! Beyond the mean offset, the cells sample each camera's image at places that differ between
 //! the cameras: rows up to half a pixel apart where the intrinsics differ, and empty cells
@@ -22,7 +23,10 @@
 //! the disparity's lag): 0.278 px on dvs128-4mm against 0.264 px on the exact rig, and 0.331 px
 //! on whole rows without hole filling (also 14 % fewer measurements: the row check refuses
 //! more). By depth on 30 other throws: 0.24-0.26 px beyond 3 m against 0.17-0.18 (exact rig)
-//! and 0.33 (before).
+//! and 0.33 (before). Resampling each camera's raw surface onto the cells instead
+//! (`disparity.resample`, the `resample` module) takes dvs128-4mm to 0.261 px, the exact
+//! rig's 0.264 px, and the share of disparities more than 0.4 px low from 10.8 % (cells) to
+//! 7.4 % (exact rig: 5.4 %).
 
 // The evaluation lives in the CLI (it needs the simulator); the tests include its file.
 #[allow(dead_code)]
@@ -103,6 +107,11 @@ fn the_cells_rounding_does_not_bias_the_disparity() {
     );
 }
 
+/// The share of `errors` more than 0.4 px low.
+fn low_share(errors: &[f64]) -> f64 {
+    errors.iter().filter(|&&e| e < -0.4).count() as f64 / errors.len().max(1) as f64
+}
+
 #[test]
 fn the_cells_sampling_adds_little_disparity_noise() {
     let wide = catalog::load_rig("dvs128-4mm").expect("rig");
@@ -118,25 +127,42 @@ fn the_cells_sampling_adds_little_disparity_noise() {
     exact.extrinsics.r = nalgebra::Rotation3::identity();
     exact.extrinsics.t = Vector3::new(-0.15, 0.0, 0.0);
     let lag_us = PredictorConfig::default().ekf.lag_d_us as i64;
-    let now = PredictorConfig::default();
-    let mut whole_cells = now.clone();
+    let resampled = PredictorConfig::default();
+    assert!(resampled.disparity.resample);
+    let mut cells = resampled.clone();
+    cells.disparity.resample = false;
+    let mut whole_cells = cells.clone();
     whole_cells.disparity.interpolate_rows = false;
     whole_cells.disparity.fill_holes = false;
     let seeds = 700..716;
-    let (e_exact, n_exact) = rms_within_2px(&disparity_errors(&exact, seeds.clone(), &now, lag_us));
-    let (e_wide, n_wide) = rms_within_2px(&disparity_errors(&wide, seeds.clone(), &now, lag_us));
-    let (e_old, n_old) = rms_within_2px(&disparity_errors(&wide, seeds, &whole_cells, lag_us));
+    let errors = |rig: &Rig, config: &PredictorConfig| {
+        let e = disparity_errors(rig, seeds.clone(), config, lag_us);
+        let (rms, n) = rms_within_2px(&e);
+        (rms, n, low_share(&e))
+    };
+    let (e_exact, n_exact, low_exact) = errors(&exact, &resampled);
+    let (e_wide, n_wide, low_wide) = errors(&wide, &resampled);
+    let (e_cells, n_cells, low_cells) = errors(&wide, &cells);
+    let (e_old, n_old, _) = errors(&wide, &whole_cells);
     eprintln!(
-        "disparity rms: exact rig {e_exact:.3} px ({n_exact}), dvs128-4mm {e_wide:.3} px \
-         ({n_wide}), dvs128-4mm on whole rows without hole filling {e_old:.3} px ({n_old})"
+        "disparity rms (share more than 0.4 px low): exact rig {e_exact:.3} px ({n_exact}, \
+         {low_exact:.3}), dvs128-4mm resampled {e_wide:.3} px ({n_wide}, {low_wide:.3}), on \
+         cells {e_cells:.3} px ({n_cells}, {low_cells:.3}), on whole rows of cells without hole \
+         filling {e_old:.3} px ({n_old})"
     );
     assert!(n_exact > 1000 && n_wide > 1000, "{n_exact} {n_wide}");
     assert!(
-        e_wide < 1.6 * e_exact,
-        "dvs128-4mm's disparity rms {e_wide:.3} px is not within 1.6x the exact rig's {e_exact:.3} px"
+        e_wide < 1.05 * e_exact,
+        "dvs128-4mm's resampled disparity rms {e_wide:.3} px is not within 1.05x the exact \
+         rig's {e_exact:.3} px"
     );
     assert!(
-        e_old > e_wide,
-        "whole rows and holes ({e_old:.3} px) should scatter more than {e_wide:.3} px"
+        e_wide < e_cells && low_wide < low_cells,
+        "resampled ({e_wide:.3} px, {low_wide:.3} low) should scatter less than the cells \
+         ({e_cells:.3} px, {low_cells:.3} low)"
+    );
+    assert!(
+        e_old > e_cells,
+        "whole rows and holes ({e_old:.3} px) should scatter more than {e_cells:.3} px"
     );
 }

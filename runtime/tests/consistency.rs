@@ -18,9 +18,13 @@
 //! far stereo partners vouched for (`tracker.vouch_beyond_m`):
 //! - paper's rig: mean NEES 6.9 at the first state, 4.2-6.9 over the first 40 updates;
 //!   mean NIS 1.9-3.5; 21 of the 80 means outside (NEES below its band after update 20);
-//! - dvs128-4mm: NEES 4.6-8.6, NIS 2.4-4.1, 24 of 80 outside (NEES above the band over
-//!   updates 3-9, below it over 21-28; 13 of 80 before the vouching, which adds tracks that
-//!   start further away).
+//! - dvs128-4mm, with the surfaces resampled from the raw pixels (`disparity.resample`):
+//!   NEES 4.7-7.0 (5.7 at the first state), NIS 2.1-3.9, 13 of 80 outside (NEES just below
+//!   the band over updates 19-30), all 38 tracks on the ball; on the cells before, NEES
+//!   4.6-8.6, NIS 2.4-4.1, 24 of 80 outside (NEES above the band over updates 3-9, below it
+//!   over 21-28), 41 tracks on the ball and 2 elsewhere (13 of 80 before the vouching, which
+//!   adds tracks that start further away). Per state, resampled: disparity 1.9-2.4, column
+//!   0.27-0.55, row 0.49-1.56, `Ẏ` 1.1-1.9.
 //!
 //! Before those changes (figures with the trackers' merges as unions and the seeding's 4 px
 //! cells over 20 ms):
