@@ -433,7 +433,12 @@ impl Predictor {
         // The resampled surfaces over what the refinement reads: the left window, and the
         // right one across the widest search (see `resample`).
         let dt = self.config.disparity.delta_t_us;
-        let search = self.config.disparity.search_px.max(MAX_SEARCH_PX).ceil() as i64;
+        let search = crate::sae::search_scale(&self.config.disparity, m.left.radius)
+            * self.config.disparity.search_px;
+        let search = search
+            .min(self.config.disparity.search_px.max(MAX_SEARCH_PX))
+            .ceil() as i64
+            + 2;
         let (pad, rows) = (reach + 2, reach + 2);
         self.cams[0].resample(Region::around(at.u, at.v, pad, rows), t_us, dt);
         let right = Region::around(at.u - at.disparity, at.v, pad + search, rows);

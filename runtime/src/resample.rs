@@ -153,10 +153,15 @@ impl Resampler {
                 let cell = y * w + x;
                 let taps = self.taps[cell];
                 for p in 0..2 {
+                    let times = taps.pixel.map(|i| self.raw.time(p, i));
+                    // Nothing within the window (most of it, the background): never.
+                    if times.iter().all(|&t| ramp(t, now, dt_us) <= 0.0) {
+                        self.surface.put(p, cell as u32, i64::MIN);
+                        continue;
+                    }
                     let mut value = 0.0;
-                    for k in 0..4 {
-                        let t = self.raw.time(p, taps.pixel[k]);
-                        value += f64::from(taps.weight[k]) * ramp(t, now, dt_us);
+                    for (t, wk) in times.into_iter().zip(taps.weight) {
+                        value += f64::from(wk) * ramp(t, now, dt_us);
                     }
                     let t = if value > 0.0 {
                         now - dt_us.round() as i64 + value.round() as i64
