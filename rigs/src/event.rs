@@ -47,6 +47,17 @@ pub struct Event {
     pub polarity: Polarity,
 }
 
+// The AVX2 kernels (the readers' stores, the statistics' loads; `recording::avx2`) take an
+// event as [t_us][x][y][polarity][3 bytes of padding].
+const _: () = assert!(
+    std::mem::size_of::<Event>() == 16
+        && std::mem::offset_of!(Event, t_us) == 0
+        && std::mem::offset_of!(Event, x) == 8
+        && std::mem::offset_of!(Event, y) == 10
+        && std::mem::offset_of!(Event, polarity) == 12
+        && std::mem::size_of::<Polarity>() == 1
+);
+
 impl Event {
     /// An event at `t_us`, pixel `(x, y)`, with `polarity`.
     #[inline]

@@ -220,21 +220,8 @@ mod simd {
     use super::{Summary, summary_plain};
     use crate::event::Event;
 
-    // The lanes below read an event as [t_us][x][y][polarity][3 bytes of padding].
-    const _: () = assert!(
-        std::mem::size_of::<Event>() == 16
-            && std::mem::offset_of!(Event, t_us) == 0
-            && std::mem::offset_of!(Event, x) == 8
-            && std::mem::offset_of!(Event, y) == 10
-            && std::mem::offset_of!(Event, polarity) == 12
-            && std::mem::size_of::<crate::event::Polarity>() == 1
-    );
-
-    /// Whether this CPU runs the kernel (cached by std after the first call).
-    #[inline]
-    pub(super) fn available() -> bool {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
+    // The lanes below read an event as `event.rs` asserts its layout.
+    pub(super) use crate::recording::avx2::available;
 
     /// [`Summary`] of `ev`, its whole groups of four through AVX2 and the rest plainly.
     pub(super) fn summary(ev: &[Event], before: i64) -> Summary {

@@ -208,7 +208,8 @@ mod simd {
     use super::{Clock, RECORD};
     use crate::event::Event;
 
-    // The stores below write an event as `avx2` lays it out.
+    // The stores below write an event as `event.rs` asserts its layout.
+    use crate::recording::avx2;
     pub(super) use crate::recording::avx2::available;
 
     /// Decodes the longest prefix of `bytes` whose records are clean (polarity 0 or 1, each
@@ -256,21 +257,12 @@ mod simd {
             let x = _mm256_and_si256(a, m14);
             let y = _mm256_and_si256(_mm256_srli_epi64(a, 14), m14);
             let p = _mm256_and_si256(_mm256_srli_epi64(a, 28), one);
-            let f = _mm256_or_si256(
-                _mm256_or_si256(x, _mm256_slli_epi64(y, 16)),
-                _mm256_slli_epi64(p, 32),
-            );
-            let e02 = _mm256_unpacklo_epi64(t, f);
-            let e13 = _mm256_unpackhi_epi64(t, f);
+            let f = avx2::fields(x, y, p);
             // SAFETY: `len + 4 <= capacity`: every record up to `at` made one event, the
             // capacity has a slot for every record, and `at + 32 <= bytes.len()`. The stores
             // fill whole slots; a group that is not clean is not counted in the length and is
             // overwritten later.
-            unsafe {
-                let o = dst.add(len).cast::<__m256i>();
-                _mm256_storeu_si256(o, _mm256_permute2x128_si256(e02, e13, 0x20));
-                _mm256_storeu_si256(o.add(1), _mm256_permute2x128_si256(e02, e13, 0x31));
-            }
+            unsafe { avx2::store_four(dst.add(len), t, f) };
             if clean != -1 {
                 break;
             }

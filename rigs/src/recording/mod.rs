@@ -51,7 +51,7 @@ pub mod aedat4;
 mod aedat4_fb;
 mod atomic;
 #[cfg(target_arch = "x86_64")]
-mod avx2;
+pub(crate) mod avx2;
 pub mod bag;
 mod chunked;
 pub mod dat;
