@@ -439,7 +439,7 @@ impl Predictor {
             .min(self.config.disparity.search_px.max(MAX_SEARCH_PX))
             .ceil() as i64
             + 2;
-        let (pad, rows) = (reach + 2, reach + 2);
+        let (pad, rows) = (reach + 1, reach + 2);
         self.cams[0].resample(Region::around(at.u, at.v, pad, rows), t_us, dt);
         let right = Region::around(at.u - at.disparity, at.v, pad + search, rows);
         self.cams[1].resample(right, t_us, dt);

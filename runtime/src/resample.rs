@@ -34,8 +34,9 @@ pub(crate) struct Resampler {
     /// Per rectified cell: the four raw pixels around its raw position and their bilinear
     /// weights ([`Sae::OUTSIDE`] and 0 beyond the sensor).
     taps: Vec<Taps>,
-    /// Per raw pixel, its rectified position (NaN for none).
-    rectified: Vec<[f32; 2]>,
+    /// Per raw pixel, its rectified position (NaN for none) and the cell it rounds into
+    /// (`i32::MIN` for none).
+    rectified: Vec<([f32; 2], [i32; 2])>,
     /// The rectified surface over the last region filled, never elsewhere.
     surface: Sae,
     /// That region, `[x0, x1, y0, y1]` inclusive (cleared before the next is filled).
@@ -107,7 +108,15 @@ impl Resampler {
         let mut rectified = Vec::with_capacity(w as usize * h as usize);
         for y in 0..h {
             for x in 0..w {
-                rectified.push(geom.rectify(side, x, y).unwrap_or([f32::NAN; 2]));
+                let p = geom.rectify(side, x, y).unwrap_or([f32::NAN; 2]);
+                let cell = p.map(|c| {
+                    if c.is_finite() {
+                        (c + 0.5).floor() as i32
+                    } else {
+                        i32::MIN
+                    }
+                });
+                rectified.push((p, cell));
             }
         }
         Resampler {
@@ -152,6 +161,20 @@ impl Resampler {
             for x in x0..=x1 {
                 let cell = y * w + x;
                 let taps = self.taps[cell];
+                if taps.weight[0] == 1.0 {
+                    // The cell's raw position is a whole pixel: its surface is that pixel's
+                    // (eq. 7 of the time is the time's own value).
+                    for p in 0..2 {
+                        let t = self.raw.time(p, taps.pixel[0]);
+                        let t = if ramp(t, now, dt_us) > 0.0 {
+                            t
+                        } else {
+                            i64::MIN
+                        };
+                        self.surface.put(p, cell as u32, t);
+                    }
+                    continue;
+                }
                 for p in 0..2 {
                     let times = taps.pixel.map(|i| self.raw.time(p, i));
                     // Nothing within the window (most of it, the background): never.
@@ -205,13 +228,13 @@ impl Resampler {
         if lo[0] > hi[0] {
             return None;
         }
-        let inside = |c: f32, centre: i64| ((c + 0.5).floor() as i64 - centre).abs() <= reach;
+        let inside = |c: i32, centre: i64| (i64::from(c) - centre).abs() <= reach;
         let (mut sw, mut su, mut sv) = (0.0, 0.0, 0.0);
         for y in (lo[1] - 2).max(0)..=(hi[1] + 2).min(h - 1) {
             for x in (lo[0] - 2).max(0)..=(hi[0] + 2).min(w - 1) {
                 let i = (y * w + x) as usize;
-                let [pu, pv] = self.rectified[i];
-                if !(inside(pu, cx) && inside(pv, cy)) {
+                let ([pu, pv], [ku, kv]) = self.rectified[i];
+                if !(inside(ku, cx) && inside(kv, cy)) {
                     continue;
                 }
                 for p in 0..2 {
