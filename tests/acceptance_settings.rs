@@ -4,7 +4,8 @@
 //! recovered from a simulated LED-board sweep instead of the true rig; on each catalog rig;
 //! on rigs drawn at random; with throws varied in ball size, speed and hover.
 //!
-//! The calibrated paper rig runs by default; the table over every setting is known not to
+//! The calibrated paper rig and random rigs on a second set of throws run by default; the
+//! table over every setting is known not to
 //! hold yet (see the README's figures) and runs with `--ignored`. Its last column is the
 //! truth's bound on the median margin: the median time from the ball's image reaching a
 //! radius of 1 px to its entry into the safety sphere (`throws::resolved_us`).
@@ -104,6 +105,20 @@ fn the_papers_rig_calibrated_by_evade_calib_meets_the_acceptance() {
     let cal = calibrate("paper", dir.path());
     let s = summarise(&throws(Rigs::Fixed(&truth, &cal), 60, 1, false));
     eprintln!("{}", row("paper, calibrated", &s));
+    assert!(accepted(&s), "{s:?}");
+}
+
+/// Random rigs on a second set of throws (seeds 201-300): the acceptance holds. With each
+/// event recorded at the SAE cell nearest its rectified position, 4 of these 57 misses were
+/// warned (7 %): the cells' sampling gave the disparity a heavy low tail on rigs whose
+/// rectification is not a whole-pixel map, and early tracks read its recovery as a fast
+/// approach. The surfaces resampled from the raw pixels (`disparity.resample`) warn none of
+/// them, 43 of 43 hits, median margin 351 ms.
+#[test]
+fn random_rigs_meet_the_acceptance_on_a_second_set_of_throws() {
+    let base = catalog::load_rig("paper").expect("rig");
+    let s = summarise(&throws(Rigs::Random(&base), 100, 201, false));
+    eprintln!("{}", row("random rigs, seeds 201-300", &s));
     assert!(accepted(&s), "{s:?}");
 }
 
