@@ -15,9 +15,10 @@ pub fn install() -> anyhow::Result<()> {
         if GRACEFUL.load(Ordering::SeqCst) {
             stop.store(true, Ordering::SeqCst);
         } else {
-            evade_rigs::recording::remove_temporaries();
             eprintln!("interrupted: no output written");
-            std::process::exit(130);
+            // The list of temporaries stays locked until the process is gone: the main
+            // thread, still running, cannot make one after the removal.
+            evade_rigs::recording::remove_temporaries_and_exit(130);
         }
     })
     .map_err(|e| anyhow::anyhow!("cannot install the signal handler: {e}"))

@@ -42,10 +42,25 @@ fn unregister(list: &mut Vec<PathBuf>, p: &Path) {
 }
 
 /// Deletes every temporary of this process (files and folders) and returns how many there
-/// were. Waits for a commit in progress, so an output is whole or absent afterwards. Meant
-/// for a signal handler (it runs on a normal thread with `ctrlc`) before exiting.
+/// were. Waits for a commit in progress, so an output is whole or absent afterwards. A signal
+/// handler (it runs on a normal thread with `ctrlc`) wants [`remove_temporaries_and_exit`],
+/// which keeps the command's own thread from making another before the process ends.
 pub fn remove_temporaries() -> usize {
     let mut list = live();
+    remove_listed(&mut list)
+}
+
+/// [`remove_temporaries`], then ends the process with `code` while still holding the list,
+/// so that the command's main thread, still running meanwhile, cannot make a temporary after
+/// the removal (its next one waits on the list until the process is gone). For a signal
+/// handler.
+pub fn remove_temporaries_and_exit(code: i32) -> ! {
+    let mut list = live();
+    remove_listed(&mut list);
+    std::process::exit(code)
+}
+
+fn remove_listed(list: &mut Vec<PathBuf>) -> usize {
     for p in list.iter() {
         // The command's main thread may still be writing into a temporary folder (the signal
         // came during an output's writing): a file it adds after the listing makes the

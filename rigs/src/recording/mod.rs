@@ -64,7 +64,9 @@ pub mod raw;
 pub mod rosmsg;
 pub mod text;
 
-pub use atomic::{AtomicDir, AtomicFile, TempPath, remove_temporaries};
+pub use atomic::{
+    AtomicDir, AtomicFile, TempPath, remove_temporaries, remove_temporaries_and_exit,
+};
 
 use std::fmt;
 use std::fs::File;
