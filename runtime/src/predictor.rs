@@ -18,7 +18,7 @@ use crate::decision::{Decision, decide, kinematics_from_state};
 use crate::ekf::{D, Ekf, Measurement, Update, X, Y};
 use crate::geometry::{RectifiedRig, Side};
 use crate::resample::Region;
-use crate::sae::{Around, MAX_SEARCH_PX, Refined, Refiner};
+use crate::sae::{Around, Refined, Refiner};
 use crate::stereo::{Match, match_trackers};
 use crate::tracker::Tracker;
 
@@ -431,12 +431,11 @@ impl Predictor {
             row_offset_px: lv - rv,
         };
         // The resampled surfaces over what the refinement reads: the left window, and the
-        // right one across the widest search (see `resample`).
+        // right one across this tracker's search (`search_scale` caps it at the window's
+        // reach).
         let dt = self.config.disparity.delta_t_us;
-        let search = crate::sae::search_scale(&self.config.disparity, m.left.radius)
-            * self.config.disparity.search_px;
-        let search = search
-            .min(self.config.disparity.search_px.max(MAX_SEARCH_PX))
+        let search = (crate::sae::search_scale(&self.config.disparity, m.left.radius)
+            * self.config.disparity.search_px)
             .ceil() as i64
             + 2;
         let (pad, rows) = (reach + 1, reach + 2);
