@@ -57,6 +57,7 @@ mod chunked;
 pub mod dat;
 pub mod evt2;
 pub mod evt3;
+mod lz4frame;
 pub mod mcap;
 mod pending;
 pub mod prophesee;
