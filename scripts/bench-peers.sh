@@ -4,7 +4,7 @@
 # expelliarmus and faery for EVT 2.0 / 3.0 and DAT, rosbags for bags, mcap with
 # mcap-ros2-support for MCAP), one core, into memory.
 #
-#   scripts/bench-peers.sh [N_EVENTS] [REPEATS]     (default 5000000 events, best of 3)
+#   scripts/bench-peers.sh [N_EVENTS] [REPEATS]     (default 5000000 events, best of 3 repeats)
 #
 # evade's side is `read_speed read`: `EventReader::read_all` into one batch, the file opened and
 # read inside the timed span, as each peer's call opens and reads its file.
@@ -12,7 +12,10 @@
 # Installs the peers from PyPI into a virtual environment (target/bench-peers/venv), writes the
 # same N synthetic DVS128 events in every format with evade (`read_speed gen`), and prints a
 # markdown table of CPU seconds (user + sys, best of REPEATS; CPU time rather than wall time so
-# that other work on the machine inflates it less). Run it on an idle machine for final figures.
+# that other work on the machine inflates it less). Each format is measured in three rounds of
+# evade's reader, `evade info` and every peer, each side's best round counting, so that a slow
+# phase of the machine falls on both sides (one round where the peers take seconds). Run it on
+# an idle machine for final figures.
 #
 # Both sides get the same allocator policy: numpy advises transparent huge pages for every
 # array of 4 MiB or more (madvise MADV_HUGEPAGE), and the glibc tunable below gives every large

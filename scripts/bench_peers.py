@@ -126,6 +126,8 @@ READERS = {
 }
 
 
+ROUNDS = 3
+
 FILES = {
     "aedat2": "events.aedat", "aedat4": "events.aedat4", "txt": "events.txt",
     "evt2": "events_evt2.raw", "evt3": "events_evt3.raw", "dat": "events.dat", "bag": "events.bag",
@@ -153,36 +155,49 @@ def table(bench_dir, example, evade_bin, repeats, baseline=None):
     rows = []
     for fmt, name in FILES.items():
         path = str(Path(bench_dir) / name)
-        # One untimed run first, then the best of three processes: the first process after
-        # the previous format's peers (which free hundreds of MB) sometimes ran at 4 KiB-page
-        # speed in every repeat, and now and then a later one did too (2-4x slower, with the
-        # same binary 1x in the processes around it); each process's best goes to stderr, so
-        # such a process shows. The peers' own first call (imports, first allocations) is
-        # within their best-of-N likewise.
-        def best_process(binary, *flags):
-            child_cpu([binary, "read", path, "1"])
-            runs = [json.loads(child_cpu([binary, "read", path, str(repeats), *flags])[2])
-                    for _ in range(3)]
-            return min(runs, key=lambda r: r["best_cpu_s"]), [r["best_cpu_s"] for r in runs]
+        # This machine runs in phases: now and then a process (or every process for a few
+        # seconds) runs 2-4x slower, whoever it is. So each format is measured in rounds, and
+        # each round times evade's reader in its own process (best of `repeats`), then
+        # `evade info`, then every peer (best of `repeats`); each side's best round counts, so
+        # a slow phase cannot fall on one side only. Every round's figures go to stderr. A
+        # format whose fastest peer takes over two seconds (the bag readers) gets one round.
+        child_cpu([example, "read", path, "1"])
 
-        out, spread = best_process(example)
+        def process(binary, *flags):
+            return json.loads(child_cpu([binary, "read", path, str(repeats), *flags])[2])
+
+        ours_runs, drain_runs, before_runs, info_runs = [], [], [], []
+        peer_best = {}
+        for _ in range(ROUNDS):
+            ours_runs.append(process(example))
+            # faery streams chunks and keeps none: evade's like for like is batch by batch.
+            drain_runs.append(process(example, "--drain")["best_cpu_s"])
+            if baseline:
+                before_runs.append(process(baseline)["best_cpu_s"])
+            if evade_bin:
+                info_runs.append(min(child_cpu([evade_bin, "info", path])[0] for _ in range(repeats)))
+            for peer, fn in READERS[fmt]:
+                try:
+                    t, _, n = best(lambda: fn(path), repeats)
+                    old = peer_best.get(peer)
+                    peer_best[peer] = (t, n) if old is None or old[0] is None or t < old[0] else old
+                except Exception as e:  # noqa: BLE001 - reported in the table
+                    peer_best.setdefault(peer, (None, f"{type(e).__name__}"))
+            timed = [t for t, _ in peer_best.values() if t is not None]
+            if not timed or min(timed) > 2.0:
+                break
+        out = min(ours_runs, key=lambda r: r["best_cpu_s"])
         ours = out["best_cpu_s"]
-        # faery streams chunks and keeps none: evade's like for like is batch by batch.
-        drain, _ = best_process(example, "--drain")
-        print(f"{fmt}: evade batch by batch, nothing kept {drain['best_cpu_s']:.4f} s; "
-              f"read_all per process {', '.join(f'{t:.4f}' for t in spread)} s",
+        def listed(times):
+            return ", ".join(f"{t:.4f}" for t in times)
+
+        ours_list = listed(r["best_cpu_s"] for r in ours_runs)
+        print(f"{fmt}: evade read_all per round {ours_list} s; "
+              f"batch by batch, nothing kept {listed(drain_runs)} s"
+              + (f"; evade before {listed(before_runs)} s" if before_runs else ""),
               file=sys.stderr)
-        if baseline:
-            before = best_process(baseline)[0]["best_cpu_s"]
-            print(f"{fmt}: evade before {before:.4f} s, now {ours:.4f} s", file=sys.stderr)
-        info = min(child_cpu([evade_bin, "info", path])[0] for _ in range(repeats)) if evade_bin else None
-        peers = []
-        for peer, fn in READERS[fmt]:
-            try:
-                t, _, n = best(lambda: fn(path), repeats)
-                peers.append((peer, t, n))
-            except Exception as e:  # noqa: BLE001 - reported in the table
-                peers.append((peer, None, f"{type(e).__name__}"))
+        info = min(info_runs) if info_runs else None
+        peers = [(p, t, n) for p, (t, n) in peer_best.items()]
         timed = [p for p in peers if p[1] is not None]
         fastest = min(timed, key=lambda p: p[1]) if timed else None
         rows.append((fmt, out["events"], ours, info, peers, fastest))
