@@ -5,10 +5,9 @@
 //! `Read`. An AEDAT 4 packet is one frame of a few blocks that is wanted whole, so
 //! [`decode_into`] walks the frame format itself (LZ4 frame format 1.6.x: magic, FLG, BD,
 //! optional content size, header checksum, blocks, end mark, optional content checksum) and
-//! decodes every block straight into the caller's buffer, hashing each while it is still in
-//! cache: an independent block (and a frame's first) with liblz4's block decoder (the `lz4`
-//! crate), a linked one with lz4_flex's, which takes the frame's earlier output as its
-//! dictionary.
+//! decodes every block with lz4_flex's block decoder straight into the caller's buffer, each
+//! linked block taking the frame's earlier output as its dictionary, and hashes each block
+//! while it is still in cache.
 //!
 //! It declines (returns `None`) anything it does not expect from one frame: a dictionary id,
 //! a skippable or legacy frame, bytes after the frame, and any error or checksum mismatch; the
@@ -102,14 +101,13 @@ pub(crate) fn decode_into(frame: &[u8], buf: &mut Vec<u8>, limit: usize) -> Opti
         } else {
             let (before, after) = buf.split_at_mut(n);
             let out = &mut after[..block_max];
+            // lz4_flex's block decoder, not liblz4's (5-10 % faster here): liblz4 takes a match
+            // offset of 0, which the format calls corrupt, and copies whatever the buffer held.
             if linked && n > 0 {
                 let dict = &before[n.saturating_sub(WINDOW)..];
                 lz4_flex::block::decompress_into_with_dict(data, out, dict).ok()?
             } else {
-                // liblz4 (`LZ4_decompress_safe`): 5-10 % faster than lz4_flex's block decoder
-                // on event packets here.
-                let cap = i32::try_from(block_max).ok()?;
-                lz4::block::decompress_to_buffer(data, Some(cap), out).ok()?
+                lz4_flex::block::decompress_into(data, out).ok()?
             }
         };
         if let Some(h) = content.as_mut() {
@@ -226,6 +224,30 @@ mod tests {
         );
         let twice = [frame.clone(), frame].concat();
         assert_eq!(decode_into(&twice, &mut buf, usize::MAX), None);
+    }
+
+    /// A match offset of 0 is corrupt (the LZ4 block format); liblz4's decoder took it (found
+    /// by the property test below when this path used liblz4) and copied stale bytes.
+    #[test]
+    fn declines_a_zero_match_offset() {
+        // One block: literal "a" then a 4-byte match at offset 0, then the last literals.
+        let block = [0x10, b'a', 0, 0, 0x50, b'b', b'c', b'd', b'e', b'f'];
+        let (flg, bd) = (0x60, 0x40);
+        let hc = (twox_hash::XxHash32::oneshot(0, &[flg, bd]) >> 8) as u8;
+        let mut frame = vec![0x04, 0x22, 0x4D, 0x18, flg, bd, hc];
+        frame.extend_from_slice(&(block.len() as u32).to_le_bytes());
+        frame.extend_from_slice(&block);
+        frame.extend_from_slice(&[0; 4]);
+        assert_eq!(plain(&frame), None, "lz4_flex's frame decoder refuses it");
+        let mut buf = vec![0x55; 1 << 17];
+        assert_eq!(decode_into(&frame, &mut buf, usize::MAX), None);
+        // The same block with offset 1 is fine: "a" repeated.
+        let mut good = frame.clone();
+        good[7 + 4 + 2] = 1;
+        let mut buf = Vec::new();
+        let n = decode_into(&good, &mut buf, usize::MAX).expect("decodes");
+        assert_eq!(&buf[..n], b"aaaaabcdef");
+        assert_eq!(plain(&good).as_deref(), Some(&b"aaaaabcdef"[..]));
     }
 
     proptest! {
