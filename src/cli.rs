@@ -106,6 +106,10 @@ pub struct CalibArgs {
     /// Windows whose LEDs agree within this many pixels belong to one still view.
     #[arg(long, default_value_t = 0.3)]
     pub still_px: f64,
+    /// The pixel array of recordings that do not state it (text files), WIDTHxHEIGHT. Such a
+    /// recording needs it (or --rig); a recording that states another size is an error.
+    #[arg(long, value_name = "WIDTHxHEIGHT", value_parser = parse_sensor_size, conflicts_with = "live")]
+    pub sensor_size: Option<(u16, u16)>,
 }
 
 /// `evade calib --tangential`.
@@ -168,8 +172,8 @@ pub struct RunArgs {
     /// The pixel array of recordings that do not state it (text files), WIDTHxHEIGHT: it
     /// must equal the calibration's. Without it, such a recording's events are only checked
     /// one by one against the calibration's size.
-    #[arg(long, value_name = "WIDTHxHEIGHT")]
-    pub sensor_size: Option<String>,
+    #[arg(long, value_name = "WIDTHxHEIGHT", value_parser = parse_sensor_size)]
+    pub sensor_size: Option<(u16, u16)>,
     /// Our MAVLink identity and the autopilot to talk to (with --trigger).
     #[command(flatten)]
     pub mavlink: MavlinkArgs,
@@ -314,6 +318,25 @@ pub struct ConvertArgs {
     /// which do not fit AEDAT 2.0's int32).
     #[arg(long)]
     pub rebase: bool,
+    /// The pixel array of an input that does not state it (text files), WIDTHxHEIGHT: written
+    /// into the output, and every event must lie inside it. An AEDAT 4 output needs it for
+    /// such an input; an input that states another size is an error.
+    #[arg(long, value_name = "WIDTHxHEIGHT", value_parser = parse_sensor_size)]
+    pub sensor_size: Option<(u16, u16)>,
+}
+
+/// Parses `--sensor-size WIDTHxHEIGHT` (both positive, at most 65535).
+pub fn parse_sensor_size(spec: &str) -> Result<(u16, u16), String> {
+    let bad = || "want WIDTHxHEIGHT, e.g. 128x128".to_string();
+    let (w, h) = spec.split_once(['x', 'X']).ok_or_else(bad)?;
+    let (w, h) = (
+        w.trim().parse::<u16>().map_err(|_| bad())?,
+        h.trim().parse::<u16>().map_err(|_| bad())?,
+    );
+    if w == 0 || h == 0 {
+        return Err(bad());
+    }
+    Ok((w, h))
 }
 
 /// `evade devices`.
@@ -583,4 +606,18 @@ pub struct LatencyFitArgs {
     /// The most rows the samples file may have (memory grows with them).
     #[arg(long, default_value_t = evade_latency::samples::DEFAULT_MAX_ROWS)]
     pub max_rows: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sensor_sizes_parse_or_are_refused() {
+        assert_eq!(parse_sensor_size("320x240").expect("ok"), (320, 240));
+        assert_eq!(parse_sensor_size("128X128").expect("ok"), (128, 128));
+        for bad in ["320", "0x240", "320x", "axb", "70000x1"] {
+            assert!(parse_sensor_size(bad).is_err(), "{bad}");
+        }
+    }
 }

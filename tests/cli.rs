@@ -128,12 +128,19 @@ fn convert_chain_preserves_every_event() {
     let txt = dir.path().join("p.txt");
     let a4 = dir.path().join("p.aedat4");
     let a2 = dir.path().join("p.aedat");
-    for (from, to) in [(&src, &txt), (&txt, &a4), (&a4, &a2)] {
-        let o = evade(&[
+    // A text file does not state its size, which an AEDAT 4 file must: it is declared.
+    for (from, to, extra) in [
+        (&src, &txt, &[][..]),
+        (&txt, &a4, &["--sensor-size", "128x128"][..]),
+        (&a4, &a2, &[][..]),
+    ] {
+        let mut args = vec![
             "convert",
             from.to_str().expect("utf8"),
             to.to_str().expect("utf8"),
-        ]);
+        ];
+        args.extend_from_slice(extra);
+        let o = evade(&args);
         assert!(o.status.success(), "{}", stderr(&o));
     }
     let original = events_of(&src);
@@ -694,7 +701,14 @@ fn calib_errors_are_clean() {
             "no-such-board",
         ),
         (
-            &["--board", "led-board-5x5", "--events", noise],
+            &[
+                "--board",
+                "led-board-5x5",
+                "--events",
+                noise,
+                "--sensor-size",
+                "128x128",
+            ],
             "usable views",
         ),
         (&["--board", "led-board-5x5", "--left", missing], "--right"),

@@ -408,3 +408,269 @@ fn run_on_a_simulated_640x480_rig_from_mcap() {
     assert!(last["events_right"].as_u64().expect("n") > 10_000, "{last}");
     assert!(last["measurements"].as_u64().expect("n") > 10, "{last}");
 }
+
+/// `rec.bag#/topic` names one camera of a stereo bag wherever a recording is read: `calib`
+/// (stereo `--left/--right` and mono `--events`; it used to take the file size of the unsplit
+/// path, "cannot read ...#/dvs/left/events") and `convert`'s input.
+#[test]
+fn calib_and_convert_read_the_topics_of_one_stereo_bag() {
+    use evade_rigs::recording::{self, AtomicFile, WriteOptions, bag};
+    let dir = tempfile::tempdir().expect("tempdir");
+    let sim = dir.path().join("board");
+    let o = evade(&[
+        "sim",
+        "board",
+        "--poses",
+        "6",
+        "--hold",
+        "0.3",
+        "--move",
+        "0.2",
+        "--seed",
+        "5",
+        "--out",
+        s(&sim),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Both cameras into one bag, on the topics of the paper's ROS stack, batch by batch.
+    let path = dir.path().join("stereo.bag");
+    let topics = ["/dvs/left/events", "/dvs/right/events"];
+    let mut readers = [sim.join("left.aedat"), sim.join("right.aedat")]
+        .map(|p| recording::open(&p).expect("opens"));
+    let mut w = bag::Writer::new(
+        AtomicFile::create(&path).expect("create"),
+        &path,
+        &topics,
+        &WriteOptions {
+            source: None,
+            geometry: readers[0].info().geometry,
+        },
+    )
+    .expect("writer");
+    let mut counts = [0u64; 2];
+    let mut batch = evade_rigs::EventBatch::default();
+    let mut open = [true, true];
+    while open.iter().any(|&o| o) {
+        for (k, r) in readers.iter_mut().enumerate() {
+            if open[k] {
+                open[k] = r.read_batch(&mut batch).expect("reads");
+                w.write_topic(k, &batch).expect("writes");
+                counts[k] += batch.events.len() as u64;
+            }
+        }
+    }
+    w.finish_bag().expect("finish");
+    let topic = |t: &str| format!("{}#{t}", s(&path));
+    let out = dir.path().join("cal");
+    let o = evade(&[
+        "calib",
+        "--board",
+        "led-board-5x5-marker",
+        "--left",
+        &topic(topics[0]),
+        "--right",
+        &topic(topics[1]),
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (got, _) =
+        evade_rigs::calibration::load_spec(s(&out.join("calibration.yaml"))).expect("loads");
+    for cam in [got.left, got.right] {
+        assert_eq!((cam.width, cam.height), (128, 128));
+        assert!((cam.intrinsics.fx / 129.0 - 1.0).abs() < 0.02, "{cam:?}");
+    }
+    let o = evade(&[
+        "calib",
+        "--board",
+        "led-board-5x5-marker",
+        "--events",
+        &topic(topics[0]),
+        "--out",
+        s(&dir.path().join("cal-left")),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // convert reads one topic of the bag: the right camera's events, all of them.
+    let a = dir.path().join("right.aedat4");
+    let o = evade(&["convert", &topic(topics[1]), s(&a)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = info_json(&[s(&a)]);
+    assert_eq!(v["events"].as_u64(), Some(counts[1]));
+    assert_eq!(
+        (v["width"].as_u64(), v["height"].as_u64()),
+        (Some(128), Some(128))
+    );
+}
+
+/// `t x y p` lines (t in seconds) of `events`.
+fn write_text(path: &Path, events: &[(i64, u16, u16, bool)]) {
+    let mut text = String::new();
+    for &(t, x, y, on) in events {
+        text.push_str(&format!(
+            "{:.6} {x} {y} {}\n",
+            t as f64 * 1e-6,
+            u8::from(on)
+        ));
+    }
+    std::fs::write(path, text).expect("write text");
+}
+
+/// A text file does not state its size: converting it to AEDAT 4 (which must) takes
+/// `--sensor-size` and reads back at that size with every event; without it the command
+/// refuses up front, naming the input and the option (it used to write 128x128 and fail at
+/// the first pixel beyond). A declared size the events leave, or one that contradicts the
+/// input's own, is an error too.
+#[test]
+fn convert_text_to_aedat4_takes_a_declared_sensor_size() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let txt = dir.path().join("davis240.txt");
+    let events: Vec<(i64, u16, u16, bool)> = (0..5_000i64)
+        .map(|i| {
+            (
+                1_000 + 7 * i,
+                (i * 37 % 240) as u16,
+                (i * 11 % 180) as u16,
+                i % 3 == 0,
+            )
+        })
+        .collect();
+    assert!(events.iter().any(|e| e.1 == 239) && events.iter().any(|e| e.2 == 179));
+    write_text(&txt, &events);
+    let out = dir.path().join("davis240.aedat4");
+    let o = evade(&["convert", s(&txt), s(&out), "--sensor-size", "240x180"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = info_json(&[s(&out)]);
+    assert_eq!(
+        (v["width"].as_u64(), v["height"].as_u64()),
+        (Some(240), Some(180))
+    );
+    assert!(v.get("size_inferred").is_none_or(|b| b == false), "{v}");
+    let mut r = evade_rigs::recording::open(&out).expect("opens");
+    let mut back = evade_rigs::EventBatch::default();
+    r.read_all(&mut back).expect("reads");
+    let got: Vec<_> = back
+        .events
+        .iter()
+        .map(|e| (e.t_us, e.x, e.y, e.polarity.is_on()))
+        .collect();
+    assert_eq!(got, events);
+    // Without the size: refused up front, no output.
+    let none = dir.path().join("none.aedat4");
+    for input in [&txt, &dir.path().join("dvs128.txt")] {
+        if !input.exists() {
+            write_text(input, &[(0, 3, 4, true), (10, 127, 127, false)]);
+        }
+        let o = evade(&["convert", s(input), s(&none)]);
+        let err = stderr(&o);
+        assert!(!o.status.success(), "accepted: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+        for want in [s(input), "--sensor-size", "does not state its sensor size"] {
+            assert!(err.contains(want), "message lacks '{want}': {err}");
+        }
+        assert!(!none.exists(), "a refused conversion left a file");
+    }
+    // Events outside the declared size, for a format whose writer would not check them.
+    let raw = dir.path().join("small.raw");
+    let o = evade(&["convert", s(&txt), s(&raw), "--sensor-size", "128x128"]);
+    let err = stderr(&o);
+    assert!(!o.status.success(), "accepted: {err}");
+    for want in [s(&txt), "outside the 128x128 array", "--sensor-size"] {
+        assert!(err.contains(want), "message lacks '{want}': {err}");
+    }
+    assert!(!raw.exists(), "a refused conversion left a file");
+    // A size contradicting the one the input states.
+    let o = evade(&["convert", s(&out), s(&raw), "--sensor-size", "346x260"]);
+    let err = stderr(&o);
+    assert!(!o.status.success(), "accepted: {err}");
+    for want in ["240x180", "346x260", "--sensor-size"] {
+        assert!(err.contains(want), "message lacks '{want}': {err}");
+    }
+}
+
+/// `calib` on a 346x260 text sweep: a text file does not state its size, so without `--rig`
+/// or `--sensor-size` it is refused up front, naming the file and both options (it used to be
+/// read as 128x128 and fail with "the board in no still view"); with `--sensor-size 346x260`
+/// it calibrates at that size.
+#[test]
+fn calib_on_a_346x260_text_sweep_needs_its_size() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rig = rig_file(dir.path(), 346, 260, 280.0, "DAVIS346");
+    let sim = dir.path().join("board");
+    let o = evade(&[
+        "sim",
+        "board",
+        "--rig",
+        s(&rig),
+        "--poses",
+        "5",
+        "--hold",
+        "0.2",
+        "--move",
+        "0.15",
+        "--seed",
+        "5",
+        "--format",
+        "txt",
+        "--out",
+        s(&sim),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (left, right) = (sim.join("left.txt"), sim.join("right.txt"));
+    let out = dir.path().join("cal");
+    let stereo = [
+        "calib",
+        "--board",
+        "led-board-5x5-marker",
+        "--left",
+        s(&left),
+        "--right",
+        s(&right),
+        "--out",
+        s(&out),
+    ];
+    let mono = [
+        "calib",
+        "--board",
+        "led-board-5x5-marker",
+        "--events",
+        s(&left),
+        "--out",
+        s(&out),
+    ];
+    for args in [&stereo[..], &mono[..]] {
+        let o = evade(args);
+        let err = stderr(&o);
+        assert!(!o.status.success(), "accepted: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+        for want in [
+            s(&left),
+            "does not state its sensor size",
+            "--sensor-size",
+            "--rig",
+        ] {
+            assert!(err.contains(want), "message lacks '{want}': {err}");
+        }
+        assert!(
+            !out.exists(),
+            "a refused calibration wrote {}",
+            out.display()
+        );
+    }
+    // A declared size that contradicts the --rig cameras' is refused too.
+    let mut args = stereo.to_vec();
+    args.extend(["--rig", "paper", "--sensor-size", "346x260"]);
+    let o = evade(&args);
+    let err = stderr(&o);
+    assert!(!o.status.success() && err.contains("128x128"), "{err}");
+    let mut args = stereo.to_vec();
+    args.extend(["--sensor-size", "346x260"]);
+    let o = evade(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (got, _) =
+        evade_rigs::calibration::load_spec(s(&out.join("calibration.yaml"))).expect("loads");
+    for cam in [got.left, got.right] {
+        assert_eq!((cam.width, cam.height), (346, 260));
+        assert!((cam.intrinsics.fx / 280.0 - 1.0).abs() < 0.01, "{cam:?}");
+        assert!((cam.intrinsics.cx - 172.5).abs() < 3.0, "{cam:?}");
+    }
+}

@@ -53,20 +53,17 @@ fn options(args: &CalibArgs) -> anyhow::Result<Options> {
     })
 }
 
-/// Reads one recording and finds its views; `fallback` is the size for recordings that do
-/// not say theirs, and with `explicit` (a `--rig` given) a recording of another size is an
-/// error rather than silently calibrated at its own size.
+/// Reads one recording and finds its views, at the size [`file_size`] gives it.
 fn detect_file(
     path: &Path,
-    fallback: (u16, u16),
-    explicit: bool,
+    sizes: &Sizes,
     board: &Board,
     options: &Options,
     bar: &ProgressBar,
     offset: u64,
 ) -> anyhow::Result<CameraViews> {
     let mut reader = recording::open(path)?;
-    let size = file_size(reader.as_ref(), path, fallback, explicit)?;
+    let size = file_size(reader.as_ref(), sizes).with_context(|| path.display().to_string())?;
     let views = session::detect(reader.as_mut(), size, board, &options.view, &mut |p| {
         bar.set_position(offset + p)
     })?;
@@ -103,6 +100,10 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
     let options = options(args)?;
     let rig = base_rig(args)?;
     let size = (rig.left.width, rig.left.height);
+    let sizes = Sizes {
+        declared: args.sensor_size,
+        rig: args.rig.is_some().then_some(size),
+    };
     let name = board_name(&args.board);
     let started = Instant::now();
     if !args.events.is_empty() {
@@ -111,7 +112,7 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
                 let mut parts = Vec::new();
                 for path in &args.events {
                     parts.push(detect_one(path, |reader, bar| {
-                        let size = file_size(reader, path, size, args.rig.is_some())?;
+                        let size = file_size(reader, &sizes)?;
                         Ok(session::detect(
                             reader,
                             size,
@@ -128,7 +129,7 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
                 let mut parts = Vec::new();
                 for path in &args.events {
                     parts.push(detect_one(path, |reader, bar| {
-                        let size = file_size(reader, path, size, args.rig.is_some())?;
+                        let size = file_size(reader, &sizes)?;
                         Ok(session::detect_checker(
                             reader,
                             size,
@@ -183,15 +184,10 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
         live(left, right, size, &board, &options, args)?
     } else {
         let (lp, rp) = (PathBuf::from(left), PathBuf::from(right));
-        let len = |p: &Path| {
-            std::fs::metadata(p)
-                .map(|m| m.len())
-                .with_context(|| format!("cannot read {}", p.display()))
-        };
-        let (ll, rl) = (len(&lp)?, len(&rp)?);
+        let (ll, rl) = (file_len(&lp)?, file_len(&rp)?);
         let b = crate::progress::bytes(ll + rl, "detecting");
-        let l = detect_file(&lp, size, args.rig.is_some(), &board, &options, &b, 0)?;
-        let r = detect_file(&rp, size, args.rig.is_some(), &board, &options, &b, ll)?;
+        let l = detect_file(&lp, &sizes, &board, &options, &b, 0)?;
+        let r = detect_file(&rp, &sizes, &board, &options, &b, ll)?;
         b.finish_and_clear();
         [l, r]
     };
@@ -214,29 +210,58 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// The sensor size a recording declares, else the rig's; with `explicit` (a `--rig` given) a
-/// recording of another size is an error rather than silently calibrated at its own size.
-fn file_size(
-    reader: &dyn recording::EventReader,
-    path: &Path,
-    fallback: (u16, u16),
-    explicit: bool,
-) -> anyhow::Result<(u16, u16)> {
-    let size = reader
-        .info()
-        .geometry
-        .map_or(fallback, |g| (g.width, g.height));
-    if explicit && size != fallback {
+/// The sizes a recording's own may be checked against or stand in for.
+struct Sizes {
+    /// `--sensor-size`: for recordings that do not state theirs.
+    declared: Option<(u16, u16)>,
+    /// The `--rig` cameras' size, when a rig is given.
+    rig: Option<(u16, u16)>,
+}
+
+/// The sensor size a recording states, else `--sensor-size`, else the `--rig` cameras'; a
+/// recording of unknown size without either is an error, and so is one whose size differs
+/// from `--sensor-size` or the `--rig` cameras' (rather than silently calibrated at it). The
+/// caller names the recording in the error.
+fn file_size(reader: &dyn recording::EventReader, sizes: &Sizes) -> anyhow::Result<(u16, u16)> {
+    let stated = reader.info().geometry.map(|g| (g.width, g.height));
+    if let (Some(s), Some(d)) = (stated, sizes.declared)
+        && s != d
+    {
         bail!(
-            "{}: the recording is {}x{} but the --rig cameras are {}x{}",
-            path.display(),
+            "the recording is {}x{} but --sensor-size says {}x{}",
+            s.0,
+            s.1,
+            d.0,
+            d.1
+        );
+    }
+    let Some(size) = stated.or(sizes.declared).or(sizes.rig) else {
+        bail!(
+            "a {} recording does not state its sensor size: give --sensor-size \
+             WIDTHxHEIGHT (e.g. 128x128 for a DVS128, 346x260 for a DAVIS346) or --rig RIG",
+            reader.info().format
+        );
+    };
+    if let Some(r) = sizes.rig
+        && size != r
+    {
+        bail!(
+            "the recording is {}x{} but the --rig cameras are {}x{}",
             size.0,
             size.1,
-            fallback.0,
-            fallback.1
+            r.0,
+            r.1
         );
     }
     Ok(size)
+}
+
+/// The byte length of the file a recording path names (`rec.bag#/topic` is `rec.bag`'s).
+fn file_len(path: &Path) -> anyhow::Result<u64> {
+    let (file, _) = recording::split_topic(path);
+    std::fs::metadata(&file)
+        .map(|m| m.len())
+        .with_context(|| format!("cannot read {}", file.display()))
 }
 
 /// Opens `path` and finds its views with `detect`, behind a progress bar.
@@ -244,10 +269,7 @@ fn detect_one(
     path: &Path,
     detect: impl FnOnce(&mut dyn recording::EventReader, &ProgressBar) -> anyhow::Result<CameraViews>,
 ) -> anyhow::Result<CameraViews> {
-    let len = std::fs::metadata(path)
-        .with_context(|| format!("cannot read {}", path.display()))?
-        .len();
-    let bar = crate::progress::bytes(len, "detecting");
+    let bar = crate::progress::bytes(file_len(path)?, "detecting");
     let mut reader = recording::open(path)?;
     let views = detect(reader.as_mut(), &bar).with_context(|| format!("{}", path.display()))?;
     bar.finish_and_clear();

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, bail};
 use evade_rigs::EventBatch;
-use evade_rigs::recording::{self, Format, OpenOptions, WriteOptions};
+use evade_rigs::recording::{self, Format, Geometry, OpenOptions, WriteOptions};
 
 use crate::cli::ConvertArgs;
 
@@ -37,12 +37,38 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<ExitCode> {
         },
     )?;
     let info = reader.info().clone();
+    let declared = args
+        .sensor_size
+        .map(|(width, height)| Geometry { width, height });
+    let geometry = match (info.geometry, declared) {
+        (Some(g), Some(d)) if g != d => bail!(
+            "{}: the recording is {}x{} but --sensor-size says {}x{}",
+            args.input.display(),
+            g.width,
+            g.height,
+            d.width,
+            d.height
+        ),
+        (Some(g), _) => Some(g),
+        (None, Some(d)) => Some(d),
+        // AEDAT 4 states the array size; the other formats may leave it out, and none is
+        // assumed.
+        (None, None) if format == Format::Aedat4 => bail!(
+            "{}: a {} recording does not state its sensor size, which an aedat4 file must: \
+             give --sensor-size WIDTHxHEIGHT (e.g. 128x128 for a DVS128, 346x260 for a DAVIS346)",
+            args.input.display(),
+            info.format
+        ),
+        (None, None) => None,
+    };
+    // Only a declared size needs checking here: readers enforce the size a file states.
+    let check = declared.filter(|_| info.geometry.is_none());
     let mut writer = recording::create(
         &args.output,
         format,
         &WriteOptions {
             source: info.source.clone(),
-            geometry: info.geometry,
+            geometry,
         },
     )?;
     let bar = crate::progress::bytes(len, "converting");
@@ -54,6 +80,20 @@ pub fn run(args: &ConvertArgs) -> anyhow::Result<ExitCode> {
             let s = *shift.get_or_insert_with(|| first_timestamp(&batch));
             batch.events.iter_mut().for_each(|e| e.t_us -= s);
             batch.specials.iter_mut().for_each(|e| e.t_us -= s);
+        }
+        if let Some(g) = check
+            && let Some(i) = g.first_outside(&batch.events)
+        {
+            let e = &batch.events[i];
+            bail!(
+                "{}: event {} at pixel ({}, {}) is outside the {}x{} array of --sensor-size",
+                args.input.display(),
+                events + i as u64,
+                e.x,
+                e.y,
+                g.width,
+                g.height
+            );
         }
         writer.write_batch(&batch)?;
         events += batch.events.len() as u64;

@@ -272,7 +272,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
         let paths = [Path::new(&args.left), Path::new(&args.right)];
         let size = (rig.left.width, rig.left.height);
         let options = ReplayOptions {
-            declared_size: args.sensor_size.as_deref().map(parse_size).transpose()?,
+            declared_size: args.sensor_size,
             realtime: args.realtime,
         };
         let notice = &mut |n: String| eprintln!("{n}");
@@ -398,32 +398,4 @@ fn inputs_json(inputs: &Inputs) -> serde_json::Value {
 fn load_truth(p: &Path) -> anyhow::Result<evade_rigs::sim::truth::ThrowTruth> {
     let text = evade_rigs::yaml::read_text(p)?;
     serde_yaml::from_str(&text).with_context(|| format!("{}: not a throw truth file", p.display()))
-}
-
-/// Parses `--sensor-size WIDTHxHEIGHT`.
-fn parse_size(spec: &str) -> anyhow::Result<(u16, u16)> {
-    let bad = || anyhow::anyhow!("--sensor-size {spec}: want WIDTHxHEIGHT, e.g. 128x128");
-    let (w, h) = spec.split_once(['x', 'X']).ok_or_else(bad)?;
-    let (w, h) = (
-        w.trim().parse::<u16>().map_err(|_| bad())?,
-        h.trim().parse::<u16>().map_err(|_| bad())?,
-    );
-    if w == 0 || h == 0 {
-        return Err(bad());
-    }
-    Ok((w, h))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn sensor_sizes_parse_or_are_refused() {
-        assert_eq!(parse_size("320x240").expect("ok"), (320, 240));
-        assert_eq!(parse_size("128X128").expect("ok"), (128, 128));
-        for bad in ["320", "0x240", "320x", "axb", "70000x1"] {
-            assert!(parse_size(bad).is_err(), "{bad}");
-        }
-    }
 }

@@ -216,6 +216,16 @@ impl Geometry {
         width: 128,
         height: 128,
     };
+
+    /// Whether pixel `(x, y)` lies inside the array.
+    pub fn contains(&self, x: u16, y: u16) -> bool {
+        x < self.width && y < self.height
+    }
+
+    /// The index in `events` of the first event outside the array, if any.
+    pub fn first_outside(&self, events: &[crate::event::Event]) -> Option<usize> {
+        events.iter().position(|e| !self.contains(e.x, e.y))
+    }
 }
 
 /// What a reader knows about its recording before reading events.
