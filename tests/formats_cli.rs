@@ -303,8 +303,8 @@ fn run_on_a_simulated_640x480_rig_from_bags() {
         assert_eq!(last["type"], "summary", "{last}");
         // The formats' part: both cameras' events decoded at 640x480 and the ball measured
         // in stereo; a miss never warned. Whether a hit is warned at this size is the
-        // predictor's figure (6 of 19 hits: `tests/acceptance_settings.rs`,
-        // `a_640x480_rig_meets_the_acceptance`, known not to hold yet), not asserted here.
+        // predictor's figure, asserted over 40 throws by `tests/acceptance_settings.rs`,
+        // `a_640x480_rig_meets_the_acceptance`, not on this one throw here.
         if !want {
             assert_eq!(last["warning"], false, "{aim}: {last}");
         }
