@@ -17,9 +17,23 @@ pub struct Cli {
     #[arg(long, global = true, value_name = "MIB", default_value_t = 64,
           value_parser = clap::value_parser!(u64).range(1..=4096))]
     pub max_unpacked_mib: u64,
+    /// The clock of `event_camera_msgs/EventPacket` events in ROS bags and MCAP files: `sensor`
+    /// (time_base + dt, or the EVT time) or `ros` (the sensor clock anchored at the topic's
+    /// first header stamp, the ROS time of its first packet's start).
+    #[arg(long, global = true, value_enum, default_value_t = PacketTimeArg::Sensor)]
+    pub packet_time: PacketTimeArg,
     /// What to do.
     #[command(subcommand)]
     pub command: Command,
+}
+
+/// `--packet-time`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum PacketTimeArg {
+    /// The sensor's clock.
+    Sensor,
+    /// ROS time from the header stamps.
+    Ros,
 }
 
 /// The subcommands.

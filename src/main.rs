@@ -18,6 +18,10 @@ fn main() -> ExitCode {
     evade_rigs::recording::set_max_unpacked(
         usize::try_from(args.max_unpacked_mib << 20).unwrap_or(usize::MAX),
     );
+    evade_rigs::recording::set_packet_time(match args.packet_time {
+        cli::PacketTimeArg::Sensor => evade_rigs::recording::PacketTime::Sensor,
+        cli::PacketTimeArg::Ros => evade_rigs::recording::PacketTime::Ros,
+    });
     if let Err(e) = signals::install() {
         eprintln!("error: {e:#}");
         return ExitCode::from(1);

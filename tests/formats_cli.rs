@@ -142,6 +142,31 @@ fn convert_from_stdin_and_bags_from_a_pipe_are_refused_cleanly() {
     );
 }
 
+/// `--packet-time ros` on the real evt3 bag: the sensor clock anchored at the first packet's
+/// header stamp, 1675956550318678998 ns (read from the bag's first message with the rosbags
+/// Python package), its first trigger or event there; the span, the counts and the order are the
+/// sensor clock's.
+#[test]
+fn packet_time_ros_anchors_the_sensor_clock_at_the_first_stamp() {
+    let bag = formats("event_camera_msgs_evt3.bag");
+    let sensor = info_json(&[s(&bag)]);
+    let ros = info_json(&["--packet-time", "ros", s(&bag)]);
+    let first_stamp_us = 1_675_956_550_318_678;
+    let t_first = ros["t_first_us"].as_i64().expect("t_first_us");
+    assert!(
+        (first_stamp_us..first_stamp_us + 1000).contains(&t_first),
+        "{t_first}"
+    );
+    let span = |v: &serde_json::Value| {
+        v["t_last_us"].as_i64().expect("last") - v["t_first_us"].as_i64().expect("first")
+    };
+    assert_eq!(span(&ros), span(&sensor));
+    for key in ["events", "on", "off", "special", "backward_jumps"] {
+        assert_eq!(ros[key], sensor[key], "{key}");
+    }
+    assert_eq!(ros["backward_jumps"], 0);
+}
+
 #[test]
 fn bag_info_convert_and_topics() {
     let bag = formats("event_camera_msgs_evt3.bag");

@@ -73,7 +73,7 @@ use std::fmt;
 use std::fs::File;
 use std::io::{self, Read, Write};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use crate::error::{Error, Result};
 use crate::event::EventBatch;
@@ -98,6 +98,37 @@ pub fn set_max_unpacked(bytes: usize) {
 /// The limit readers opened now start with (see [`set_max_unpacked`]).
 pub fn max_unpacked() -> usize {
     MAX_UNPACKED.load(Ordering::Relaxed)
+}
+
+/// The clock of the events of `event_camera_msgs/EventPacket` messages (ROS bags and MCAP),
+/// as the event-camera drivers define it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PacketTime {
+    /// Sensor time: `time_base + dt` for `mono` and `trigger`, the decoded EVT time for `evt2`
+    /// and `evt3` (whose `time_base` is undefined). Each camera keeps its own clock.
+    #[default]
+    Sensor,
+    /// ROS time: the topic's first header stamp, the ROS time of its first packet's start
+    /// (its `time_base` for mono and trigger, its first event or trigger for EVT), anchors the
+    /// sensor clock; later stamps carry the transport's jitter and are not used.
+    Ros,
+}
+
+static PACKET_TIME_ROS: AtomicBool = AtomicBool::new(false);
+
+/// Sets the clock of `EventPacket` events for every ROS bag and MCAP reader opened afterwards
+/// in this process (default [`PacketTime::Sensor`]). evade's `--packet-time` sets it.
+pub fn set_packet_time(time: PacketTime) {
+    PACKET_TIME_ROS.store(time == PacketTime::Ros, Ordering::Relaxed);
+}
+
+/// The clock readers opened now give `EventPacket` events (see [`set_packet_time`]).
+pub fn packet_time() -> PacketTime {
+    if PACKET_TIME_ROS.load(Ordering::Relaxed) {
+        PacketTime::Ros
+    } else {
+        PacketTime::Sensor
+    }
 }
 
 /// A recording file format.

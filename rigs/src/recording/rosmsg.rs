@@ -19,7 +19,7 @@
 //!   31..0 dt), with sensor time `time_base + dt` in ns. The timestamps evade keeps are
 //!   sensor time in µs, the clock the camera's events share.
 
-use super::{Geometry, evt2, evt3};
+use super::{Geometry, PacketTime, evt2, evt3};
 use crate::event::{Event, EventBatch, Polarity, SpecialEvent, SpecialKind};
 
 /// The message types evade reads events from.
@@ -203,6 +203,10 @@ pub struct MessageDecoder {
     pub geometry: Option<Geometry>,
     /// Stamp of the first message's header, ns.
     pub first_stamp_ns: Option<u64>,
+    /// The clock `EventPacket` events are given on.
+    pub packet_time: PacketTime,
+    /// For [`PacketTime::Ros`]: ROS time minus sensor time, µs, from the first packet.
+    ros_offset_us: Option<i64>,
 }
 
 impl MessageDecoder {
@@ -211,7 +215,8 @@ impl MessageDecoder {
         Self::with_wire(kind, Wire::Ros1)
     }
 
-    /// A decoder for messages of `kind` serialised as `wire`.
+    /// A decoder for messages of `kind` serialised as `wire`, giving `EventPacket` events on the
+    /// process's [`super::packet_time`] clock.
     pub fn with_wire(kind: EventMsgType, wire: Wire) -> Self {
         MessageDecoder {
             kind,
@@ -220,6 +225,8 @@ impl MessageDecoder {
             evt2: None,
             geometry: None,
             first_stamp_ns: None,
+            packet_time: super::packet_time(),
+            ros_offset_us: None,
         }
     }
 
@@ -330,7 +337,12 @@ impl MessageDecoder {
                 let encoding = c.string("encoding")?;
                 let big = c.u8("is_bigendian")?;
                 let events = c.bytes("events")?;
+                let (e0, s0) = (out.events.len(), out.specials.len());
                 self.decode_packet(encoding, big != 0, time_base, events, out)?;
+                if self.packet_time == PacketTime::Ros {
+                    let mono = matches!(encoding, b"mono" | b"trigger");
+                    self.to_ros_time(stamp, mono.then_some(time_base), e0, s0, out);
+                }
             }
         }
         // CDR may pad the end to a multiple of 4.
@@ -363,6 +375,44 @@ impl MessageDecoder {
             Polarity::from_on(on),
         ));
         Ok(())
+    }
+
+    /// Moves the events and specials a packet appended (from `e0` and `s0`) from sensor to
+    /// ROS time. The drivers stamp a packet with the ROS time of its start: of `time_base` for
+    /// mono and trigger packets (given), of the first event or trigger for EVT ones. The first
+    /// packet's stamp anchors the sensor clock for the whole topic; later stamps are not used,
+    /// as they carry the transport's jitter (pairs of packets 22 µs apart in stamp and 4 ms in
+    /// sensor time on the shared evt3 bag) where the sensor's clock is exact. Drift between the
+    /// two clocks over a long recording is not corrected.
+    fn to_ros_time(
+        &mut self,
+        stamp_ns: u64,
+        time_base_ns: Option<u64>,
+        e0: usize,
+        s0: usize,
+        out: &mut EventBatch,
+    ) {
+        if self.ros_offset_us.is_none() {
+            let start_us = match time_base_ns {
+                Some(base) => Some((base / 1000) as i64),
+                None => match (out.events.get(e0), out.specials.get(s0)) {
+                    (Some(e), Some(s)) => Some(e.t_us.min(s.t_us)),
+                    (Some(e), None) => Some(e.t_us),
+                    (None, Some(s)) => Some(s.t_us),
+                    (None, None) => None,
+                },
+            };
+            self.ros_offset_us = start_us.map(|t| (stamp_ns / 1000) as i64 - t);
+        }
+        let Some(shift) = self.ros_offset_us else {
+            return;
+        };
+        for e in &mut out.events[e0..] {
+            e.t_us += shift;
+        }
+        for s in &mut out.specials[s0..] {
+            s.t_us += shift;
+        }
     }
 
     fn decode_packet(
@@ -416,7 +466,7 @@ impl MessageDecoder {
                         out.events.push(Event::new(
                             t_us,
                             ((w >> 32) & 0xFFFF) as u16,
-                            ((w >> 48) & 0x7FFF) as u16,
+                            ((w >> 47) & 0x7FFF) as u16,
                             Polarity::from_on(on),
                         ));
                     } else {
@@ -586,6 +636,55 @@ mod tests {
                 kind: SpecialKind::Trigger { source: 2 }
             }]
         );
+    }
+
+    /// `--packet-time ros`: the first packet's header stamp (10 s + 500 ns in `packet`) is the
+    /// ROS time of its start (its time base, for mono), and anchors the sensor clock for every
+    /// later packet, whatever their stamps.
+    #[test]
+    fn ros_time_is_anchored_by_the_first_stamp() {
+        let mono: u64 = 1 << 63 | 17 << 48 | 300 << 32 | 2500;
+        // EVT 2.0: TIME_HIGH 1000 (64,000 us), CD_ON at +5 us (10, 20), CD_OFF at +9 us (11, 21).
+        let evt2: Vec<u8> = [
+            0x8u32 << 28 | 1000,
+            0x1 << 28 | 5 << 22 | 10 << 11 | 20,
+            9 << 22 | 11 << 11 | 21,
+        ]
+        .iter()
+        .flat_map(|w| w.to_le_bytes())
+        .collect();
+        // The same stream in a packet whose stamp says nothing of its time.
+        let mut late = packet("evt2", 0, &evt2[4..]);
+        late[4..8].copy_from_slice(&99u32.to_le_bytes());
+        for (time, first, want) in [
+            (
+                PacketTime::Sensor,
+                "mono",
+                vec![1002, 64_005, 64_009, 64_005, 64_009],
+            ),
+            (
+                PacketTime::Ros,
+                "mono",
+                vec![10_000_002, 10_063_005, 10_063_009, 10_063_005, 10_063_009],
+            ),
+            (
+                PacketTime::Ros,
+                "evt2",
+                vec![10_000_000, 10_000_004, 10_000_000, 10_000_004],
+            ),
+        ] {
+            let mut out = EventBatch::default();
+            let mut d = MessageDecoder::new(EventMsgType::EventPacket);
+            d.packet_time = time;
+            if first == "mono" {
+                d.decode(&packet("mono", 1_000_000, &mono.to_le_bytes()), &mut out)
+                    .expect("mono");
+            }
+            d.decode(&packet("evt2", 0, &evt2), &mut out).expect("evt2");
+            d.decode(&late, &mut out).expect("evt2 again");
+            let times: Vec<i64> = out.events.iter().map(|e| e.t_us).collect();
+            assert_eq!(times, want, "{time:?} after {first}");
+        }
     }
 
     #[test]
