@@ -207,3 +207,39 @@ fn bad_files_name_the_key() {
         .to_string();
     assert!(e.contains("R:") && e.contains("rotation"), "{e}");
 }
+
+/// Kalibr's other distortion models are refused by name, not read as radtan: `equidistant`
+/// (Kalibr's fisheye) and `fov`, on either camera, through the content-sniffing loader and the
+/// Kalibr reader alike.
+#[test]
+fn kalibr_refuses_equidistant_and_fov_by_name() {
+    let text = kalibr::write(&sample());
+    assert_eq!(text.matches("distortion_model: radtan").count(), 2);
+    let p = Path::new("camchain.yaml");
+    for model in ["equidistant", "fov"] {
+        let both = text.replace(
+            "distortion_model: radtan",
+            &format!("distortion_model: {model}"),
+        );
+        // Only cam1's (the second) model changed.
+        let i = text.rfind("distortion_model: radtan").expect("cam1");
+        let right = format!(
+            "{}distortion_model: {model}{}",
+            &text[..i],
+            &text[i + "distortion_model: radtan".len()..]
+        );
+        for (t, cam) in [(&both, "cam0"), (&right, "cam1")] {
+            for e in [
+                calibration::from_text(t, p).expect_err(model).to_string(),
+                kalibr::read(t, p).expect_err(model).to_string(),
+            ] {
+                assert!(
+                    e.contains("camchain.yaml")
+                        && e.contains(&format!("{cam}.distortion_model"))
+                        && e.contains(&format!("\"{model}\"")),
+                    "{model} {cam}: {e}"
+                );
+            }
+        }
+    }
+}

@@ -1,10 +1,12 @@
 //! Bad input to the Prophesee, ROS bag and MCAP readers never panics: every truncation and
 //! random mutation of a valid file gives events or an error naming the file and a byte offset
-//! (or, in a bag or MCAP file, the message).
+//! (or, in a bag or MCAP file, the message; see `common::locates`).
 
 mod common;
 
 use std::path::{Path, PathBuf};
+
+use common::locates;
 
 use evade_rigs::recording::{self, EventReader, Format, Geometry, WriteOptions, dat, raw};
 use evade_rigs::{Event, EventBatch, Polarity};
@@ -69,9 +71,15 @@ fn count(r: &mut dyn EventReader) -> Result<usize, String> {
     }
 }
 
-/// Reads a bag file: `Ok(events)` or the error's message.
+/// Reads a bag (or, by its extension, MCAP) file with its reader: `Ok(events)` or the
+/// error's message. The reader is chosen here, not by `recording::open`'s detection, so that
+/// a damaged magic reaches the reader's own checks.
 fn read_bag(path: &Path) -> Result<usize, String> {
-    let mut r = recording::open(path).map_err(|e| e.to_string())?;
+    let mut r: Box<dyn EventReader> = if path.extension().is_some_and(|e| e == "mcap") {
+        Box::new(recording::mcap::Reader::open(path, None).map_err(|e| e.to_string())?)
+    } else {
+        Box::new(recording::bag::Reader::open(path, None).map_err(|e| e.to_string())?)
+    };
     count(r.as_mut())
 }
 
@@ -98,7 +106,7 @@ fn truncated_mcap_files_are_errors() {
         std::fs::write(&p, &bytes[..cut]).expect("write");
         match read_bag(&p) {
             Ok(n) => assert!(n < N, "cut {cut} read everything"),
-            Err(msg) => assert!(msg.contains("cut.mcap"), "cut {cut}: {msg}"),
+            Err(msg) => assert!(locates(&msg, "cut.mcap"), "cut {cut}: {msg}"),
         }
     }
     // Cut inside a record (as a recording killed mid-write): named, with the record's offset.
@@ -146,6 +154,48 @@ fn a_bad_mcap_message_is_named() {
     );
 }
 
+#[path = "support/bag.rs"]
+mod bag_support;
+
+/// The bag version of `a_bad_mcap_message_is_named`: a bad message inside a bag's chunk is
+/// named by its index on the topic, the event and the chunk's byte offset.
+#[test]
+fn a_bad_bag_message_is_named() {
+    let b = sample_batch(900);
+    let mut msgs = Vec::new();
+    for (k, part) in b.events.chunks(300).enumerate() {
+        let mut m = Vec::new();
+        recording::rosmsg::encode_event_array(k as u32, None, part, &mut m).expect("encodes");
+        msgs.push((3, 1_000_000_000 + k as u64, m));
+    }
+    // ROS 1: seq, stamp (8), frame_id "" (4), height, width, count: the first event starts at
+    // byte 28 and its polarity is its 13th byte, byte 40.
+    assert_eq!(msgs[1].2[40], 1, "event 0 is ON");
+    msgs[1].2[40] = 2;
+    let conns = [bag_support::Conn {
+        id: 3,
+        topic: "/dvs/events",
+        msg_type: "dvs_msgs/EventArray",
+    }];
+    let bytes = bag_support::build(&conns, &msgs);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let p = dir.path().join("bad.bag");
+    std::fs::write(&p, &bytes).expect("write");
+    let msg = read_bag(&p).expect_err("bad polarity");
+    assert!(
+        msg.contains("bad.bag")
+            && msg.contains(&format!("at byte {}", bag_support::chunk_pos(&bytes)))
+            && msg.contains("message 1 of /dvs/events")
+            && msg.contains("event 0")
+            && msg.contains("polarity byte 2"),
+        "{msg}"
+    );
+    // Undamaged, the same bag reads whole.
+    msgs[1].2[40] = 1;
+    std::fs::write(&p, bag_support::build(&conns, &msgs)).expect("write");
+    assert_eq!(read_bag(&p), Ok(900));
+}
+
 #[test]
 fn truncations_give_fewer_events_or_an_error_with_an_offset() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -188,7 +238,7 @@ fn truncated_bags_are_errors() {
         std::fs::write(&p, &bytes[..cut]).expect("write");
         match read_bag(&p) {
             Ok(n) => assert!(n < N, "cut {cut} read everything"),
-            Err(msg) => assert!(msg.contains("cut.bag"), "cut {cut}: {msg}"),
+            Err(msg) => assert!(locates(&msg, "cut.bag"), "cut {cut}: {msg}"),
         }
     }
 }
@@ -201,6 +251,25 @@ fn unknown_word_types_name_their_offset() {
     bytes[n - 1] = 0x90; // type 9 in the last word
     let msg = read_stream(Format::Evt3, &bytes).expect_err("type 9");
     assert!(msg.contains(&format!("at byte {}", n - 2)), "{msg}");
+}
+
+/// A `.raw` header that names no encoding, or EVT 2.1, is refused naming the header's bytes.
+#[test]
+fn raw_headers_without_a_readable_encoding_name_their_bytes() {
+    for (header, what) in [
+        (&b"% date 2024-01-01\n% end\n"[..], "no '% evt'"),
+        (&b"% evt 2.1\n% end\n"[..], "EVT 2.1"),
+    ] {
+        let mut bytes = header.to_vec();
+        bytes.extend_from_slice(&[0; 8]);
+        let msg = read_stream(Format::Evt3, &bytes).expect_err(what);
+        assert!(
+            locates(&msg, "fuzz.raw")
+                && msg.contains(&format!("bytes 0..{}", header.len()))
+                && msg.contains(what),
+            "{msg}"
+        );
+    }
 }
 
 #[test]
@@ -225,7 +294,7 @@ fn real_bag_mutations_never_panic() {
         }
         std::fs::write(&p, &b).expect("write");
         if let Err(msg) = read_bag(&p) {
-            assert!(msg.contains("m.bag"), "{msg}");
+            assert!(locates(&msg, "m.bag"), "{msg}");
         }
     }
 }
@@ -248,7 +317,9 @@ proptest! {
             bytes.extend_from_slice(&[0x0C, 8]);
         }
         bytes.extend_from_slice(&body);
-        let _ = read_stream(STREAMS[case], &bytes);
+        if let Err(msg) = read_stream(STREAMS[case], &bytes) {
+            prop_assert!(locates(&msg, "fuzz.raw"), "{}", msg);
+        }
     }
 
     #[test]
@@ -264,7 +335,7 @@ proptest! {
             bytes[at] = v;
         }
         if let Err(msg) = read_stream(f, &bytes) {
-            prop_assert!(msg.contains("fuzz.raw"), "{}", msg);
+            prop_assert!(locates(&msg, "fuzz.raw"), "{}", msg);
         }
     }
 
@@ -281,7 +352,7 @@ proptest! {
         }
         std::fs::write(&path, &bytes).expect("write");
         if let Err(msg) = read_bag(&path) {
-            prop_assert!(msg.contains("valid.mcap"), "{}", msg);
+            prop_assert!(locates(&msg, "valid.mcap"), "{}", msg);
         }
     }
 
@@ -298,7 +369,7 @@ proptest! {
         }
         std::fs::write(&path, &bytes).expect("write");
         if let Err(msg) = read_bag(&path) {
-            prop_assert!(msg.contains("valid.bag"), "{}", msg);
+            prop_assert!(locates(&msg, "valid.bag"), "{}", msg);
         }
     }
 }

@@ -84,11 +84,61 @@ fn prophesee_dat() {
     let mut r = recording::open(&p).expect("opens");
     let b = read_all(r.as_mut()).expect("reads");
     assert_eq!(b.events.len(), 2_009);
+    // The ON/OFF split comes from an independent decode (a few lines of Python written from
+    // the DAT v2 layout, not evade): skip the three '%' lines (91 bytes), read the event type
+    // (0) and size (8) bytes, then each 8-byte little-endian record as u32 t, u32 a with
+    // x = a & 0x3fff, y = (a >> 14) & 0x3fff, p = a >> 28: 1,350 records have p = 1, 659
+    // have p = 0, none any other value (and t runs 0..99,952, x to 77, y to 41).
+    assert_eq!(on_off(&b), (1_350, 659));
     assert_eq!(b.events.first().map(|e| e.t_us), Some(0));
     assert_eq!(b.events.last().map(|e| e.t_us), Some(99_952));
     assert_eq!(b.events.iter().map(|e| e.x).max(), Some(77));
     assert_eq!(b.events.iter().map(|e| e.y).max(), Some(41));
     assert!(monotonic(&b));
+}
+
+/// A DAT header whose event-type byte is not 0 (Event2d) or 12 (EventCD), or whose size byte
+/// is not 8, is refused, naming the file and the byte. The real file's header is three '%'
+/// lines of 91 bytes, so the type is byte 91 and the size byte 92 (from the Python decode).
+#[test]
+fn dat_header_type_and_size_are_checked() {
+    let real = std::fs::read(formats("ncars_atis.dat")).expect("reads");
+    assert_eq!((real[90], real[91], real[92]), (b'\n', 0, 8));
+    let p = Path::new("ncars_bad.dat");
+    let read = |bytes: &[u8]| {
+        let mut r = recording::dat::Reader::new(bytes, p).map_err(|e| e.to_string())?;
+        read_all(&mut r).map_err(|e| e.to_string())
+    };
+    // EventCD (12) reads as Event2d does.
+    let mut cd = real.clone();
+    cd[91] = 12;
+    assert_eq!(read(&cd).expect("type 12").events.len(), 2_009);
+    for kind in [1u8, 5, 11, 13, 255] {
+        let mut b = real.clone();
+        b[91] = kind;
+        let e = read(&b).expect_err("bad type");
+        assert!(
+            e.contains("ncars_bad.dat") && e.contains("at byte 91") && e.contains("type"),
+            "{kind}: {e}"
+        );
+    }
+    for size in [0u8, 4, 7, 9, 16, 255] {
+        let mut b = real.clone();
+        b[92] = size;
+        let e = read(&b).expect_err("bad size");
+        assert!(
+            e.contains("ncars_bad.dat")
+                && e.contains("at byte 92")
+                && e.contains(&format!("size {size}")),
+            "{size}: {e}"
+        );
+    }
+    // A header with nothing after it names where the bytes are missing.
+    let e = read(&real[..92]).expect_err("no size byte");
+    assert!(
+        e.contains("ncars_bad.dat") && e.contains("at byte 91"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -523,6 +573,215 @@ fn mono_and_trigger_mcap_topics() {
         .expect("no such topic")
         .to_string();
     assert!(e.contains("/imu") && e.contains("/dvs/triggers"), "{e}");
+}
+
+#[path = "support/bag.rs"]
+mod bag_support;
+
+/// The EVT 2.0 words of three `event_camera_msgs/EventPacket` messages, encoded by hand from
+/// the format's table (type in bits 31..28; CD_OFF 0 / CD_ON 1: time bits 5..0 in 27..22, x in
+/// 21..11, y in 10..0; TIME_HIGH 8: time bits 33..6 in 27..0; EXT_TRIGGER 10: time bits 5..0
+/// in 27..22, id in 12..8, edge in bit 0; OTHERS 14), each with its `time_base` (ns), which
+/// EVT 2.0 packets leave unused: sensor time comes from the words alone.
+const EVT2_PACKETS: [(u64, &[u32]); 3] = [
+    (
+        7_000_000_000,
+        &[
+            0x10c0_2806, // CD_ON t+3 x 5 y 6 before any TIME_HIGH: no time yet, dropped
+            0x8000_03e8, // TIME_HIGH 1000: 1000 << 6 = 64,000 us
+            0x0149_6011, // CD_OFF t+5 x 300 y 17: 64,005 us
+            0xaa00_0001, // EXT_TRIGGER t+40 id 0 rising: 64,040 us
+            0x1fd3_f9df, // CD_ON t+63 x 639 y 479: 64,063 us
+            0x11d5_e001, // CD_ON t+7 x 700 y 1: outside 640x480, dropped
+            0xe000_0123, // OTHERS: skipped
+        ],
+    ),
+    (
+        123_456_789,
+        &[
+            0x8000_03e9, // TIME_HIGH 1001: 64,064 us
+            0x1080_0802, // CD_ON t+2 x 1 y 2: 64,066 us
+            0xa1c0_0100, // EXT_TRIGGER t+7 id 1 falling: 64,071 us
+        ],
+    ),
+    // No TIME_HIGH: the decoder's state runs on from the previous packet.
+    (0, &[0x0240_1804]), // CD_OFF t+9 x 3 y 4: 64,073 us
+];
+
+/// What [`EVT2_PACKETS`] hold, worked out by hand in their comments.
+fn evt2_packet_events() -> EventBatch {
+    let trigger = |t_us, source| SpecialEvent {
+        t_us,
+        kind: SpecialKind::Trigger { source },
+    };
+    EventBatch {
+        events: vec![
+            Event::new(64_005, 300, 17, Polarity::Off),
+            Event::new(64_063, 639, 479, Polarity::On),
+            Event::new(64_066, 1, 2, Polarity::On),
+            Event::new(64_073, 3, 4, Polarity::Off),
+        ],
+        specials: vec![trigger(64_040, 1), trigger(64_071, 2)],
+    }
+}
+
+/// `event_camera_msgs/EventPacket` with encoding `evt2`, in a ROS 1 bag and (as ROS 2 CDR) in
+/// an MCAP file, both built here: every CD event and trigger edge at its hand-computed time.
+#[test]
+fn evt2_event_packets_in_a_bag_and_an_mcap_file() {
+    let g = (640, 480);
+    let bytes = |w: &[u32]| w.iter().flat_map(|w| w.to_le_bytes()).collect::<Vec<u8>>();
+    let t0 = 1_700_000_000_000_000_000u64;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let bag_msgs: Vec<_> = EVT2_PACKETS
+        .iter()
+        .enumerate()
+        .map(|(k, (time_base, w))| {
+            let t = t0 + k as u64 * 1_000_000;
+            let m = bag_support::ros1_packet(t, g, k as u64, *time_base, "evt2", &bytes(w));
+            (0, t, m)
+        })
+        .collect();
+    let conn = [bag_support::Conn {
+        id: 0,
+        topic: "/event_camera/events",
+        msg_type: "event_camera_msgs/EventPacket",
+    }];
+    let bag_path = dir.path().join("evt2.bag");
+    std::fs::write(&bag_path, bag_support::build(&conn, &bag_msgs)).expect("write");
+    assert_eq!(bag::topics(&bag_path).expect("index")[0].messages, 3);
+    let mcap_msgs: Vec<_> = EVT2_PACKETS
+        .iter()
+        .enumerate()
+        .map(|(k, (time_base, w))| {
+            let t = t0 + k as u64 * 1_000_000;
+            let m = mcap_support::packet(t, g, k as u64, *time_base, "evt2", &bytes(w));
+            (1, t, m)
+        })
+        .collect();
+    let ch = [Channel {
+        id: 1,
+        topic: "/event_camera/events",
+        schema: "event_camera_msgs/msg/EventPacket",
+        encoding: "cdr",
+    }];
+    let mcap_path = dir.path().join("evt2.mcap");
+    std::fs::write(
+        &mcap_path,
+        mcap_support::file(&[chunk(&mcap_support::records(&ch, &mcap_msgs), "")]),
+    )
+    .expect("write");
+    let want = evt2_packet_events();
+    for (p, format) in [(&bag_path, Format::Bag), (&mcap_path, Format::Mcap)] {
+        let mut r = recording::open(p).expect("opens");
+        assert_eq!(r.info().format, format);
+        assert_eq!(
+            r.info().geometry,
+            Some(Geometry {
+                width: 640,
+                height: 480
+            }),
+            "{format}"
+        );
+        let b = read_all(r.as_mut()).expect("reads");
+        assert_eq!(b.events, want.events, "{format}");
+        assert_eq!(b.specials, want.specials, "{format}");
+    }
+}
+
+/// The connection records of evade's bags give `dvs_msgs/EventArray` the md5 ROS's genmsg
+/// computes, and the message definition that md5 is of.
+///
+/// The md5 was recomputed independently in Python (hashlib) by ROS's rule: a message's md5
+/// text is its constants, then one line per field, `type name`, with a nested message's type
+/// replaced by that message's md5 (and its array brackets dropped), lines joined by '\n':
+///
+/// - std_msgs/Header: md5("uint32 seq\ntime stamp\nstring frame_id")
+///   = 2176decaecbce78abc3b96ef049fabed (the well-known Header md5)
+/// - dvs_msgs/Event: md5("uint16 x\nuint16 y\ntime ts\nbool polarity")
+///   = 40d339b261445b8ce9a6fef01267cd5d
+/// - dvs_msgs/EventArray: md5("2176decaecbce78abc3b96ef049fabed header\nuint32 height\n
+///   uint32 width\n40d339b261445b8ce9a6fef01267cd5d events") = 5e8beee5a6c107e504c2e78903c224b8
+///
+/// The same rule gives event_camera_msgs/EventPacket (Header header, uint32 height, uint32
+/// width, uint64 seq, uint64 time_base, string encoding, bool is_bigendian, uint8[] events)
+/// 8a6101b351a64529ac77bd8b71074e52, the md5 ROS wrote into the real
+/// `formats/event_camera_msgs_evt3.bag`: a check of the rule itself.
+#[test]
+fn bag_writer_pins_the_dvs_msgs_md5() {
+    const MD5: &str = "5e8beee5a6c107e504c2e78903c224b8";
+    let want: Vec<u8> = (0..16)
+        .map(|i| u8::from_str_radix(&MD5[2 * i..2 * i + 2], 16).expect("hex"))
+        .collect();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("md5.bag");
+    let mut w = recording::create(&path, Format::Bag, &WriteOptions::default()).expect("create");
+    let mut b = EventBatch::default();
+    b.events.push(Event::new(1_000, 1, 2, Polarity::On));
+    w.write_batch(&b).expect("write");
+    w.finish().expect("finish");
+    let bag = rosbag::RosBag::new(&path).expect("rosbag reads it");
+    let mut conns = Vec::new();
+    for rec in bag.index_records() {
+        if let rosbag::IndexRecord::Connection(c) = rec.expect("index record") {
+            conns.push((c.tp.to_string(), c.md5sum, c.message_definition.to_string()));
+        }
+    }
+    for rec in bag.chunk_records() {
+        if let rosbag::ChunkRecord::Chunk(chunk) = rec.expect("chunk record") {
+            for m in chunk.messages() {
+                if let rosbag::MessageRecord::Connection(c) = m.expect("chunk message") {
+                    conns.push((c.tp.to_string(), c.md5sum, c.message_definition.to_string()));
+                }
+            }
+        }
+    }
+    // One in the chunk, one in the index.
+    assert_eq!(conns.len(), 2);
+    // The fields of each section of a definition, comments and blank lines left out.
+    let fields = |def: &str| -> Vec<(String, Vec<String>)> {
+        let mut out = vec![(String::new(), Vec::new())];
+        for line in def.lines() {
+            let line = line.split('#').next().unwrap_or_default().trim();
+            if line.starts_with("===") {
+                out.push((String::new(), Vec::new()));
+            } else if let Some(name) = line.strip_prefix("MSG: ") {
+                out.last_mut().expect("a section").0 = name.to_string();
+            } else if !line.is_empty() {
+                out.last_mut().expect("a section").1.push(line.to_string());
+            }
+        }
+        out
+    };
+    let section =
+        |name: &str, f: &[&str]| (name.to_string(), f.iter().map(|s| s.to_string()).collect());
+    for (tp, md5, def) in conns {
+        assert_eq!(tp, "dvs_msgs/EventArray");
+        assert_eq!(md5.to_vec(), want);
+        assert_eq!(
+            fields(&def),
+            vec![
+                section(
+                    "",
+                    &[
+                        "Header header",
+                        "uint32 height",
+                        "uint32 width",
+                        "Event[] events"
+                    ]
+                ),
+                section(
+                    "std_msgs/Header",
+                    &["uint32 seq", "time stamp", "string frame_id"]
+                ),
+                section(
+                    "dvs_msgs/Event",
+                    &["uint16 x", "uint16 y", "time ts", "bool polarity"]
+                ),
+            ],
+            "{def}"
+        );
+    }
 }
 
 /// An MCAP converted from a ROS 1 bag keeps ROS 1 serialisation (message encoding `ros1`):

@@ -1,11 +1,16 @@
 //! The fuzzing harness (issue 18): every reader (the ROS bag one with plain and LZ4 chunks, the
 //! MCAP one with stored, LZ4 and zstd chunks, with and without a summary),
 //! the calibration and board loaders and the bounded YAML check get mutated valid inputs and random bytes, many cases, and must return
-//! (an error or data), never panic, hang or allocate without bound. The case count is bounded
+//! (an error or data), never panic, hang or allocate without bound. The bag, MCAP, EVT and
+//! DAT readers' errors must also name the file and the place in it (`common::locates`); so
+//! must those from `event_camera_msgs/EventPacket` bags and MCAP files of `mono` and
+//! `trigger` packets. The case count is bounded
 //! for CI (`EVADE_FUZZ_CASES`, default 1500 per target); proptest keeps each failing input it
 //! finds as a regression file in `proptest-regressions/fuzz.txt`, replayed first on every run.
 
 use std::path::Path;
+
+use common::locates;
 
 use evade_rigs::calibration::{self, RmsPx, StereoCalibrationFile, evade, kalibr, opencv};
 use evade_rigs::recording::aedat4::{self, Compression};
@@ -20,6 +25,8 @@ fn cases() -> u32 {
         .and_then(|v| v.parse().ok())
         .unwrap_or(1500)
 }
+
+mod common;
 
 #[path = "support/bag.rs"]
 mod bag_support;
@@ -107,15 +114,14 @@ fn recording_bytes(format: Format, compression: Compression) -> Vec<u8> {
     std::fs::read(&path).expect("read")
 }
 
-/// Reads `bytes` as `format` to the end; the events read, or an error. Never panics.
-fn read_all(format: Format, bytes: &[u8]) -> usize {
+/// Reads `bytes` as `format` to the end; the events read, or the error's message. Never
+/// panics.
+fn read_all(format: Format, bytes: &[u8]) -> Result<usize, String> {
     let dir = tempfile::tempdir().expect("tempdir");
-    let Ok(mut r) = open_reader(format, bytes, dir.path()) else {
-        return 0;
-    };
+    let mut r = open_reader(format, bytes, dir.path()).map_err(|e| e.to_string())?;
     let mut b = EventBatch::default();
     let mut n = 0;
-    while let Ok(true) = r.read_batch(&mut b) {
+    while r.read_batch(&mut b).map_err(|e| e.to_string())? {
         n += b.events.len();
         // Bounded: no reader yields more events than its input could hold (EVT 3.0's
         // VECT_12 word holds 12 events in 2 bytes).
@@ -125,7 +131,36 @@ fn read_all(format: Format, bytes: &[u8]) -> usize {
             bytes.len()
         );
     }
-    n
+    Ok(n)
+}
+
+/// The file name [`open_reader`] gives `format` (errors must name it).
+fn file_name(format: Format) -> &'static str {
+    match format {
+        Format::Bag => "fuzz.bag",
+        Format::Mcap => "fuzz.mcap",
+        _ => "fuzz.bin",
+    }
+}
+
+/// Whether errors of `format` must say where they are (the bag, MCAP and Prophesee readers').
+fn locating(format: Format) -> bool {
+    matches!(
+        format,
+        Format::Bag | Format::Mcap | Format::Evt2 | Format::Evt3 | Format::Dat
+    )
+}
+
+/// Reads `bytes` as `format`; an error of a [`locating`] reader must name the file and the
+/// place.
+fn check_read(format: Format, bytes: &[u8]) -> Result<usize, TestCaseError> {
+    match read_all(format, bytes) {
+        Err(msg) if locating(format) => {
+            prop_assert!(locates(&msg, file_name(format)), "{}: {}", format, msg);
+            Ok(0)
+        }
+        r => Ok(r.unwrap_or(0)),
+    }
 }
 
 /// A reader of `format` over `bytes` (a bag through a file in `dir`, as bags are indexed).
@@ -187,6 +222,128 @@ fn whole(format: Format, bytes: &[u8], dir: &Path) -> Result<EventBatch, String>
         bytes.len()
     );
     Ok(all)
+}
+
+/// The `mono` and `trigger` words of `event_camera_msgs/EventPacket` message `k` (with its
+/// `time_base`, ns): mono messages (even `k`) hold three events, trigger ones two edges.
+fn packet_words(k: u64) -> (&'static str, u64, Vec<u8>) {
+    let time_base = 5_000_000_000 + k * 1_000_000;
+    let words: Vec<u64> = if k % 2 == 0 {
+        (0..3)
+            .map(|i| {
+                mcap_support::mono(
+                    i % 2 == 0,
+                    (k + i) as u16,
+                    (3 * k + i) as u16,
+                    i as u32 * 1_000,
+                )
+            })
+            .collect()
+    } else {
+        vec![1 << 63 | 7_000, 9_000]
+    };
+    let encoding = if k % 2 == 0 { "mono" } else { "trigger" };
+    (
+        encoding,
+        time_base,
+        words.iter().flat_map(|w| w.to_le_bytes()).collect(),
+    )
+}
+
+const PACKETS: u64 = 24;
+
+/// A bag (ROS 1 messages) or, with `mcap`, an MCAP file (CDR, one stored chunk without a
+/// CRC, so that mutations reach the messages) of [`PACKETS`] mono and trigger packets on one
+/// topic, both built by the test's own writers: 36 events and 24 trigger edges.
+fn packet_recording(mcap: bool) -> Vec<u8> {
+    let g = (346, 260);
+    if mcap {
+        let msgs: Vec<_> = (0..PACKETS)
+            .map(|k| {
+                let (enc, tb, w) = packet_words(k);
+                (1, tb, mcap_support::packet(tb, g, k, tb, enc, &w))
+            })
+            .collect();
+        let ch = [mcap_support::Channel {
+            id: 1,
+            topic: "/dvs/events",
+            schema: "event_camera_msgs/msg/EventPacket",
+            encoding: "cdr",
+        }];
+        let mut chunk = mcap_support::chunk(&mcap_support::records(&ch, &msgs), "");
+        chunk.crc = 0;
+        return mcap_support::file(&[chunk]);
+    }
+    let msgs: Vec<_> = (0..PACKETS)
+        .map(|k| {
+            let (enc, tb, w) = packet_words(k);
+            (0, tb, bag_support::ros1_packet(tb, g, k, tb, enc, &w))
+        })
+        .collect();
+    let conns = [bag_support::Conn {
+        id: 0,
+        topic: "/dvs/events",
+        msg_type: "event_camera_msgs/EventPacket",
+    }];
+    bag_support::build(&conns, &msgs)
+}
+
+/// The packet recordings read whole to the events and edges they were built from; every cut
+/// of them, and a packet whose payload is not whole words, is an error naming the file and
+/// the place (the byte, or the message on the topic).
+#[test]
+fn event_packet_recordings_read_whole_and_cuts_are_located() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for (mcap, format) in [(false, Format::Bag), (true, Format::Mcap)] {
+        let bytes = packet_recording(mcap);
+        let b = batches(format, &bytes, dir.path()).expect("reads");
+        assert_eq!((b.events.len(), b.specials.len()), (36, 24), "{format}");
+        // Message 2 (the second mono one, events 3..6; time_base 5.002 s): its second event
+        // is OFF, y 3, x 7, dt 1,000 ns.
+        assert_eq!(
+            b.events[4],
+            Event::new(5_002_001, 7, 3, Polarity::Off),
+            "{format}"
+        );
+        // Message 1 (trigger, time_base 5.001 s): rising at 7 us, falling at 9 us.
+        assert_eq!(
+            (b.specials[0].t_us, b.specials[1].t_us),
+            (5_001_007, 5_001_009),
+            "{format}"
+        );
+        for cut in (0..bytes.len()).step_by(5) {
+            match read_all(format, &bytes[..cut]) {
+                Ok(n) => assert!(n < 36, "{format} cut {cut} read everything"),
+                Err(msg) => assert!(
+                    locates(&msg, file_name(format)),
+                    "{format} cut {cut}: {msg}"
+                ),
+            }
+        }
+    }
+    // A mono payload of 7 bytes in message 4.
+    let g = (346, 260);
+    let msgs: Vec<_> = (0..6u64)
+        .map(|k| {
+            let (enc, tb, mut w) = packet_words(k);
+            if k == 4 {
+                w.truncate(7);
+            }
+            (0, tb, bag_support::ros1_packet(tb, g, k, tb, enc, &w))
+        })
+        .collect();
+    let conns = [bag_support::Conn {
+        id: 0,
+        topic: "/dvs/events",
+        msg_type: "event_camera_msgs/EventPacket",
+    }];
+    let msg = read_all(Format::Bag, &bag_support::build(&conns, &msgs)).expect_err("7 bytes");
+    assert!(
+        locates(&msg, "fuzz.bag")
+            && msg.contains("message 4 of /dvs/events")
+            && msg.contains("7 bytes"),
+        "{msg}"
+    );
 }
 
 fn calibration_texts() -> Vec<String> {
@@ -258,8 +415,8 @@ proptest! {
         let (f, c) = READERS[which];
         let bytes = mutate(&recording_bytes(f, c), &e);
         let keep = cut.index(bytes.len() + 1);
-        read_all(f, &bytes[..keep]);
-        read_all(f, &bytes);
+        check_read(f, &bytes[..keep])?;
+        check_read(f, &bytes)?;
         // Detection on the same bytes never panics either.
         let _ = recording::detect_bytes(&bytes);
     }
@@ -286,14 +443,26 @@ proptest! {
             // Past the magic, so that the header and index parsing get the random bytes.
             let mut b = b"#ROSBAG V2.0\n".to_vec();
             b.extend_from_slice(&bytes);
-            read_all(f, &b);
+            check_read(f, &b)?;
         } else if f == Format::Mcap {
             let mut b = mcap_support::MAGIC.to_vec();
             b.extend_from_slice(&bytes);
-            read_all(f, &b);
+            check_read(f, &b)?;
         } else {
-            read_all(f, &bytes);
+            check_read(f, &bytes)?;
         }
+    }
+
+    /// Mutated and cut bags and MCAP files of mono and trigger packets: events or an error
+    /// naming the file and the place.
+    #[test]
+    fn event_packet_recordings_survive_mutations(mcap in any::<bool>(), e in edits(),
+                                                 cut in any::<prop::sample::Index>()) {
+        let format = if mcap { Format::Mcap } else { Format::Bag };
+        let bytes = mutate(&packet_recording(mcap), &e);
+        let keep = cut.index(bytes.len() + 1);
+        check_read(format, &bytes[..keep])?;
+        check_read(format, &bytes)?;
     }
 
     #[test]

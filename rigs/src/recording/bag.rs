@@ -56,16 +56,10 @@ struct Index {
     chunks: Vec<(u64, Vec<u32>)>,
 }
 
-fn bad(path: &Path, what: impl std::fmt::Display) -> Error {
-    Error::Config {
-        path: path.into(),
-        reason: format!("not a readable ROS bag: {what}"),
-    }
-}
-
 /// Checks what the `rosbag` crate takes on trust (it slices the file with the header's
-/// `index_pos` without a bounds check): the bag-header record and its `index_pos`.
-fn check_header(path: &Path, len: u64) -> Result<()> {
+/// `index_pos` without a bounds check): the bag-header record and its `index_pos`, which it
+/// returns.
+fn check_header(path: &Path, len: u64) -> Result<u64> {
     let mut head = Vec::new();
     File::open(path)
         .and_then(|f| f.take(8192).read_to_end(&mut head))
@@ -75,7 +69,7 @@ fn check_header(path: &Path, len: u64) -> Result<()> {
             let line: String = head.iter().take(12).map(|&b| b as char).collect();
             return Err(Error::Unsupported {
                 path: path.into(),
-                what: format!("the bag version '{line}' (only V2.0 is read)"),
+                what: format!("the bag version '{line}' at byte 0 (only V2.0 is read)"),
             });
         } else {
             "no '#ROSBAG V2.0' magic"
@@ -120,11 +114,12 @@ fn check_header(path: &Path, len: u64) -> Result<()> {
             17,
             format!("index_pos {p} is outside the file's records ({start}..{len})"),
         )),
-        Some(_) => Ok(()),
+        Some(p) => Ok(p),
     }
 }
 
-fn open_bag(path: &Path) -> Result<RosBag> {
+/// The bag at `path` and its `index_pos` (where the index section starts).
+fn open_bag(path: &Path) -> Result<(RosBag, u64)> {
     let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
     if !meta.is_file() {
         return Err(Error::Unsupported {
@@ -132,18 +127,55 @@ fn open_bag(path: &Path) -> Result<RosBag> {
             what: "reading a ROS bag from a pipe (a bag is indexed; give a regular file)".into(),
         });
     }
-    check_header(path, meta.len())?;
-    RosBag::new(path).map_err(|e| bad(path, e))
+    let index_pos = check_header(path, meta.len())?;
+    // The magic and index_pos are checked: what `rosbag` refuses now is the bag-header
+    // record (at byte 13) itself.
+    let bag = RosBag::new(path).map_err(|e| match e.kind() {
+        io::ErrorKind::InvalidData => Error::corrupt(path, 13, format!("bag header record: {e}")),
+        _ => Error::io(path, e),
+    })?;
+    Ok((bag, index_pos))
 }
 
-fn read_index(bag: &RosBag, path: &Path) -> Result<Index> {
+/// The byte offset of record `i` of the index section starting at `index_pos`, walked from the
+/// records' length fields (for an error message; as far as the file allows).
+fn index_record_offset(path: &Path, index_pos: u64, i: usize) -> u64 {
+    let Ok(mut f) = File::open(path) else {
+        return index_pos;
+    };
+    let mut u32_at = |at: u64| -> Option<u64> {
+        let mut b = [0u8; 4];
+        f.seek(SeekFrom::Start(at)).ok()?;
+        f.read_exact(&mut b).ok()?;
+        Some(u64::from(u32::from_le_bytes(b)))
+    };
+    let mut at = index_pos;
+    for _ in 0..i {
+        let Some(hlen) = u32_at(at) else { break };
+        let Some(dlen) = u32_at(at + 4 + hlen) else {
+            break;
+        };
+        at += 8 + hlen + dlen;
+    }
+    at
+}
+
+fn read_index(bag: &RosBag, path: &Path, index_pos: u64) -> Result<Index> {
     let mut topics: Vec<Topic> = Vec::new();
     let mut by_name: HashMap<String, usize> = HashMap::new();
     let mut conns = HashMap::new();
     let mut chunks = Vec::new();
-    let mut counts: Vec<(u32, u64, u64, u64)> = Vec::new();
+    // (connection, messages, start, end, index record).
+    let mut counts: Vec<(u32, u64, u64, u64, usize)> = Vec::new();
     for (i, rec) in bag.index_records().enumerate() {
-        match rec.map_err(|e| bad(path, format!("index record {i}: {e}")))? {
+        let rec = rec.map_err(|e| {
+            Error::corrupt(
+                path,
+                index_record_offset(path, index_pos, i),
+                format!("index record {i}: {e}"),
+            )
+        })?;
+        match rec {
             IndexRecord::Connection(c) => {
                 let t = *by_name.entry(c.topic.to_string()).or_insert_with(|| {
                     topics.push(Topic {
@@ -161,18 +193,19 @@ fn read_index(bag: &RosBag, path: &Path) -> Result<Index> {
                 let mut ids = Vec::new();
                 for e in ci.entries() {
                     ids.push(e.conn_id);
-                    counts.push((e.conn_id, e.count as u64, ci.start_time, ci.end_time));
+                    counts.push((e.conn_id, e.count as u64, ci.start_time, ci.end_time, i));
                 }
                 chunks.push((ci.chunk_pos, ids));
             }
             IndexRecord::IndexData(_) => {}
         }
     }
-    for (conn, n, start, end) in counts {
+    for (conn, n, start, end, i) in counts {
         let t = conns.get(&conn).copied().ok_or_else(|| {
-            bad(
+            Error::corrupt(
                 path,
-                format!("the index names connection {conn}, never defined"),
+                index_record_offset(path, index_pos, i),
+                format!("index record {i} (a chunk info) names connection {conn}, never defined"),
             )
         })?;
         let t = &mut topics[t];
@@ -195,8 +228,8 @@ fn read_index(bag: &RosBag, path: &Path) -> Result<Index> {
 
 /// The topics of the bag at `path`, from its index.
 pub fn topics(path: &Path) -> Result<Vec<Topic>> {
-    let bag = open_bag(path)?;
-    Ok(read_index(&bag, path)?.topics)
+    let (bag, index_pos) = open_bag(path)?;
+    Ok(read_index(&bag, path, index_pos)?.topics)
 }
 
 fn topic_list(topics: &[Topic]) -> String {
@@ -238,6 +271,12 @@ fn check_chunk(file: &mut File, len: u64, pos: u64, limit: usize, path: &Path) -
             })?;
         Ok(u32::from_le_bytes(b))
     };
+    if pos >= len {
+        // (A position past what a file can hold would fail the seek, not say where.)
+        return Err(corrupt(format!(
+            "the index puts it past the end of the {len}-byte file"
+        )));
+    }
     let hlen = u32_at(pos)?;
     if hlen > MAX_CHUNK_HEADER {
         return Err(corrupt(format!("a record header of {hlen} bytes")));
@@ -450,10 +489,10 @@ impl Reader {
     /// Opens `topic` of the bag at `path` (or its only event topic); a chunk that declares or
     /// unpacks to more than `max_unpacked` bytes is an error naming its byte offset.
     pub fn open_limited(path: &Path, topic: Option<&str>, max_unpacked: usize) -> Result<Self> {
-        let bag = open_bag(path)?;
+        let (bag, index_pos) = open_bag(path)?;
         let file = File::open(path).map_err(|e| Error::io(path, e))?;
         let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
-        let index = read_index(&bag, path)?;
+        let index = read_index(&bag, path, index_pos)?;
         let chosen = choose_topic(path, &index.topics, topic, "bag")?;
         let kind =
             EventMsgType::from_ros_type(&chosen.msg_type).ok_or_else(|| Error::Unsupported {
@@ -537,8 +576,14 @@ impl Units for Reader {
                 "the index points at a non-chunk record",
             ));
         };
-        for m in chunk.messages() {
-            let m = m.map_err(|e| Error::corrupt(path, pos, format!("chunk message: {e}")))?;
+        for (k, m) in chunk.messages().enumerate() {
+            let m = m.map_err(|e| {
+                Error::corrupt(
+                    path,
+                    pos,
+                    format!("record {k} of the chunk at this byte: {e}"),
+                )
+            })?;
             let MessageRecord::MessageData(d) = m else {
                 continue;
             };

@@ -442,7 +442,11 @@ fn summary_topics(path: &Path, len: u64, limit: usize) -> Result<Option<Vec<Topi
                 r.notify_read(got);
             }
             SummaryReadEvent::SeekRequest(to) => {
-                let at = file.seek(to).map_err(|e| Error::io(path, e))?;
+                // A summary offset past what a file can hold (the OS refuses the seek) is a
+                // summary that does not read.
+                let Ok(at) = file.seek(to) else {
+                    return Ok(None);
+                };
                 r.notify_seeked(at);
             }
         }
@@ -602,8 +606,8 @@ impl Units for Reader {
                             return Err(Error::Unsupported {
                                 path: path.clone(),
                                 what: format!(
-                                    "the message encoding '{other}' of topic {} (cdr and ros1 \
-                                     are read)",
+                                    "the message encoding '{other}' of topic {} (message \
+                                     {index}, in the record at byte {at}; cdr and ros1 are read)",
                                     topic.name
                                 ),
                             });

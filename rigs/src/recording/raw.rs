@@ -37,9 +37,11 @@ impl<R: Read + Send> Reader<R> {
             None => {
                 return Err(Error::UnknownFormat {
                     path: path.into(),
-                    reason: "a '%' header without '% evt' or '% format': give the encoding \
-                             (evt2 or evt3)"
-                        .into(),
+                    reason: format!(
+                        "the '%' header (bytes 0..{}) has no '% evt' or '% format' line: give \
+                         the encoding (evt2 or evt3)",
+                        header.len
+                    ),
                 });
             }
         };
@@ -50,7 +52,10 @@ impl<R: Read + Send> Reader<R> {
             Encoding::Evt21 => {
                 return Err(Error::Unsupported {
                     path: path.into(),
-                    what: "the EVT 2.1 encoding".into(),
+                    what: format!(
+                        "the EVT 2.1 encoding (named in the '%' header, bytes 0..{})",
+                        header.len
+                    ),
                 });
             }
         };

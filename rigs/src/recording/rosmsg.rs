@@ -341,7 +341,7 @@ impl MessageDecoder {
                 self.decode_packet(encoding, big != 0, time_base, events, out)?;
                 if self.packet_time == PacketTime::Ros {
                     let mono = matches!(encoding, b"mono" | b"trigger");
-                    self.to_ros_time(stamp, mono.then_some(time_base), e0, s0, out);
+                    self.shift_to_ros_time(stamp, mono.then_some(time_base), e0, s0, out);
                 }
             }
         }
@@ -384,7 +384,7 @@ impl MessageDecoder {
     /// as they carry the transport's jitter (pairs of packets 22 µs apart in stamp and 4 ms in
     /// sensor time on the shared evt3 bag) where the sensor's clock is exact. Drift between the
     /// two clocks over a long recording is not corrected.
-    fn to_ros_time(
+    fn shift_to_ros_time(
         &mut self,
         stamp_ns: u64,
         time_base_ns: Option<u64>,
@@ -466,7 +466,7 @@ impl MessageDecoder {
                         out.events.push(Event::new(
                             t_us,
                             ((w >> 32) & 0xFFFF) as u16,
-                            ((w >> 47) & 0x7FFF) as u16,
+                            ((w >> 48) & 0x7FFF) as u16,
                             Polarity::from_on(on),
                         ));
                     } else {

@@ -41,3 +41,26 @@ pub fn stats_of(path: &Path) -> StreamStats {
     }
     s
 }
+
+/// Whether an error message says where in its file the problem is: a byte offset (`byte 17`,
+/// `bytes 0..91`), a message index (`message 4 of /dvs/events`), a record index or a line.
+pub fn names_a_place(msg: &str) -> bool {
+    ["byte ", "bytes ", "message ", "record ", "line "]
+        .iter()
+        .any(|kw| {
+            msg.match_indices(kw).any(|(i, _)| {
+                msg[i + kw.len()..]
+                    .chars()
+                    .next()
+                    .is_some_and(|c| c.is_ascii_digit())
+            })
+        })
+}
+
+/// Whether an error from reading the damaged `file` names the file and the place in it. The
+/// one exception is a container whose bytes still parse but whose message type no longer
+/// names an event type (a flipped letter in `dvs_msgs/EventArray`): nothing in it is corrupt,
+/// and the error lists the topics instead.
+pub fn locates(msg: &str, file: &str) -> bool {
+    msg.contains(file) && (names_a_place(msg) || msg.contains("has no event topic"))
+}

@@ -109,3 +109,156 @@ pub fn lz4_zeros(blocks: usize) -> Vec<u8> {
     out.extend_from_slice(&[0; 4]);
     out
 }
+
+/// A connection of a bag built by [`build`]: id, topic, message type.
+pub struct Conn<'a> {
+    pub id: u32,
+    pub topic: &'a str,
+    pub msg_type: &'a str,
+}
+
+/// The md5 ROS gives a message type (what a connection record carries; readers do not check it).
+fn md5_of(msg_type: &str) -> &'static str {
+    match msg_type {
+        "dvs_msgs/EventArray" => "5e8beee5a6c107e504c2e78903c224b8",
+        // As in the real bag ../shared/realdata/formats/event_camera_msgs_evt3.bag.
+        "event_camera_msgs/EventPacket" => "8a6101b351a64529ac77bd8b71074e52",
+        _ => "00000000000000000000000000000000",
+    }
+}
+
+fn time_field(ns: u64) -> [u8; 8] {
+    let mut b = [0u8; 8];
+    b[..4].copy_from_slice(&((ns / 1_000_000_000) as u32).to_le_bytes());
+    b[4..].copy_from_slice(&((ns % 1_000_000_000) as u32).to_le_bytes());
+    b
+}
+
+fn bag_record(out: &mut Vec<u8>, header: &[u8], data: &[u8]) {
+    out.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    out.extend_from_slice(header);
+    out.extend_from_slice(&(data.len() as u32).to_le_bytes());
+    out.extend_from_slice(data);
+}
+
+fn connection_record(out: &mut Vec<u8>, c: &Conn<'_>) {
+    let mut h = Vec::new();
+    field(&mut h, "op", &[0x07]);
+    field(&mut h, "conn", &c.id.to_le_bytes());
+    field(&mut h, "topic", c.topic.as_bytes());
+    let mut d = Vec::new();
+    field(&mut d, "topic", c.topic.as_bytes());
+    field(&mut d, "type", c.msg_type.as_bytes());
+    field(&mut d, "md5sum", md5_of(c.msg_type).as_bytes());
+    field(&mut d, "message_definition", b"");
+    bag_record(out, &h, &d);
+}
+
+/// A ROS bag built here record by record (not with evade's writer), as rosbag lays one out:
+/// the magic, the bag header (padded to 4096 bytes), one uncompressed chunk holding a
+/// connection record per connection and the `(connection, receive time ns, data)` messages,
+/// an index data record per connection, then the index section: the connection records and
+/// one chunk info. The chunk starts at [`chunk_pos`].
+pub fn build(conns: &[Conn<'_>], messages: &[(u32, u64, Vec<u8>)]) -> Vec<u8> {
+    let mut chunk = Vec::new();
+    for c in conns {
+        connection_record(&mut chunk, c);
+    }
+    // Per connection: (time, offset in the chunk) of its messages.
+    let mut index: Vec<Vec<(u64, u32)>> = conns.iter().map(|_| Vec::new()).collect();
+    for (conn, t, data) in messages {
+        let k = conns
+            .iter()
+            .position(|c| c.id == *conn)
+            .expect("a defined connection");
+        index[k].push((*t, chunk.len() as u32));
+        let mut h = Vec::new();
+        field(&mut h, "op", &[0x02]);
+        field(&mut h, "conn", &conn.to_le_bytes());
+        field(&mut h, "time", &time_field(*t));
+        bag_record(&mut chunk, &h, data);
+    }
+    let bag_header = |index_pos: u64| {
+        let mut h = Vec::new();
+        field(&mut h, "index_pos", &index_pos.to_le_bytes());
+        field(&mut h, "conn_count", &(conns.len() as u32).to_le_bytes());
+        field(&mut h, "chunk_count", &1u32.to_le_bytes());
+        field(&mut h, "op", &[0x03]);
+        let mut out = Vec::new();
+        bag_record(&mut out, &h, &vec![b' '; 4096 - 8 - h.len()]);
+        out
+    };
+    let mut out = b"#ROSBAG V2.0\n".to_vec();
+    out.extend_from_slice(&bag_header(0));
+    let chunk_at = out.len() as u64;
+    let mut h = Vec::new();
+    field(&mut h, "op", &[0x05]);
+    field(&mut h, "compression", b"none");
+    field(&mut h, "size", &(chunk.len() as u32).to_le_bytes());
+    bag_record(&mut out, &h, &chunk);
+    for (c, entries) in conns.iter().zip(&index) {
+        let mut h = Vec::new();
+        field(&mut h, "op", &[0x04]);
+        field(&mut h, "ver", &1u32.to_le_bytes());
+        field(&mut h, "conn", &c.id.to_le_bytes());
+        field(&mut h, "count", &(entries.len() as u32).to_le_bytes());
+        let mut d = Vec::new();
+        for (t, off) in entries {
+            d.extend_from_slice(&time_field(*t));
+            d.extend_from_slice(&off.to_le_bytes());
+        }
+        bag_record(&mut out, &h, &d);
+    }
+    let index_pos = out.len() as u64;
+    for c in conns {
+        connection_record(&mut out, c);
+    }
+    let times = messages.iter().map(|m| m.1);
+    let mut h = Vec::new();
+    field(&mut h, "op", &[0x06]);
+    field(&mut h, "ver", &1u32.to_le_bytes());
+    field(&mut h, "chunk_pos", &chunk_at.to_le_bytes());
+    field(
+        &mut h,
+        "start_time",
+        &time_field(times.clone().min().unwrap_or(0)),
+    );
+    field(&mut h, "end_time", &time_field(times.max().unwrap_or(0)));
+    field(&mut h, "count", &(conns.len() as u32).to_le_bytes());
+    let mut d = Vec::new();
+    for (c, entries) in conns.iter().zip(&index) {
+        d.extend_from_slice(&c.id.to_le_bytes());
+        d.extend_from_slice(&(entries.len() as u32).to_le_bytes());
+    }
+    bag_record(&mut out, &h, &d);
+    let head = bag_header(index_pos);
+    out[13..13 + head.len()].copy_from_slice(&head);
+    out
+}
+
+/// A ROS 1 `event_camera_msgs/EventPacket`: `Header` (seq, stamp, frame_id "camera"),
+/// height, width, seq, time_base, encoding, is_bigendian 0, the events' bytes.
+pub fn ros1_packet(
+    stamp_ns: u64,
+    (width, height): (u32, u32),
+    seq: u64,
+    time_base: u64,
+    encoding: &str,
+    events: &[u8],
+) -> Vec<u8> {
+    let mut m = Vec::new();
+    m.extend_from_slice(&(seq as u32).to_le_bytes());
+    m.extend_from_slice(&time_field(stamp_ns));
+    m.extend_from_slice(&6u32.to_le_bytes());
+    m.extend_from_slice(b"camera");
+    m.extend_from_slice(&height.to_le_bytes());
+    m.extend_from_slice(&width.to_le_bytes());
+    m.extend_from_slice(&seq.to_le_bytes());
+    m.extend_from_slice(&time_base.to_le_bytes());
+    m.extend_from_slice(&(encoding.len() as u32).to_le_bytes());
+    m.extend_from_slice(encoding.as_bytes());
+    m.push(0);
+    m.extend_from_slice(&(events.len() as u32).to_le_bytes());
+    m.extend_from_slice(events);
+    m
+}
