@@ -227,30 +227,35 @@ fn rig_file(dir: &Path, width: u16, height: u16, f_px: f64, model: &str) -> Path
     p
 }
 
+/// `evade sim board --seed 5` into `dir/board` with the other options `extra`; the folder.
+fn sim_board(dir: &Path, extra: &[&str]) -> PathBuf {
+    let sim = dir.join("board");
+    let mut args = vec!["sim", "board", "--seed", "5", "--out", s(&sim)];
+    args.extend_from_slice(extra);
+    let o = evade(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    sim
+}
+
 #[test]
 fn calib_on_a_simulated_davis346_rig() {
     let dir = tempfile::tempdir().expect("tempdir");
     let rig = rig_file(dir.path(), 346, 260, 280.0, "DAVIS346");
-    let sim = dir.path().join("board");
-    let o = evade(&[
-        "sim",
-        "board",
-        "--rig",
-        s(&rig),
-        "--poses",
-        "14",
-        "--hold",
-        "0.3",
-        "--move",
-        "0.2",
-        "--seed",
-        "5",
-        "--format",
-        "aedat4",
-        "--out",
-        s(&sim),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let sim = sim_board(
+        dir.path(),
+        &[
+            "--rig",
+            s(&rig),
+            "--poses",
+            "14",
+            "--hold",
+            "0.3",
+            "--move",
+            "0.2",
+            "--format",
+            "aedat4",
+        ],
+    );
     let v = info_json(&[s(&sim.join("left.aedat4"))]);
     assert_eq!(
         (v["width"].as_u64(), v["height"].as_u64()),
@@ -441,22 +446,10 @@ fn run_on_a_simulated_640x480_rig_from_mcap() {
 fn calib_and_convert_read_the_topics_of_one_stereo_bag() {
     use evade_rigs::recording::{self, AtomicFile, WriteOptions, bag};
     let dir = tempfile::tempdir().expect("tempdir");
-    let sim = dir.path().join("board");
-    let o = evade(&[
-        "sim",
-        "board",
-        "--poses",
-        "6",
-        "--hold",
-        "0.3",
-        "--move",
-        "0.2",
-        "--seed",
-        "5",
-        "--out",
-        s(&sim),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let sim = sim_board(
+        dir.path(),
+        &["--poses", "6", "--hold", "0.3", "--move", "0.2"],
+    );
     // Both cameras into one bag, on the topics of the paper's ROS stack, batch by batch.
     let path = dir.path().join("stereo.bag");
     let topics = ["/dvs/left/events", "/dvs/right/events"];
@@ -620,26 +613,21 @@ fn convert_text_to_aedat4_takes_a_declared_sensor_size() {
 fn calib_on_a_346x260_text_sweep_needs_its_size() {
     let dir = tempfile::tempdir().expect("tempdir");
     let rig = rig_file(dir.path(), 346, 260, 280.0, "DAVIS346");
-    let sim = dir.path().join("board");
-    let o = evade(&[
-        "sim",
-        "board",
-        "--rig",
-        s(&rig),
-        "--poses",
-        "5",
-        "--hold",
-        "0.2",
-        "--move",
-        "0.15",
-        "--seed",
-        "5",
-        "--format",
-        "txt",
-        "--out",
-        s(&sim),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    let sim = sim_board(
+        dir.path(),
+        &[
+            "--rig",
+            s(&rig),
+            "--poses",
+            "5",
+            "--hold",
+            "0.2",
+            "--move",
+            "0.15",
+            "--format",
+            "txt",
+        ],
+    );
     let (left, right) = (sim.join("left.txt"), sim.join("right.txt"));
     let out = dir.path().join("cal");
     let stereo = [
