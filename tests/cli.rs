@@ -1026,3 +1026,27 @@ fn eval_throws_writes_the_table_and_histogram() {
         8
     );
 }
+
+/// A closed standard output (`evade sim board ... | head -0`) ends a command quietly: its
+/// summary line met a broken pipe, which used to panic in `println!` (exit 101, "failed
+/// printing to stdout").
+#[test]
+fn a_closed_stdout_is_not_a_panic() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("board");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_evade"))
+        .args([
+            "sim", "board", "--poses", "2", "--hold", "0.1", "--move", "0.1", "--out",
+        ])
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    drop(child.stdout.take());
+    let o = child.wait_with_output().expect("wait");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(o.status.success(), "{:?}: {err}", o.status);
+    assert!(out.join("left.aedat").is_file(), "the sweep is written");
+}

@@ -165,8 +165,8 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
         let files = super::outdir::write_set(&args.out, |dir| {
             Ok(write_mono(dir, &outcome, &board, &name)?)
         })?;
-        mono_summary(&outcome, started.elapsed().as_secs_f64());
-        print_files(&files);
+        mono_summary(&outcome, started.elapsed().as_secs_f64())?;
+        print_files(&files)?;
         return Ok(ExitCode::SUCCESS);
     }
     let BoardSpec::Led(board) = spec else {
@@ -205,8 +205,8 @@ pub fn run(args: &CalibArgs) -> anyhow::Result<ExitCode> {
     let files = super::outdir::write_set(&args.out, |dir| {
         Ok(write_stereo(dir, &outcome, &rig, &board, &name)?)
     })?;
-    summary(&outcome, started.elapsed().as_secs_f64());
-    print_files(&files);
+    summary(&outcome, started.elapsed().as_secs_f64())?;
+    print_files(&files)?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -283,68 +283,104 @@ fn detect_one(
     Ok(views)
 }
 
-fn mono_summary(outcome: &MonoOutcome, secs: f64) {
+fn mono_summary(outcome: &MonoOutcome, secs: f64) -> std::io::Result<()> {
     let c = &outcome.calibration;
     let (i, d, s) = (c.camera.intrinsics, c.camera.distortion, c.sigma);
-    println!(
+    outln!(
         "mono: {} views found, {} used, RMS {:.3} px ({:.1} s)",
         outcome.camera.views.len(),
         c.per_view_px.len(),
         c.rms_px,
         secs
-    );
-    println!(
+    )?;
+    outln!(
         "fx {:.2} ± {:.2}  fy {:.2} ± {:.2}  cx {:.2} ± {:.2}  cy {:.2} ± {:.2} px (±1σ)",
-        i.fx, s.fx, i.fy, s.fy, i.cx, s.cx, i.cy, s.cy
-    );
+        i.fx,
+        s.fx,
+        i.fy,
+        s.fy,
+        i.cx,
+        s.cx,
+        i.cy,
+        s.cy
+    )?;
     let sd = s.distortion;
-    println!(
+    outln!(
         "k1 {:.4} ± {:.4}  k2 {:.4} ± {:.4}  p1 {:.5} ± {:.5}  p2 {:.5} ± {:.5}  k3 {:.4} ± {:.4}",
-        d.k1, sd[0], d.k2, sd[1], d.p1, sd[2], d.p2, sd[3], d.k3, sd[4]
-    );
+        d.k1,
+        sd[0],
+        d.k2,
+        sd[1],
+        d.p1,
+        sd[2],
+        d.p2,
+        sd[3],
+        d.k3,
+        sd[4]
+    )?;
+    Ok(())
 }
 
-fn print_files(files: &[PathBuf]) {
+fn print_files(files: &[PathBuf]) -> std::io::Result<()> {
     let names: Vec<String> = files
         .iter()
         .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
         .collect();
     if let Some(dir) = files.first().and_then(|f| f.parent()) {
-        println!("wrote {}: {}", dir.display(), names.join(", "));
+        outln!("wrote {}: {}", dir.display(), names.join(", "))?;
     }
+    Ok(())
 }
 
-fn summary(o: &StereoOutcome, secs: f64) {
+fn summary(o: &StereoOutcome, secs: f64) -> std::io::Result<()> {
     let c = &o.calibration;
-    println!(
+    outln!(
         "stereo: {} views found (left {}, right {}), {} used, {} rejected",
         o.pairs_found,
         o.cameras[0].views.len(),
         o.cameras[1].views.len(),
         c.pairs.len(),
         o.rejected.len()
-    );
-    println!(
+    )?;
+    outln!(
         "RMS left {:.3} px, right {:.3} px, stereo {:.3} px",
-        c.left.rms_px, c.right.rms_px, c.rms_px
-    );
+        c.left.rms_px,
+        c.right.rms_px,
+        c.rms_px
+    )?;
     for (name, cam, s) in [
         ("left ", &c.left.camera, c.left.sigma),
         ("right", &c.right.camera, c.right.sigma),
     ] {
         let (i, d, sd) = (cam.intrinsics, cam.distortion, s.distortion);
-        println!(
+        outln!(
             "{name} fx {:.2} ± {:.2}  fy {:.2} ± {:.2}  cx {:.2} ± {:.2}  cy {:.2} ± {:.2} px (±1σ)",
-            i.fx, s.fx, i.fy, s.fy, i.cx, s.cx, i.cy, s.cy
-        );
-        println!(
+            i.fx,
+            s.fx,
+            i.fy,
+            s.fy,
+            i.cx,
+            s.cx,
+            i.cy,
+            s.cy
+        )?;
+        outln!(
             "{name} k1 {:.4} ± {:.4}  k2 {:.4} ± {:.4}  p1 {:.5} ± {:.5}  p2 {:.5} ± {:.5}  k3 {:.4} ± {:.4}",
-            d.k1, sd[0], d.k2, sd[1], d.p1, sd[2], d.p2, sd[3], d.k3, sd[4]
-        );
+            d.k1,
+            sd[0],
+            d.k2,
+            sd[1],
+            d.p1,
+            sd[2],
+            d.p2,
+            sd[3],
+            d.k3,
+            sd[4]
+        )?;
     }
     if let Some(s) = c.sigma {
         let deg = s.rotation_rad.map(f64::to_degrees);
-        println!(
+        outln!(
             "σ: rotation vector ({:.3}, {:.3}, {:.3}) deg, T ({:.2}, {:.2}, {:.2}) mm, baseline {:.2} mm",
             deg[0],
             deg[1],
@@ -353,13 +389,14 @@ fn summary(o: &StereoOutcome, secs: f64) {
             1e3 * s.translation_m[1],
             1e3 * s.translation_m[2],
             1e3 * s.baseline_m
-        );
+        )?;
     }
-    println!(
+    outln!(
         "baseline {:.4} m, relative rotation {:.3} deg ({secs:.1} s)",
         c.extrinsics.baseline_m(),
         c.extrinsics.r.angle().to_degrees()
-    );
+    )?;
+    Ok(())
 }
 
 /// Collects views live from two DVS128 (left master), recording both streams into `--out`.

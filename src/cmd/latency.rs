@@ -247,25 +247,32 @@ fn sim(a: &LatencySimArgs) -> anyhow::Result<ExitCode> {
     let label = format!("{} ({})", row.sensor, row.platform);
     let report = RunReport::from_samples(&samples, &label, None, 300, a.seed)?;
     let files = report::write(&a.out, std::slice::from_ref(&report))?;
-    print_table(&[report]);
+    print_table(&[report])?;
     for f in files {
         eprintln!("wrote {}", f.display());
     }
     Ok(ExitCode::SUCCESS)
 }
 
-fn print_table(runs: &[RunReport]) {
-    println!(
+fn print_table(runs: &[RunReport]) -> std::io::Result<()> {
+    outln!(
         "{:<22} {:>8} {:>8} {:>8} {:>9} {:>6}",
-        "sensor", "mu_on", "sig_on", "mu_off", "sig_off", "dt"
-    );
+        "sensor",
+        "mu_on",
+        "sig_on",
+        "mu_off",
+        "sig_off",
+        "dt"
+    )?;
     for r in runs {
         let [mu_on, sigma_on, mu_off, sigma_off] = r.table_cells();
-        println!(
+        outln!(
             "{:<22} {mu_on:>8} {sigma_on:>8} {mu_off:>8} {sigma_off:>9} {:>6.1}",
-            r.sensor, r.dt_ms
-        );
+            r.sensor,
+            r.dt_ms
+        )?;
     }
+    Ok(())
 }
 
 fn open_trigger(
@@ -400,7 +407,7 @@ fn bench(a: &LatencyBenchArgs) -> anyhow::Result<ExitCode> {
     eprintln!("{} trials, {} missed", summary.trials, summary.misses);
     let report = RunReport::from_samples(&samples, &sensor.describe(), None, 500, 1)?;
     let files = report::write(&a.out, std::slice::from_ref(&report))?;
-    print_table(&[report]);
+    print_table(&[report])?;
     for f in files {
         eprintln!("wrote {}", f.display());
     }
@@ -436,7 +443,7 @@ fn report_cmd(a: &LatencyReportArgs) -> anyhow::Result<ExitCode> {
     // The report files appear as one set: written into a temporary sibling folder that
     // replaces `out` whole, the folder's other files (its samples.csv) carried over untouched.
     let files = super::outdir::write_set(&out, |dir| Ok(report::write_into(dir, &runs)?))?;
-    print_table(&runs);
+    print_table(&runs)?;
     for f in files {
         eprintln!("wrote {}", f.display());
     }

@@ -156,7 +156,7 @@ fn board(a: &SimBoardArgs) -> anyhow::Result<ExitCode> {
     AtomicFile::write_all_to(&dir.path().join("truth.yaml"), text.as_bytes())?;
     dir.commit()?;
     let sim_s = truth.holds.last().map_or(0.0, |h| h.end_us as f64 * 1e-6);
-    summary(&a.common.out, counts, sim_s, start.elapsed().as_secs_f64());
+    summary(&a.common.out, counts, sim_s, start.elapsed().as_secs_f64())?;
     Ok(ExitCode::SUCCESS)
 }
 
@@ -195,7 +195,7 @@ fn throw_cmd(a: &SimThrowArgs) -> anyhow::Result<ExitCode> {
         .trajectory
         .last()
         .map_or(0.0, |s| s.t_us as f64 * 1e-6);
-    summary(&a.common.out, counts, sim_s, start.elapsed().as_secs_f64());
+    summary(&a.common.out, counts, sim_s, start.elapsed().as_secs_f64())?;
     eprintln!(
         "throw: closest approach {:.3} m at {:.3} s, {} the {:.2} m safety sphere",
         truth.closest_approach_m,
@@ -210,8 +210,8 @@ fn throw_cmd(a: &SimThrowArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn summary(dir: &Path, counts: [u64; 2], sim_s: f64, wall_s: f64) {
-    println!(
+fn summary(dir: &Path, counts: [u64; 2], sim_s: f64, wall_s: f64) -> std::io::Result<()> {
+    outln!(
         "sim: {} events left, {} right, {:.3} s simulated in {:.3} s wall ({:.1}x real time) -> {}",
         counts[0],
         counts[1],
@@ -223,5 +223,6 @@ fn summary(dir: &Path, counts: [u64; 2], sim_s: f64, wall_s: f64) {
             f64::INFINITY
         },
         dir.display()
-    );
+    )?;
+    Ok(())
 }
