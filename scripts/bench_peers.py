@@ -161,7 +161,8 @@ def table(bench_dir, example, evade_bin, repeats, baseline=None):
         # `evade info`, then every peer (best of `repeats`); each side's best round counts, so
         # a slow phase cannot fall on one side only. Every round's figures go to stderr. A
         # format whose fastest peer takes over two seconds (the bag readers) gets one round.
-        child_cpu([example, "read", path, "1"])
+        # Each round starts with an untimed read: the first process after the peers (which
+        # free hundreds of MB) often runs at 4 KiB-page speed, 3-4x slower, whoever it is.
 
         def process(binary, *flags):
             return json.loads(child_cpu([binary, "read", path, str(repeats), *flags])[2])
@@ -169,6 +170,7 @@ def table(bench_dir, example, evade_bin, repeats, baseline=None):
         ours_runs, drain_runs, before_runs, info_runs = [], [], [], []
         peer_best = {}
         for _ in range(ROUNDS):
+            child_cpu([example, "read", path, "1"])
             ours_runs.append(process(example))
             # faery streams chunks and keeps none: evade's like for like is batch by batch.
             drain_runs.append(process(example, "--drain")["best_cpu_s"])
