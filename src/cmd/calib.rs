@@ -285,7 +285,6 @@ fn detect_one(
 
 fn mono_summary(outcome: &MonoOutcome, secs: f64) -> std::io::Result<()> {
     let c = &outcome.calibration;
-    let (i, d, s) = (c.camera.intrinsics, c.camera.distortion, c.sigma);
     outln!(
         "mono: {} views found, {} used, RMS {:.3} px ({:.1} s)",
         outcome.camera.views.len(),
@@ -293,8 +292,18 @@ fn mono_summary(outcome: &MonoOutcome, secs: f64) -> std::io::Result<()> {
         c.rms_px,
         secs
     )?;
+    camera_lines("", &c.camera, &c.sigma)
+}
+
+/// One camera's intrinsics and distortion with their σ, two lines, each after `prefix`.
+fn camera_lines(
+    prefix: &str,
+    cam: &evade_rigs::CameraModel,
+    s: &evade_calib::calibrate::IntrinsicSigma,
+) -> std::io::Result<()> {
+    let (i, d, sd) = (cam.intrinsics, cam.distortion, s.distortion);
     outln!(
-        "fx {:.2} ± {:.2}  fy {:.2} ± {:.2}  cx {:.2} ± {:.2}  cy {:.2} ± {:.2} px (±1σ)",
+        "{prefix}fx {:.2} ± {:.2}  fy {:.2} ± {:.2}  cx {:.2} ± {:.2}  cy {:.2} ± {:.2} px (±1σ)",
         i.fx,
         s.fx,
         i.fy,
@@ -304,9 +313,8 @@ fn mono_summary(outcome: &MonoOutcome, secs: f64) -> std::io::Result<()> {
         i.cy,
         s.cy
     )?;
-    let sd = s.distortion;
     outln!(
-        "k1 {:.4} ± {:.4}  k2 {:.4} ± {:.4}  p1 {:.5} ± {:.5}  p2 {:.5} ± {:.5}  k3 {:.4} ± {:.4}",
+        "{prefix}k1 {:.4} ± {:.4}  k2 {:.4} ± {:.4}  p1 {:.5} ± {:.5}  p2 {:.5} ± {:.5}  k3 {:.4} ± {:.4}",
         d.k1,
         sd[0],
         d.k2,
@@ -317,8 +325,7 @@ fn mono_summary(outcome: &MonoOutcome, secs: f64) -> std::io::Result<()> {
         sd[3],
         d.k3,
         sd[4]
-    )?;
-    Ok(())
+    )
 }
 
 fn print_files(files: &[PathBuf]) -> std::io::Result<()> {
@@ -349,34 +356,10 @@ fn summary(o: &StereoOutcome, secs: f64) -> std::io::Result<()> {
         c.rms_px
     )?;
     for (name, cam, s) in [
-        ("left ", &c.left.camera, c.left.sigma),
-        ("right", &c.right.camera, c.right.sigma),
+        ("left  ", &c.left.camera, c.left.sigma),
+        ("right ", &c.right.camera, c.right.sigma),
     ] {
-        let (i, d, sd) = (cam.intrinsics, cam.distortion, s.distortion);
-        outln!(
-            "{name} fx {:.2} ± {:.2}  fy {:.2} ± {:.2}  cx {:.2} ± {:.2}  cy {:.2} ± {:.2} px (±1σ)",
-            i.fx,
-            s.fx,
-            i.fy,
-            s.fy,
-            i.cx,
-            s.cx,
-            i.cy,
-            s.cy
-        )?;
-        outln!(
-            "{name} k1 {:.4} ± {:.4}  k2 {:.4} ± {:.4}  p1 {:.5} ± {:.5}  p2 {:.5} ± {:.5}  k3 {:.4} ± {:.4}",
-            d.k1,
-            sd[0],
-            d.k2,
-            sd[1],
-            d.p1,
-            sd[2],
-            d.p2,
-            sd[3],
-            d.k3,
-            sd[4]
-        )?;
+        camera_lines(name, cam, &s)?;
     }
     if let Some(s) = c.sigma {
         let deg = s.rotation_rad.map(f64::to_degrees);
