@@ -17,11 +17,11 @@
 # phase of the machine falls on both sides (one round where the peers take seconds). Run it on
 # an idle machine for final figures.
 #
-# Both sides get the same allocator policy: numpy advises transparent huge pages for every
-# array of 4 MiB or more (madvise MADV_HUGEPAGE), and the glibc tunable below gives every large
-# malloc of every process here (evade's output Vec, the peers' buffers) the same. Without it,
-# filling 80 MB of fresh 4 KiB pages (20,000 page faults) costs evade's reader more than decoding
-# does. BENCH_HUGEPAGES=0 measures with glibc's default instead.
+# Both sides ask for transparent huge pages on their large buffers: numpy advises them for every
+# array of 4 MiB or more (madvise MADV_HUGEPAGE), and so does evade for its event vectors
+# (`recording::bulk`). The glibc tunable below gives every other large malloc of every process
+# here (the peers' own buffers) the same. BENCH_HUGEPAGES=0 measures with glibc's default
+# instead.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 n="${1:-5000000}"

@@ -193,7 +193,11 @@ def table(bench_dir, example, evade_bin, repeats, baseline=None):
         def listed(times):
             return ", ".join(f"{t:.4f}" for t in times)
 
-        ours_list = listed(r["best_cpu_s"] for r in ours_runs)
+        # With each process's huge-page memory at its end (the events still held), which
+        # says whether its output was on 2 MiB pages.
+        ours_list = ", ".join(
+            f"{r['best_cpu_s']:.4f} ({r.get('anon_huge_kb', 0) // 1024} MiB on huge pages)"
+            for r in ours_runs)
         print(f"{fmt}: evade read_all per round {ours_list} s; "
               f"batch by batch, nothing kept {listed(drain_runs)} s"
               + (f"; evade before {listed(before_runs)} s" if before_runs else ""),

@@ -83,6 +83,20 @@ fn cpu_s(wall0: Instant) -> f64 {
         .map_or_else(|| wall0.elapsed().as_secs_f64(), |ns| ns * 1e-9)
 }
 
+/// This process's memory on transparent huge pages, kB (`AnonHugePages` of
+/// `/proc/self/smaps_rollup`; 0 where there is none): read with the events still held, it says
+/// whether the reader's output was huge-page backed.
+fn anon_huge_kb() -> u64 {
+    std::fs::read_to_string("/proc/self/smaps_rollup")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("AnonHugePages:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        })
+        .unwrap_or(0)
+}
+
 fn read(
     path: &Path,
     repeats: usize,
@@ -93,6 +107,7 @@ fn read(
     let mut best = f64::INFINITY;
     let mut best_wall = f64::INFINITY;
     let mut n = 0;
+    let mut huge_kb = 0;
     let wall0 = Instant::now();
     for _ in 0..repeats {
         let start = Instant::now();
@@ -126,11 +141,12 @@ fn read(
         if !drain {
             n = all.events.len();
         }
+        huge_kb = anon_huge_kb();
         std::hint::black_box((&all, &st));
     }
     println!(
         "{{\"file\": \"{}\", \"events\": {n}, \"best_cpu_s\": {best:.6}, \"best_wall_s\": \
-         {best_wall:.6}, \"ns_per_event\": {:.2}}}",
+         {best_wall:.6}, \"ns_per_event\": {:.2}, \"anon_huge_kb\": {huge_kb}}}",
         path.display(),
         best * 1e9 / n.max(1) as f64
     );

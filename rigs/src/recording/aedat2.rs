@@ -223,7 +223,7 @@ const BLOCK: usize = 1024;
 fn decode_dvs128(bytes: &[u8], batch: &mut EventBatch) -> Result<(), BadRecord> {
     #[cfg(target_arch = "x86_64")]
     if simd::available() {
-        batch.events.reserve(bytes.len() / 8);
+        super::bulk::reserve(&mut batch.events, bytes.len() / 8);
         let mut at = 0;
         while at < bytes.len() {
             at += simd::run(&bytes[at..], &mut batch.events);
@@ -248,7 +248,7 @@ fn decode_dvs128(bytes: &[u8], batch: &mut EventBatch) -> Result<(), BadRecord> 
 /// plain pixel event (bits 15..31 clear), which the same pass checks; a block that is not (a
 /// sync event or a bad address) is taken back and decoded by [`decode_dvs128_plain`].
 fn decode_dvs128_blocks(bytes: &[u8], batch: &mut EventBatch) -> Result<(), BadRecord> {
-    batch.events.reserve(bytes.len() / 8);
+    super::bulk::reserve(&mut batch.events, bytes.len() / 8);
     for (b, block) in bytes.chunks(BLOCK * 8).enumerate() {
         let start = batch.events.len();
         let mut high = 0u32;

@@ -562,7 +562,7 @@ mod simd {
         if w == 0 || h == 0 || raw.len() % 16 != 0 {
             return false;
         }
-        out.reserve(raw.len() / 16);
+        crate::recording::bulk::reserve(out, raw.len() / 16);
         // SAFETY: `available()` is true when the caller's cfg branch runs this, and the
         // capacity holds a slot for every event, reserved above.
         unsafe { copy_checked_avx2(raw, w, h, out) }
@@ -624,7 +624,7 @@ fn decode_elements(
     h: i32,
     out: &mut Vec<Event>,
 ) -> Result<(), String> {
-    out.reserve(elements.len());
+    super::bulk::reserve(out, elements.len());
     for e in elements.iter() {
         let (x, y) = (e.x(), e.y());
         if !(0..w).contains(&i32::from(x)) || !(0..h).contains(&i32::from(y)) {

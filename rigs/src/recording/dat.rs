@@ -133,7 +133,7 @@ const BLOCK: usize = 1024;
 /// CPU has AVX2 (checked at run time), else through [`decode_blocks`]. Returns the index of a
 /// record with a bad polarity, and the polarity.
 fn decode(bytes: &[u8], clock: &mut Clock, out: &mut Vec<Event>) -> Result<(), (usize, u32)> {
-    out.reserve(bytes.len() / RECORD);
+    super::bulk::reserve(out, bytes.len() / RECORD);
     #[cfg(target_arch = "x86_64")]
     if simd::available() {
         let mut at = 0;
@@ -162,7 +162,7 @@ fn decode_blocks(
     clock: &mut Clock,
     out: &mut Vec<Event>,
 ) -> Result<(), (usize, u32)> {
-    out.reserve(bytes.len() / RECORD);
+    super::bulk::reserve(out, bytes.len() / RECORD);
     for (b, block) in bytes.chunks(BLOCK * RECORD).enumerate() {
         let start = out.len();
         let clean = match clock.last_ts {

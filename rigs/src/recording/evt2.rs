@@ -68,7 +68,7 @@ impl Decoder {
         let n = words_to_decode(bytes, batch, max);
         // One slot a word: the kernel writes whole groups into this spare room, and the n
         // words make at most n events.
-        batch.events.reserve(n);
+        super::bulk::reserve(&mut batch.events, n);
         let words = &bytes[..n * 4];
         #[cfg(target_arch = "x86_64")]
         if simd::available() {

@@ -110,7 +110,7 @@ impl Decoder {
             // A word adds at most 12 events: this many words cannot overshoot `max` by more
             // than one word's worth, so the loop below needs no per-word check.
             let n = ((max - batch.events.len()) / 12).clamp(1, words - done);
-            batch.events.reserve(n.min(1 << 16));
+            super::bulk::reserve(&mut batch.events, n.min(1 << 16));
             self.decode_words_fast(&bytes[done * 2..(done + n) * 2], batch)
                 .map_err(|(i, r)| ((done + i) * 2, r))?;
             done += n;

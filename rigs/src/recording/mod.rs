@@ -53,6 +53,7 @@ mod atomic;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx2;
 pub mod bag;
+pub(crate) mod bulk;
 mod chunked;
 pub mod dat;
 pub mod evt2;
@@ -287,6 +288,7 @@ pub trait EventReader: Send {
     fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
         let mut batch = EventBatch::default();
         while self.read_batch(&mut batch)? {
+            bulk::reserve(&mut out.events, batch.events.len());
             out.events.extend_from_slice(&batch.events);
             out.specials.extend_from_slice(&batch.specials);
         }
@@ -510,22 +512,34 @@ pub fn open_with(path: &Path, options: &OpenOptions) -> Result<Box<dyn EventRead
             ),
         });
     }
+    let file_len = match &input {
+        Input::File(f) => f.metadata().ok().filter(|m| m.is_file()).map(|m| m.len()),
+        Input::Stdin(_) => None,
+    };
+    let reader = open_format(format, input, head, path, topic.as_deref(), options)?;
+    Ok(match file_len {
+        Some(len) => Box::new(bulk::Presized::new(reader, len, format)),
+        None => reader,
+    })
+}
+
+/// [`open_with`]'s reader for `format`, reading `head` and then the rest of `input`.
+fn open_format(
+    format: Format,
+    input: Input,
+    head: Vec<u8>,
+    path: &Path,
+    topic: Option<&str>,
+    options: &OpenOptions,
+) -> Result<Box<dyn EventReader>> {
     let limit = options.max_unpacked.unwrap_or_else(max_unpacked);
     if format == Format::Bag && matches!(input, Input::File(_)) {
         drop(input);
-        return Ok(Box::new(bag::Reader::open_limited(
-            path,
-            topic.as_deref(),
-            limit,
-        )?));
+        return Ok(Box::new(bag::Reader::open_limited(path, topic, limit)?));
     }
     if format == Format::Mcap && matches!(input, Input::File(_)) {
         drop(input);
-        return Ok(Box::new(mcap::Reader::open_limited(
-            path,
-            topic.as_deref(),
-            limit,
-        )?));
+        return Ok(Box::new(mcap::Reader::open_limited(path, topic, limit)?));
     }
     let src: Peeked = io::Cursor::new(head).chain(input);
     Ok(match format {

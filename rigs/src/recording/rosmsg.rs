@@ -254,7 +254,7 @@ impl MessageDecoder {
             EventMsgType::DvsEventArray if !cdr => {
                 let n = c.u32("events")? as usize;
                 let body = c.take(n.checked_mul(13).ok_or("event count overflows")?, "events")?;
-                out.events.reserve(n);
+                super::bulk::reserve(&mut out.events, n);
                 for (i, e) in body.chunks_exact(13).enumerate() {
                     let x = u16::from_le_bytes([e[0], e[1]]);
                     let y = u16::from_le_bytes([e[2], e[3]]);
@@ -286,7 +286,7 @@ impl MessageDecoder {
                         msg.len() - c.at
                     ));
                 }
-                out.events.reserve(n);
+                super::bulk::reserve(&mut out.events, n);
                 let mut i = 0;
                 // Once an event's x falls 2 bytes past a 4-byte boundary, every event is 16
                 // bytes (x, y, 2 of padding, sec, nanosec, polarity, 1 of padding; the last
