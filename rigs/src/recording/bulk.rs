@@ -27,21 +27,29 @@ pub(crate) fn reserve<T>(v: &mut Vec<T>, additional: usize) {
     }
 }
 
-/// Marks `v`'s whole allocation, widened to whole 4 KiB pages, for huge-page backing. The
-/// whole of it rather than its aligned interior: a large allocation is its own mapping, and
-/// advising all of that mapping keeps it one, so that growing it stays an `mremap` without a
-/// copy (advising only a part splits the mapping, and the allocator then copies on growth).
+/// Marks `v`'s whole allocation, widened to whole pages, for huge-page backing. The whole of it
+/// rather than its aligned interior: a large allocation is a mapping of its own, and advising
+/// all of that mapping keeps it one, so that growing it stays an `mremap` without a copy
+/// (advising only a part splits the mapping, and glibc then copies the buffer on growth). The
+/// end is widened by the allocator's bookkeeping too (glibc's mapped chunk runs up to 8 bytes
+/// past the buffer, which can be one more page).
 #[cfg(target_os = "linux")]
 #[allow(unsafe_code)]
 fn advise_huge<T>(v: &mut Vec<T>) {
-    const PAGE: usize = 4096;
+    // SAFETY: sysconf only reads a system constant.
+    let page = usize::try_from(unsafe { libc::sysconf(libc::_SC_PAGESIZE) })
+        .ok()
+        .filter(|p| p.is_power_of_two())
+        .unwrap_or(4096);
     let start = v.as_mut_ptr() as usize;
-    let end = start + v.capacity() * size_of::<T>();
-    let first = start / PAGE * PAGE;
-    let last = end.next_multiple_of(PAGE);
-    // SAFETY: [first, last) is the vector's allocation widened to the pages that hold it, all
-    // mapped (the allocator hands out whole pages); MADV_HUGEPAGE changes only how those pages
-    // are backed, never what they hold or who may touch them. Its result is ignored: a refusal
+    let end = start + v.capacity() * size_of::<T>() + 2 * size_of::<usize>();
+    let first = start / page * page;
+    let last = end.next_multiple_of(page);
+    // SAFETY: madvise reads and writes no memory of this process: MADV_HUGEPAGE changes only
+    // how the pages of [first, last) are backed, never what they hold or who may touch them.
+    // The range is the vector's allocation widened to whole pages and the allocator's
+    // bookkeeping; a page of it that is not mapped is skipped (ENOMEM), and one that belongs
+    // to another heap object is only backed differently. The result is ignored: a refusal
     // (THP off, an old kernel) leaves ordinary pages.
     unsafe {
         libc::madvise(
@@ -213,11 +221,12 @@ mod tests {
         assert_eq!(out.events.len(), 3);
     }
 
-    /// AnonHugePages (kB) of the mapping of this process that holds `addr`.
+    /// The mapping of this process that holds `addr`: its range, its `AnonHugePages` (kB) and
+    /// its `VmFlags` (from `/proc/self/smaps`).
     #[cfg(target_os = "linux")]
-    fn huge_kb_at(addr: usize) -> u64 {
+    fn mapping_at(addr: usize) -> (std::ops::Range<usize>, u64, String) {
         let smaps = std::fs::read_to_string("/proc/self/smaps").expect("/proc/self/smaps");
-        let mut inside = false;
+        let mut found: Option<(std::ops::Range<usize>, u64)> = None;
         for line in smaps.lines() {
             let range = line
                 .split_whitespace()
@@ -226,45 +235,94 @@ mod tests {
             if let Some((a, b)) = range {
                 if let (Ok(a), Ok(b)) = (usize::from_str_radix(a, 16), usize::from_str_radix(b, 16))
                 {
-                    inside = (a..b).contains(&addr);
+                    if let Some((r, kb)) = found.take() {
+                        panic!("no VmFlags line for {r:x?} ({kb} kB)");
+                    }
+                    found = (a..b).contains(&addr).then_some((a..b, 0));
                     continue;
                 }
             }
-            if let Some(kb) = line.strip_prefix("AnonHugePages:").filter(|_| inside) {
-                return kb
-                    .trim()
-                    .trim_end_matches("kB")
-                    .trim()
-                    .parse()
-                    .expect("a kB figure");
+            if let Some((_, kb)) = found.as_mut() {
+                if let Some(v) = line.strip_prefix("AnonHugePages:") {
+                    *kb = v
+                        .trim()
+                        .trim_end_matches("kB")
+                        .trim()
+                        .parse()
+                        .expect("a kB figure");
+                }
+            }
+            if let Some(flags) = line.strip_prefix("VmFlags:") {
+                if let Some((r, kb)) = found.take() {
+                    return (r, kb, flags.to_string());
+                }
             }
         }
         panic!("no mapping holds {addr:#x}")
     }
 
-    /// On Linux with THP in `madvise` or `always` mode, the advised buffer is huge-page backed
-    /// once filled; with THP in `madvise` mode, an unadvised one of the same size is not (so the
-    /// check can fail).
+    /// The kernel's THP mode. A kernel without THP (no mode file) fails the tests that need it
+    /// loudly rather than passing them unchecked: evade's CI machines have it.
+    #[cfg(target_os = "linux")]
+    fn thp_mode() -> String {
+        std::fs::read_to_string("/sys/kernel/mm/transparent_hugepage/enabled")
+            .expect("this kernel has no transparent huge pages, which this test needs")
+    }
+
+    /// With THP in `madvise` or `always` mode, the advised buffer is huge-page backed once
+    /// filled; in `madvise` mode an unadvised one of the same size is not, unless glibc's
+    /// `malloc.hugetlb` tunable advises it (so the check can fail).
     #[cfg(target_os = "linux")]
     #[test]
     fn a_big_buffer_is_huge_page_backed_where_the_kernel_offers_it() {
-        let mode = std::fs::read_to_string("/sys/kernel/mm/transparent_hugepage/enabled")
-            .expect("THP mode");
+        let mode = thp_mode();
         let mut v: Vec<u64> = Vec::new();
         reserve(&mut v, 8 << 20); // 64 MiB
         v.extend(0..(8u64 << 20));
-        let advised = huge_kb_at(v.as_ptr() as usize + (32 << 20));
-        assert_eq!(v[12345], 12345);
+        let (_, advised, flags) = mapping_at(v.as_ptr() as usize + (32 << 20));
+        assert!(v.iter().copied().eq(0..(8u64 << 20)));
         if mode.contains("[madvise]") || mode.contains("[always]") {
+            assert!(
+                flags.split_whitespace().any(|f| f == "hg"),
+                "not advised: {flags}"
+            );
             assert!(
                 advised > 0,
                 "THP is {mode:?} but the buffer got no huge page"
             );
         }
-        if mode.contains("[madvise]") {
+        let tunable = std::env::var("GLIBC_TUNABLES").is_ok_and(|t| t.contains("hugetlb"));
+        if mode.contains("[madvise]") && !tunable {
             let mut plain: Vec<u64> = Vec::with_capacity(8 << 20);
             plain.extend(0..(8u64 << 20));
-            assert_eq!(huge_kb_at(plain.as_ptr() as usize + (32 << 20)), 0);
+            assert_eq!(mapping_at(plain.as_ptr() as usize + (32 << 20)).1, 0);
+        }
+    }
+
+    /// The whole of glibc's mapped chunk is advised, so its mapping stays one (growing it is
+    /// then an `mremap`, not a copy), including when the chunk's bookkeeping spills onto one
+    /// more page than the buffer needs (a buffer ending 16 bytes short of a page boundary).
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    #[test]
+    fn the_whole_mapping_is_advised_whatever_the_buffer_size() {
+        thp_mode();
+        for cap in [524_286usize, 524_287, 524_288, 600_001] {
+            let mut v: Vec<[u64; 2]> = Vec::new();
+            reserve(&mut v, cap);
+            let start = v.as_ptr() as usize;
+            let end = start + v.capacity() * 16;
+            let (range, _, flags) = mapping_at(start);
+            assert!(
+                flags.split_whitespace().any(|f| f == "hg"),
+                "cap {cap}: {flags}"
+            );
+            // glibc's chunk: 16 bytes of header before the buffer, its size rounded up to
+            // whole pages with 8 bytes of bookkeeping.
+            let chunk_end = (end + 8).next_multiple_of(4096);
+            assert!(
+                range.start <= start - 16 && range.end >= chunk_end,
+                "cap {cap}: mapping {range:x?} split off part of the chunk ending at {chunk_end:#x}"
+            );
         }
     }
 }
