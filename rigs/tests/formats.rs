@@ -874,3 +874,68 @@ fn stereo_mcap_topics() {
         );
     }
 }
+
+/// A file's `read_all` (which reserves room for the rest of the file up front and puts it on
+/// huge pages, `recording::bulk`) gives the events `read_batch` gives, for files big enough
+/// for the reservation in every format, whole and after a first batch.
+#[test]
+fn big_files_read_whole_as_batch_by_batch() {
+    let events: Vec<Event> = (0..700_000u32)
+        .map(|i| {
+            let r = i.wrapping_mul(2_654_435_761);
+            Event::new(
+                1_000 + i64::from(i / 3),
+                (r % 128) as u16,
+                (r >> 8) as u16 % 128,
+                Polarity::from_on(r >> 20 & 1 == 1),
+            )
+        })
+        .collect();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let opts = WriteOptions {
+        source: Some("DVS128".into()),
+        geometry: Some(Geometry::DVS128),
+    };
+    for (name, format) in [
+        ("e.aedat", Format::Aedat2),
+        ("e.aedat4", Format::Aedat4),
+        ("e.txt", Format::Text),
+        ("e_evt2.raw", Format::Evt2),
+        ("e_evt3.raw", Format::Evt3),
+        ("e.dat", Format::Dat),
+        ("e.bag", Format::Bag),
+        ("e.mcap", Format::Mcap),
+    ] {
+        let path = dir.path().join(name);
+        let mut w = recording::create(&path, format, &opts).expect("create");
+        for c in events.chunks(EventBatch::DEFAULT_CAPACITY) {
+            let mut b = EventBatch::default();
+            b.events.extend_from_slice(c);
+            w.write_batch(&b).expect("write");
+        }
+        w.finish().expect("finish");
+        let batches = read_all(recording::open(&path).expect("opens").as_mut()).expect("reads");
+        assert_eq!(batches.events, events, "{name}: read batch by batch");
+        let mut whole = EventBatch::default();
+        let mut r = recording::open(&path).expect("opens");
+        r.read_all(&mut whole).expect("read_all");
+        assert!(whole.events == events, "{name}: read_all differs");
+        assert!(
+            whole.events.capacity() < 2 * events.len(),
+            "{name}: {} events kept room for {}",
+            events.len(),
+            whole.events.capacity()
+        );
+        // After a first batch, the rest.
+        let mut r = recording::open(&path).expect("opens");
+        let mut first = EventBatch::default();
+        assert!(r.read_batch(&mut first).expect("reads"));
+        let mut rest = EventBatch::default();
+        r.read_all(&mut rest).expect("read_all");
+        first.events.extend_from_slice(&rest.events);
+        assert!(
+            first.events == events,
+            "{name}: first batch and the rest differ"
+        );
+    }
+}
