@@ -81,6 +81,14 @@
 //!   to 37) and one fewer miss warned, but the median margins fell (4 mm 321 to 294 ms, below
 //!   the 0.30 s asked; 4 mm varied 191 to 161 ms; random varied 252 to 226 ms).
 //!
+//! - the throws with air drag (`drag_per_m` 0.04, a 10 cm ball of 60 g: the deceleration of
+//!   about 4 m/s² that `accel_noise_z_mps2` stands for), to see whether the NEES falling
+//!   below its band late on drag-free throws is that process noise: 40 of 80 means outside
+//!   on the paper's rig (NEES 3.3-6.0, below the band from update 9; 6 of 42 tracks started
+//!   elsewhere), 6 on dvs128-4mm (NEES 5.1-6.6 all in band, NIS below it at updates 2-5, 36
+//!   and 37; from 13); the drag-free throws stay the test's, as a different set of throws
+//!   (each aimed again through the drag) moved the paper's rig the other way.
+//!
 //! Per state (the test prints the mean of `eᵢ² / Pᵢᵢ` over ten updates at a time, 1 when
 //! honest): on these throws the disparity is overconfident on both rigs (1.9-2.6 on the
 //! paper's, 1.8-2.7 on dvs128-4mm), the image column underconfident (0.23-0.46 and
