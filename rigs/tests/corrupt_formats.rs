@@ -133,17 +133,10 @@ fn a_bad_mcap_message_is_named() {
     // frame_id is empty).
     assert_eq!(msgs[1].2[44], 1, "event 0 is ON");
     msgs[1].2[44] = 2;
-    let ch = [mcap_support::Channel {
-        id: 1,
-        topic: "/dvs/events",
-        schema: "dvs_msgs/msg/EventArray",
-        encoding: "cdr",
-    }];
-    let mut c = mcap_support::chunk(&mcap_support::records(&ch, &msgs), "");
-    c.crc = 0;
     let dir = tempfile::tempdir().expect("tempdir");
     let p = dir.path().join("bad.mcap");
-    std::fs::write(&p, mcap_support::file(&[c])).expect("write");
+    let bytes = mcap_support::one_topic_unchecked("dvs_msgs/msg/EventArray", &msgs);
+    std::fs::write(&p, bytes).expect("write");
     let msg = read_bag(&p).expect_err("bad polarity");
     assert!(
         msg.contains("bad.mcap")

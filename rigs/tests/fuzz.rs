@@ -50,24 +50,19 @@ fn mcap_bytes(compression: Compression) -> Vec<u8> {
             (1, part[0].t_us as u64 * 1000, m)
         })
         .collect();
+    if compression != Compression::Lz4 {
+        return mcap_support::one_topic_unchecked("dvs_msgs/msg/EventArray", &msgs);
+    }
     let ch = [mcap_support::Channel {
         id: 1,
         topic: "/dvs/events",
         schema: "dvs_msgs/msg/EventArray",
         encoding: "cdr",
     }];
-    let plain = mcap_support::records(&ch, &msgs);
-    let codec = if compression == Compression::Lz4 {
-        "lz4"
-    } else {
-        ""
-    };
-    let mut chunk = mcap_support::chunk(&plain, codec);
-    if codec.is_empty() {
-        // No CRC, so that mutations reach the records and the CDR decoder.
-        chunk.crc = 0;
-    }
-    mcap_support::file(&[chunk])
+    mcap_support::file(&[mcap_support::chunk(
+        &mcap_support::records(&ch, &msgs),
+        "lz4",
+    )])
 }
 
 fn recording_bytes(format: Format, compression: Compression) -> Vec<u8> {
@@ -264,15 +259,7 @@ fn packet_recording(mcap: bool) -> Vec<u8> {
                 (1, tb, mcap_support::packet(tb, g, k, tb, enc, &w))
             })
             .collect();
-        let ch = [mcap_support::Channel {
-            id: 1,
-            topic: "/dvs/events",
-            schema: "event_camera_msgs/msg/EventPacket",
-            encoding: "cdr",
-        }];
-        let mut chunk = mcap_support::chunk(&mcap_support::records(&ch, &msgs), "");
-        chunk.crc = 0;
-        return mcap_support::file(&[chunk]);
+        return mcap_support::one_topic_unchecked("event_camera_msgs/msg/EventPacket", &msgs);
     }
     let msgs: Vec<_> = (0..PACKETS)
         .map(|k| {

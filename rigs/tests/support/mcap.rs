@@ -194,6 +194,21 @@ pub fn chunk(plain: &[u8], compression: &str) -> Chunk {
     }
 }
 
+/// An MCAP file of one CDR channel (id 1) on `/dvs/events` of `schema` and its `messages`
+/// (which name channel 1), in one stored chunk that declares no CRC, so that mutations of the
+/// messages reach the decoders rather than the chunk's check.
+pub fn one_topic_unchecked(schema: &str, messages: &[(u16, u64, Vec<u8>)]) -> Vec<u8> {
+    let ch = [Channel {
+        id: 1,
+        topic: "/dvs/events",
+        schema,
+        encoding: "cdr",
+    }];
+    let mut c = chunk(&records(&ch, messages), "");
+    c.crc = 0;
+    file(&[c])
+}
+
 /// The length of the header record: the first chunk starts at `8 + header_len()`.
 pub fn first_chunk_at() -> usize {
     let mut h = Vec::new();
