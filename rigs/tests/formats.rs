@@ -937,5 +937,21 @@ fn big_files_read_whole_as_batch_by_batch() {
             first.events == events,
             "{name}: first batch and the rest differ"
         );
+        // Cut short, the file read whole (through a mapping for the byte formats) fails or
+        // ends as it does batch by batch.
+        let len = std::fs::metadata(&path).expect("stat").len();
+        std::fs::OpenOptions::new()
+            .write(true)
+            .open(&path)
+            .and_then(|f| f.set_len(len * 2 / 3 + 3))
+            .expect("truncate");
+        let batches = recording::open(&path).and_then(|mut r| read_all(r.as_mut()));
+        let mut whole = EventBatch::default();
+        let r = recording::open(&path).and_then(|mut r| r.read_all(&mut whole));
+        match (batches, r) {
+            (Ok(b), Ok(())) => assert!(b.events == whole.events, "{name}: cut short, differ"),
+            (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string(), "{name}: cut short"),
+            (a, b) => panic!("{name}: cut short, batch by batch {a:?}, whole {b:?}"),
+        }
     }
 }

@@ -174,7 +174,7 @@ impl<R: Read + Send> Reader<R> {
     }
 }
 
-filling_reader!(r => r.src.offset());
+filling_reader!(r => r.src.offset(); mapped: src);
 
 impl<R: Read + Send> Reader<R> {
     /// Appends records to `batch` until it holds `max` events or the stream ends.

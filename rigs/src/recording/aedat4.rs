@@ -17,12 +17,16 @@
 //! files carry none, so there corruption shows only where it breaks the structure.
 
 use std::io::{self, BufWriter, Cursor, Read, Write};
+use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use lz4_flex::frame::{BlockSize, FrameDecoder, FrameEncoder, FrameInfo};
 use planus::ReadAsRoot;
 
 use super::aedat4_fb as fb;
+use super::bulk::Bulk;
+use super::mapped::Mapping;
 use super::{EventWriter, Format, Geometry, Sink, StreamInfo, WriteOptions};
 use crate::error::{Error, Result};
 use crate::event::{Event, EventBatch, Polarity, SpecialEvent, SpecialKind};
@@ -72,6 +76,10 @@ pub struct Reader<R> {
     stop_at: Option<u64>,
     done: bool,
     body: Vec<u8>,
+    /// Once the rest of the file is read through a mapping ([`Bulk::map_rest`]): the mapping,
+    /// and where the current packet's body lies in it (then `body` is unused).
+    map: Option<Arc<Mapping>>,
+    body_in_map: Option<Range<usize>>,
     /// The packet unpacked: `plain[..plain_len]` (the LZ4 fast path reuses the buffer whole).
     plain: Vec<u8>,
     plain_len: usize,
@@ -189,6 +197,8 @@ impl<R: Read + Send> Reader<R> {
             stop_at,
             done: false,
             body: Vec::new(),
+            map: None,
+            body_in_map: None,
             plain: Vec::new(),
             plain_len: 0,
             lz4: FrameDecoder::new(Cursor::new(Vec::new())),
@@ -220,8 +230,16 @@ impl<R: Read + Send> Reader<R> {
         }
         let at = self.offset;
         let mut head = [0u8; 8];
-        let n =
-            super::read_up_to(&mut self.inner, &mut head).map_err(|e| Error::io(&self.path, e))?;
+        let n = match &self.map {
+            Some(map) => {
+                let rest = map.bytes().get(at as usize..).unwrap_or_default();
+                let n = rest.len().min(8);
+                head[..n].copy_from_slice(&rest[..n]);
+                n
+            }
+            None => super::read_up_to(&mut self.inner, &mut head)
+                .map_err(|e| Error::io(&self.path, e))?,
+        };
         if n == 0 {
             self.done = true;
             return Ok(None);
@@ -271,11 +289,21 @@ impl<R: Read + Send> Reader<R> {
     }
 
     fn read_body(&mut self, size: usize, at: u64) -> Result<()> {
-        self.body.clear();
-        let got = (&mut self.inner)
-            .take(size as u64)
-            .read_to_end(&mut self.body)
-            .map_err(|e| Error::io(&self.path, e))?;
+        let got = match &self.map {
+            Some(map) => {
+                let start = (self.offset as usize).min(map.bytes().len());
+                let end = start.saturating_add(size).min(map.bytes().len());
+                self.body_in_map = Some(start..end);
+                end - start
+            }
+            None => {
+                self.body.clear();
+                (&mut self.inner)
+                    .take(size as u64)
+                    .read_to_end(&mut self.body)
+                    .map_err(|e| Error::io(&self.path, e))?
+            }
+        };
         self.offset += got as u64;
         if got < size {
             return Err(Error::corrupt(
@@ -299,11 +327,20 @@ impl<R: Read + Send> Reader<R> {
             ))
         };
         self.plain_len = 0;
+        let body = match (&self.map, &self.body_in_map) {
+            (Some(map), Some(r)) => &map.bytes()[r.clone()],
+            _ => &self.body[..],
+        };
         if self.compression == Compression::Lz4
-            && let Some(n) = super::lz4frame::decode_into(&self.body, &mut self.plain, limit)
+            && let Some(n) = super::lz4frame::decode_into(body, &mut self.plain, limit)
         {
             self.plain_len = n;
             return Ok(());
+        }
+        // The other paths take the body as a buffer of their own.
+        if let (Some(map), Some(r)) = (&self.map, self.body_in_map.take()) {
+            self.body.clear();
+            self.body.extend_from_slice(&map.bytes()[r]);
         }
         self.plain.clear();
         match self.compression {
@@ -660,7 +697,17 @@ fn trigger_source(kind: SpecialKind) -> i8 {
     }
 }
 
-filling_reader!(r => r.offset);
+filling_reader!(@reader r => r.offset);
+
+impl<R: Read + Send> Bulk for Reader<R> {
+    fn map_rest(&mut self, map: Arc<Mapping>) -> bool {
+        if self.offset > map.bytes().len() as u64 {
+            return false;
+        }
+        self.map = Some(map);
+        true
+    }
+}
 
 impl<R: Read + Send> Reader<R> {
     /// Appends the events of the next packets to `batch` until it holds `max` events or the

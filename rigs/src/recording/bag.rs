@@ -608,6 +608,8 @@ impl Units for Reader {
     }
 }
 
+impl super::bulk::Bulk for Reader {}
+
 impl EventReader for Reader {
     fn info(&self) -> &StreamInfo {
         &self.info

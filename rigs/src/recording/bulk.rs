@@ -9,12 +9,21 @@
 //! changes only how the memory is backed, never its contents; where it is refused (another
 //! kernel, THP off) the vector is as it would be without it.
 
+use std::fs::File;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use super::mapped::Mapping;
 use super::{EventReader, Format, StreamInfo};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::event::EventBatch;
 
 /// Below this many bytes the vector stays on ordinary pages (numpy's threshold).
 const HUGE_FROM_BYTES: usize = 4 << 20;
+
+/// Below this many bytes left to read, [`Presized::read_all`] reads the file rather than map
+/// it: the copy saved is smaller than the mapping's set-up.
+const MAP_FROM_BYTES: u64 = 1 << 20;
 
 /// `v.reserve(additional)`, and when that leaves a buffer of [`HUGE_FROM_BYTES`] or more, asks
 /// the kernel to back its untouched tail with huge pages.
@@ -63,22 +72,81 @@ fn advise_huge<T>(v: &mut Vec<T>) {
 #[cfg(not(target_os = "linux"))]
 fn advise_huge<T>(_: &mut Vec<T>) {}
 
-/// A file's reader whose [`EventReader::read_all`] first reserves room for the rest of the
-/// file's events (estimated from its size), so that the events land in one huge-page-backed
-/// allocation instead of one grown by doubling. The room left over is handed back afterwards.
+/// A reader that can be switched to a [`Mapping`] of its file.
+pub(crate) trait Bulk: EventReader {
+    /// Reads the rest of the stream from `map`, a mapping of the whole file this reader has
+    /// read from its first byte on. Returns whether it did; a reader that cannot keeps
+    /// reading the file (the default).
+    fn map_rest(&mut self, _map: Arc<Mapping>) -> bool {
+        false
+    }
+}
+
+/// A file's reader whose [`EventReader::read_all`] reads the rest of the file through a
+/// [`Mapping`] where the reader can (no copy out of the page cache), and first reserves room for
+/// the rest of the file's events (estimated from its size), so that the events land in one
+/// huge-page-backed allocation instead of one grown by doubling. The room left over is handed
+/// back afterwards. A file that shrinks under the mapping is an error.
 pub(crate) struct Presized {
-    inner: Box<dyn EventReader>,
+    inner: Box<dyn Bulk>,
+    file: File,
+    path: PathBuf,
     file_len: u64,
     bytes_per_event: u64,
+    map: Option<Arc<Mapping>>,
 }
 
 impl Presized {
-    /// Wraps `inner`, the reader of a `file_len`-byte file in `format`.
-    pub(crate) fn new(inner: Box<dyn EventReader>, file_len: u64, format: Format) -> Self {
+    /// Wraps `inner`, the reader of `file` (a handle of its own on it), `file_len` bytes long
+    /// and named `path`, in `format`.
+    pub(crate) fn new(
+        inner: Box<dyn Bulk>,
+        file: File,
+        path: PathBuf,
+        file_len: u64,
+        format: Format,
+    ) -> Self {
         Presized {
             inner,
+            file,
+            path,
             file_len,
             bytes_per_event: bytes_per_event(format),
+            map: None,
+        }
+    }
+
+    /// Maps the file for the rest of `inner`'s reading if enough of it is left and the reader
+    /// takes a mapping.
+    fn map_rest(&mut self) {
+        if self.map.is_some() {
+            return;
+        }
+        let Ok(len) = self.file.metadata().map(|m| m.len()) else {
+            return;
+        };
+        if len.saturating_sub(self.inner.position()) < MAP_FROM_BYTES {
+            return;
+        }
+        if let Some(map) = Mapping::new(&self.file, len) {
+            if self.inner.map_rest(Arc::clone(&map)) {
+                self.map = Some(map);
+            }
+        }
+    }
+
+    /// `r`, unless the file shrank under the mapping: then what was decoded from its zeros is
+    /// not the file's, and that is the error.
+    fn checked<T>(&self, r: Result<T>) -> Result<T> {
+        match &self.map {
+            Some(m) if m.shrank() => Err(Error::io(
+                &self.path,
+                std::io::Error::new(
+                    std::io::ErrorKind::UnexpectedEof,
+                    "the file shrank while it was being read",
+                ),
+            )),
+            _ => r,
         }
     }
 }
@@ -106,10 +174,12 @@ impl EventReader for Presized {
     }
 
     fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
-        self.inner.read_batch(batch)
+        let r = self.inner.read_batch(batch);
+        self.checked(r)
     }
 
     fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
+        self.map_rest();
         let left = self.file_len.saturating_sub(self.inner.position());
         let estimate = usize::try_from(left / self.bytes_per_event).unwrap_or(usize::MAX);
         let capacity = out.events.capacity();
@@ -121,7 +191,7 @@ impl EventReader for Presized {
         }
         let r = self.inner.read_all(out);
         out.events.shrink_to(capacity.max(out.events.len()));
-        r
+        self.checked(r)
     }
 
     fn position(&self) -> u64 {
@@ -180,6 +250,8 @@ mod tests {
         }
     }
 
+    impl Bulk for Counted {}
+
     /// Reads `n` events through a [`Presized`] over a `file_len`-byte DAT file read `position`
     /// bytes into, into `out`; returns the room the reader was given.
     fn read_presized(n: usize, position: u64, file_len: u64, out: &mut EventBatch) -> usize {
@@ -194,7 +266,8 @@ mod tests {
             position,
             room_at_start: room.clone(),
         });
-        let mut p = Presized::new(inner, file_len, Format::Dat);
+        let file = tempfile::tempfile().expect("temp file");
+        let mut p = Presized::new(inner, file, "counted.dat".into(), file_len, Format::Dat);
         p.read_all(out).expect("read_all");
         room.load(Ordering::Relaxed)
     }
@@ -219,6 +292,95 @@ mod tests {
         let mut out = EventBatch::default();
         assert_eq!(read_presized(3, 0, u64::MAX, &mut out), 0);
         assert_eq!(out.events.len(), 3);
+    }
+
+    /// A DAT reader of a file that, once handed its mapping, cuts the file to `keep` bytes
+    /// (when given): the shrink happens under the mapping, deterministically.
+    struct ShrinksWhenMapped {
+        inner: super::super::dat::Reader<File>,
+        file: File,
+        keep: Option<u64>,
+        mapped: bool,
+    }
+
+    impl EventReader for ShrinksWhenMapped {
+        fn info(&self) -> &StreamInfo {
+            self.inner.info()
+        }
+        fn read_batch(&mut self, b: &mut EventBatch) -> Result<bool> {
+            self.inner.read_batch(b)
+        }
+        fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
+            self.inner.read_all(out)
+        }
+        fn position(&self) -> u64 {
+            self.inner.position()
+        }
+    }
+
+    impl Bulk for ShrinksWhenMapped {
+        fn map_rest(&mut self, map: Arc<Mapping>) -> bool {
+            self.mapped = self.inner.map_rest(map);
+            if let Some(keep) = self.keep {
+                self.file.set_len(keep).expect("truncate");
+            }
+            self.mapped
+        }
+    }
+
+    /// Reads a 400,000-event DAT file whole through [`Presized`], its file cut to `keep` bytes
+    /// once it is mapped; returns whether it was mapped, and the result.
+    #[cfg(target_os = "linux")]
+    fn read_shrinking(keep: Option<u64>) -> (bool, Result<usize>) {
+        use crate::event::{Event, Polarity};
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("shrinks.dat");
+        let mut w = super::super::create(&path, Format::Dat, &Default::default()).expect("create");
+        let mut b = EventBatch::default();
+        b.events
+            .extend((0..400_000).map(|i| Event::new(i, (i % 128) as u16, 5, Polarity::On)));
+        w.write_batch(&b).expect("write");
+        w.finish().expect("finish");
+        let file = File::open(&path).expect("open");
+        let len = file.metadata().expect("stat").len();
+        let inner = ShrinksWhenMapped {
+            inner: super::super::dat::Reader::new(file.try_clone().expect("dup"), &path)
+                .expect("header"),
+            file: std::fs::OpenOptions::new()
+                .write(true)
+                .open(&path)
+                .expect("open for writing"),
+            keep,
+            mapped: false,
+        };
+        let mut p = Presized::new(Box::new(inner), file, path.clone(), len, Format::Dat);
+        let mut out = EventBatch::default();
+        let r = p.read_all(&mut out).map(|()| out.events.len());
+        (p.map.is_some(), r)
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_big_file_is_read_whole_through_a_mapping() {
+        let (mapped, r) = read_shrinking(None);
+        assert!(mapped, "a 3.2 MB file is mapped");
+        assert_eq!(r.expect("reads"), 400_000);
+    }
+
+    /// Without the fault handler of `recording::mapped`, this kills the test process with
+    /// SIGBUS; with it, the shrink is an error naming the file.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_file_that_shrinks_under_the_mapping_is_an_error_not_a_crash() {
+        for keep in [0, 4096, 1 << 20] {
+            let (mapped, r) = read_shrinking(Some(keep));
+            assert!(mapped);
+            let err = r.expect_err("the file shrank").to_string();
+            assert!(
+                err.contains("shrinks.dat") && err.contains("shrank while it was being read"),
+                "cut to {keep}: {err}"
+            );
+        }
     }
 
     /// The mapping of this process that holds `addr`: its range, its `AnonHugePages` (kB) and

@@ -1,13 +1,18 @@
 //! A refillable byte window over a reader, shared by the byte-oriented readers.
 
 use std::io::{self, Read};
+use std::sync::Arc;
+
+use super::mapped::Mapping;
 
 /// Holds a window `buf[start..end]` of the stream; `offset` is the stream position of
 /// `buf[start]`. Refilling moves the unread tail to the front and reads more, so memory stays at
-/// the buffer's size however long the stream is.
+/// the buffer's size however long the stream is. Switched to a [`Mapping`] of the file
+/// ([`Chunked::map_rest`]), the window is the rest of the mapped file and nothing is copied.
 pub(crate) struct Chunked<R> {
     inner: R,
     buf: Vec<u8>,
+    map: Option<Arc<Mapping>>,
     start: usize,
     end: usize,
     offset: u64,
@@ -19,6 +24,7 @@ impl<R: Read> Chunked<R> {
         Chunked {
             inner,
             buf: vec![0; capacity],
+            map: None,
             start: 0,
             end: 0,
             offset: 0,
@@ -29,7 +35,29 @@ impl<R: Read> Chunked<R> {
     /// The unread bytes in the window.
     #[inline]
     pub(crate) fn window(&self) -> &[u8] {
-        &self.buf[self.start..self.end]
+        match &self.map {
+            Some(m) => &m.bytes()[self.start..self.end],
+            None => &self.buf[self.start..self.end],
+        }
+    }
+
+    /// Reads the rest of the stream from `map`, a mapping of the whole file the stream reads
+    /// from its first byte: the window becomes every byte of it from the current offset on,
+    /// and the stream ends there. Returns false, and changes nothing, if the mapping is shorter
+    /// than the offset.
+    pub(crate) fn map_rest(&mut self, map: Arc<Mapping>) -> bool {
+        let Some(start) = usize::try_from(self.offset)
+            .ok()
+            .filter(|&s| s <= map.bytes().len())
+        else {
+            return false;
+        };
+        self.start = start;
+        self.end = map.bytes().len();
+        self.map = Some(map);
+        self.buf = Vec::new();
+        self.eof = true;
+        true
     }
 
     /// Stream offset of the first unread byte.

@@ -308,7 +308,7 @@ fn decode_plain(bytes: &[u8], clock: &mut Clock, out: &mut Vec<Event>) -> Result
     Ok(())
 }
 
-filling_reader!(r => r.src.offset());
+filling_reader!(r => r.src.offset(); mapped: src);
 
 /// DAT v2 writer (EventCD records). Timestamps must lie in `0..2^32` µs (71 min; shift them
 /// with `--rebase`); special events have no DAT form and are counted, not written.

@@ -15,8 +15,25 @@
 /// `fn fill(&mut self, batch: &mut EventBatch, max: usize) -> Result<()>` and keeps its
 /// `info: StreamInfo`; `position` is the byte offset the expression gives for `$r` (the
 /// reader). `read_batch` fills up to [`EventBatch::DEFAULT_CAPACITY`], `read_all` to the end.
+/// With `; mapped: field` the reader's `Chunked` source in that field can be switched to a
+/// mapping of the file ([`bulk::Bulk`]).
 macro_rules! filling_reader {
+    ($r:ident => $position:expr; mapped: $src:ident) => {
+        filling_reader!(@reader $r => $position);
+        impl<R: std::io::Read + Send> $crate::recording::bulk::Bulk for Reader<R> {
+            fn map_rest(
+                &mut self,
+                map: std::sync::Arc<$crate::recording::mapped::Mapping>,
+            ) -> bool {
+                self.$src.map_rest(map)
+            }
+        }
+    };
     ($r:ident => $position:expr) => {
+        filling_reader!(@reader $r => $position);
+        impl<R: std::io::Read + Send> $crate::recording::bulk::Bulk for Reader<R> {}
+    };
+    (@reader $r:ident => $position:expr) => {
         impl<R: std::io::Read + Send> $crate::recording::EventReader for Reader<R> {
             fn info(&self) -> &$crate::recording::StreamInfo {
                 &self.info
@@ -59,6 +76,7 @@ pub mod dat;
 pub mod evt2;
 pub mod evt3;
 mod lz4frame;
+pub(crate) mod mapped;
 pub mod mcap;
 mod pending;
 pub mod prophesee;
@@ -512,13 +530,18 @@ pub fn open_with(path: &Path, options: &OpenOptions) -> Result<Box<dyn EventRead
             ),
         });
     }
-    let file_len = match &input {
-        Input::File(f) => f.metadata().ok().filter(|m| m.is_file()).map(|m| m.len()),
+    // A regular file's own second handle, for the mapping that `read_all` reads through.
+    let file = match &input {
+        Input::File(f) => f
+            .metadata()
+            .ok()
+            .filter(|m| m.is_file())
+            .and_then(|m| Some((f.try_clone().ok()?, m.len()))),
         Input::Stdin(_) => None,
     };
     let reader = open_format(format, input, head, path, topic.as_deref(), options)?;
-    Ok(match file_len {
-        Some(len) => Box::new(bulk::Presized::new(reader, len, format)),
+    Ok(match file {
+        Some((file, len)) => Box::new(bulk::Presized::new(reader, file, path.into(), len, format)),
         None => reader,
     })
 }
@@ -531,7 +554,7 @@ fn open_format(
     path: &Path,
     topic: Option<&str>,
     options: &OpenOptions,
-) -> Result<Box<dyn EventReader>> {
+) -> Result<Box<dyn bulk::Bulk>> {
     let limit = options.max_unpacked.unwrap_or_else(max_unpacked);
     if format == Format::Bag && matches!(input, Input::File(_)) {
         drop(input);
@@ -571,7 +594,7 @@ fn open_format(
         Format::Mcap => {
             return Err(Error::Unsupported {
                 path: path.into(),
-                what: "reading an MCAP file from standard input (its topics are listed first;                        give a file)"
+                what: "reading an MCAP file from standard input (its topics are listed first; give a file)"
                     .into(),
             });
         }
