@@ -232,7 +232,10 @@ impl<R: Read + Send> Reader<R> {
         let mut head = [0u8; 8];
         let n = match &self.map {
             Some(map) => {
-                let rest = map.bytes().get(at as usize..).unwrap_or_default();
+                let rest = map
+                    .bytes()
+                    .get((at - map.base()) as usize..)
+                    .unwrap_or_default();
                 let n = rest.len().min(8);
                 head[..n].copy_from_slice(&rest[..n]);
                 n
@@ -291,7 +294,7 @@ impl<R: Read + Send> Reader<R> {
     fn read_body(&mut self, size: usize, at: u64) -> Result<()> {
         let got = match &self.map {
             Some(map) => {
-                let start = (self.offset as usize).min(map.bytes().len());
+                let start = ((self.offset - map.base()) as usize).min(map.bytes().len());
                 let end = start.saturating_add(size).min(map.bytes().len());
                 self.body_in_map = Some(start..end);
                 end - start
@@ -700,8 +703,12 @@ fn trigger_source(kind: SpecialKind) -> i8 {
 filling_reader!(@reader r => r.offset);
 
 impl<R: Read + Send> Bulk for Reader<R> {
+    fn takes_map(&self) -> bool {
+        true
+    }
+
     fn map_rest(&mut self, map: Arc<Mapping>) -> bool {
-        if self.offset > map.bytes().len() as u64 {
+        if !(map.base()..=map.end()).contains(&self.offset) {
             return false;
         }
         self.map = Some(map);

@@ -74,9 +74,14 @@ fn advise_huge<T>(_: &mut Vec<T>) {}
 
 /// A reader that can be switched to a [`Mapping`] of its file.
 pub(crate) trait Bulk: EventReader {
-    /// Reads the rest of the stream from `map`, a mapping of the whole file this reader has
-    /// read from its first byte on. Returns whether it did; a reader that cannot keeps
-    /// reading the file (the default).
+    /// Whether [`Bulk::map_rest`] would take a mapping (the default: no).
+    fn takes_map(&self) -> bool {
+        false
+    }
+
+    /// Reads the rest of the stream from `map`, a mapping of the file this reader reads from
+    /// its first byte on, holding the reader's [`EventReader::position`]. Returns whether it
+    /// did; a reader that cannot keeps reading the file (the default).
     fn map_rest(&mut self, _map: Arc<Mapping>) -> bool {
         false
     }
@@ -86,7 +91,8 @@ pub(crate) trait Bulk: EventReader {
 /// [`Mapping`] where the reader can (no copy out of the page cache), and first reserves room for
 /// the rest of the file's events (estimated from its size), so that the events land in one
 /// huge-page-backed allocation instead of one grown by doubling. The room left over is handed
-/// back afterwards. A file that shrinks under the mapping is an error.
+/// back afterwards. A file that shrinks under the mapping is an error, and what was read from
+/// it is taken back out of the batch.
 pub(crate) struct Presized {
     inner: Box<dyn Bulk>,
     file: File,
@@ -119,35 +125,46 @@ impl Presized {
     /// Maps the file for the rest of `inner`'s reading if enough of it is left and the reader
     /// takes a mapping.
     fn map_rest(&mut self) {
-        if self.map.is_some() {
+        if self.map.is_some() || !self.inner.takes_map() {
             return;
         }
         let Ok(len) = self.file.metadata().map(|m| m.len()) else {
             return;
         };
-        if len.saturating_sub(self.inner.position()) < MAP_FROM_BYTES {
+        let from = self.inner.position();
+        if len.saturating_sub(from) < MAP_FROM_BYTES {
             return;
         }
-        if let Some(map) = Mapping::new(&self.file, len) {
-            if self.inner.map_rest(Arc::clone(&map)) {
-                self.map = Some(map);
-            }
+        // SAFETY: a recording being read, which nothing writes in place (Mapping::new's
+        // contract); a shrink is caught by `shrank`.
+        #[allow(unsafe_code)]
+        let map = unsafe { Mapping::new(&self.file, from, len) };
+        if let Some(map) = map
+            && self.inner.map_rest(Arc::clone(&map))
+        {
+            self.map = Some(map);
         }
     }
 
-    /// `r`, unless the file shrank under the mapping: then what was decoded from its zeros is
-    /// not the file's, and that is the error.
-    fn checked<T>(&self, r: Result<T>) -> Result<T> {
-        match &self.map {
-            Some(m) if m.shrank() => Err(Error::io(
-                &self.path,
-                std::io::Error::new(
-                    std::io::ErrorKind::UnexpectedEof,
-                    "the file shrank while it was being read",
-                ),
-            )),
-            _ => r,
-        }
+    /// Whether the file shrank under the mapping (or its pages could not be read): a read of
+    /// it faulted, or the file is now shorter than what was mapped (the tail of the page that
+    /// holds the new end reads as zeros without a fault).
+    fn shrank(&self) -> bool {
+        self.map.as_ref().is_some_and(|m| {
+            m.faulted() || self.file.metadata().map_or(true, |md| md.len() < m.end())
+        })
+    }
+
+    /// The error for a file that shrank under its mapping: what was decoded from its zeros is
+    /// not the file's.
+    fn shrank_error(&self) -> Error {
+        Error::io(
+            &self.path,
+            std::io::Error::new(
+                std::io::ErrorKind::UnexpectedEof,
+                "the file shrank, or could not be read, while it was mapped",
+            ),
+        )
     }
 }
 
@@ -175,10 +192,15 @@ impl EventReader for Presized {
 
     fn read_batch(&mut self, batch: &mut EventBatch) -> Result<bool> {
         let r = self.inner.read_batch(batch);
-        self.checked(r)
+        if self.shrank() {
+            batch.clear();
+            return Err(self.shrank_error());
+        }
+        r
     }
 
     fn read_all(&mut self, out: &mut EventBatch) -> Result<()> {
+        let before = (out.events.len(), out.specials.len());
         self.map_rest();
         let left = self.file_len.saturating_sub(self.inner.position());
         let estimate = usize::try_from(left / self.bytes_per_event).unwrap_or(usize::MAX);
@@ -190,8 +212,14 @@ impl EventReader for Presized {
             advise_huge(&mut out.events);
         }
         let r = self.inner.read_all(out);
+        if self.shrank() {
+            out.events.truncate(before.0);
+            out.specials.truncate(before.1);
+            out.events.shrink_to(capacity);
+            return Err(self.shrank_error());
+        }
         out.events.shrink_to(capacity.max(out.events.len()));
-        self.checked(r)
+        r
     }
 
     fn position(&self) -> u64 {
@@ -294,13 +322,12 @@ mod tests {
         assert_eq!(out.events.len(), 3);
     }
 
-    /// A DAT reader of a file that, once handed its mapping, cuts the file to `keep` bytes
-    /// (when given): the shrink happens under the mapping, deterministically.
+    /// A reader of a file that, once handed its mapping, cuts the file to `keep` bytes (when
+    /// given): the shrink happens under the mapping, deterministically.
     struct ShrinksWhenMapped {
-        inner: super::super::dat::Reader<File>,
+        inner: Box<dyn Bulk>,
         file: File,
         keep: Option<u64>,
-        mapped: bool,
     }
 
     impl EventReader for ShrinksWhenMapped {
@@ -319,67 +346,151 @@ mod tests {
     }
 
     impl Bulk for ShrinksWhenMapped {
+        fn takes_map(&self) -> bool {
+            self.inner.takes_map()
+        }
         fn map_rest(&mut self, map: Arc<Mapping>) -> bool {
-            self.mapped = self.inner.map_rest(map);
+            let mapped = self.inner.map_rest(map);
             if let Some(keep) = self.keep {
                 self.file.set_len(keep).expect("truncate");
             }
-            self.mapped
+            mapped
         }
     }
 
-    /// Reads a 400,000-event DAT file whole through [`Presized`], its file cut to `keep` bytes
-    /// once it is mapped; returns whether it was mapped, and the result.
-    #[cfg(target_os = "linux")]
-    fn read_shrinking(keep: Option<u64>) -> (bool, Result<usize>) {
+    /// A `format` file of 800,000 events (through evade's writer) in `dir`; returns its path
+    /// and length.
+    fn written(dir: &std::path::Path, format: Format) -> (PathBuf, u64) {
         use crate::event::{Event, Polarity};
-        let dir = tempfile::tempdir().expect("tempdir");
-        let path = dir.path().join("shrinks.dat");
-        let mut w = super::super::create(&path, Format::Dat, &Default::default()).expect("create");
+        let path = dir.join(format!("shrinks.{}", format.extension()));
+        let opts = super::super::WriteOptions {
+            source: Some("DVS128".into()),
+            geometry: Some(crate::recording::Geometry::DVS128),
+        };
+        let mut w = super::super::create(&path, format, &opts).expect("create");
         let mut b = EventBatch::default();
         b.events
-            .extend((0..400_000).map(|i| Event::new(i, (i % 128) as u16, 5, Polarity::On)));
+            .extend((0..800_000).map(|i| Event::new(1000 + i, (i % 128) as u16, 5, Polarity::On)));
         w.write_batch(&b).expect("write");
         w.finish().expect("finish");
-        let file = File::open(&path).expect("open");
-        let len = file.metadata().expect("stat").len();
+        let len = std::fs::metadata(&path).expect("stat").len();
+        (path, len)
+    }
+
+    /// Reads the file at `path` (`len` bytes, in `format`) whole through [`Presized`] as
+    /// `open_with` builds it, after `first` batches, the file cut to `keep` bytes once it is
+    /// mapped; returns whether it was mapped, the result, the events read whole (after one
+    /// that was in the batch before) and how many the first batches held.
+    fn read_shrinking(
+        path: &std::path::Path,
+        len: u64,
+        format: Format,
+        first: usize,
+        keep: Option<u64>,
+    ) -> (bool, Result<()>, EventBatch, usize) {
+        let mut input = super::super::Input::open(path).expect("open");
+        let mut head = vec![0u8; super::super::PEEK];
+        let n = super::super::read_up_to(&mut input, &mut head).expect("head");
+        head.truncate(n);
+        let file = File::open(path).expect("open");
+        let inner = super::super::open_format(format, input, head, path, None, &Default::default())
+            .expect("header");
         let inner = ShrinksWhenMapped {
-            inner: super::super::dat::Reader::new(file.try_clone().expect("dup"), &path)
-                .expect("header"),
+            inner,
             file: std::fs::OpenOptions::new()
                 .write(true)
-                .open(&path)
+                .open(path)
                 .expect("open for writing"),
             keep,
-            mapped: false,
         };
-        let mut p = Presized::new(Box::new(inner), file, path.clone(), len, Format::Dat);
+        let mut p = Presized::new(Box::new(inner), file, path.into(), len, format);
+        let mut batch = EventBatch::default();
+        let mut skipped = 0;
+        for _ in 0..first {
+            assert!(p.read_batch(&mut batch).expect("a first batch"));
+            skipped += batch.events.len();
+        }
         let mut out = EventBatch::default();
-        let r = p.read_all(&mut out).map(|()| out.events.len());
-        (p.map.is_some(), r)
+        out.events.push(crate::event::Event::new(
+            -1,
+            0,
+            0,
+            crate::event::Polarity::Off,
+        ));
+        let r = p.read_all(&mut out);
+        (p.map.is_some(), r, out, skipped)
     }
+
+    /// The formats whose readers take a mapping.
+    const MAPPED: [Format; 6] = [
+        Format::Dat,
+        Format::Aedat2,
+        Format::Aedat4,
+        Format::Evt2,
+        Format::Evt3,
+        Format::Text,
+    ];
 
     #[cfg(target_os = "linux")]
     #[test]
-    fn a_big_file_is_read_whole_through_a_mapping() {
-        let (mapped, r) = read_shrinking(None);
-        assert!(mapped, "a 3.2 MB file is mapped");
-        assert_eq!(r.expect("reads"), 400_000);
+    fn a_big_file_is_read_whole_through_a_mapping_from_where_the_reader_is() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        for format in MAPPED {
+            let (path, len) = written(dir.path(), format);
+            for first in [0, 3] {
+                let (mapped, r, out, skipped) = read_shrinking(&path, len, format, first, None);
+                assert!(mapped, "{format}: a {len}-byte file is mapped");
+                r.expect("reads");
+                assert!(first == 0 || skipped > 0);
+                let times: Vec<i64> = out.events[1..].iter().map(|e| e.t_us).collect();
+                let want: Vec<i64> = (1000 + skipped as i64..1000 + 800_000).collect();
+                assert!(times == want, "{format}, after {first} batches");
+            }
+        }
+    }
+
+    #[test]
+    fn bags_and_mcap_files_are_not_mapped() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        for format in [Format::Bag, Format::Mcap] {
+            let (path, len) = written(dir.path(), format);
+            let (mapped, r, out, _) = read_shrinking(&path, len, format, 0, None);
+            assert!(!mapped, "{format}");
+            r.expect("reads");
+            assert_eq!(out.events.len(), 1 + 800_000);
+        }
     }
 
     /// Without the fault handler of `recording::mapped`, this kills the test process with
-    /// SIGBUS; with it, the shrink is an error naming the file.
+    /// SIGBUS; with it, the shrink is an error naming the file, whichever page the new end is
+    /// in (the one of the old end too, where nothing faults), and the batch is as before.
     #[cfg(target_os = "linux")]
     #[test]
     fn a_file_that_shrinks_under_the_mapping_is_an_error_not_a_crash() {
-        for keep in [0, 4096, 1 << 20] {
-            let (mapped, r) = read_shrinking(Some(keep));
-            assert!(mapped);
-            let err = r.expect_err("the file shrank").to_string();
-            assert!(
-                err.contains("shrinks.dat") && err.contains("shrank while it was being read"),
-                "cut to {keep}: {err}"
-            );
+        let dir = tempfile::tempdir().expect("tempdir");
+        for format in MAPPED {
+            for cut in [0, 4096, 1 << 20, 5, 3] {
+                // Written afresh for each cut: the last cut shrank it.
+                let (path, len) = written(dir.path(), format);
+                let keep = match cut {
+                    5 => len / 2 + 5,
+                    3 => len - 3,
+                    c => c,
+                };
+                let (mapped, r, out, _) = read_shrinking(&path, len, format, 1, Some(keep));
+                assert!(mapped, "{format}");
+                let err = r.expect_err("the file shrank").to_string();
+                assert!(
+                    err.contains("shrinks.") && err.contains("shrank, or could not be read"),
+                    "{format} cut to {keep}: {err}"
+                );
+                assert_eq!(
+                    out.events.len(),
+                    1,
+                    "{format} cut to {keep}: the batch as before"
+                );
+                assert!(out.specials.is_empty());
+            }
         }
     }
 
@@ -464,9 +575,23 @@ mod tests {
     /// The whole of glibc's mapped chunk is advised, so its mapping stays one (growing it is
     /// then an `mremap`, not a copy), including when the chunk's bookkeeping spills onto one
     /// more page than the buffer needs (a buffer ending 16 bytes short of a page boundary).
+    /// In a child process: glibc serves these sizes from a mapping of their own only while its
+    /// mmap threshold is at its start, and other tests' frees of big buffers raise it.
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     #[test]
     fn the_whole_mapping_is_advised_whatever_the_buffer_size() {
+        const CHILD: &str = "EVADE_BULK_WHOLE_MAPPING_CHILD";
+        if std::env::var_os(CHILD).is_none() {
+            let (status, out) = super::super::mapped::run_test_in_child(
+                "recording::bulk::tests::the_whole_mapping_is_advised_whatever_the_buffer_size",
+                CHILD,
+            );
+            assert!(
+                status.success() && out.contains("advised whole"),
+                "{status:?}\n{out}"
+            );
+            return;
+        }
         thp_mode();
         for cap in [524_286usize, 524_287, 524_288, 600_001] {
             let mut v: Vec<[u64; 2]> = Vec::new();
@@ -486,5 +611,7 @@ mod tests {
                 "cap {cap}: mapping {range:x?} split off part of the chunk ending at {chunk_end:#x}"
             );
         }
+        println!("advised whole");
+        std::process::exit(0);
     }
 }

@@ -41,13 +41,15 @@ impl<R: Read> Chunked<R> {
         }
     }
 
-    /// Reads the rest of the stream from `map`, a mapping of the whole file the stream reads
-    /// from its first byte: the window becomes every byte of it from the current offset on,
-    /// and the stream ends there. Returns false, and changes nothing, if the mapping is shorter
-    /// than the offset.
+    /// Reads the rest of the stream from `map`, a mapping of the file the stream reads, which
+    /// is at its byte `offset()` now: the window becomes every mapped byte from the current
+    /// offset on, and the stream ends there. Returns false, and changes nothing, if the mapping
+    /// does not hold the current offset.
     pub(crate) fn map_rest(&mut self, map: Arc<Mapping>) -> bool {
-        let Some(start) = usize::try_from(self.offset)
-            .ok()
+        let Some(start) = self
+            .offset
+            .checked_sub(map.base())
+            .and_then(|s| usize::try_from(s).ok())
             .filter(|&s| s <= map.bytes().len())
         else {
             return false;

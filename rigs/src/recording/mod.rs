@@ -21,6 +21,10 @@ macro_rules! filling_reader {
     ($r:ident => $position:expr; mapped: $src:ident) => {
         filling_reader!(@reader $r => $position);
         impl<R: std::io::Read + Send> $crate::recording::bulk::Bulk for Reader<R> {
+            fn takes_map(&self) -> bool {
+                true
+            }
+
             fn map_rest(
                 &mut self,
                 map: std::sync::Arc<$crate::recording::mapped::Mapping>,
