@@ -45,11 +45,7 @@ pub(crate) fn reserve<T>(v: &mut Vec<T>, additional: usize) {
 #[cfg(target_os = "linux")]
 #[allow(unsafe_code)]
 fn advise_huge<T>(v: &mut Vec<T>) {
-    // SAFETY: sysconf only reads a system constant.
-    let page = usize::try_from(unsafe { libc::sysconf(libc::_SC_PAGESIZE) })
-        .ok()
-        .filter(|p| p.is_power_of_two())
-        .unwrap_or(4096);
+    let page = super::mapped::page_size();
     let start = v.as_mut_ptr() as usize;
     let end = start + v.capacity() * size_of::<T>() + 2 * size_of::<usize>();
     let first = start / page * page;
@@ -469,14 +465,17 @@ mod tests {
     fn a_file_that_shrinks_under_the_mapping_is_an_error_not_a_crash() {
         let dir = tempfile::tempdir().expect("tempdir");
         for format in MAPPED {
-            for cut in [0, 4096, 1 << 20, 5, 3] {
+            let cuts: [fn(u64) -> u64; 5] = [
+                |_| 0,
+                |_| 4096,
+                |_| 1 << 20,
+                |len| len / 2 + 5,
+                |len| len - 3,
+            ];
+            for cut in cuts {
                 // Written afresh for each cut: the last cut shrank it.
                 let (path, len) = written(dir.path(), format);
-                let keep = match cut {
-                    5 => len / 2 + 5,
-                    3 => len - 3,
-                    c => c,
-                };
+                let keep = cut(len);
                 let (mapped, r, out, _) = read_shrinking(&path, len, format, 1, Some(keep));
                 assert!(mapped, "{format}");
                 let err = r.expect_err("the file shrank").to_string();
@@ -580,38 +579,30 @@ mod tests {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     #[test]
     fn the_whole_mapping_is_advised_whatever_the_buffer_size() {
-        const CHILD: &str = "EVADE_BULK_WHOLE_MAPPING_CHILD";
-        if std::env::var_os(CHILD).is_none() {
-            let (status, out) = super::super::mapped::run_test_in_child(
-                "recording::bulk::tests::the_whole_mapping_is_advised_whatever_the_buffer_size",
-                CHILD,
-            );
-            assert!(
-                status.success() && out.contains("advised whole"),
-                "{status:?}\n{out}"
-            );
-            return;
-        }
-        thp_mode();
-        for cap in [524_286usize, 524_287, 524_288, 600_001] {
-            let mut v: Vec<[u64; 2]> = Vec::new();
-            reserve(&mut v, cap);
-            let start = v.as_ptr() as usize;
-            let end = start + v.capacity() * 16;
-            let (range, _, flags) = mapping_at(start);
-            assert!(
-                flags.split_whitespace().any(|f| f == "hg"),
-                "cap {cap}: {flags}"
-            );
-            // glibc's chunk: 16 bytes of header before the buffer, its size rounded up to
-            // whole pages with 8 bytes of bookkeeping.
-            let chunk_end = (end + 8).next_multiple_of(4096);
-            assert!(
-                range.start <= start - 16 && range.end >= chunk_end,
-                "cap {cap}: mapping {range:x?} split off part of the chunk ending at {chunk_end:#x}"
-            );
-        }
-        println!("advised whole");
-        std::process::exit(0);
+        use super::super::mapped::{assert_child_done, in_child};
+        assert_child_done(in_child(
+            "recording::bulk::tests::the_whole_mapping_is_advised_whatever_the_buffer_size",
+            || {
+                thp_mode();
+                for cap in [524_286usize, 524_287, 524_288, 600_001] {
+                    let mut v: Vec<[u64; 2]> = Vec::new();
+                    reserve(&mut v, cap);
+                    let start = v.as_ptr() as usize;
+                    let end = start + v.capacity() * 16;
+                    let (range, _, flags) = mapping_at(start);
+                    assert!(
+                        flags.split_whitespace().any(|f| f == "hg"),
+                        "cap {cap}: {flags}"
+                    );
+                    // glibc's chunk: 16 bytes of header before the buffer, its size rounded up to
+                    // whole pages with 8 bytes of bookkeeping.
+                    let chunk_end = (end + 8).next_multiple_of(4096);
+                    assert!(
+                        range.start <= start - 16 && range.end >= chunk_end,
+                        "cap {cap}: mapping {range:x?} split off part of the chunk ending at {chunk_end:#x}"
+                    );
+                }
+            },
+        ));
     }
 }

@@ -23,6 +23,9 @@
 use std::fs::File;
 use std::sync::Arc;
 
+#[cfg(target_os = "linux")]
+pub(crate) use imp::page_size;
+
 /// How many files may be mapped at once; a further one is read with `read()`.
 #[cfg(target_os = "linux")]
 const SLOTS: usize = 64;
@@ -140,15 +143,31 @@ mod imp {
     static PREVIOUS: OnceLock<libc::sigaction> = OnceLock::new();
     /// Whether our handler was installed.
     static INSTALLED: OnceLock<bool> = OnceLock::new();
-    /// The page size, read once before the handler is installed (the handler calls nothing
-    /// that is not async-signal-safe).
-    static PAGE: AtomicUsize = AtomicUsize::new(4096);
+    /// The page size once [`page_size`] has read it (0 before), which it does before the
+    /// handler is installed (the handler calls nothing that is not async-signal-safe).
+    static PAGE: AtomicUsize = AtomicUsize::new(0);
+
+    /// The page size (`sysconf`; 4096 if it gives nothing usable), read once.
+    pub(crate) fn page_size() -> usize {
+        match PAGE.load(Ordering::Relaxed) {
+            0 => {
+                // SAFETY: sysconf only reads a system constant.
+                let page = usize::try_from(unsafe { libc::sysconf(libc::_SC_PAGESIZE) })
+                    .ok()
+                    .filter(|p| p.is_power_of_two())
+                    .unwrap_or(4096);
+                PAGE.store(page, Ordering::Relaxed);
+                page
+            }
+            page => page,
+        }
+    }
 
     pub(super) fn map(file: &File, from: u64, end: u64) -> Option<Mapping> {
         if !*INSTALLED.get_or_init(install) || !still_ours() {
             return None;
         }
-        let page = PAGE.load(Ordering::Relaxed) as u64;
+        let page = page_size() as u64;
         let base = from.min(end) / page * page;
         let len = usize::try_from(end - base).ok().filter(|&l| l > 0)?;
         let offset = libc::off_t::try_from(base).ok()?;
@@ -218,13 +237,7 @@ mod imp {
 
     /// Installs [`on_sigbus`], keeping the action it replaces; false if that fails.
     fn install() -> bool {
-        // SAFETY: sysconf only reads a system constant.
-        let page = unsafe { libc::sysconf(libc::_SC_PAGESIZE) };
-        if let Ok(p) = usize::try_from(page)
-            && p.is_power_of_two()
-        {
-            PAGE.store(p, Ordering::Relaxed);
-        }
+        page_size();
         // SAFETY: zeroed sigactions are valid values to fill in; sigemptyset initialises the
         // mask; sigaction with valid pointers reads the current action, then replaces it.
         unsafe {
@@ -362,21 +375,40 @@ mod imp {
     pub(super) fn unmap(_: &Mapping) {}
 }
 
-/// Runs the test `name` of this test binary in a child process with the environment variable
-/// `child` set (the test then does its part and exits); returns the child's status and its
-/// standard output. For tests of process-wide state: signal actions, the slot table, glibc's
-/// mmap threshold (which other tests' frees move).
+/// For tests of process-wide state (signal actions, the slot table, glibc's mmap threshold,
+/// which other tests' frees move): runs `body` in a child process of this test binary that runs
+/// only the test `name`, the caller. In the child, `body` runs and the child exits 0 after
+/// printing [`CHILD_DONE`]; in the parent, returns the child's status and standard output.
 #[cfg(test)]
-pub(crate) fn run_test_in_child(name: &str, child: &str) -> (std::process::ExitStatus, String) {
+pub(crate) fn in_child(name: &str, body: impl FnOnce()) -> (std::process::ExitStatus, String) {
+    const CHILD: &str = "EVADE_TEST_CHILD";
+    if std::env::var_os(CHILD).is_some_and(|v| v == name) {
+        body();
+        println!("{CHILD_DONE}");
+        std::process::exit(0);
+    }
     let out = std::process::Command::new(std::env::current_exe().expect("test binary"))
         .args(["--exact", name, "--nocapture", "--test-threads=1"])
-        .env(child, "1")
+        .env(CHILD, name)
         .output()
         .expect("runs the child");
     (
         out.status,
         String::from_utf8_lossy(&out.stdout).into_owned(),
     )
+}
+
+/// What a child of [`in_child`] prints once its body has run to the end.
+#[cfg(test)]
+pub(crate) const CHILD_DONE: &str = "child done";
+
+/// Asserts that a child of [`in_child`] ran its body to the end and exited 0.
+#[cfg(test)]
+pub(crate) fn assert_child_done((status, out): (std::process::ExitStatus, String)) {
+    assert!(
+        status.success() && out.contains(CHILD_DONE),
+        "{status:?}\n{out}"
+    );
 }
 
 #[cfg(all(test, target_os = "linux"))]
@@ -439,59 +471,48 @@ mod tests {
     /// child process, so as not to take the slots from the tests running beside it.
     #[test]
     fn many_mappings_at_once_fall_back_when_the_slots_run_out() {
-        const CHILD: &str = "EVADE_MAPPED_SLOTS_CHILD";
-        if std::env::var_os(CHILD).is_some() {
-            let (f, bytes) = file_of(1);
-            let maps: Vec<_> = (0..SLOTS + 4).map(|_| map_all(&f, bytes.len())).collect();
-            let made = maps.iter().filter(|m| m.is_some()).count();
-            assert_eq!(made, SLOTS, "{made} mappings for {SLOTS} slots");
-            assert!(maps.iter().flatten().all(|m| m.bytes() == &bytes[..]));
-            drop(maps);
-            assert!(map_all(&f, bytes.len()).is_some(), "slots are freed");
-            println!("slots ok");
-            std::process::exit(0);
-        }
-        let (status, out) = run_test_in_child(
+        assert_child_done(in_child(
             "recording::mapped::tests::many_mappings_at_once_fall_back_when_the_slots_run_out",
-            CHILD,
-        );
-        assert!(
-            status.success() && out.contains("slots ok"),
-            "{status:?}\n{out}"
-        );
+            || {
+                let (f, bytes) = file_of(1);
+                let maps: Vec<_> = (0..SLOTS + 4).map(|_| map_all(&f, bytes.len())).collect();
+                let made = maps.iter().filter(|m| m.is_some()).count();
+                assert_eq!(made, SLOTS, "{made} mappings for {SLOTS} slots");
+                assert!(maps.iter().flatten().all(|m| m.bytes() == &bytes[..]));
+                drop(maps);
+                assert!(map_all(&f, bytes.len()).is_some(), "slots are freed");
+            },
+        ));
     }
 
     /// A SIGBUS outside every mapping still kills the process, as it would without the
     /// handler: run in a child process (this test binary, filtered to this test).
     #[test]
     fn a_foreign_fault_still_kills() {
-        const CHILD: &str = "EVADE_MAPPED_FOREIGN_FAULT_CHILD";
-        if std::env::var_os(CHILD).is_some() {
-            let (f, bytes) = file_of(1);
-            let _ours = map_all(&f, bytes.len()).expect("maps");
-            let (g, _) = file_of(4);
-            // SAFETY: a raw mapping of our own temp file, read after the file is truncated:
-            // the point of the test is the SIGBUS this raises.
-            unsafe {
-                use std::os::fd::AsRawFd;
-                let p = libc::mmap(
-                    std::ptr::null_mut(),
-                    4 * 4096,
-                    libc::PROT_READ,
-                    libc::MAP_PRIVATE,
-                    g.as_file().as_raw_fd(),
-                    0,
-                );
-                assert_ne!(p, libc::MAP_FAILED);
-                g.as_file().set_len(0).expect("truncate");
-                let v = std::ptr::read_volatile((p as *const u8).add(3 * 4096));
-                println!("read {v} without a fault");
-            }
-            std::process::exit(0);
-        }
-        let (status, out) = run_test_in_child(
+        let (status, out) = in_child(
             "recording::mapped::tests::a_foreign_fault_still_kills",
-            CHILD,
+            || {
+                let (f, bytes) = file_of(1);
+                let _ours = map_all(&f, bytes.len()).expect("maps");
+                let (g, _) = file_of(4);
+                // SAFETY: a raw mapping of our own temp file, read after the file is truncated:
+                // the point of the test is the SIGBUS this raises.
+                unsafe {
+                    use std::os::fd::AsRawFd;
+                    let p = libc::mmap(
+                        std::ptr::null_mut(),
+                        4 * 4096,
+                        libc::PROT_READ,
+                        libc::MAP_PRIVATE,
+                        g.as_file().as_raw_fd(),
+                        0,
+                    );
+                    assert_ne!(p, libc::MAP_FAILED);
+                    g.as_file().set_len(0).expect("truncate");
+                    let v = std::ptr::read_volatile((p as *const u8).add(3 * 4096));
+                    println!("read {v} without a fault");
+                }
+            },
         );
         assert_eq!(
             status.signal(),
@@ -505,29 +526,21 @@ mod tests {
     /// mapped, so a later shrink cannot kill the process.
     #[test]
     fn after_a_sent_sigbus_removes_the_handler_nothing_is_mapped() {
-        const CHILD: &str = "EVADE_MAPPED_SENT_SIGBUS_CHILD";
-        if std::env::var_os(CHILD).is_some() {
-            let (f, bytes) = file_of(1);
-            assert!(map_all(&f, bytes.len()).is_some(), "maps at first");
-            // SAFETY: raising a signal in our own process.
-            unsafe {
-                libc::raise(libc::SIGBUS);
-            }
-            let (g, more) = file_of(8);
-            assert!(
-                map_all(&g, more.len()).is_none(),
-                "mapped without a handler"
-            );
-            println!("read instead");
-            std::process::exit(0);
-        }
-        let (status, out) = run_test_in_child(
+        assert_child_done(in_child(
             "recording::mapped::tests::after_a_sent_sigbus_removes_the_handler_nothing_is_mapped",
-            CHILD,
-        );
-        assert!(
-            status.success() && out.contains("read instead"),
-            "{status:?}\n{out}"
-        );
+            || {
+                let (f, bytes) = file_of(1);
+                assert!(map_all(&f, bytes.len()).is_some(), "maps at first");
+                // SAFETY: raising a signal in our own process.
+                unsafe {
+                    libc::raise(libc::SIGBUS);
+                }
+                let (g, more) = file_of(8);
+                assert!(
+                    map_all(&g, more.len()).is_none(),
+                    "mapped without a handler"
+                );
+            },
+        ));
     }
 }
