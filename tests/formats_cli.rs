@@ -395,6 +395,8 @@ fn mcap_info_convert_and_topics() {
         err.contains("MCAP") && err.contains("standard input"),
         "{err}"
     );
+    // The message reads as one sentence (it once carried a run of spaces from a broken line).
+    assert!(err.contains("listed first; give a file"), "{err}");
 }
 
 /// `run` on a simulated 640x480 rig recorded as MCAP files.
