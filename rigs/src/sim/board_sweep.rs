@@ -280,6 +280,25 @@ impl Timeline {
             .collect()
     }
 
+    /// The end of the hold (or lead-in) at `t_us`, µs: infinite for the last pose, `t_us` while
+    /// the board moves.
+    fn still_until(&self, t_us: f64) -> f64 {
+        let local = t_us - self.lead_in_us;
+        if local <= 0.0 {
+            return self.lead_in_us + self.hold_us;
+        }
+        let k = (local / self.period()).floor() as usize;
+        if k >= self.poses.len() - 1 {
+            return f64::INFINITY;
+        }
+        let within = local - k as f64 * self.period();
+        if within <= self.hold_us {
+            self.lead_in_us + k as f64 * self.period() + self.hold_us
+        } else {
+            t_us
+        }
+    }
+
     /// The pose at `t_us`, and whether the board is moving.
     pub fn pose_at(&self, t_us: f64) -> (Pose, bool) {
         let local = t_us - self.lead_in_us;
@@ -917,6 +936,24 @@ pub fn simulate_with(
     solve: Solve,
     sink: &mut super::EventSink<'_>,
 ) -> Result<BoardTruth, SimError> {
+    let whole_periods = solve == Solve::Fast;
+    run(rig, board, config, params, seed, solve, whole_periods, sink).map(|(truth, _)| truth)
+}
+
+/// [`simulate_with`], replaying whole periods of a still board (the `period` module) if
+/// `whole_periods` (and the solver is not exact); also returns how many periods each sensor
+/// replayed.
+#[allow(clippy::too_many_arguments)]
+fn run(
+    rig: &Rig,
+    board: &Board,
+    config: &BoardSweepConfig,
+    params: &super::PixelParams,
+    seed: u64,
+    solve: Solve,
+    whole_periods: bool,
+    sink: &mut super::EventSink<'_>,
+) -> Result<(BoardTruth, [u64; 2]), SimError> {
     params.validate().map_err(SimError::Config)?;
     board.validate().map_err(SimError::Config)?;
     config.validate().map_err(SimError::Config)?;
@@ -979,12 +1016,17 @@ pub fn simulate_with(
     let mut distinct: Vec<f64> = freqs.clone();
     distinct.sort_by(f64::total_cmp);
     distinct.dedup();
+    let period = pattern_period_us(&distinct, FLUSH_US as u64);
     if solve != Solve::Exact {
-        let period = pattern_period_us(&distinct, FLUSH_US as u64);
         for v in views.iter_mut() {
             v.sensor.set_replay_period(period);
+            v.sensor.set_period_replay(whole_periods);
         }
     }
+    // Whole periods of a still board are replayed once both sensors' pixels nearly all repeat
+    // from one period to the next.
+    let whole_periods = period.filter(|_| whole_periods && solve != Solve::Exact);
+    let mut replaying = false;
     let mut t = 0.0;
     let mut next_motion = 0.0;
     let mut next_flush = FLUSH_US;
@@ -994,7 +1036,33 @@ pub fn simulate_with(
         let motion_due = t >= next_motion;
         // The move's last step (the board holds at the next) always redraws the board.
         let last_step = motion_due && !timeline.pose_at(t + config.motion_step_us).1;
-        for v in views.iter_mut() {
+        if let Some(p) = whole_periods
+            && !moving
+            && (t / p).round() * p == t
+        {
+            // A boundary of the pattern: replay the next period if it is still and the last
+            // one repeated in both sensors.
+            let fits = t + p <= timeline.still_until(t).min(end);
+            if replaying && !fits {
+                for v in views.iter_mut() {
+                    v.sensor.end_period_replay(t);
+                }
+                replaying = false;
+            }
+            if !replaying && fits {
+                // Every sensor sees the boundary (no short-circuit).
+                let repeated = views
+                    .iter_mut()
+                    .fold(true, |all, v| v.sensor.period_boundary(t) & all);
+                replaying = repeated;
+            }
+            if replaying {
+                for v in views.iter_mut() {
+                    v.sensor.replay_period(t);
+                }
+            }
+        }
+        for v in views.iter_mut().filter(|_| !replaying) {
             // A moving board's inputs do not repeat: solve exactly without the caches.
             v.sensor.pause_replay(moving);
             changed.clear();
@@ -1034,6 +1102,9 @@ pub fn simulate_with(
         t = next;
     }
     for (k, v) in views.iter_mut().enumerate() {
+        if replaying {
+            v.sensor.end_period_replay(t);
+        }
         v.sensor.flush(end, &mut out);
         sink(k, &out)?;
     }
@@ -1046,12 +1117,14 @@ pub fn simulate_with(
             board_in_left: TransformFile::new(&p.r, &p.t),
         })
         .collect();
-    Ok(BoardTruth {
+    let replayed = [0, 1].map(|k| views[k].sensor.periods_replayed());
+    let truth = BoardTruth {
         rig: rig.to_file(),
         board: *board,
         seed,
         holds,
-    })
+    };
+    Ok((truth, replayed))
 }
 
 #[cfg(test)]
@@ -1088,6 +1161,99 @@ mod tests {
         })
         .expect("sim");
         ev
+    }
+
+    /// A stereo sweep with holds long enough to replay whole periods (0.4 s), solved fast with
+    /// the period replay on or off: its events and the periods each sensor replayed.
+    fn long_holds(
+        seed: u64,
+        spot: SpotModel,
+        params: &crate::sim::PixelParams,
+        on: bool,
+    ) -> ([Vec<Event>; 2], [u64; 2]) {
+        let rig = catalog::load_rig("paper").expect("rig");
+        let board = catalog::load_board("led-board-5x5-marker").expect("board");
+        let config = BoardSweepConfig {
+            poses: 2,
+            hold_s: 0.4,
+            move_s: 0.05,
+            lead_in_s: 0.01,
+            spot,
+            ..BoardSweepConfig::default()
+        };
+        let mut ev = [Vec::new(), Vec::new()];
+        let (_, replayed) = run(
+            &rig,
+            &board,
+            &config,
+            params,
+            seed,
+            Solve::Fast,
+            on,
+            &mut |k, e| {
+                ev[k].extend_from_slice(e);
+                Ok(())
+            },
+        )
+        .expect("sim");
+        (ev, replayed)
+    }
+
+    /// Replaying whole periods of the still board changes no pixel's events: without noise
+    /// and jitter the events are those the calls make (but for a rounding flip in 10⁵), and
+    /// with them every pixel makes as many events as before (the jitter drawn for other
+    /// events); most of each hold is replayed.
+    #[test]
+    fn the_period_replay_makes_the_calls_events() {
+        let disc = SpotModel::DiscPsf {
+            psf_sigma_px: [0.6, 0.9],
+            saturation: 20.0,
+        };
+        let quiet = crate::sim::PixelParams {
+            noise_hz: 0.0,
+            jitter_us: 0.0,
+            ..crate::sim::PixelParams::default()
+        };
+        for (seed, spot) in [(4, SpotModel::Gaussian), (5, disc)] {
+            let (calls, none) = long_holds(seed, spot, &quiet, false);
+            let (periods, replayed) = long_holds(seed, spot, &quiet, true);
+            assert_eq!(none, [0, 0]);
+            // 0.81 s of holds: 405 periods of 2 ms, of which the replay must take most.
+            assert!(replayed.iter().all(|&n| n >= 250), "{replayed:?}");
+            for k in 0..2 {
+                let n = calls[k].len();
+                assert!(n > 500_000, "{n}");
+                assert!(periods[k].windows(2).all(|w| w[0].t_us <= w[1].t_us));
+                let (diff, _) = difference(&calls[k], &periods[k]);
+                assert!(
+                    diff * 100_000 <= n,
+                    "seed {seed} camera {k}: {diff} of {n} differ"
+                );
+            }
+            let (calls, _) = long_holds(seed, spot, &crate::sim::PixelParams::default(), false);
+            let (periods, _) = long_holds(seed, spot, &crate::sim::PixelParams::default(), true);
+            for k in 0..2 {
+                let count = |ev: &[Event]| {
+                    let mut c = std::collections::HashMap::new();
+                    for e in ev {
+                        *c.entry((e.x, e.y, e.polarity)).or_insert(0i64) += 1;
+                    }
+                    c
+                };
+                let (a, b) = (count(&calls[k]), count(&periods[k]));
+                // The random numbers go to other events, so only counts can agree (an event
+                // jittered past the sweep's end is lost).
+                let off: i64 = a
+                    .iter()
+                    .map(|(key, &n)| (n - b.get(key).copied().unwrap_or(0)).abs())
+                    .sum();
+                let n = calls[k].len() as i64;
+                assert!(
+                    off * 100_000 <= n,
+                    "seed {seed} camera {k}: {off} of {n} events moved"
+                );
+            }
+        }
     }
 
     /// The replay of still boards' pixels changes no event of a stereo sweep (holds, a move,

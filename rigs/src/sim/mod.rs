@@ -7,7 +7,9 @@
 //! - [`sensor`]: the array, with background-activity noise, timestamp jitter, 1 µs
 //!   quantisation and an optional bus limit.
 //! - [`replay`]: under a periodic input (a still LED board) a pixel whose state repeats from one
-//!   period to the next replays its cached solve instead of solving again.
+//!   period to the next replays its cached solve instead of solving again; the `period`
+//!   module replays whole periods of the array once nearly all its pixels repeat, and the
+//!   scene stops drawing its edges meanwhile.
 //! - [`fastmath`]: division-free `exp` and `ln` (within a few ulp of `libm`'s, the same bits on
 //!   any platform) for the board sweep's default solver.
 //! - Scenes: [`board_sweep`] (an LED board held at N poses), [`throw`] (a ball thrown at the
@@ -23,6 +25,7 @@
 pub mod board_sweep;
 pub mod fastmath;
 pub mod led_toggle;
+mod period;
 pub mod pixel;
 pub mod replay;
 pub mod sensor;

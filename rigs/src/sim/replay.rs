@@ -102,6 +102,11 @@ impl Replay {
         }
     }
 
+    /// The input's period, µs.
+    pub fn period_us(&self) -> f64 {
+        self.period_us
+    }
+
     /// Calls replayed and calls solved so far.
     pub fn counts(&self) -> (u64, u64) {
         (self.hits, self.misses)

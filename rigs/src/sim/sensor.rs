@@ -10,6 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
+use super::period::PeriodLog;
 use super::pixel::{Fast, Kernel, Libm, Pixel, PixelParams};
 use super::replay::Replay;
 use crate::camera::CameraModel;
@@ -46,6 +47,8 @@ pub struct Sensor {
     /// Whether the replay is paused (the input is known not to repeat: calls solved exactly
     /// without looking up or filling the caches).
     replay_paused: bool,
+    /// Whole periods recorded and replayed for the array (`None`: off).
+    periods: Option<PeriodLog>,
     /// Whether pixels are solved with [`super::fastmath`]'s functions (else `libm`'s).
     fast_math: bool,
 }
@@ -106,6 +109,7 @@ impl Sensor {
             emitted: 0,
             replay: None,
             replay_paused: false,
+            periods: None,
             fast_math: false,
         };
         s.noise_next_us = t0_us + s.noise_gap_us();
@@ -144,9 +148,77 @@ impl Sensor {
 
     /// Pauses the replay (`true`) while the input is known not to repeat, such as while the
     /// board moves, or resumes it. Only the speed changes: a cached solve is replayed only
-    /// when the pixel's state matches it.
+    /// when the pixel's state matches it. Pausing also stops recording whole periods.
     pub fn pause_replay(&mut self, paused: bool) {
         self.replay_paused = paused;
+        if paused && let Some(log) = self.periods.as_mut() {
+            debug_assert!(!log.replaying(), "end the period replay first");
+            if log.recording() {
+                log.stop();
+            }
+        }
+    }
+
+    /// Records whole periods of [`Sensor::set_replay_period`]'s period and lets the scene
+    /// replay them for the whole array (the `period` module): call [`Sensor::period_boundary`]
+    /// at each of the period's boundaries while the input is periodic. Off without a replay
+    /// period.
+    pub fn set_period_replay(&mut self, on: bool) {
+        self.periods = match (&self.replay, on) {
+            (Some(r), true) => Some(PeriodLog::new(self.pixels.len(), r.period_us())),
+            _ => None,
+        };
+    }
+
+    /// A boundary of the input's period at `t_us` (all calls before it made, its flush done,
+    /// none of its own calls yet), while the input is periodic: returns whether the period
+    /// that ended here repeated the pixels' state it started from. If it did, the scene may
+    /// call [`Sensor::replay_period`] now, instead of making the next period's calls.
+    pub fn period_boundary(&mut self, t_us: f64) -> bool {
+        match self.periods.as_mut() {
+            Some(log) if !self.replay_paused => log.boundary(t_us, &self.pixels),
+            _ => false,
+        }
+    }
+
+    /// The period from the boundary `t_us` repeats the last one that repeated: its flushes hand
+    /// out that period's events, shifted, and the scene makes no calls until
+    /// [`Sensor::end_period_replay`]. The first call must follow a
+    /// [`Sensor::period_boundary`] at `t_us` that returned `true`.
+    pub fn replay_period(&mut self, t_us: f64) {
+        let Some(log) = self.periods.as_mut() else {
+            return;
+        };
+        if log.replay_period(t_us) {
+            // The converged pixels' events come from the template: off the list of pixels
+            // the flushes advance.
+            let mut i = 0;
+            while i < self.active.len() {
+                let idx = self.active[i];
+                if log.converged(idx as usize) {
+                    log.parked.push(idx);
+                    self.active.swap_remove(i);
+                } else {
+                    i += 1;
+                }
+            }
+        }
+    }
+
+    /// Periods replayed so far ([`Sensor::replay_period`]).
+    pub fn periods_replayed(&self) -> u64 {
+        self.periods.as_ref().map_or(0, |log| log.periods_replayed)
+    }
+
+    /// Ends a period replay at the boundary `t_us`: the pixels take the state the replayed
+    /// periods end in.
+    pub fn end_period_replay(&mut self, t_us: f64) {
+        if let Some(log) = self.periods.as_mut()
+            && log.replaying()
+        {
+            log.end_replay(t_us, &mut self.pixels);
+            self.active.append(&mut log.parked);
+        }
     }
 
     /// Solves the pixels with [`super::fastmath`]'s division-free `exp` and `ln` (`true`) or
@@ -218,6 +290,11 @@ impl Sensor {
             )
         };
         let p = &self.pixels[index];
+        if let Some(log) = self.periods.as_mut() {
+            debug_assert!(!log.converged(index), "no calls of a replayed pixel");
+            log.touch(index, p);
+            log.record_call(t_us, index, v);
+        }
         self.previous[index] = (self.intensity[index], p.u, p.tau_us);
         self.intensity[index] = v;
         let refr = self.params.refractory_us;
@@ -239,6 +316,9 @@ impl Sensor {
             None => p.set_input_with::<K>(t_us, u, tau, refr, |t, on| raw.push((t, idx, on))),
         }
         if !self.raw.is_empty() {
+            if let Some(log) = self.periods.as_mut() {
+                log.record_events(&self.raw);
+            }
             self.commit_raw();
         }
         // A settled pixel makes no event before its input changes again: flushes need not
@@ -256,11 +336,32 @@ impl Sensor {
         if t_us <= self.flushed_to_us {
             return;
         }
+        // While a period is replayed the sensor makes the unconverged pixels' input changes
+        // itself, and the converged ones' events come from the template (see `super::period`).
+        let mut log = self.periods.take();
+        let replayed = log.as_mut().and_then(|log| log.replayed_flush(t_us));
+        if let Some(f) = &replayed {
+            for &(t, idx, v) in f.calls {
+                self.set_intensity(idx as usize, f.start_us + t, v as f64);
+            }
+            self.commit(f.call_events.iter().copied(), f.start_us);
+        }
         if self.fast_math {
             self.advance_active::<Fast>(t_us);
         } else {
             self.advance_active::<Libm>(t_us);
         }
+        match replayed {
+            Some(f) => self
+                .raw
+                .extend(f.flush_events.iter().map(|e| (e.0 + f.start_us, e.1, e.2))),
+            None => {
+                if let Some(log) = log.as_mut() {
+                    log.record_flush(t_us, &self.raw);
+                }
+            }
+        }
+        self.periods = log;
         while self.noise_next_us <= t_us {
             let t = self.noise_next_us;
             let idx = self.rng.random_range(0..self.pixels.len()) as u32;
@@ -307,6 +408,9 @@ impl Sensor {
             let idx = self.active[i] as usize;
             let raw = &mut self.raw;
             let p = &mut self.pixels[idx];
+            if let Some(log) = self.periods.as_mut() {
+                log.touch(idx, p);
+            }
             match replay.as_deref_mut() {
                 Some(r) => r.advance_with::<K>(p, idx as u32, t_us, refr, raw),
                 None => p.advance_with::<K>(t_us, refr, |t, on| raw.push((t, idx as u32, on))),
@@ -322,12 +426,22 @@ impl Sensor {
 
     /// Jitters and quantises the raw events into the pending list.
     fn commit_raw(&mut self) {
-        for (t, idx, on) in self.raw.drain(..) {
+        let raw = std::mem::take(&mut self.raw);
+        self.commit(raw.iter().copied(), 0.0);
+        self.raw = raw;
+        self.raw.clear();
+    }
+
+    /// Jitters and quantises `events`, their times shifted by `shift_us`, into the pending
+    /// list.
+    #[inline]
+    fn commit(&mut self, events: impl Iterator<Item = (f64, u32, bool)>, shift_us: f64) {
+        for (t, idx, on) in events {
             let j = match self.jitter {
                 Some(j) => j.sample(&mut self.rng),
                 None => 0.0,
             };
-            self.pending.push((round_i64(t + j), idx, on));
+            self.pending.push((round_i64((t + shift_us) + j), idx, on));
         }
     }
 }
