@@ -113,8 +113,11 @@ impl PixelParams {
     }
 }
 
-/// The transcendental functions a pixel is solved with.
+/// The transcendental functions a pixel is solved with, and how its events follow each other.
 pub trait Kernel {
+    /// Whether [`Pixel::advance_with`] finds an input's later events by the recurrence of
+    /// [`Pixel::advance_recurrent`] (else each by [`Pixel::advance_literal`]'s steps).
+    const RECURRENT: bool = false;
     /// `e^x`.
     fn exp(x: f64) -> f64;
     /// `ln x`.
@@ -141,6 +144,7 @@ impl Kernel for Libm {
 pub struct Fast;
 
 impl Kernel for Fast {
+    const RECURRENT: bool = true;
     #[inline]
     fn exp(x: f64) -> f64 {
         super::fastmath::exp(x)
@@ -214,9 +218,26 @@ impl Pixel {
         self.advance_with::<Libm>(to_us, refractory_us, fire);
     }
 
-    /// [`Pixel::advance`] with the functions of `K`.
+    /// [`Pixel::advance`] with the functions of `K`: [`Pixel::advance_recurrent`] if
+    /// `K::RECURRENT`, else [`Pixel::advance_literal`].
     #[inline]
     pub fn advance_with<K: Kernel>(
+        &mut self,
+        to_us: f64,
+        refractory_us: f64,
+        fire: impl FnMut(f64, bool),
+    ) {
+        if K::RECURRENT {
+            self.advance_recurrent::<K>(to_us, refractory_us, fire);
+        } else {
+            self.advance_literal::<K>(to_us, refractory_us, fire);
+        }
+    }
+
+    /// The pixel model step by step: release from the refractory period (one `exp`), the time
+    /// to the next level (one `ln`), fire, and again. The reference solver.
+    #[inline]
+    pub fn advance_literal<K: Kernel>(
         &mut self,
         to_us: f64,
         refractory_us: f64,
@@ -259,6 +280,107 @@ impl Pixel {
                 break;
             }
             self.fire_at(t, level, rising, refractory_us, &mut fire);
+        }
+    }
+
+    /// [`Pixel::advance_literal`], but the events after the first of a call follow by a
+    /// recurrence. After an event at level `L` (rising; falling mirrors it) the distance to the
+    /// input is `b = u − L`. At release, `R` later, it is `a = b·D` with `D = e^{−R/τ}` (one
+    /// `exp` a call, not one an event); the reference is `u − a`, the next level `u − a + C`,
+    /// so the next distance is `b' = a − C`, reached (if `b' > 0`) `τ·ln(a/b')` after the
+    /// release. The distances depend only on each other, not on the times, so the `ln` of
+    /// successive events no longer wait on one another. The same events as the literal
+    /// solver but for rounding (the property test bounds it).
+    #[inline]
+    pub fn advance_recurrent<K: Kernel>(
+        &mut self,
+        to_us: f64,
+        refractory_us: f64,
+        mut fire: impl FnMut(f64, bool),
+    ) {
+        while self.t_us < to_us {
+            if self.refractory_until_us > self.t_us {
+                let release = self.refractory_until_us.min(to_us);
+                self.relax::<K>(release);
+                if release >= self.refractory_until_us {
+                    self.reference = self.l;
+                }
+                continue;
+            }
+            let (rising, level) = if self.u > self.l {
+                (true, self.reference + self.c_on)
+            } else {
+                (false, self.reference - self.c_off)
+            };
+            let reach = if rising {
+                self.u > level && self.l < level
+            } else {
+                self.u < level && self.l > level
+            };
+            if !reach {
+                if (rising && self.l >= level) || (!rising && self.l <= level) {
+                    let t = self.t_us;
+                    self.fire_at(t, level, rising, refractory_us, &mut fire);
+                    continue;
+                }
+                self.relax::<K>(to_us);
+                return;
+            }
+            let dt = self.tau_us * K::ln((self.u - self.l) / (self.u - level));
+            let t = self.t_us + dt.max(0.0);
+            if t > to_us {
+                self.relax::<K>(to_us);
+                return;
+            }
+            self.fire_at(t, level, rising, refractory_us, &mut fire);
+            self.fire_on::<K>(to_us, refractory_us, rising, &mut fire);
+            return;
+        }
+    }
+
+    /// The events after one just fired (the pixel at its level, refractory), up to `to_us`, by
+    /// [`Pixel::advance_recurrent`]'s recurrence; leaves the pixel at `to_us`.
+    #[inline]
+    fn fire_on<K: Kernel>(
+        &mut self,
+        to_us: f64,
+        refractory_us: f64,
+        rising: bool,
+        fire: &mut impl FnMut(f64, bool),
+    ) {
+        let (s, c) = if rising {
+            (1.0, self.c_on)
+        } else {
+            (-1.0, self.c_off)
+        };
+        let (u, tau) = (self.u, self.tau_us);
+        let mut decay = f64::NAN;
+        let mut b = s * (u - self.l);
+        loop {
+            let release = self.refractory_until_us;
+            if release >= to_us {
+                // Still refractory at the call's end.
+                self.relax::<K>(to_us);
+                return;
+            }
+            if decay.is_nan() {
+                decay = K::exp(-refractory_us / tau);
+            }
+            let a = b * decay;
+            let next = a - c;
+            let t = release + (tau * K::ln(a / next)).max(0.0);
+            let reached = next > 0.0 && t <= to_us;
+            if !reached {
+                // Released, and no level reached before the call's end.
+                self.l = u - s * a;
+                self.reference = self.l;
+                self.t_us = release;
+                self.relax::<K>(to_us);
+                return;
+            }
+            let level = (u - s * a) + s * c;
+            self.fire_at(t, level, rising, refractory_us, fire);
+            b = next;
         }
     }
 
@@ -402,7 +524,49 @@ mod tests {
         ev
     }
 
+    /// `libm`'s functions with the recurrent solver: to test the recurrence apart from the
+    /// fast functions.
+    struct LibmRecurrent;
+
+    impl Kernel for LibmRecurrent {
+        const RECURRENT: bool = true;
+        fn exp(x: f64) -> f64 {
+            libm::exp(x)
+        }
+        fn ln(x: f64) -> f64 {
+            libm::log(x)
+        }
+    }
+
     proptest::proptest! {
+        /// The recurrent solver makes the literal solver's events (count, polarities, order) at
+        /// times within `0.01` µs, with the same functions: it differs by rounding only (its
+        /// `e^{−R/τ}` taken from `R`, not from the difference of two absolute times, and the
+        /// distances to the input carried from event to event), which a crossing near the
+        /// input's asymptote amplifies as in `the_fast_kernel_agrees_with_libm` (the largest
+        /// seen over 200,000 cases: about `1e-3` µs).
+        #[test]
+        fn the_recurrence_is_the_literal_solver(
+            lo in -3.0f64..1.0,
+            step in 0.05f64..5.0,
+            tau_lo in 20.0f64..400.0,
+            tau_hi in 20.0f64..400.0,
+            c_on in 0.05f64..0.4,
+            c_off in 0.05f64..0.4,
+            refractory_us in proptest::sample::select(vec![0.0, 5.0, 100.0, 333.3]),
+            half_us in proptest::sample::select(vec![250.0, 500.0, 777.7]),
+        ) {
+            let args = (lo, lo + step, (tau_lo, tau_hi), (c_on, c_off), refractory_us, half_us);
+            let literal = square_wave::<Libm>(args.0, args.1, args.2, args.3, args.4, args.5);
+            let recurrent =
+                square_wave::<LibmRecurrent>(args.0, args.1, args.2, args.3, args.4, args.5);
+            proptest::prop_assert_eq!(literal.len(), recurrent.len());
+            for (a, b) in literal.iter().zip(&recurrent) {
+                proptest::prop_assert_eq!(a.1, b.1);
+                proptest::prop_assert!((a.0 - b.0).abs() <= 1e-2, "{} vs {}", a.0, b.0);
+            }
+        }
+
         /// The shortcut for a pixel that cannot fire leaves the state `set_input` leaves, and is
         /// taken whenever the input stays inside the band of a settled pixel.
         #[test]
