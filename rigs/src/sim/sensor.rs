@@ -9,6 +9,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use rand_xoshiro::Xoshiro256PlusPlus;
 
 use super::period::PeriodLog;
 use super::pixel::{Fast, Kernel, Libm, Pixel, PixelParams};
@@ -33,6 +34,9 @@ pub struct Sensor {
     is_active: Vec<bool>,
     rng: ChaCha8Rng,
     jitter: Option<Normal<f64>>,
+    /// The jitter's own stream (one number an event: xoshiro256++ is a few times cheaper than
+    /// ChaCha8), seeded from `rng`.
+    jitter_rng: Xoshiro256PlusPlus,
     raw: Vec<(f64, u32, bool)>,
     pending: Vec<(i64, u32, bool)>,
     /// Scratch for sorting `pending`.
@@ -88,6 +92,7 @@ impl Sensor {
         let jitter = (params.jitter_us > 0.0)
             .then(|| Normal::new(0.0, params.jitter_us).ok())
             .flatten();
+        let jitter_rng = Xoshiro256PlusPlus::seed_from_u64(rng.random());
         let mut s = Sensor {
             model,
             rays,
@@ -99,6 +104,7 @@ impl Sensor {
             is_active: vec![false; n],
             rng,
             jitter,
+            jitter_rng,
             raw: Vec::new(),
             pending: Vec::new(),
             sort_scratch: (Vec::new(), Vec::new(), Vec::new()),
@@ -438,7 +444,7 @@ impl Sensor {
     fn commit(&mut self, events: impl Iterator<Item = (f64, u32, bool)>, shift_us: f64) {
         for (t, idx, on) in events {
             let j = match self.jitter {
-                Some(j) => j.sample(&mut self.rng),
+                Some(j) => j.sample(&mut self.jitter_rng),
                 None => 0.0,
             };
             self.pending.push((round_i64((t + shift_us) + j), idx, on));
