@@ -648,20 +648,26 @@ impl View {
                 })
     }
 
-    /// Recomputes the LED spots for `pose`.
+    /// Recomputes the LED spots for `pose`: of the LEDs that are `on`, or of all (`None`). An
+    /// LED's spot weighs only while it is on, so a moving board need not redraw the others
+    /// (their pixels, those it lit, return to the board).
     fn update_spots(
         &mut self,
         board: &Board,
         pose: &Pose,
         config: &BoardSweepConfig,
         profile: Option<&'static DiscProfile>,
+        on: Option<&[bool]>,
     ) {
         let cam = self.sensor.model;
         let (r, t) = self.pose_in_cam(pose);
         // The spots' lists are reused (a moving board redraws them at every LED edge).
         let mut spots = std::mem::take(&mut self.spots);
         spots.resize_with(board.leds().count(), Vec::new);
-        for ((_, _, p, _), spot) in board.leds().zip(spots.iter_mut()) {
+        for (k, ((_, _, p, _), spot)) in board.leds().zip(spots.iter_mut()).enumerate() {
+            if on.is_some_and(|on| !on[k]) {
+                continue;
+            }
             let pc = r * p + t;
             spot.clear();
             let spot = &mut *spot;
@@ -1005,7 +1011,7 @@ fn run(
         v.sensor.set_fast_math(solve == Solve::Fast);
         v.fast_spots = solve == Solve::Fast;
         v.update_base(board, &p0, &board_tex, config, &mut changed);
-        v.update_spots(board, &p0, config, profile);
+        v.update_spots(board, &p0, config, profile, None);
         // The initial picture is where the sensor starts: set it without events.
         for i in 0..v.sensor.len() {
             v.sensor.reset_intensity(i, v.base[i] as f64, 0.0);
@@ -1031,6 +1037,8 @@ fn run(
     let mut next_motion = 0.0;
     let mut next_flush = FLUSH_US;
     let mut on = vec![false; freqs.len()];
+    // Whether some LED's spot was left at an earlier pose (off while the board moved).
+    let mut spots_stale = false;
     while t < end {
         let (pose, moving) = timeline.pose_at(t);
         let motion_due = t >= next_motion;
@@ -1074,13 +1082,19 @@ fn run(
             {
                 v.update_base(board, &pose, &board_tex, config, &mut changed);
             }
-            if moving {
-                v.update_spots(board, &pose, config, profile);
-            }
             for (o, &hz) in on.iter_mut().zip(&freqs) {
                 *o = led_on(t, hz, board.duty);
             }
+            if moving {
+                v.update_spots(board, &pose, config, profile, Some(&on));
+            } else if spots_stale {
+                // The hold's first edge: every spot at the pose held.
+                v.update_spots(board, &pose, config, profile, None);
+            }
             v.apply_leds(t, &on, &changed);
+        }
+        if !replaying {
+            spots_stale = moving;
         }
         if motion_due {
             next_motion = t + config.motion_step_us;
