@@ -107,7 +107,7 @@ impl Sensor {
             jitter_rng,
             raw: Vec::new(),
             pending: Vec::new(),
-            sort_scratch: (Vec::new(), Vec::new(), Vec::new()),
+            sort_scratch: Default::default(),
             noise_next_us: t0_us,
             flushed_to_us: t0_us,
             bus_free_us: f64::NEG_INFINITY,
@@ -376,7 +376,7 @@ impl Sensor {
             self.noise_next_us = t + self.noise_gap_us();
         }
         self.commit_raw();
-        sort_by_time_then_pixel(&mut self.pending, &mut self.sort_scratch);
+        sort_by_time(&mut self.pending, &mut self.sort_scratch);
         let limit = t_us.floor() as i64;
         let split = self.pending.partition_point(|e| e.0 <= limit);
         let w = self.model.width as u32;
@@ -464,21 +464,26 @@ fn round_i64(x: f64) -> i64 {
         .saturating_sub((f <= -0.5) as i64)
 }
 
-/// [`sort_by_time_then_pixel`]'s buffers: the packed events, their next order, the histograms.
-type SortScratch = (Vec<u64>, Vec<u64>, Vec<u32>);
+/// [`sort_by_time`]'s buffers: the packed events, their next order, the histograms, the events
+/// in time order.
+type SortScratch = (Vec<u64>, Vec<u64>, Vec<u32>, Vec<(i64, u32, bool)>);
 
-/// Sorts `events` by time, then pixel index (stable), with `scratch` as the buffers: each event
-/// packed into one `u64` (`t - t_min`, pixel, polarity), a least significant digit radix sort
-/// on its time and pixel bits (the polarity bit left out, so events of one pixel and
-/// microsecond keep their order), as few passes of at most 11 bits as the key's range needs
-/// (three of 9 bits for a flush's millisecond of a 128 x 128 array; the histograms all taken
-/// in one read), unpacked. Several times cheaper than a comparison sort on the thousands of
-/// events a flush sorts.
-fn sort_by_time_then_pixel(events: &mut [(i64, u32, bool)], scratch: &mut SortScratch) {
+/// The longest span of times, µs, [`sort_by_time`] sorts in one counting pass (a flush's
+/// millisecond and its jitter need about 1,010).
+const COUNTING_SPAN_US: u64 = 1 << 14;
+
+/// Sorts `events` by time, stably (events of one microsecond stay in the order the sensor made
+/// them, as a DVS's arbiter hands out events of one timestamp in some order of its own), with
+/// `scratch` as the buffers. Times spanning at most [`COUNTING_SPAN_US`] go through one counting
+/// pass on the microsecond. Longer spans: each event packed into one `u64` (`t - t_min`, pixel,
+/// polarity), a least significant digit radix sort on its time bits, as few passes of at most
+/// 11 bits as the span needs (the histograms all taken in one read), unpacked. Several times
+/// cheaper than a comparison sort on the thousands of events a flush sorts.
+fn sort_by_time(events: &mut Vec<(i64, u32, bool)>, scratch: &mut SortScratch) {
     /// The most passes.
     const MAX_PASSES: usize = 6;
     if events.len() < 64 {
-        events.sort_by_key(|e| (e.0, e.1));
+        events.sort_by_key(|e| e.0);
         return;
     }
     let (mut t_min, mut t_max, mut idx_max) = (i64::MAX, i64::MIN, 0u32);
@@ -487,23 +492,44 @@ fn sort_by_time_then_pixel(events: &mut [(i64, u32, bool)], scratch: &mut SortSc
         t_max = t_max.max(e.0);
         idx_max = idx_max.max(e.1);
     }
-    let pixel_bits = 32 - idx_max.leading_zeros();
     let span = t_max.abs_diff(t_min);
-    let time_bits = 64 - span.leading_zeros();
-    let bits = time_bits + pixel_bits;
-    let passes = bits.div_ceil(11) as usize;
-    if bits + 1 > 64 || passes > MAX_PASSES {
-        events.sort_by_key(|e| (e.0, e.1));
+    let (keys, next, counts, sorted) = scratch;
+    if span < COUNTING_SPAN_US {
+        counts.clear();
+        counts.resize(span as usize + 2, 0);
+        for e in events.iter() {
+            counts[(e.0 - t_min) as usize + 1] += 1;
+        }
+        let mut sum = 0;
+        for c in counts.iter_mut() {
+            sum += *c;
+            *c = sum;
+        }
+        sorted.clear();
+        sorted.resize(events.len(), (0, 0, false));
+        for &e in events.iter() {
+            let slot = &mut counts[(e.0 - t_min) as usize];
+            sorted[*slot as usize] = e;
+            *slot += 1;
+        }
+        std::mem::swap(events, sorted);
         return;
     }
-    let digit = bits.div_ceil(passes as u32).max(1);
+    let pixel_bits = 32 - idx_max.leading_zeros();
+    let time_bits = 64 - span.leading_zeros();
+    let passes = time_bits.div_ceil(11) as usize;
+    if time_bits + pixel_bits + 1 > 64 || passes > MAX_PASSES {
+        events.sort_by_key(|e| e.0);
+        return;
+    }
+    let digit = time_bits.div_ceil(passes as u32).max(1);
     let mask = (1u64 << digit) - 1;
-    let (keys, next, counts) = scratch;
+    let low = pixel_bits + 1;
     keys.clear();
     keys.extend(
         events
             .iter()
-            .map(|e| (e.0.abs_diff(t_min) << (pixel_bits + 1)) | ((e.1 as u64) << 1) | e.2 as u64),
+            .map(|e| (e.0.abs_diff(t_min) << low) | ((e.1 as u64) << 1) | e.2 as u64),
     );
     next.clear();
     next.resize(keys.len(), 0);
@@ -513,11 +539,11 @@ fn sort_by_time_then_pixel(events: &mut [(i64, u32, bool)], scratch: &mut SortSc
     counts.resize(passes * buckets, 0);
     for &k in keys.iter() {
         for pass in 0..passes {
-            counts[pass * buckets + ((k >> (1 + digit * pass as u32)) & mask) as usize] += 1;
+            counts[pass * buckets + ((k >> (low + digit * pass as u32)) & mask) as usize] += 1;
         }
     }
     for (pass, o) in counts.chunks_exact_mut(buckets).enumerate() {
-        let shift = 1 + digit * pass as u32;
+        let shift = low + digit * pass as u32;
         let mut sum = 0;
         for c in o.iter_mut() {
             (*c, sum) = (sum, sum + *c);
@@ -532,7 +558,7 @@ fn sort_by_time_then_pixel(events: &mut [(i64, u32, bool)], scratch: &mut SortSc
     let pixel_mask = (1u64 << pixel_bits) - 1;
     for (e, &k) in events.iter_mut().zip(keys.iter()) {
         *e = (
-            t_min.wrapping_add((k >> (pixel_bits + 1)) as i64),
+            t_min.wrapping_add((k >> low) as i64),
             ((k >> 1) & pixel_mask) as u32,
             k & 1 == 1,
         );
@@ -542,7 +568,7 @@ fn sort_by_time_then_pixel(events: &mut [(i64, u32, bool)], scratch: &mut SortSc
 #[cfg(test)]
 mod tests {
     use super::{PixelParams, Sensor};
-    use super::{round_i64, sort_by_time_then_pixel};
+    use super::{round_i64, sort_by_time};
     use crate::camera::CameraModel;
     use crate::event::Event;
     use proptest::prelude::*;
@@ -604,17 +630,18 @@ mod tests {
             prop_assert_eq!(round_i64(x), x.round() as i64, "{}", x);
         }
 
+        /// Both ways of the sort (counting, radix) are a plain stable sort by time.
         #[test]
-        fn the_radix_sort_agrees_with_a_plain_stable_sort(
+        fn the_sort_is_a_plain_stable_sort_by_time(
             base in -1_000_000_000i64..1_000_000_000,
-            spans in prop::sample::select(vec![10i64, 3_000, 1 << 20, 1 << 40]),
+            spans in prop::sample::select(vec![10i64, 3_000, 1 << 14, (1 << 14) + 1, 1 << 20, 1 << 40]),
             raw in proptest::collection::vec((0i64..1 << 40, 0u32..90_000, any::<bool>()), 0..3000),
         ) {
             let mut events: Vec<(i64, u32, bool)> =
                 raw.iter().map(|&(t, i, on)| (base + t % spans, i, on)).collect();
             let mut want = events.clone();
-            want.sort_by_key(|e| (e.0, e.1));
-            sort_by_time_then_pixel(&mut events, &mut (Vec::new(), Vec::new(), Vec::new()));
+            want.sort_by_key(|e| e.0);
+            sort_by_time(&mut events, &mut Default::default());
             prop_assert_eq!(events, want);
         }
     }
