@@ -8,7 +8,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::sensor::Sensor;
-use super::texture::Texture;
+use super::texture::{Raster, Texture};
 use super::truth::{BoardHold, BoardTruth};
 use super::{SimError, Stereo, check_positive, check_range};
 use crate::board::Board;
@@ -540,7 +540,7 @@ impl View {
         &mut self,
         board: &Board,
         pose: &Pose,
-        tex: &Texture,
+        tex: &Raster,
         config: &BoardSweepConfig,
         changed: &mut Vec<u32>,
     ) {
@@ -987,7 +987,12 @@ fn run(
         hold_us: config.hold_s * 1e6,
         move_us: config.move_s * 1e6,
     };
-    let board_tex = Texture::new(seed ^ 0xB0A2D, 0.02, 2);
+    // The board's texture, sampled once over the board (a moving board is redrawn often).
+    let board_tex = {
+        let m = board.spacing_m;
+        let (w, h) = ((board.cols - 1) as f64 * m, (board.rows - 1) as f64 * m);
+        Texture::new(seed ^ 0xB0A2D, 0.02, 2).raster((-m, -m), (w + m, h + m))
+    };
     let wall_tex = Texture::new(seed ^ 0x3A11, 0.15, 3);
     let stereo = Stereo::new(rig, params, seed, config.wall_albedo);
     // The disc profile's table is made only when a disc spot is drawn.
