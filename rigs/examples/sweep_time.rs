@@ -2,8 +2,9 @@
 //! board's holds and its moves, and the events made (a quick check while optimising; `cargo
 //! bench --bench sim` is the bench).
 //!
-//! `sweep_time [REPS] [full|hold|move] [exact|replay]`: the bench's 3 poses by default, `full`
-//! the default sweep (12 poses, 9.35 s, the acceptance runs' scene), `hold` one 2.1 s hold,
+//! `sweep_time [REPS] [full|accept|hold|move] [exact|replay]`: the bench's 3 poses by default,
+//! `full` the default sweep (12 poses, 9.35 s), `accept` the calibrator's acceptance runs'
+//! sweep (16 poses of 0.25 s, 0.2 s moves: 7.05 s), `hold` one 2.1 s hold,
 //! `move` one 1 s move; `Solve::Fast` unless `exact` or `replay`. To see what a phase's time
 //! goes to: `notex` (no board texture), `nomotion` (the board redrawn once a second while
 //! moving: the LED spots' share), `nojitter` (no timestamp jitter), `everystep` (the board
@@ -44,6 +45,15 @@ fn main() {
         }
     } else if has("full") {
         BoardSweepConfig::default()
+    } else if has("accept") {
+        // The calibrator's 40-rig acceptance runs (`calib/tests/random_rigs.rs`): 16 poses
+        // held 0.2-0.3 s, 0.2 s moves.
+        BoardSweepConfig {
+            poses: 16,
+            hold_s: 0.25,
+            move_s: 0.2,
+            ..BoardSweepConfig::default()
+        }
     } else if has("hold") {
         BoardSweepConfig {
             poses: 1,
