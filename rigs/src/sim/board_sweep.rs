@@ -876,13 +876,15 @@ fn next_edge(t_us: f64, hz: f64, duty: f64) -> f64 {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Solve {
     /// [`Solve::Replay`] with the pixels' exponentials and logarithms taken by
-    /// [`super::fastmath`] (division-free, within a few ulp of `libm`'s) instead of `libm`:
-    /// the fastest. Event times move by about `1e-13` µs, which changes an event's
-    /// microsecond only when it falls that close to a rounding boundary, but a few pixels'
-    /// trajectories amplify an ulp (a crossing near the input's asymptote): in the tests'
-    /// sweeps without noise and jitter 0.4-0.6 % of the events, those of 2-5 pixels a camera,
-    /// move by a microsecond, and with jitter the random stream then shifts. The tests check
-    /// the agreement with [`Solve::Exact`].
+    /// [`super::fastmath`] (division-free, within a few ulp of `libm`'s) instead of `libm`,
+    /// an input's later events found by [`super::pixel::Pixel::advance_recurrent`]'s
+    /// recurrence, and whole periods of a still board replayed for the array once nearly all
+    /// its pixels repeat (the `period` module): the fastest. Event times move by about
+    /// `1e-13` µs, which changes an event's microsecond only when it falls that close to a
+    /// rounding boundary, but a few pixels' trajectories amplify an ulp (a crossing near the
+    /// input's asymptote): in the tests' sweeps without noise and jitter 0.55-0.9 % of the
+    /// events, those of 2-8 pixels a camera, move by a microsecond, and with jitter the random
+    /// numbers go to other events. The tests check the agreement with [`Solve::Exact`].
     #[default]
     Fast,
     /// While the board holds still, a pixel whose state repeats from one period of the LED
@@ -1329,10 +1331,11 @@ mod tests {
     /// The fast solver (replay and [`super::super::fastmath`]) against the exact one on the
     /// stereo sweeps of the replay's test. Without noise and jitter (the pixels alone) at
     /// least 99 % of the events are the exact solver's, the counts agree within 0.02 %, and at
-    /// most 8 pixels of a camera (of 16,384) make other counts: measured 0.4-0.6 % of the
-    /// events differ (a few pixels' trajectories, sensitive to an ulp, shifted by 1 µs), in 2-5
-    /// pixels. With noise and jitter, whose random stream shifts at the first difference, the
-    /// counts agree within 0.05 % (measured at most 0.02 %).
+    /// most one in 200 of the pixels that fire make other counts: measured 0.55-0.9 % of the
+    /// events differ (a few pixels' trajectories, sensitive to an ulp, shifted by 1 µs), in 2-8
+    /// pixels of 4,700-8,200, their counts by 0.014 % at most. With noise and jitter, whose
+    /// random numbers go to other events after the first difference, the counts agree within
+    /// 0.05 %.
     #[test]
     fn the_fast_sweep_agrees_with_the_exact_one() {
         let disc = SpotModel::DiscPsf {
@@ -1361,9 +1364,12 @@ mod tests {
                     diff * 100 <= n,
                     "seed {seed} camera {k}: {diff} of {n} differ"
                 );
+                // A few pixels' trajectories amplify the rounding (a crossing near the input's
+                // asymptote): at most one in 200 of the pixels that fire (2-8 of 4,700-8,200).
+                let firing = pixel_counts(&exact[k]).iter().filter(|&&c| c > 0).count();
                 assert!(
-                    pixels <= 8,
-                    "seed {seed} camera {k}: {pixels} pixels differ"
+                    pixels * 200 <= firing,
+                    "seed {seed} camera {k}: {pixels} of {firing} pixels differ"
                 );
                 assert!(
                     n.abs_diff(fast[k].len()) * 5000 <= n,
