@@ -19,9 +19,9 @@
 //! A converged pixel's replayed events lie within [`super::replay::TOL_TIME_REL`] of the
 //! template's end time of the events its calls would make (what the pixel replay also allows):
 //! its state reproduces itself within the tolerances, so the errors do not grow over the
-//! periods. The random stream is drawn in another order than when every call is made (the
-//! template's events after the unconverged pixels' own), so jitter and noise differ event by
-//! event, not in distribution.
+//! periods. The jitter is drawn in another order than when every call is made (the template's
+//! events after the unconverged pixels' own), so it differs event by event, not in
+//! distribution; the noise has a stream of its own and stays the same.
 
 use super::pixel::Pixel;
 use super::replay::{TOL_LOG, TOL_TIME_REL};
@@ -287,6 +287,10 @@ impl PeriodLog {
     pub fn replayed_flush(&mut self, t_us: f64) -> Option<ReplayedFlush<'_>> {
         let r = self.replaying.as_mut()?;
         let template = self.template.as_ref()?;
+        debug_assert!(
+            r.cursor < template.flushes.len(),
+            "more flushes than the template's"
+        );
         let mark = template.flushes.get(r.cursor)?;
         debug_assert!(
             (r.period_start_us + mark.t_rel_us - t_us).abs() < 1e-6,

@@ -177,9 +177,10 @@ impl Sensor {
     }
 
     /// A boundary of the input's period at `t_us` (all calls before it made, its flush done,
-    /// none of its own calls yet), while the input is periodic: returns whether the period
-    /// that ended here repeated the pixels' state it started from. If it did, the scene may
-    /// call [`Sensor::replay_period`] now, instead of making the next period's calls.
+    /// none of its own calls yet), while the input is periodic: returns whether nearly all the
+    /// pixels the period that ended here touched ended it in the state they began it in (the
+    /// period is then a template). If so, the scene may call [`Sensor::replay_period`] now,
+    /// instead of making the next period's calls.
     pub fn period_boundary(&mut self, t_us: f64) -> bool {
         match self.periods.as_mut() {
             Some(log) if !self.replay_paused => log.boundary(t_us, &self.pixels),
