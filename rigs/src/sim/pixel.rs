@@ -155,6 +155,16 @@ impl Kernel for Fast {
     }
 }
 
+/// What one [`Pixel::step`] did.
+enum Step {
+    /// A release from the refractory period, or an event at once: more may follow.
+    Went,
+    /// An event at a crossing of a level, rising or falling.
+    Crossed { rising: bool },
+    /// Relaxed to the call's end: no event before it.
+    Done,
+}
+
 /// The state of one pixel (one cache line: the sensor reaches its pixels in scattered order).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(align(64))]
@@ -244,42 +254,9 @@ impl Pixel {
         mut fire: impl FnMut(f64, bool),
     ) {
         while self.t_us < to_us {
-            if self.refractory_until_us > self.t_us {
-                let release = self.refractory_until_us.min(to_us);
-                self.relax::<K>(release);
-                if release >= self.refractory_until_us {
-                    self.reference = self.l;
-                }
-                continue;
-            }
-            let (rising, level) = if self.u > self.l {
-                (true, self.reference + self.c_on)
-            } else {
-                (false, self.reference - self.c_off)
-            };
-            // Will L reach the level before settling at u?
-            let reach = if rising {
-                self.u > level && self.l < level
-            } else {
-                self.u < level && self.l > level
-            };
-            if !reach {
-                if (rising && self.l >= level) || (!rising && self.l <= level) {
-                    // Already beyond the level (thresholds moved under it): fire now.
-                    let t = self.t_us;
-                    self.fire_at(t, level, rising, refractory_us, &mut fire);
-                    continue;
-                }
-                self.relax::<K>(to_us);
+            if let Step::Done = self.step::<K>(to_us, refractory_us, &mut fire) {
                 break;
             }
-            let dt = self.tau_us * K::ln((self.u - self.l) / (self.u - level));
-            let t = self.t_us + dt.max(0.0);
-            if t > to_us {
-                self.relax::<K>(to_us);
-                break;
-            }
-            self.fire_at(t, level, rising, refractory_us, &mut fire);
         }
     }
 
@@ -299,43 +276,64 @@ impl Pixel {
         mut fire: impl FnMut(f64, bool),
     ) {
         while self.t_us < to_us {
-            if self.refractory_until_us > self.t_us {
-                let release = self.refractory_until_us.min(to_us);
-                self.relax::<K>(release);
-                if release >= self.refractory_until_us {
-                    self.reference = self.l;
+            match self.step::<K>(to_us, refractory_us, &mut fire) {
+                Step::Done => return,
+                Step::Went => {}
+                Step::Crossed { rising } => {
+                    self.fire_on::<K>(to_us, refractory_us, rising, &mut fire);
+                    return;
                 }
-                continue;
             }
-            let (rising, level) = if self.u > self.l {
-                (true, self.reference + self.c_on)
-            } else {
-                (false, self.reference - self.c_off)
-            };
-            let reach = if rising {
-                self.u > level && self.l < level
-            } else {
-                self.u < level && self.l > level
-            };
-            if !reach {
-                if (rising && self.l >= level) || (!rising && self.l <= level) {
-                    let t = self.t_us;
-                    self.fire_at(t, level, rising, refractory_us, &mut fire);
-                    continue;
-                }
-                self.relax::<K>(to_us);
-                return;
-            }
-            let dt = self.tau_us * K::ln((self.u - self.l) / (self.u - level));
-            let t = self.t_us + dt.max(0.0);
-            if t > to_us {
-                self.relax::<K>(to_us);
-                return;
-            }
-            self.fire_at(t, level, rising, refractory_us, &mut fire);
-            self.fire_on::<K>(to_us, refractory_us, rising, &mut fire);
-            return;
         }
+    }
+
+    /// One step of the pixel model towards `to_us`: a release from the refractory period, an
+    /// event (at a crossing, or at once when the level lies behind), or the relaxation to
+    /// `to_us` when no level is reached before it.
+    #[inline(always)]
+    fn step<K: Kernel>(
+        &mut self,
+        to_us: f64,
+        refractory_us: f64,
+        fire: &mut impl FnMut(f64, bool),
+    ) -> Step {
+        if self.refractory_until_us > self.t_us {
+            let release = self.refractory_until_us.min(to_us);
+            self.relax::<K>(release);
+            if release >= self.refractory_until_us {
+                self.reference = self.l;
+            }
+            return Step::Went;
+        }
+        let (rising, level) = if self.u > self.l {
+            (true, self.reference + self.c_on)
+        } else {
+            (false, self.reference - self.c_off)
+        };
+        // Will L reach the level before settling at u?
+        let reach = if rising {
+            self.u > level && self.l < level
+        } else {
+            self.u < level && self.l > level
+        };
+        if !reach {
+            if (rising && self.l >= level) || (!rising && self.l <= level) {
+                // Already beyond the level (thresholds moved under it): fire now.
+                let t = self.t_us;
+                self.fire_at(t, level, rising, refractory_us, fire);
+                return Step::Went;
+            }
+            self.relax::<K>(to_us);
+            return Step::Done;
+        }
+        let dt = self.tau_us * K::ln((self.u - self.l) / (self.u - level));
+        let t = self.t_us + dt.max(0.0);
+        if t > to_us {
+            self.relax::<K>(to_us);
+            return Step::Done;
+        }
+        self.fire_at(t, level, rising, refractory_us, fire);
+        Step::Crossed { rising }
     }
 
     /// The events after one just fired (the pixel at its level, refractory), up to `to_us`, by
