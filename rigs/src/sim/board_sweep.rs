@@ -1165,59 +1165,58 @@ mod tests {
         spot: SpotModel,
         params: &crate::sim::PixelParams,
     ) -> [Vec<Event>; 2] {
+        two_poses(solve, seed, rig, spot, params, 0.15, solve == Solve::Fast).0
+    }
+
+    /// A stereo sweep of two poses held `hold_s` on the rig `rig`, solved as `solve`, whole
+    /// periods replayed if `whole_periods`: its events and the periods each sensor replayed.
+    fn two_poses(
+        solve: Solve,
+        seed: u64,
+        rig: &str,
+        spot: SpotModel,
+        params: &crate::sim::PixelParams,
+        hold_s: f64,
+        whole_periods: bool,
+    ) -> ([Vec<Event>; 2], [u64; 2]) {
         let rig = catalog::load_rig(rig).expect("rig");
         let board = catalog::load_board("led-board-5x5-marker").expect("board");
         let config = BoardSweepConfig {
             poses: 2,
-            hold_s: 0.15,
+            hold_s,
             move_s: 0.05,
             lead_in_s: 0.01,
             spot,
             ..BoardSweepConfig::default()
         };
         let mut ev = [Vec::new(), Vec::new()];
-        simulate_with(&rig, &board, &config, params, seed, solve, &mut |k, e| {
+        let mut sink = |k: usize, e: &[Event]| {
             ev[k].extend_from_slice(e);
             Ok(())
-        })
-        .expect("sim");
-        ev
-    }
-
-    /// A stereo sweep with holds long enough to replay whole periods (0.4 s), solved fast with
-    /// the period replay on or off: its events and the periods each sensor replayed.
-    fn long_holds(
-        seed: u64,
-        spot: SpotModel,
-        params: &crate::sim::PixelParams,
-        on: bool,
-    ) -> ([Vec<Event>; 2], [u64; 2]) {
-        let rig = catalog::load_rig("paper").expect("rig");
-        let board = catalog::load_board("led-board-5x5-marker").expect("board");
-        let config = BoardSweepConfig {
-            poses: 2,
-            hold_s: 0.4,
-            move_s: 0.05,
-            lead_in_s: 0.01,
-            spot,
-            ..BoardSweepConfig::default()
         };
-        let mut ev = [Vec::new(), Vec::new()];
         let (_, replayed) = run(
             &rig,
             &board,
             &config,
             params,
             seed,
-            Solve::Fast,
-            on,
-            &mut |k, e| {
-                ev[k].extend_from_slice(e);
-                Ok(())
-            },
+            solve,
+            whole_periods,
+            &mut sink,
         )
         .expect("sim");
         (ev, replayed)
+    }
+
+    /// A stereo sweep with holds long enough to replay whole periods (0.4 s), solved fast with
+    /// the period replay on or off.
+    fn long_holds(
+        seed: u64,
+        spot: SpotModel,
+        params: &crate::sim::PixelParams,
+        on: bool,
+    ) -> ([Vec<Event>; 2], [u64; 2]) {
+        two_poses(Solve::Fast, seed, "paper", spot, params, 0.4, on)
     }
 
     /// Replaying whole periods of the still board changes no pixel's events: without noise
