@@ -1154,6 +1154,15 @@ mod tests {
     use crate::{Event, catalog};
     use rand::SeedableRng;
 
+    /// The pixels alone: no noise, no jitter.
+    fn quiet() -> crate::sim::PixelParams {
+        crate::sim::PixelParams {
+            noise_hz: 0.0,
+            jitter_us: 0.0,
+            ..crate::sim::PixelParams::default()
+        }
+    }
+
     fn sweep(solve: Solve, seed: u64, rig: &str, spot: SpotModel) -> [Vec<Event>; 2] {
         sweep_with(solve, seed, rig, spot, &crate::sim::PixelParams::default())
     }
@@ -1229,11 +1238,7 @@ mod tests {
             psf_sigma_px: [0.6, 0.9],
             saturation: 20.0,
         };
-        let quiet = crate::sim::PixelParams {
-            noise_hz: 0.0,
-            jitter_us: 0.0,
-            ..crate::sim::PixelParams::default()
-        };
+        let quiet = quiet();
         for (seed, spot) in [(4, SpotModel::Gaussian), (5, disc)] {
             let (calls, none) = long_holds(seed, spot, &quiet, false);
             let (periods, replayed) = long_holds(seed, spot, &quiet, true);
@@ -1341,11 +1346,7 @@ mod tests {
             psf_sigma_px: [0.5, 0.8],
             saturation: 20.0,
         };
-        let quiet = crate::sim::PixelParams {
-            noise_hz: 0.0,
-            jitter_us: 0.0,
-            ..crate::sim::PixelParams::default()
-        };
+        let quiet = quiet();
         for (seed, rig, spot) in [
             (1, "paper", SpotModel::Gaussian),
             (2, "paper", SpotModel::Gaussian),

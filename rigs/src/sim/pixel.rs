@@ -537,34 +537,6 @@ mod tests {
     }
 
     proptest::proptest! {
-        /// The recurrent solver makes the literal solver's events (count, polarities, order) at
-        /// times within `0.01` µs, with the same functions: it differs by rounding only (its
-        /// `e^{−R/τ}` taken from `R`, not from the difference of two absolute times, and the
-        /// distances to the input carried from event to event), which a crossing near the
-        /// input's asymptote amplifies as in `the_fast_kernel_agrees_with_libm` (the largest
-        /// seen over 200,000 cases: about `1e-3` µs).
-        #[test]
-        fn the_recurrence_is_the_literal_solver(
-            lo in -3.0f64..1.0,
-            step in 0.05f64..5.0,
-            tau_lo in 20.0f64..400.0,
-            tau_hi in 20.0f64..400.0,
-            c_on in 0.05f64..0.4,
-            c_off in 0.05f64..0.4,
-            refractory_us in proptest::sample::select(vec![0.0, 5.0, 100.0, 333.3]),
-            half_us in proptest::sample::select(vec![250.0, 500.0, 777.7]),
-        ) {
-            let args = (lo, lo + step, (tau_lo, tau_hi), (c_on, c_off), refractory_us, half_us);
-            let literal = square_wave::<Libm>(args.0, args.1, args.2, args.3, args.4, args.5);
-            let recurrent =
-                square_wave::<LibmRecurrent>(args.0, args.1, args.2, args.3, args.4, args.5);
-            proptest::prop_assert_eq!(literal.len(), recurrent.len());
-            for (a, b) in literal.iter().zip(&recurrent) {
-                proptest::prop_assert_eq!(a.1, b.1);
-                proptest::prop_assert!((a.0 - b.0).abs() <= 1e-2, "{} vs {}", a.0, b.0);
-            }
-        }
-
         /// The shortcut for a pixel that cannot fire leaves the state `set_input` leaves, and is
         /// taken whenever the input stays inside the band of a settled pixel.
         #[test]
@@ -593,13 +565,19 @@ mod tests {
             }
         }
 
-        /// The pixel solved with the fast functions makes the exact solver's events (count,
-        /// polarities) at times within `0.01` µs: the functions' few ulp move a time by about
-        /// `1e-13` µs, but a crossing near the input's asymptote, or an ulp of a reference taken
-        /// at a release carried through later crossings, amplifies them (the largest measured
-        /// over 250,000 cases: `1.0e-3` µs; in some cases 2 % of the events move by over `1e-9`).
+        /// The fast solvers make the literal solver's events (count, polarities, order) at
+        /// times within `0.01` µs:
+        /// - the recurrence with `libm`'s functions differs by rounding only (its `e^{−R/τ}`
+        ///   taken from `R`, not from the difference of two absolute times, and the distances
+        ///   to the input carried from event to event);
+        /// - the fast functions' few ulp move a time by about `1e-13` µs.
+        ///
+        /// A crossing near the input's asymptote, or an ulp of a reference taken at a release
+        /// carried through later crossings, amplifies either (the largest measured over
+        /// 200,000-250,000 cases: about `1e-3` µs; in some cases 2 % of the events move by
+        /// over `1e-9`).
         #[test]
-        fn the_fast_kernel_agrees_with_libm(
+        fn the_fast_solvers_agree_with_the_literal_one(
             lo in -3.0f64..1.0,
             step in 0.05f64..5.0,
             tau_lo in 20.0f64..400.0,
@@ -611,11 +589,15 @@ mod tests {
         ) {
             let args = (lo, lo + step, (tau_lo, tau_hi), (c_on, c_off), refractory_us, half_us);
             let exact = square_wave::<Libm>(args.0, args.1, args.2, args.3, args.4, args.5);
+            let recurrent =
+                square_wave::<LibmRecurrent>(args.0, args.1, args.2, args.3, args.4, args.5);
             let fast = square_wave::<Fast>(args.0, args.1, args.2, args.3, args.4, args.5);
-            proptest::prop_assert_eq!(exact.len(), fast.len());
-            for (a, b) in exact.iter().zip(&fast) {
-                proptest::prop_assert_eq!(a.1, b.1);
-                proptest::prop_assert!((a.0 - b.0).abs() <= 1e-2, "{} vs {}", a.0, b.0);
+            for other in [&recurrent, &fast] {
+                proptest::prop_assert_eq!(exact.len(), other.len());
+                for (a, b) in exact.iter().zip(other) {
+                    proptest::prop_assert_eq!(a.1, b.1);
+                    proptest::prop_assert!((a.0 - b.0).abs() <= 1e-2, "{} vs {}", a.0, b.0);
+                }
             }
         }
     }
