@@ -153,12 +153,24 @@ fn run_survives_timing_faults_and_hints_at_wrong_inputs() {
     std::fs::write(p("right_offset.txt"), retime(&rtext, |_, t| Some(t + 0.4))).expect("w");
     let s = summary(&left, &p("right_offset.txt"));
     let h = hints(&s);
+    // The offset less the time to each camera's first (last) event: 0.39-0.40 s.
+    let seconds_after = |h: &str, what: &str| -> Option<f64> {
+        h.split_once(what)?
+            .1
+            .split_whitespace()
+            .next()?
+            .parse()
+            .ok()
+    };
+    let near = |v: Option<f64>| v.is_some_and(|v| (0.385..=0.4005).contains(&v));
     assert!(
-        h.iter().any(|h| h.contains("right camera starts 0.39")),
+        h.iter()
+            .any(|h| near(seconds_after(h, "right camera starts "))),
         "{s}"
     );
     assert!(
-        h.iter().any(|h| h.contains("left camera stops 0.39")),
+        h.iter()
+            .any(|h| near(seconds_after(h, "left camera stops "))),
         "{s}"
     );
     assert!(s["inputs"]["right"]["first_t_us"].as_i64().expect("t") > 400_000);
