@@ -148,8 +148,19 @@ impl Bounds {
     /// A bias within the persistent part's σ: the EKF carries that part as a state, so an
     /// offset of that size is one it expects.
     const BIAS: f64 = 1.0;
-    /// A median absolute error within a Gaussian's (0.6745 σ).
+    /// A median absolute error within a Gaussian's (0.6745 σ), plus three standard errors
+    /// of a sample median of `n` ([`Bounds::median_allowance`]): an honest σ gives a sample
+    /// median above 0.6745 σ half of the time.
     const MEDIAN: f64 = 0.6745;
+
+    /// Three standard errors of the median of `n` absolute standard normal errors:
+    /// `3 · √(1/4n) / f(m)`, `f(m) = 2φ(0.6745) = 0.6356` the density of `|Z|` at its median
+    /// (0.062 σ for 1,450 measurements).
+    fn median_allowance(n: f64) -> f64 {
+        let density =
+            2.0 * (-0.5 * Self::MEDIAN * Self::MEDIAN).exp() / (2.0 * std::f64::consts::PI).sqrt();
+        3.0 * (0.25 / n).sqrt() / density
+    }
     /// Every disparity within 4 σ of the truth (a gross error beyond): the largest of 1 300
     /// Gaussian errors passes 4 σ with a probability of 8 %, 3 σ with 97 %.
     const D_MAX: f64 = 4.0;
@@ -202,7 +213,7 @@ impl Bounds {
             if bias.abs() > Self::BIAS * persistent {
                 return Err(format!("axis {k}: bias {bias:.3} px"));
             }
-            if median > Self::MEDIAN {
+            if median > Self::MEDIAN + Self::median_allowance(n) {
                 return Err(format!("axis {k}: median |error| {median:.3} σ"));
             }
         }

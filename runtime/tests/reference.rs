@@ -338,11 +338,15 @@ fn throws_agree(
         if seed < first + 2 {
             // The comparison can fail: a reference seeing one pixel more disparity (as with a
             // rectification off by a pixel) fails on the disparity ...
+            // (Whichever check fails first: such a run also measures at other ticks.)
             let off = run(&rig, &config, true, &ev[0], &shifted_right(&ev[1]));
-            let e = tol
-                .check(&fast, &off)
+            tol.check(&fast, &off)
                 .expect_err("a reference one pixel off passes");
-            assert!(e.contains("|Δd|"), "throw {seed}: {e}");
+            let d_p95 = quantile(&differences(&fast, &off).d_px, 0.95);
+            assert!(
+                d_p95 > tol.d_p95_px,
+                "throw {seed}: a reference one pixel off differs by {d_p95} px in disparity"
+            );
             // ... and one that needs four more consecutive decisions to warn (8 ms later) on
             // the warnings.
             if !fast.warnings.is_empty() {
