@@ -247,6 +247,17 @@ pub struct Pose {
     pub t: Vector3<f64>,
 }
 
+/// Where a time falls on a [`Timeline`].
+#[derive(Clone, Copy, Debug)]
+enum Place {
+    /// Holding pose `k` (the lead-in holds pose 0).
+    Hold(usize),
+    /// At the last pose, held to the end.
+    Last,
+    /// Moving from pose `k` to `k + 1`, this many µs into its period.
+    Move(usize, f64),
+}
+
 /// The timeline: hold intervals and the poses.
 #[derive(Clone, Debug)]
 pub struct Timeline {
@@ -280,39 +291,42 @@ impl Timeline {
             .collect()
     }
 
-    /// The end of the hold (or lead-in) at `t_us`, µs: infinite for the last pose, `t_us` while
-    /// the board moves.
-    fn still_until(&self, t_us: f64) -> f64 {
+    /// Where `t_us` falls: before the first hold ends, at the last pose, holding pose `k`, or
+    /// moving from pose `k`, `within` µs into its period.
+    fn place(&self, t_us: f64) -> Place {
         let local = t_us - self.lead_in_us;
         if local <= 0.0 {
-            return self.lead_in_us + self.hold_us;
+            return Place::Hold(0);
         }
         let k = (local / self.period()).floor() as usize;
         if k >= self.poses.len() - 1 {
-            return f64::INFINITY;
+            return Place::Last;
         }
         let within = local - k as f64 * self.period();
         if within <= self.hold_us {
-            self.lead_in_us + k as f64 * self.period() + self.hold_us
+            Place::Hold(k)
         } else {
-            t_us
+            Place::Move(k, within)
+        }
+    }
+
+    /// The end of the hold (or lead-in) at `t_us`, µs: infinite for the last pose, `t_us` while
+    /// the board moves.
+    fn still_until(&self, t_us: f64) -> f64 {
+        match self.place(t_us) {
+            Place::Hold(k) => self.lead_in_us + k as f64 * self.period() + self.hold_us,
+            Place::Last => f64::INFINITY,
+            Place::Move(..) => t_us,
         }
     }
 
     /// The pose at `t_us`, and whether the board is moving.
     pub fn pose_at(&self, t_us: f64) -> (Pose, bool) {
-        let local = t_us - self.lead_in_us;
-        if local <= 0.0 {
-            return (self.poses[0], false);
-        }
-        let k = (local / self.period()).floor() as usize;
-        if k >= self.poses.len() - 1 {
-            return (self.poses[self.poses.len() - 1], false);
-        }
-        let within = local - k as f64 * self.period();
-        if within <= self.hold_us {
-            return (self.poses[k], false);
-        }
+        let (k, within) = match self.place(t_us) {
+            Place::Hold(k) => return (self.poses[k], false),
+            Place::Last => return (self.poses[self.poses.len() - 1], false),
+            Place::Move(k, within) => (k, within),
+        };
         let s = ((within - self.hold_us) / self.move_us).clamp(0.0, 1.0);
         // Minimum-jerk profile: zero velocity and acceleration at both ends.
         let e = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
@@ -1030,15 +1044,15 @@ fn run(
     distinct.sort_by(f64::total_cmp);
     distinct.dedup();
     let period = pattern_period_us(&distinct, FLUSH_US as u64);
-    if solve != Solve::Exact {
-        for v in views.iter_mut() {
-            v.sensor.set_replay_period(period);
-            v.sensor.set_period_replay(whole_periods);
-        }
-    }
     // Whole periods of a still board are replayed once both sensors' pixels nearly all repeat
     // from one period to the next.
     let whole_periods = period.filter(|_| whole_periods && solve != Solve::Exact);
+    if solve != Solve::Exact {
+        for v in views.iter_mut() {
+            v.sensor.set_replay_period(period);
+            v.sensor.set_period_replay(whole_periods.is_some());
+        }
+    }
     let mut replaying = false;
     let mut t = 0.0;
     let mut next_motion = 0.0;

@@ -255,6 +255,10 @@ impl PeriodLog {
             let touched = self.record.before.len();
             if n as f64 >= MOST_CONVERGED * touched as f64 {
                 self.template = Some(self.record.template(&self.converged));
+            } else {
+                for &(i, _) in &self.record.before {
+                    self.converged[i as usize] = false;
+                }
             }
         }
         self.restart(Some(t_us));

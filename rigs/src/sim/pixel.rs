@@ -366,19 +366,21 @@ impl Pixel {
             }
             let a = b * decay;
             let next = a - c;
-            let t = release + (tau * K::ln(a / next)).max(0.0);
-            let reached = next > 0.0 && t <= to_us;
-            if !reached {
-                // Released, and no level reached before the call's end.
-                self.l = u - s * a;
-                self.reference = self.l;
-                self.t_us = release;
-                self.relax::<K>(to_us);
-                return;
+            if next > 0.0 {
+                let t = release + (tau * K::ln(a / next)).max(0.0);
+                if t <= to_us {
+                    let level = (u - s * a) + s * c;
+                    self.fire_at(t, level, rising, refractory_us, fire);
+                    b = next;
+                    continue;
+                }
             }
-            let level = (u - s * a) + s * c;
-            self.fire_at(t, level, rising, refractory_us, fire);
-            b = next;
+            // Released, and no level reached before the call's end.
+            self.l = u - s * a;
+            self.reference = self.l;
+            self.t_us = release;
+            self.relax::<K>(to_us);
+            return;
         }
     }
 

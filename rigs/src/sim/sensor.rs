@@ -465,9 +465,8 @@ fn round_i64(x: f64) -> i64 {
         .saturating_sub((f <= -0.5) as i64)
 }
 
-/// [`sort_by_time`]'s buffers: the packed events, their next order, the histograms, the events
-/// in time order.
-type SortScratch = (Vec<u64>, Vec<u64>, Vec<u32>, Vec<(i64, u32, bool)>);
+/// [`sort_by_time`]'s buffers: the histogram, the events in time order.
+type SortScratch = (Vec<u32>, Vec<(i64, u32, bool)>);
 
 /// The longest span of times, µs, [`sort_by_time`] sorts in one counting pass (a flush's
 /// millisecond and its jitter need about 1,010).
@@ -475,95 +474,44 @@ const COUNTING_SPAN_US: u64 = 1 << 14;
 
 /// Sorts `events` by time, stably (events of one microsecond stay in the order the sensor made
 /// them, as a DVS's arbiter hands out events of one timestamp in some order of its own), with
-/// `scratch` as the buffers. Times spanning at most [`COUNTING_SPAN_US`] go through one counting
-/// pass on the microsecond. Longer spans: each event packed into one `u64` (`t - t_min`, pixel,
-/// polarity), a least significant digit radix sort on its time bits, as few passes of at most
-/// 11 bits as the span needs (the histograms all taken in one read), unpacked. Several times
-/// cheaper than a comparison sort on the thousands of events a flush sorts.
+/// `scratch` as the buffers: times spanning less than [`COUNTING_SPAN_US`] (a flush's) by one
+/// counting pass on the microsecond, several times cheaper than a comparison sort on the
+/// thousands of events a flush sorts; longer spans (a jitter of milliseconds) by the standard
+/// library's stable sort.
 fn sort_by_time(events: &mut Vec<(i64, u32, bool)>, scratch: &mut SortScratch) {
-    /// The most passes.
-    const MAX_PASSES: usize = 6;
     if events.len() < 64 {
         events.sort_by_key(|e| e.0);
         return;
     }
-    let (mut t_min, mut t_max, mut idx_max) = (i64::MAX, i64::MIN, 0u32);
+    let (mut t_min, mut t_max) = (i64::MAX, i64::MIN);
     for e in events.iter() {
         t_min = t_min.min(e.0);
         t_max = t_max.max(e.0);
-        idx_max = idx_max.max(e.1);
     }
     let span = t_max.abs_diff(t_min);
-    let (keys, next, counts, sorted) = scratch;
-    if span < COUNTING_SPAN_US {
-        counts.clear();
-        counts.resize(span as usize + 2, 0);
-        for e in events.iter() {
-            counts[(e.0 - t_min) as usize + 1] += 1;
-        }
-        let mut sum = 0;
-        for c in counts.iter_mut() {
-            sum += *c;
-            *c = sum;
-        }
-        sorted.clear();
-        sorted.resize(events.len(), (0, 0, false));
-        for &e in events.iter() {
-            let slot = &mut counts[(e.0 - t_min) as usize];
-            sorted[*slot as usize] = e;
-            *slot += 1;
-        }
-        std::mem::swap(events, sorted);
-        return;
-    }
-    let pixel_bits = 32 - idx_max.leading_zeros();
-    let time_bits = 64 - span.leading_zeros();
-    let passes = time_bits.div_ceil(11) as usize;
-    if time_bits + pixel_bits + 1 > 64 || passes > MAX_PASSES {
+    if span >= COUNTING_SPAN_US {
         events.sort_by_key(|e| e.0);
         return;
     }
-    let digit = time_bits.div_ceil(passes as u32).max(1);
-    let mask = (1u64 << digit) - 1;
-    let low = pixel_bits + 1;
-    keys.clear();
-    keys.extend(
-        events
-            .iter()
-            .map(|e| (e.0.abs_diff(t_min) << low) | ((e.1 as u64) << 1) | e.2 as u64),
-    );
-    next.clear();
-    next.resize(keys.len(), 0);
-    // Per pass, its digit's histogram, then its offsets.
-    let buckets = 1usize << digit;
+    let (counts, sorted) = scratch;
     counts.clear();
-    counts.resize(passes * buckets, 0);
-    for &k in keys.iter() {
-        for pass in 0..passes {
-            counts[pass * buckets + ((k >> (low + digit * pass as u32)) & mask) as usize] += 1;
-        }
+    counts.resize(span as usize + 2, 0);
+    for e in events.iter() {
+        counts[(e.0 - t_min) as usize + 1] += 1;
     }
-    for (pass, o) in counts.chunks_exact_mut(buckets).enumerate() {
-        let shift = low + digit * pass as u32;
-        let mut sum = 0;
-        for c in o.iter_mut() {
-            (*c, sum) = (sum, sum + *c);
-        }
-        for &k in keys.iter() {
-            let b = ((k >> shift) & mask) as usize;
-            next[o[b] as usize] = k;
-            o[b] += 1;
-        }
-        std::mem::swap(keys, next);
+    let mut sum = 0;
+    for c in counts.iter_mut() {
+        sum += *c;
+        *c = sum;
     }
-    let pixel_mask = (1u64 << pixel_bits) - 1;
-    for (e, &k) in events.iter_mut().zip(keys.iter()) {
-        *e = (
-            t_min.wrapping_add((k >> low) as i64),
-            ((k >> 1) & pixel_mask) as u32,
-            k & 1 == 1,
-        );
+    sorted.clear();
+    sorted.resize(events.len(), (0, 0, false));
+    for &e in events.iter() {
+        let slot = &mut counts[(e.0 - t_min) as usize];
+        sorted[*slot as usize] = e;
+        *slot += 1;
     }
+    std::mem::swap(events, sorted);
 }
 
 #[cfg(test)]
@@ -631,7 +579,8 @@ mod tests {
             prop_assert_eq!(round_i64(x), x.round() as i64, "{}", x);
         }
 
-        /// Both ways of the sort (counting, radix) are a plain stable sort by time.
+        /// Both ways of the sort (counting, the standard library's) are a plain stable sort by
+        /// time.
         #[test]
         fn the_sort_is_a_plain_stable_sort_by_time(
             base in -1_000_000_000i64..1_000_000_000,
